@@ -1,0 +1,29 @@
+//! On-vehicle side of the EDEI system (emergency decision-making for emergent
+//! incidents, after the P-MADDPG paper).
+//!
+//! This crate is `no_std` and allocates nothing: every collection has a fixed
+//! capacity given by a documented constant in [`world`]. It is the one home of
+//! the world types that a vehicle needs on board (nodes, the operation graph G,
+//! the spread graph G', primary assignments, vehicle state) and of the
+//! on-board computations of the paper:
+//!
+//! * [`spread`]: the spread probability g_ij = g_j(f_i(t)), the spread matrix
+//!   G* and the superposed ignition probability P_j (Eq. Pj);
+//! * [`features`]: the node vulnerability F_xi (Eq. 5-1).
+//!
+//! The host simulator and the trainer use these same types and functions;
+//! nothing here is copied elsewhere.
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+
+pub mod features;
+pub mod spread;
+pub mod world;
+
+pub use world::{
+    Action, ActionKind, AssetCategory, Assignment, AssignmentStatus, Cell, Node, NodeId,
+    NodeState, OperationEdge, OperationGraph, Site, SpreadEdge, SpreadGraph, VehicleId,
+    VehicleState, WorldError,
+};

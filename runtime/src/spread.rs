@@ -1,0 +1,288 @@
+//! Incident spread: g_ij = g_j(f_i(t)), the spread matrix G* (Eq. matrix) and
+//! the superposed probability P_j (Eq. Pj).
+//!
+//! The paper leaves g open. We take
+//!
+//! ```text
+//! g_ij = 1 - exp(-beta * kappa_ij * phi_j * f_i(t) / tau)
+//! ```
+//!
+//! for an edge i -> j of G' with coupling kappa_ij, where phi_j is the
+//! flammability of j's asset category, tau the destruction threshold and beta
+//! the site's spread rate. It is 0 when there is no incident at i, grows with
+//! the severity, and stays below 1. Because every g_ij has this exponential
+//! form, the superposition of Eq. Pj collapses to one exponential per node:
+//!
+//! ```text
+//! P_j = 1 - prod_i (1 - g_ij) = 1 - exp(-sum_i beta * kappa_ij * phi_j * f_i / tau)
+//! ```
+//!
+//! [`ignition_probabilities`] computes it that way (one `expf` per node, which
+//! keeps the simulator fast); [`superpose`] is the literal product for any list
+//! of g values, and a test checks that the two agree.
+//!
+//! All arithmetic is `f32` through `libm`, so the host and a Cortex-M target
+//! compute the same bits.
+
+use crate::world::{MAX_NODES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, Site};
+
+/// The incident model of a site (Sec. IV-B, Def. 4). All severities are in the
+/// same unit as `tau`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IncidentParams {
+    /// Severity f_i of a newly started incident.
+    pub initial_severity: f32,
+    /// Growth per step: f(t+1) = f(t) * (1 + growth) while nobody fights it.
+    pub growth: f32,
+    /// Destruction threshold tau: above it the node is scrapped.
+    pub tau: f32,
+    /// Spread rate beta of g_ij.
+    pub spread_rate: f32,
+    /// Severity one working vehicle removes per step (rescue).
+    pub rescue_rate: f32,
+    /// Critical value m: a rescued incident below it goes out.
+    pub extinguish_below: f32,
+}
+
+impl IncidentParams {
+    /// Checks that every parameter is finite and in its documented range.
+    pub fn validate(&self) -> Result<(), &'static str> {
+        let finite = [
+            self.initial_severity,
+            self.growth,
+            self.tau,
+            self.spread_rate,
+            self.rescue_rate,
+            self.extinguish_below,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !finite {
+            return Err("every incident parameter must be a finite number");
+        }
+        if !(self.tau > 0.0) {
+            return Err("tau must be positive");
+        }
+        if !(self.initial_severity > 0.0 && self.initial_severity < self.tau) {
+            return Err("initial_severity must lie in (0, tau)");
+        }
+        if self.growth < 0.0 || self.spread_rate < 0.0 || self.rescue_rate <= 0.0 {
+            return Err("growth and spread_rate must be >= 0 and rescue_rate > 0");
+        }
+        if !(self.extinguish_below >= 0.0 && self.extinguish_below < self.initial_severity) {
+            return Err("extinguish_below must lie in [0, initial_severity)");
+        }
+        Ok(())
+    }
+
+    /// g_ij for a source of severity `source_severity`, an edge of coupling
+    /// `coupling` and a target of flammability `flammability`.
+    pub fn spread_probability(&self, source_severity: f32, coupling: f32, flammability: f32) -> f32 {
+        1.0 - libm::expf(-self.hazard(source_severity, coupling, flammability))
+    }
+
+    /// -ln(1 - g_ij): the additive hazard of one edge.
+    #[inline]
+    fn hazard(&self, source_severity: f32, coupling: f32, flammability: f32) -> f32 {
+        if source_severity <= 0.0 {
+            return 0.0;
+        }
+        self.spread_rate * coupling * flammability * (source_severity / self.tau)
+    }
+
+    /// Severity after one step of unchecked growth.
+    pub fn grown(&self, severity: f32) -> f32 {
+        severity * (1.0 + self.growth)
+    }
+
+    /// Steps until an unchecked incident of `severity` passes tau, rounded up
+    /// (`u16::MAX` when it never does).
+    pub fn steps_to_destruction(&self, severity: f32) -> u16 {
+        if severity > self.tau {
+            return 0;
+        }
+        if severity <= 0.0 || self.growth <= 0.0 {
+            return u16::MAX;
+        }
+        let steps = libm::ceilf(libm::logf(self.tau / severity) / libm::log1pf(self.growth));
+        if steps >= f32::from(u16::MAX) { u16::MAX } else { steps.max(0.0) as u16 }
+    }
+
+    /// Steps `vehicles` vehicles need to bring `severity` below m
+    /// (t_n = CT_i / n, Sec. IV-C); `u16::MAX` for no vehicles.
+    pub fn steps_to_extinguish(&self, severity: f32, vehicles: u16) -> u16 {
+        if vehicles == 0 {
+            return u16::MAX;
+        }
+        let rate = self.rescue_rate * f32::from(vehicles);
+        let steps = libm::ceilf((severity - self.extinguish_below).max(0.0) / rate);
+        if steps >= f32::from(u16::MAX) { u16::MAX } else { steps.max(1.0) as u16 }
+    }
+}
+
+/// Eq. Pj literally: P = 1 - prod (1 - g) over the given spread probabilities.
+pub fn superpose(spread_probabilities: impl IntoIterator<Item = f32>) -> f32 {
+    1.0 - spread_probabilities
+        .into_iter()
+        .fold(1.0f32, |keep, g| keep * (1.0 - g.clamp(0.0, 1.0)))
+}
+
+/// P_j for every node of `nodes` (a node view over `site`'s graphs): the
+/// probability that a normal node gets an incident in the next step. Nodes
+/// that are not normal get 0: they cannot start a new incident. Writes
+/// `nodes.len()` entries of `out` (at most `out.len()`).
+pub fn ignition_probabilities(site: &Site, nodes: &[Node], params: &IncidentParams, out: &mut [f32]) {
+    let mut hazard = [0.0f32; MAX_NODES];
+    for (source, node) in nodes.iter().enumerate() {
+        if node.state != NodeState::Incident {
+            continue;
+        }
+        for &(target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
+            let flammability = site.flammability(target);
+            if let Some(h) = hazard.get_mut(target.index()) {
+                *h += params.hazard(node.severity, coupling, flammability);
+            }
+        }
+    }
+    for ((p, h), node) in out.iter_mut().zip(hazard.iter()).zip(nodes.iter()) {
+        *p = if node.state == NodeState::Normal && *h > 0.0 { 1.0 - libm::expf(-*h) } else { 0.0 };
+    }
+}
+
+/// The spread matrix G* (Eq. matrix): f_i on the diagonal and g_ij off it.
+///
+/// Only edges of G' can carry a non-zero g_ij, so the matrix is stored sparse:
+/// the diagonal, and one g per edge of G' in the order of
+/// [`crate::world::SpreadGraph::out_edges`].
+#[derive(Clone, Debug)]
+pub struct SpreadMatrix {
+    diagonal: [f32; MAX_NODES],
+    off_diagonal: [f32; MAX_SPREAD_EDGES],
+    node_count: usize,
+}
+
+impl SpreadMatrix {
+    /// G* of the node view `nodes` over `site`'s spread graph.
+    pub fn new(site: &Site, nodes: &[Node], params: &IncidentParams) -> Self {
+        let mut matrix = Self {
+            diagonal: [0.0; MAX_NODES],
+            off_diagonal: [0.0; MAX_SPREAD_EDGES],
+            node_count: nodes.len().min(MAX_NODES),
+        };
+        let mut edge = 0usize;
+        for (source, node) in nodes.iter().enumerate().take(MAX_NODES) {
+            let f = if node.state == NodeState::Incident { node.severity } else { 0.0 };
+            if let Some(d) = matrix.diagonal.get_mut(source) {
+                *d = f;
+            }
+            for &(target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
+                if let Some(g) = matrix.off_diagonal.get_mut(edge) {
+                    *g = params.spread_probability(f, coupling, site.flammability(target));
+                }
+                edge += 1;
+            }
+        }
+        matrix
+    }
+
+    /// Entry (i, j): f_i when i == j, g_ij otherwise (0 off G'). Out-of-range
+    /// ids read as 0.
+    pub fn get(&self, site: &Site, i: NodeId, j: NodeId) -> f32 {
+        if i.index() >= self.node_count || j.index() >= self.node_count {
+            return 0.0;
+        }
+        if i == j {
+            return self.diagonal.get(i.index()).copied().unwrap_or(0.0);
+        }
+        let before: usize = (0..i.0).map(|n| site.spread.out_edges(NodeId(n)).len()).sum();
+        site.spread
+            .out_edges(i)
+            .iter()
+            .position(|(target, _)| *target == j)
+            .and_then(|k| self.off_diagonal.get(before + k).copied())
+            .unwrap_or(0.0)
+    }
+
+    /// Column j superposed by Eq. Pj: the probability that the incidents of
+    /// the row nodes spread to j.
+    pub fn superposed(&self, site: &Site, j: NodeId) -> f32 {
+        superpose(site.node_ids().filter(|i| *i != j).map(|i| self.get(site, i, j)))
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod tests {
+    use super::*;
+    use crate::world::{AssetCategory, Cell, SpreadEdge};
+
+    #[test]
+    fn paper_worked_example_of_eq_pj() {
+        // Sec. IV-B: g13 = g23 = 0.7 gives P3 = 0.91; g14 = 0.8, g24 = 0.9 gives P4 = 0.98.
+        assert!((superpose([0.7, 0.7]) - 0.91).abs() < 1e-6);
+        assert!((superpose([0.8, 0.9]) - 0.98).abs() < 1e-6);
+        assert_eq!(superpose([]), 0.0);
+    }
+
+    fn params() -> IncidentParams {
+        IncidentParams {
+            initial_severity: 1.0,
+            growth: 0.05,
+            tau: 100.0,
+            spread_rate: 2.0,
+            rescue_rate: 2.0,
+            extinguish_below: 0.5,
+        }
+    }
+
+    /// Nodes 0 and 1 burn and spread into 2 and 3, as in the paper's figure.
+    fn four_node_site() -> (Site, [Node; 4]) {
+        let mut nodes = [Node::default(); 4];
+        for (i, n) in nodes.iter_mut().enumerate() {
+            n.cell = Cell::new(i as u8, 0);
+        }
+        nodes[0].state = NodeState::Incident;
+        nodes[0].severity = 60.0;
+        nodes[1].state = NodeState::Incident;
+        nodes[1].severity = 80.0;
+        let e = |from, to, coupling| SpreadEdge { from: NodeId(from), to: NodeId(to), coupling };
+        let edges = [e(0, 2, 1.0), e(1, 2, 0.5), e(0, 3, 0.7), e(1, 3, 1.0)];
+        let site = Site::new(4, 1, &nodes, &[AssetCategory { flammability: 0.9 }], &[], &edges)
+            .unwrap();
+        (site, nodes)
+    }
+
+    #[test]
+    fn fast_superposition_equals_the_literal_product() {
+        let (site, nodes) = four_node_site();
+        let p = params();
+        let matrix = SpreadMatrix::new(&site, &nodes, &p);
+        let mut fast = [0.0f32; 4];
+        ignition_probabilities(&site, &nodes, &p, &mut fast);
+        for j in 2..4 {
+            let literal = matrix.superposed(&site, NodeId(j));
+            assert!((fast[j as usize] - literal).abs() < 1e-6, "node {j}: {fast:?} vs {literal}");
+            assert!(literal > 0.0 && literal < 1.0);
+        }
+        // Burning nodes cannot newly ignite.
+        assert_eq!(&fast[..2], &[0.0, 0.0]);
+        assert_eq!(matrix.get(&site, NodeId(1), NodeId(1)), 80.0);
+        assert_eq!(matrix.get(&site, NodeId(2), NodeId(0)), 0.0);
+        assert!((matrix.get(&site, NodeId(0), NodeId(3)) - p.spread_probability(60.0, 0.7, 0.9)).abs() < 1e-7);
+        assert_eq!(matrix.get(&site, NodeId(9), NodeId(0)), 0.0);
+    }
+
+    #[test]
+    fn timings_follow_growth_and_rescue() {
+        let p = params();
+        // 1 * 1.05^n > 100 first at n = 95.
+        assert_eq!(p.steps_to_destruction(1.0), 95);
+        assert_eq!(p.steps_to_destruction(101.0), 0);
+        // (40 - 0.5) / (2 * 2) = 9.875 -> 10 steps with two vehicles: CT / n.
+        assert_eq!(p.steps_to_extinguish(40.0, 2), 10);
+        assert_eq!(p.steps_to_extinguish(40.0, 1), 20);
+        assert_eq!(p.steps_to_extinguish(40.0, 0), u16::MAX);
+        assert!(p.validate().is_ok());
+        assert!(IncidentParams { tau: f32::NAN, ..p }.validate().is_err());
+    }
+}

@@ -1,0 +1,229 @@
+//! `sim-host`: run, compare, validate, calibrate and draw EDEI episodes.
+//!
+//! With no subcommand it runs the main job: the storage site with 4 agents
+//! and 8 initial incidents, every built-in policy, seeds 0..50, and prints the
+//! comparison table.
+
+use std::ops::Range;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use sim_host::metrics::Summary;
+use sim_host::run::{Progress, run_seeds};
+use sim_host::scenario::check_team;
+use sim_host::{builtin, calibrate, policy, render, report};
+
+#[derive(Parser)]
+#[command(name = "sim-host", version, about = "Simulator of emergency decision-making for spreading incidents (P-MADDPG paper)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run policies over a range of seeds and print every metric as mean and 95% CI.
+    Run {
+        /// A built-in site (storage, factory, airport) or a scenario file.
+        #[arg(long, default_value = "storage")]
+        scenario: String,
+        /// Vehicles (default: the site's).
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Initial incidents (default: the site's).
+        #[arg(long)]
+        incidents: Option<usize>,
+        /// Policies, comma separated (default: all built-in).
+        #[arg(long, value_delimiter = ',')]
+        policy: Vec<String>,
+        /// Half-open seed range A..B (seeds A to B-1).
+        #[arg(long, default_value = "0..50", value_parser = parse_seeds)]
+        seeds: Range<u64>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the built-in sites.
+    Scenarios,
+    /// Check a scenario file and report the first problem in it.
+    Validate {
+        /// The file.
+        file: PathBuf,
+    },
+    /// Draw one episode as an SVG strip of frames.
+    Render {
+        /// A built-in site or a scenario file.
+        #[arg(long, default_value = "storage")]
+        scenario: String,
+        /// Vehicles (default: the site's).
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Initial incidents (default: the site's).
+        #[arg(long)]
+        incidents: Option<usize>,
+        /// Episode seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Policy.
+        #[arg(long, default_value = "greedy")]
+        policy: String,
+        /// Frames in the strip.
+        #[arg(long, default_value_t = 6)]
+        frames: usize,
+        /// Output SVG file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Search incident growth and spread rates that bring greedy close to the paper's greedy figures.
+    Calibrate {
+        /// A built-in site or a scenario file.
+        #[arg(long)]
+        scenario: String,
+        /// Growth rates to try, comma separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        growth: Vec<f32>,
+        /// Spread rates to try, comma separated.
+        #[arg(long, value_delimiter = ',', required = true)]
+        spread: Vec<f32>,
+        /// Calibration seeds (kept apart from the seeds of reported runs).
+        #[arg(long, default_value = "1000000..1000024", value_parser = parse_seeds)]
+        seeds: Range<u64>,
+        /// Points to print, best first.
+        #[arg(long, default_value_t = 5)]
+        top: usize,
+    },
+}
+
+fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
+    let (a, b) = text.split_once("..").ok_or("expected A..B, for example 0..20")?;
+    let a: u64 = a.trim().parse().map_err(|e| format!("bad start `{a}`: {e}"))?;
+    let b: u64 = b.trim().parse().map_err(|e| format!("bad end `{b}`: {e}"))?;
+    if a >= b {
+        return Err(format!("empty range {a}..{b}: the end must be greater than the start"));
+    }
+    Ok(a..b)
+}
+
+/// A failure and the exit code it gets: 2 for bad input, 1 otherwise.
+struct Failure(u8, String);
+
+fn bad_input(message: impl ToString) -> Failure {
+    Failure(2, message.to_string())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let command = cli.command.unwrap_or(Command::Run {
+        scenario: "storage".to_string(),
+        agents: Some(4),
+        incidents: Some(8),
+        policy: Vec::new(),
+        seeds: 0..50,
+        json: false,
+    });
+    match execute(command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure(code, message)) => {
+            eprintln!("error: {message}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn execute(command: Command) -> Result<(), Failure> {
+    match command {
+        Command::Run { scenario, agents, incidents, policy: policies, seeds, json } => {
+            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
+            let agents = agents.unwrap_or(scenario.default_team.0);
+            let incidents = incidents.unwrap_or(scenario.default_team.1);
+            check_team(&scenario, agents, incidents).map_err(bad_input)?;
+            let policies: Vec<String> = if policies.is_empty() {
+                policy::POLICY_NAMES.iter().map(|s| s.to_string()).collect()
+            } else {
+                policies
+            };
+            for name in &policies {
+                policy::by_name(name).map_err(bad_input)?;
+            }
+            let total = (seeds.end - seeds.start) * policies.len() as u64;
+            let progress = Progress::new(total, "running", true);
+            let mut summaries = Vec::new();
+            for name in &policies {
+                progress.label(name);
+                let episodes = run_seeds(&scenario, agents, incidents, name, seeds.clone(), &progress)
+                    .map_err(bad_input)?;
+                summaries.push(Summary::of(&scenario.name, scenario.metrics, agents, incidents, name, &episodes));
+            }
+            progress.finish();
+            if json {
+                println!("{}", report::json(&summaries));
+            } else {
+                print!("{}", report::table(&summaries));
+                println!("seeds {}..{}", seeds.start, seeds.end);
+            }
+            Ok(())
+        }
+        Command::Scenarios => {
+            for (name, text) in builtin::BUILTIN {
+                let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}")).map_err(|e| Failure(1, e.to_string()))?;
+                println!(
+                    "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
+                    s.site.height,
+                    s.site.width,
+                    s.site.node_count(),
+                    s.steps,
+                    s.default_team.0,
+                    s.default_team.1,
+                    s.description
+                );
+            }
+            Ok(())
+        }
+        Command::Validate { file } => {
+            let s = sim_host::scenario::load_file(&file).map_err(bad_input)?;
+            println!(
+                "{}: ok ({} nodes, {} lanes, {} spread edges, {} assignments for {} vehicles)",
+                file.display(),
+                s.site.node_count(),
+                s.site.operation.edge_count(),
+                s.site.spread.edge_count(),
+                s.assignment_sequence(s.default_team.0).len(),
+                s.default_team.0
+            );
+            Ok(())
+        }
+        Command::Render { scenario, agents, incidents, seed, policy: name, frames, out } => {
+            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
+            let agents = agents.unwrap_or(scenario.default_team.0);
+            let incidents = incidents.unwrap_or(scenario.default_team.1);
+            check_team(&scenario, agents, incidents).map_err(bad_input)?;
+            let mut policy = policy::by_name(&name).map_err(bad_input)?;
+            let (svg, metrics) = render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);
+            std::fs::write(&out, svg).map_err(|e| Failure(1, format!("cannot write {}: {e}", out.display())))?;
+            let values: Vec<String> = metrics.values.iter().map(|(n, v)| format!("{n}={v:.4}")).collect();
+            println!("wrote {} ({})", out.display(), values.join(", "));
+            Ok(())
+        }
+        Command::Calibrate { scenario, growth, spread, seeds, top } => {
+            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
+            let total = (growth.len() * spread.len() * 3) as u64 * (seeds.end - seeds.start);
+            let progress = Progress::new(total, "calibrating", true);
+            let points = calibrate::search(&scenario, &growth, &spread, seeds, &progress);
+            progress.finish();
+            for point in points.iter().take(top) {
+                println!("growth {} spread_rate {}: loss {:.5}", point.growth, point.spread_rate, point.loss);
+                for s in &point.summaries {
+                    let ours: Vec<String> = s.metrics.iter().filter(|(n, _)| *n != "reward").map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0)).collect();
+                    let paper: Vec<String> = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
+                        .unwrap_or(&[])
+                        .iter()
+                        .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+                        .collect();
+                    println!("  ({}, {}): ours {} | paper {}", s.agents, s.incidents, ours.join(", "), paper.join(", "));
+                }
+            }
+            Ok(())
+        }
+    }
+}

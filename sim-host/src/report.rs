@@ -1,0 +1,75 @@
+//! Printing results: the comparison table and its JSON form.
+
+use std::fmt::Write;
+
+use crate::metrics::Summary;
+use crate::paper;
+
+/// Whether a metric is a rate (printed as a percentage).
+fn is_rate(name: &str) -> bool {
+    name != "reward"
+}
+
+fn cell(name: &str, mean: f64, ci95: f64) -> String {
+    if is_rate(name) {
+        format!("{:.1}% ± {:.1}", mean * 100.0, ci95 * 100.0)
+    } else {
+        format!("{mean:.1} ± {ci95:.1}")
+    }
+}
+
+/// The comparison table of one configuration: one row per policy, every
+/// metric as mean ± 95% CI half-width, and the paper's greedy figures.
+pub fn table(summaries: &[Summary]) -> String {
+    let Some(first) = summaries.first() else {
+        return String::new();
+    };
+    let names: Vec<&str> = first.metrics.iter().map(|(n, _)| *n).collect();
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    let mut header = vec!["policy".to_string(), "episodes".to_string()];
+    header.extend(names.iter().map(|n| n.to_string()));
+    rows.push(header);
+    for s in summaries {
+        let mut row = vec![s.policy.clone(), s.episodes.to_string()];
+        row.extend(s.metrics.iter().map(|(n, e)| cell(n, e.mean, e.ci95)));
+        rows.push(row);
+    }
+    if let Some(values) = paper::greedy(&first.scenario, first.agents, first.incidents) {
+        let mut row = vec!["paper greedy".to_string(), "-".to_string()];
+        for name in &names {
+            row.push(match values.iter().find(|(n, _)| n == name) {
+                Some((_, v)) => format!("{:.1}%", v * 100.0),
+                None => "-".to_string(),
+            });
+        }
+        rows.push(row);
+    }
+    let widths: Vec<usize> = (0..rows[0].len())
+        .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{} with {} agents, {} initial incidents (mean ± 95% CI)",
+        first.scenario, first.agents, first.incidents
+    );
+    for (i, row) in rows.iter().enumerate() {
+        let line: Vec<String> = row
+            .iter()
+            .zip(&widths)
+            .enumerate()
+            .map(|(c, (text, w))| if c == 0 { format!("{text:<w$}") } else { format!("{text:>w$}") })
+            .collect();
+        let _ = writeln!(out, "{}", line.join("  ").trim_end());
+        if i == 0 {
+            let _ = writeln!(out, "{}", "-".repeat(widths.iter().sum::<usize>() + 2 * (widths.len() - 1)));
+        }
+    }
+    out
+}
+
+/// The JSON form: an array of objects with `scenario`, `agents`,
+/// `incidents`, `policy`, `episodes` and `metrics` (name -> {mean, ci95}).
+pub fn json(summaries: &[Summary]) -> String {
+    serde_json::to_string_pretty(summaries).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}

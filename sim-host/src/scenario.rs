@@ -1,0 +1,870 @@
+//! Scenario files: the TOML format of a site, its parsing and its validation.
+//!
+//! The format is documented in `docs/SCENARIOS.md`. Every error names the file,
+//! the line and column, and the field at fault, and never panics: a scenario
+//! file is user input.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::Path;
+
+use runtime::spread::IncidentParams;
+use runtime::world::{
+    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_GRID_SIDE, Node, NodeId, OperationEdge,
+    Site, SpreadEdge,
+};
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::paths::Paths;
+
+/// Which of the paper's metric families a site reports (Sec. VI).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MetricKind {
+    /// rate_s, rate_f, reward (unmanned storage, Sec. VI-A).
+    Storage,
+    /// TP, rate_f, reward (factory assembly line, Sec. VI-B).
+    Factory,
+    /// TE, IT, rate_f, reward (civil airport baggage, Sec. VI-C).
+    Airport,
+}
+
+/// Weights of the three reward parts (see `docs/MODEL.md`, Reward).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardWeights {
+    /// Weight of W_succ (assignments completed minus assignments failed).
+    #[serde(default = "one")]
+    pub succ: f64,
+    /// Weight of W_is (severity-weighted assets on incident).
+    #[serde(default = "one")]
+    pub spread: f64,
+    /// Weight of W_r (value lost from the remaining nodes).
+    #[serde(default = "one")]
+    pub remaining: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        Self { succ: 1.0, spread: 1.0, remaining: 1.0 }
+    }
+}
+
+/// How the primary assignment sequence O is made for a team of N vehicles.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AssignmentPlan {
+    /// `per_vehicle` tasks per vehicle over the listed nodes: task k (from 0)
+    /// is at `nodes[(k * stride) % len]` with deadline
+    /// `first_deadline + (k / N) * interval`.
+    Rule {
+        /// The primary-assignment nodes.
+        nodes: Vec<NodeId>,
+        /// Tasks per vehicle (the paper's n_O).
+        per_vehicle: u16,
+        /// Deadline of the first round of N tasks.
+        first_deadline: u16,
+        /// Steps between the deadlines of two rounds.
+        interval: u16,
+        /// Step through the node list (coprime with its length spreads tasks).
+        stride: u16,
+    },
+    /// A fixed list, the same for every team size.
+    Fixed(Vec<Assignment>),
+}
+
+/// A validated scenario: the site and every rule and constant of its episodes.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// Short name (`storage`, `factory`, `airport`, or the file's).
+    pub name: String,
+    /// One line about the site.
+    pub description: String,
+    /// Where it was read from (a path, or `builtin:NAME`).
+    pub source: String,
+    /// The site in its initial state (all nodes normal).
+    pub site: Box<Site>,
+    /// Area names, indexed by [`Node::area`].
+    pub areas: Vec<String>,
+    /// Shortest paths over the operation graph.
+    pub paths: Paths,
+    /// Episode length t_max in steps.
+    pub steps: u16,
+    /// A vehicle perceives every node within this Manhattan radius (cells).
+    pub perception_radius: u16,
+    /// The primary assignment sequence rule.
+    pub assignments: AssignmentPlan,
+    /// Steps of work at a node to finish a primary assignment (Delta t).
+    pub service_steps: u16,
+    /// Nodes where vehicles start, in order (vehicle i starts at i mod len).
+    pub start_nodes: Vec<NodeId>,
+    /// Assets one vehicle carries per salvage trip.
+    pub carry_capacity: u32,
+    /// Steps to load or unload a salvage.
+    pub load_steps: u16,
+    /// The incident model.
+    pub incident: IncidentParams,
+    /// Nodes where initial incidents may start.
+    pub incident_candidates: Vec<NodeId>,
+    /// Reward weights.
+    pub reward: RewardWeights,
+    /// Which metrics the site reports.
+    pub metrics: MetricKind,
+    /// Flow-line segments k of the factory throughput TP.
+    pub segments: u16,
+    /// The paper's default (agents, incidents) for this site.
+    pub default_team: (usize, usize),
+}
+
+impl Scenario {
+    /// The primary assignment sequence O for a team of `agents` vehicles,
+    /// ordered by deadline.
+    pub fn assignment_sequence(&self, agents: usize) -> Vec<Assignment> {
+        let mut sequence = match &self.assignments {
+            AssignmentPlan::Fixed(list) => list.clone(),
+            AssignmentPlan::Rule { nodes, per_vehicle, first_deadline, interval, stride } => {
+                let agents = agents.max(1);
+                let total = (usize::from(*per_vehicle) * agents).min(MAX_ASSIGNMENTS);
+                (0..total)
+                    .filter_map(|k| {
+                        let node = *nodes.get((k * usize::from(*stride)) % nodes.len().max(1))?;
+                        let round = u16::try_from(k / agents).unwrap_or(u16::MAX);
+                        let deadline =
+                            first_deadline.saturating_add(round.saturating_mul(*interval));
+                        Some(Assignment { node, deadline, value: self.task_value(node) })
+                    })
+                    .collect()
+            }
+        };
+        sequence.sort_by_key(|a| a.deadline);
+        sequence
+    }
+
+    fn task_value(&self, node: NodeId) -> u32 {
+        self.site.node(node).map_or(0, |n| n.assets)
+    }
+}
+
+/// A problem with a scenario file, located in it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ScenarioError {
+    /// The file (or `builtin:NAME`).
+    pub file: String,
+    /// 1-based line and column, when the problem has a place in the text.
+    pub position: Option<(usize, usize)>,
+    /// The field at fault, as a dotted path (`incident.growth`, `node[3].area`).
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.position {
+            Some((line, column)) => write!(f, "{}:{line}:{column}: ", self.file)?,
+            None => write!(f, "{}: ", self.file)?,
+        }
+        if self.field.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.field, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+// ---------------------------------------------------------------- file schema
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    #[serde(default)]
+    description: String,
+    grid: GridSpec,
+    steps: Spanned<u16>,
+    perception_radius: u16,
+    metrics: MetricsSpec,
+    defaults: TeamSpec,
+    #[serde(rename = "category")]
+    categories: Vec<CategorySpec>,
+    #[serde(rename = "area")]
+    areas: Vec<AreaSpec>,
+    #[serde(rename = "node", default)]
+    nodes: Vec<NodeSpec>,
+    operation_graph: OperationSpec,
+    spread_graph: SpreadSpec,
+    assignments: AssignmentSpec,
+    vehicles: VehicleSpec,
+    incident: Spanned<IncidentSpec>,
+    #[serde(default)]
+    reward: Option<RewardWeights>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridSpec {
+    width: Spanned<u16>,
+    height: Spanned<u16>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MetricsSpec {
+    kind: MetricKind,
+    #[serde(default)]
+    segments: Option<Spanned<u16>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TeamSpec {
+    agents: usize,
+    incidents: usize,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CategorySpec {
+    name: Spanned<String>,
+    flammability: Spanned<f32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AreaSpec {
+    name: Spanned<String>,
+    assets: u32,
+    category: Spanned<String>,
+    /// A lattice of nodes: every (x, y) of `xs` x `ys`, row by row.
+    #[serde(default)]
+    lattice: Option<Spanned<LatticeSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LatticeSpec {
+    xs: Vec<u16>,
+    ys: Vec<u16>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NodeSpec {
+    area: Spanned<String>,
+    at: Spanned<[u16; 2]>,
+    #[serde(default)]
+    assets: Option<u32>,
+    #[serde(default)]
+    category: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OperationSpec {
+    /// Lattice rule: link each node to the nearest node straight right of it
+    /// and straight below it, if within `link_gap` cells.
+    #[serde(default)]
+    link_gap: Option<u16>,
+    #[serde(default)]
+    edges: Vec<Spanned<[u16; 2]>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpreadSpec {
+    /// Rule: link every two nodes of the same area within `radius` cells, both
+    /// ways, with coupling `coupling / d`.
+    #[serde(default)]
+    radius: Option<u16>,
+    #[serde(default = "unit_f32")]
+    coupling: f32,
+    #[serde(default)]
+    edges: Vec<Spanned<SpreadEdgeSpec>>,
+}
+
+fn unit_f32() -> f32 {
+    1.0
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpreadEdgeSpec {
+    from: u16,
+    to: u16,
+    coupling: f32,
+    #[serde(default = "yes")]
+    both_ways: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AssignmentSpec {
+    service_steps: Spanned<u16>,
+    #[serde(default)]
+    nodes: Option<Spanned<Vec<u16>>>,
+    #[serde(default)]
+    per_vehicle: Option<u16>,
+    #[serde(default)]
+    first_deadline: Option<u16>,
+    #[serde(default)]
+    interval: Option<u16>,
+    #[serde(default)]
+    stride: Option<u16>,
+    #[serde(default)]
+    sequence: Option<Spanned<Vec<FixedAssignmentSpec>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FixedAssignmentSpec {
+    node: u16,
+    deadline: u16,
+    #[serde(default)]
+    value: Option<u32>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VehicleSpec {
+    start_area: Spanned<String>,
+    carry_capacity: u32,
+    load_steps: u16,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IncidentSpec {
+    initial_severity: f32,
+    growth: f32,
+    tau: f32,
+    spread_rate: f32,
+    rescue_rate: f32,
+    extinguish_below: f32,
+    #[serde(default)]
+    initial_areas: Option<Spanned<Vec<String>>>,
+}
+
+// ---------------------------------------------------------------- parsing
+
+/// Reads and validates a scenario file.
+pub fn load_file(path: &Path) -> Result<Scenario, ScenarioError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| ScenarioError {
+        file: file.clone(),
+        position: None,
+        field: String::new(),
+        message: format!("cannot read the file: {e}"),
+    })?;
+    parse_bytes(&bytes, &file)
+}
+
+/// Validates scenario text given as bytes; `file` names it in errors.
+pub fn parse_bytes(bytes: &[u8], file: &str) -> Result<Scenario, ScenarioError> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        ScenarioError {
+            file: file.to_string(),
+            position: Some(line_column(&String::from_utf8_lossy(bytes), at)),
+            field: String::new(),
+            message: format!("the file is not UTF-8 text (bad byte at offset {at})"),
+        }
+    })?;
+    parse_str(text, file)
+}
+
+/// Validates scenario text; `file` names it in errors.
+pub fn parse_str(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
+    let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
+        let span = e.span();
+        let field = span.as_ref().map(|s| field_at(text, s.start)).unwrap_or_default();
+        ScenarioError {
+            file: file.to_string(),
+            position: span.map(|s| line_column(text, s.start)),
+            field,
+            message: e.message().trim().to_string(),
+        }
+    })?;
+    Builder { text, file }.build(raw)
+}
+
+/// 1-based line and column of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset.min(text.len())).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Best-effort dotted field path at a byte offset: the last table header
+/// before it and the key on its line.
+fn field_at(text: &str, offset: usize) -> String {
+    let before = text.get(..offset.min(text.len())).unwrap_or(text);
+    let header = before
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text.get(line_start..).and_then(|l| l.lines().next()).unwrap_or("");
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim())
+        .filter(|k| !k.is_empty() && !k.starts_with('[') && !k.contains(' '));
+    match (header, key) {
+        (Some(h), Some(k)) => format!("{h}.{k}"),
+        (Some(h), None) => h,
+        (None, Some(k)) => k.to_string(),
+        (None, None) => String::new(),
+    }
+}
+
+struct Builder<'a> {
+    text: &'a str,
+    file: &'a str,
+}
+
+impl Builder<'_> {
+    fn error(&self, span: Option<Range<usize>>, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+        ScenarioError {
+            file: self.file.to_string(),
+            position: span.map(|s| line_column(self.text, s.start)),
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+
+    fn build(&self, raw: ScenarioFile) -> Result<Scenario, ScenarioError> {
+        let width = *raw.grid.width.get_ref();
+        let height = *raw.grid.height.get_ref();
+        for (name, side) in [("grid.width", &raw.grid.width), ("grid.height", &raw.grid.height)] {
+            if *side.get_ref() == 0 || *side.get_ref() > MAX_GRID_SIDE {
+                return Err(self.error(
+                    Some(side.span()),
+                    name,
+                    format!("must be between 1 and {MAX_GRID_SIDE} cells"),
+                ));
+            }
+        }
+        if *raw.steps.get_ref() == 0 {
+            return Err(self.error(Some(raw.steps.span()), "steps", "must be at least 1"));
+        }
+
+        // Categories.
+        let mut category_names: Vec<String> = Vec::new();
+        let mut categories = Vec::new();
+        for (i, c) in raw.categories.iter().enumerate() {
+            let field = format!("category[{i}]");
+            if category_names.contains(c.name.get_ref()) {
+                return Err(self.error(Some(c.name.span()), format!("{field}.name"), "duplicate category name"));
+            }
+            let flammability = *c.flammability.get_ref();
+            if !(0.0..=1.0).contains(&flammability) {
+                return Err(self.error(
+                    Some(c.flammability.span()),
+                    format!("{field}.flammability"),
+                    "must lie in [0, 1]",
+                ));
+            }
+            category_names.push(c.name.get_ref().clone());
+            categories.push(AssetCategory { flammability });
+        }
+        if categories.is_empty() {
+            return Err(self.error(None, "category", "at least one [[category]] is needed"));
+        }
+        let category_index = |name: &Spanned<String>, field: &str| -> Result<u8, ScenarioError> {
+            category_names
+                .iter()
+                .position(|n| n == name.get_ref())
+                .map(|i| i as u8)
+                .ok_or_else(|| {
+                    self.error(
+                        Some(name.span()),
+                        field,
+                        format!("unknown category `{}` (known: {})", name.get_ref(), category_names.join(", ")),
+                    )
+                })
+        };
+
+        // Areas and nodes: lattice nodes first, area by area, then explicit nodes.
+        let mut area_names: Vec<String> = Vec::new();
+        for (i, a) in raw.areas.iter().enumerate() {
+            if area_names.contains(a.name.get_ref()) {
+                return Err(self.error(Some(a.name.span()), format!("area[{i}].name"), "duplicate area name"));
+            }
+            area_names.push(a.name.get_ref().clone());
+        }
+        let area_index = |name: &Spanned<String>, field: &str| -> Result<u8, ScenarioError> {
+            area_names.iter().position(|n| n == name.get_ref()).map(|i| i as u8).ok_or_else(|| {
+                self.error(
+                    Some(name.span()),
+                    field,
+                    format!("unknown area `{}` (known: {})", name.get_ref(), area_names.join(", ")),
+                )
+            })
+        };
+        let mut nodes: Vec<Node> = Vec::new();
+        // Where each node was defined, for error messages.
+        let mut node_spans: Vec<(Range<usize>, String)> = Vec::new();
+        let place = |x: u16, y: u16, span: &Range<usize>, field: &str| -> Result<Cell, ScenarioError> {
+            if x >= width || y >= height {
+                return Err(self.error(
+                    Some(span.clone()),
+                    field,
+                    format!("cell ({x}, {y}) is outside the {width} x {height} grid"),
+                ));
+            }
+            Ok(Cell::new(x as u8, y as u8))
+        };
+        for (i, a) in raw.areas.iter().enumerate() {
+            let field = format!("area[{i}].lattice");
+            let Some(lattice) = &a.lattice else { continue };
+            let category = category_index(&a.category, &format!("area[{i}].category"))?;
+            for &y in &lattice.get_ref().ys {
+                for &x in &lattice.get_ref().xs {
+                    let cell = place(x, y, &lattice.span(), &field)?;
+                    nodes.push(Node { cell, area: i as u8, category, assets: a.assets, ..Node::default() });
+                    node_spans.push((lattice.span(), field.clone()));
+                }
+            }
+        }
+        for (i, n) in raw.nodes.iter().enumerate() {
+            let field = format!("node[{i}]");
+            let area = area_index(&n.area, &format!("{field}.area"))?;
+            let area_spec = raw.areas.get(usize::from(area));
+            let category = match &n.category {
+                Some(c) => category_index(c, &format!("{field}.category"))?,
+                None => match area_spec {
+                    Some(a) => category_index(&a.category, &format!("{field}.area"))?,
+                    None => 0,
+                },
+            };
+            let [x, y] = *n.at.get_ref();
+            let cell = place(x, y, &n.at.span(), &format!("{field}.at"))?;
+            let assets = n.assets.or(area_spec.map(|a| a.assets)).unwrap_or(0);
+            nodes.push(Node { cell, area, category, assets, ..Node::default() });
+            node_spans.push((n.at.span(), format!("{field}.at")));
+        }
+        if nodes.is_empty() {
+            return Err(self.error(None, "node", "the site has no nodes (give [[node]] entries or an area lattice)"));
+        }
+        if nodes.len() > runtime::world::MAX_NODES {
+            return Err(self.error(
+                None,
+                "node",
+                format!("{} nodes, more than the {} a site may have", nodes.len(), runtime::world::MAX_NODES),
+            ));
+        }
+        for (j, node) in nodes.iter().enumerate() {
+            if let Some(i) = nodes.iter().take(j).position(|other| other.cell == node.cell) {
+                let (span, field) = node_spans.get(j).cloned().unwrap_or_default();
+                return Err(self.error(
+                    Some(span),
+                    field,
+                    format!("node {j} is on cell ({}, {}), already taken by node {i}", node.cell.x, node.cell.y),
+                ));
+            }
+        }
+        let node_count = nodes.len();
+        let node_id = |raw_id: u16, span: Range<usize>, field: &str| -> Result<NodeId, ScenarioError> {
+            if usize::from(raw_id) < node_count {
+                Ok(NodeId(raw_id))
+            } else {
+                Err(self.error(
+                    Some(span),
+                    field,
+                    format!("unknown node id {raw_id} (the site has nodes 0..{node_count})"),
+                ))
+            }
+        };
+
+        // Operation graph G.
+        let mut lanes: Vec<OperationEdge> = Vec::new();
+        let add_lane = |a: NodeId, b: NodeId, lanes: &mut Vec<OperationEdge>| {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            if !lanes.iter().any(|l| l.a == lo && l.b == hi) {
+                let length = nodes[lo.index()].cell.manhattan(nodes[hi.index()].cell);
+                lanes.push(OperationEdge { a: lo, b: hi, length });
+            }
+        };
+        if let Some(gap) = raw.operation_graph.link_gap {
+            for (i, node) in nodes.iter().enumerate() {
+                let right = nodes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.cell.y == node.cell.y && o.cell.x > node.cell.x)
+                    .min_by_key(|(_, o)| o.cell.x);
+                let below = nodes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.cell.x == node.cell.x && o.cell.y > node.cell.y)
+                    .min_by_key(|(_, o)| o.cell.y);
+                for (j, other) in right.into_iter().chain(below) {
+                    if node.cell.manhattan(other.cell) <= gap {
+                        add_lane(NodeId(i as u16), NodeId(j as u16), &mut lanes);
+                    }
+                }
+            }
+        }
+        for (k, e) in raw.operation_graph.edges.iter().enumerate() {
+            let field = format!("operation_graph.edges[{k}]");
+            let [a, b] = *e.get_ref();
+            let a = node_id(a, e.span(), &field)?;
+            let b = node_id(b, e.span(), &field)?;
+            if a == b {
+                return Err(self.error(Some(e.span()), field, "a lane must join two different nodes"));
+            }
+            add_lane(a, b, &mut lanes);
+        }
+
+        // Spread graph G'.
+        let mut spread: Vec<SpreadEdge> = Vec::new();
+        if let Some(radius) = raw.spread_graph.radius {
+            let base = raw.spread_graph.coupling;
+            if !(base > 0.0 && base <= 1.0) {
+                return Err(self.error(None, "spread_graph.coupling", "must lie in (0, 1]"));
+            }
+            for (i, a) in nodes.iter().enumerate() {
+                for (j, b) in nodes.iter().enumerate() {
+                    let d = a.cell.manhattan(b.cell);
+                    if i != j && a.area == b.area && d <= radius {
+                        spread.push(SpreadEdge {
+                            from: NodeId(i as u16),
+                            to: NodeId(j as u16),
+                            coupling: base / f32::from(d),
+                        });
+                    }
+                }
+            }
+        }
+        for (k, e) in raw.spread_graph.edges.iter().enumerate() {
+            let field = format!("spread_graph.edges[{k}]");
+            let spec = e.get_ref();
+            let from = node_id(spec.from, e.span(), &field)?;
+            let to = node_id(spec.to, e.span(), &field)?;
+            if from == to {
+                return Err(self.error(Some(e.span()), field, "a spread edge must join two different nodes"));
+            }
+            if !(spec.coupling > 0.0 && spec.coupling <= 1.0) {
+                return Err(self.error(Some(e.span()), format!("{field}.coupling"), "must lie in (0, 1]"));
+            }
+            spread.push(SpreadEdge { from, to, coupling: spec.coupling });
+            if spec.both_ways {
+                spread.push(SpreadEdge { from: to, to: from, coupling: spec.coupling });
+            }
+        }
+
+        let site = Site::new(width, height, &nodes, &categories, &lanes, &spread)
+            .map_err(|e| self.error(None, "", format!("the site cannot be built: {e}")))?;
+
+        // G must be connected: every node reachable from node 0.
+        let paths = Paths::new(&site);
+        if let Some(lonely) = site.node_ids().find(|n| paths.distance(NodeId(0), *n).is_none()) {
+            let (span, field) = node_spans.get(lonely.index()).cloned().unwrap_or_default();
+            return Err(self.error(
+                Some(span),
+                format!("operation_graph ({field})"),
+                format!(
+                    "the operation graph is disconnected: node {} at ({}, {}) cannot be reached from node 0",
+                    lonely.0,
+                    nodes[lonely.index()].cell.x,
+                    nodes[lonely.index()].cell.y
+                ),
+            ));
+        }
+
+        // Primary assignments.
+        let spec = &raw.assignments;
+        let service_steps = *spec.service_steps.get_ref();
+        if service_steps == 0 {
+            return Err(self.error(Some(spec.service_steps.span()), "assignments.service_steps", "must be at least 1"));
+        }
+        let assignments = match (&spec.nodes, &spec.sequence) {
+            (Some(_), Some(sequence)) => {
+                return Err(self.error(
+                    Some(sequence.span()),
+                    "assignments.sequence",
+                    "give either `nodes` (a rule) or `sequence` (a fixed list), not both",
+                ));
+            }
+            (None, None) => {
+                return Err(self.error(None, "assignments", "give `nodes` (with per_vehicle, first_deadline, interval) or `sequence`"));
+            }
+            (Some(list), None) => {
+                let mut ids = Vec::new();
+                for &raw_id in list.get_ref() {
+                    ids.push(node_id(raw_id, list.span(), "assignments.nodes")?);
+                }
+                if ids.is_empty() {
+                    return Err(self.error(Some(list.span()), "assignments.nodes", "needs at least one node"));
+                }
+                let need = |value: Option<u16>, name: &str| {
+                    value.ok_or_else(|| self.error(None, format!("assignments.{name}"), "missing: the `nodes` rule needs it"))
+                };
+                let per_vehicle = need(spec.per_vehicle, "per_vehicle")?;
+                let stride = spec.stride.unwrap_or(1);
+                if stride == 0 {
+                    return Err(self.error(None, "assignments.stride", "must be at least 1"));
+                }
+                AssignmentPlan::Rule {
+                    nodes: ids,
+                    per_vehicle,
+                    first_deadline: need(spec.first_deadline, "first_deadline")?,
+                    interval: need(spec.interval, "interval")?,
+                    stride,
+                }
+            }
+            (None, Some(sequence)) => {
+                let mut list = Vec::new();
+                for (k, a) in sequence.get_ref().iter().enumerate() {
+                    let node = node_id(a.node, sequence.span(), &format!("assignments.sequence[{k}].node"))?;
+                    let value = a.value.unwrap_or(nodes[node.index()].assets);
+                    list.push(Assignment { node, deadline: a.deadline, value });
+                }
+                if list.len() > MAX_ASSIGNMENTS {
+                    return Err(self.error(
+                        Some(sequence.span()),
+                        "assignments.sequence",
+                        format!("more than {MAX_ASSIGNMENTS} assignments"),
+                    ));
+                }
+                AssignmentPlan::Fixed(list)
+            }
+        };
+
+        // Vehicles.
+        let start_area = area_index(&raw.vehicles.start_area, "vehicles.start_area")?;
+        let start_nodes: Vec<NodeId> =
+            site.node_ids().filter(|n| nodes[n.index()].area == start_area).collect();
+        if start_nodes.is_empty() {
+            return Err(self.error(Some(raw.vehicles.start_area.span()), "vehicles.start_area", "the area has no nodes"));
+        }
+        if raw.vehicles.carry_capacity == 0 {
+            return Err(self.error(None, "vehicles.carry_capacity", "must be at least 1"));
+        }
+
+        // Incidents.
+        let inc = raw.incident.get_ref();
+        let incident = IncidentParams {
+            initial_severity: inc.initial_severity,
+            growth: inc.growth,
+            tau: inc.tau,
+            spread_rate: inc.spread_rate,
+            rescue_rate: inc.rescue_rate,
+            extinguish_below: inc.extinguish_below,
+        };
+        incident.validate().map_err(|m| self.error(Some(raw.incident.span()), "incident", m))?;
+        let incident_candidates: Vec<NodeId> = match &inc.initial_areas {
+            None => site.node_ids().filter(|n| nodes[n.index()].area != start_area).collect(),
+            Some(names) => {
+                let mut allowed = Vec::new();
+                for name in names.get_ref() {
+                    let index = area_names.iter().position(|a| a == name).ok_or_else(|| {
+                        self.error(Some(names.span()), "incident.initial_areas", format!("unknown area `{name}`"))
+                    })?;
+                    allowed.push(index as u8);
+                }
+                site.node_ids().filter(|n| allowed.contains(&nodes[n.index()].area)).collect()
+            }
+        };
+        if incident_candidates.is_empty() {
+            return Err(self.error(None, "incident.initial_areas", "no node may hold an initial incident"));
+        }
+
+        let metrics = raw.metrics.kind;
+        let segments = match (&raw.metrics.segments, metrics) {
+            (Some(s), _) if *s.get_ref() == 0 => {
+                return Err(self.error(Some(s.span()), "metrics.segments", "must be at least 1"));
+            }
+            (Some(s), _) => *s.get_ref(),
+            (None, MetricKind::Factory) => {
+                return Err(self.error(None, "metrics.segments", "the factory metric TP needs the number of flow-line segments k"));
+            }
+            (None, _) => 1,
+        };
+
+        let defaults = (raw.defaults.agents, raw.defaults.incidents);
+        let scenario = Scenario {
+            name: raw.name,
+            description: raw.description,
+            source: self.file.to_string(),
+            site: Box::new(site),
+            areas: area_names,
+            paths,
+            steps: *raw.steps.get_ref(),
+            perception_radius: raw.perception_radius,
+            assignments,
+            service_steps,
+            start_nodes,
+            carry_capacity: raw.vehicles.carry_capacity,
+            load_steps: raw.vehicles.load_steps,
+            incident,
+            incident_candidates,
+            reward: raw.reward.unwrap_or_default(),
+            metrics,
+            segments,
+            default_team: defaults,
+        };
+        if metrics == MetricKind::Airport {
+            let bags = scenario.assignment_sequence(defaults.0.max(1));
+            if let Some(a) = bags.iter().find(|a| a.value == 0 || a.value > 2) {
+                return Err(self.error(
+                    None,
+                    "assignments",
+                    format!(
+                        "airport tasks carry 1 or 2 bags (the node's assets), but node {} gives {} (TE would leave [0, 1])",
+                        a.node.0, a.value
+                    ),
+                ));
+            }
+        }
+        check_team(&scenario, defaults.0, defaults.1)
+            .map_err(|m| self.error(None, "defaults", m))?;
+        Ok(scenario)
+    }
+}
+
+/// Checks that a team of `agents` vehicles with `incidents` initial incidents
+/// can run on the scenario.
+pub fn check_team(scenario: &Scenario, agents: usize, incidents: usize) -> Result<(), String> {
+    if agents == 0 || agents > runtime::world::MAX_VEHICLES {
+        return Err(format!("agents must be between 1 and {}, not {agents}", runtime::world::MAX_VEHICLES));
+    }
+    if incidents > scenario.incident_candidates.len() {
+        return Err(format!(
+            "{incidents} initial incidents asked for, but only {} nodes may hold one",
+            scenario.incident_candidates.len()
+        ));
+    }
+    if scenario.assignment_sequence(agents).is_empty() {
+        return Err("the primary assignment sequence is empty".to_string());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn positions_are_one_based() {
+        assert_eq!(line_column("ab\ncd", 4), (2, 2));
+        assert_eq!(line_column("ab", 0), (1, 1));
+    }
+
+    #[test]
+    fn field_path_comes_from_header_and_key() {
+        let text = "[incident]\ngrowth = -1\n";
+        assert_eq!(field_at(text, text.find("-1").unwrap_or(0)), "incident.growth");
+    }
+}
