@@ -32,7 +32,6 @@ pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
 }
 
 #[cfg(test)]
-#[allow(clippy::indexing_slicing)]
 mod tests {
     use super::*;
     use crate::world::Cell;
@@ -40,7 +39,11 @@ mod tests {
     #[test]
     fn vulnerability_follows_eq_5_1() {
         let mut nodes = [Node::default(); 3];
-        nodes[0] = Node { cell: Cell::new(0, 0), assets: 100, ..Node::default() };
+        nodes[0] = Node {
+            cell: Cell::new(0, 0),
+            assets: 100,
+            ..Node::default()
+        };
         nodes[1] = Node {
             cell: Cell::new(2, 0),
             severity: 10.0,

@@ -16,14 +16,24 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
-#![deny(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+// No panic on input: the runtime never unwraps, expects, indexes or panics
+// (its tests may).
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic
+    )
+)]
 
 pub mod features;
 pub mod spread;
 pub mod world;
 
 pub use world::{
-    Action, ActionKind, AssetCategory, Assignment, AssignmentStatus, Cell, Node, NodeId,
-    NodeState, OperationEdge, OperationGraph, Site, SpreadEdge, SpreadGraph, VehicleId,
-    VehicleState, WorldError,
+    Action, ActionKind, AssetCategory, Assignment, AssignmentStatus, Cell, Node, NodeId, NodeState,
+    OperationEdge, OperationGraph, Site, SpreadEdge, SpreadGraph, VehicleId, VehicleState,
+    WorldError,
 };

@@ -60,7 +60,7 @@ impl IncidentParams {
         if !finite {
             return Err("every incident parameter must be a finite number");
         }
-        if !(self.tau > 0.0) {
+        if self.tau <= 0.0 {
             return Err("tau must be positive");
         }
         if !(self.initial_severity > 0.0 && self.initial_severity < self.tau) {
@@ -77,7 +77,12 @@ impl IncidentParams {
 
     /// g_ij for a source of severity `source_severity`, an edge of coupling
     /// `coupling` and a target of flammability `flammability`.
-    pub fn spread_probability(&self, source_severity: f32, coupling: f32, flammability: f32) -> f32 {
+    pub fn spread_probability(
+        &self,
+        source_severity: f32,
+        coupling: f32,
+        flammability: f32,
+    ) -> f32 {
         1.0 - libm::expf(-self.hazard(source_severity, coupling, flammability))
     }
 
@@ -105,7 +110,11 @@ impl IncidentParams {
             return u16::MAX;
         }
         let steps = libm::ceilf(libm::logf(self.tau / severity) / libm::log1pf(self.growth));
-        if steps >= f32::from(u16::MAX) { u16::MAX } else { steps.max(0.0) as u16 }
+        if steps >= f32::from(u16::MAX) {
+            u16::MAX
+        } else {
+            steps.max(0.0) as u16
+        }
     }
 
     /// Steps `vehicles` vehicles need to bring `severity` below m
@@ -116,7 +125,11 @@ impl IncidentParams {
         }
         let rate = self.rescue_rate * f32::from(vehicles);
         let steps = libm::ceilf((severity - self.extinguish_below).max(0.0) / rate);
-        if steps >= f32::from(u16::MAX) { u16::MAX } else { steps.max(1.0) as u16 }
+        if steps >= f32::from(u16::MAX) {
+            u16::MAX
+        } else {
+            steps.max(1.0) as u16
+        }
     }
 }
 
@@ -131,7 +144,12 @@ pub fn superpose(spread_probabilities: impl IntoIterator<Item = f32>) -> f32 {
 /// probability that a normal node gets an incident in the next step. Nodes
 /// that are not normal get 0: they cannot start a new incident. Writes
 /// `nodes.len()` entries of `out` (at most `out.len()`).
-pub fn ignition_probabilities(site: &Site, nodes: &[Node], params: &IncidentParams, out: &mut [f32]) {
+pub fn ignition_probabilities(
+    site: &Site,
+    nodes: &[Node],
+    params: &IncidentParams,
+    out: &mut [f32],
+) {
     let mut hazard = [0.0f32; MAX_NODES];
     for (source, node) in nodes.iter().enumerate() {
         if node.state != NodeState::Incident {
@@ -145,7 +163,11 @@ pub fn ignition_probabilities(site: &Site, nodes: &[Node], params: &IncidentPara
         }
     }
     for ((p, h), node) in out.iter_mut().zip(hazard.iter()).zip(nodes.iter()) {
-        *p = if node.state == NodeState::Normal && *h > 0.0 { 1.0 - libm::expf(-*h) } else { 0.0 };
+        *p = if node.state == NodeState::Normal && *h > 0.0 {
+            1.0 - libm::expf(-*h)
+        } else {
+            0.0
+        };
     }
 }
 
@@ -171,7 +193,11 @@ impl SpreadMatrix {
         };
         let mut edge = 0usize;
         for (source, node) in nodes.iter().enumerate().take(MAX_NODES) {
-            let f = if node.state == NodeState::Incident { node.severity } else { 0.0 };
+            let f = if node.state == NodeState::Incident {
+                node.severity
+            } else {
+                0.0
+            };
             if let Some(d) = matrix.diagonal.get_mut(source) {
                 *d = f;
             }
@@ -194,7 +220,9 @@ impl SpreadMatrix {
         if i == j {
             return self.diagonal.get(i.index()).copied().unwrap_or(0.0);
         }
-        let before: usize = (0..i.0).map(|n| site.spread.out_edges(NodeId(n)).len()).sum();
+        let before: usize = (0..i.0)
+            .map(|n| site.spread.out_edges(NodeId(n)).len())
+            .sum();
         site.spread
             .out_edges(i)
             .iter()
@@ -206,12 +234,15 @@ impl SpreadMatrix {
     /// Column j superposed by Eq. Pj: the probability that the incidents of
     /// the row nodes spread to j.
     pub fn superposed(&self, site: &Site, j: NodeId) -> f32 {
-        superpose(site.node_ids().filter(|i| *i != j).map(|i| self.get(site, i, j)))
+        superpose(
+            site.node_ids()
+                .filter(|i| *i != j)
+                .map(|i| self.get(site, i, j)),
+        )
     }
 }
 
 #[cfg(test)]
-#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
 mod tests {
     use super::*;
     use crate::world::{AssetCategory, Cell, SpreadEdge};
@@ -245,10 +276,21 @@ mod tests {
         nodes[0].severity = 60.0;
         nodes[1].state = NodeState::Incident;
         nodes[1].severity = 80.0;
-        let e = |from, to, coupling| SpreadEdge { from: NodeId(from), to: NodeId(to), coupling };
+        let e = |from, to, coupling| SpreadEdge {
+            from: NodeId(from),
+            to: NodeId(to),
+            coupling,
+        };
         let edges = [e(0, 2, 1.0), e(1, 2, 0.5), e(0, 3, 0.7), e(1, 3, 1.0)];
-        let site = Site::new(4, 1, &nodes, &[AssetCategory { flammability: 0.9 }], &[], &edges)
-            .unwrap();
+        let site = Site::new(
+            4,
+            1,
+            &nodes,
+            &[AssetCategory { flammability: 0.9 }],
+            &[],
+            &edges,
+        )
+        .unwrap();
         (site, nodes)
     }
 
@@ -261,14 +303,20 @@ mod tests {
         ignition_probabilities(&site, &nodes, &p, &mut fast);
         for j in 2..4 {
             let literal = matrix.superposed(&site, NodeId(j));
-            assert!((fast[j as usize] - literal).abs() < 1e-6, "node {j}: {fast:?} vs {literal}");
+            assert!(
+                (fast[j as usize] - literal).abs() < 1e-6,
+                "node {j}: {fast:?} vs {literal}"
+            );
             assert!(literal > 0.0 && literal < 1.0);
         }
         // Burning nodes cannot newly ignite.
         assert_eq!(&fast[..2], &[0.0, 0.0]);
         assert_eq!(matrix.get(&site, NodeId(1), NodeId(1)), 80.0);
         assert_eq!(matrix.get(&site, NodeId(2), NodeId(0)), 0.0);
-        assert!((matrix.get(&site, NodeId(0), NodeId(3)) - p.spread_probability(60.0, 0.7, 0.9)).abs() < 1e-7);
+        assert!(
+            (matrix.get(&site, NodeId(0), NodeId(3)) - p.spread_probability(60.0, 0.7, 0.9)).abs()
+                < 1e-7
+        );
         assert_eq!(matrix.get(&site, NodeId(9), NodeId(0)), 0.0);
     }
 

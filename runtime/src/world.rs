@@ -210,7 +210,10 @@ impl core::fmt::Display for WorldError {
                 write!(f, "{count} edges, more than the capacity of {capacity}")
             }
             Self::TooManyCategories { count } => {
-                write!(f, "{count} categories, more than the capacity of {MAX_CATEGORIES}")
+                write!(
+                    f,
+                    "{count} categories, more than the capacity of {MAX_CATEGORIES}"
+                )
             }
             Self::UnknownNode { node } => write!(f, "unknown node id {}", node.0),
             Self::UnknownCategory { node, category } => {
@@ -219,7 +222,11 @@ impl core::fmt::Display for WorldError {
             Self::SelfLoop { node } => write!(f, "edge from node {} to itself", node.0),
             Self::ZeroLength { a, b } => write!(f, "lane {}-{} has length 0", a.0, b.0),
             Self::BadCoupling { from, to } => {
-                write!(f, "spread edge {}->{} has a coupling outside (0, 1]", from.0, to.0)
+                write!(
+                    f,
+                    "spread edge {}->{} has a coupling outside (0, 1]",
+                    from.0, to.0
+                )
             }
             Self::BadFlammability { category } => {
                 write!(f, "category {category} has a flammability outside [0, 1]")
@@ -260,7 +267,10 @@ impl<E: Copy, const CAP: usize> Adjacency<E, CAP> {
             }
         }
         if count > CAP {
-            return Err(WorldError::TooManyEdges { count, capacity: CAP });
+            return Err(WorldError::TooManyEdges {
+                count,
+                capacity: CAP,
+            });
         }
         for i in 1..offsets.len() {
             let previous = offsets.get(i - 1).copied().unwrap_or(0);
@@ -274,7 +284,10 @@ impl<E: Copy, const CAP: usize> Adjacency<E, CAP> {
         if let Some((_, first)) = pairs().next() {
             entries
                 .resize(count, first)
-                .map_err(|_| WorldError::TooManyEdges { count, capacity: CAP })?;
+                .map_err(|_| WorldError::TooManyEdges {
+                    count,
+                    capacity: CAP,
+                })?;
         }
         let mut cursor = offsets;
         for (source, entry) in pairs() {
@@ -326,13 +339,21 @@ impl OperationGraph {
                 return Err(WorldError::SelfLoop { node: edge.a });
             }
             if edge.length == 0 {
-                return Err(WorldError::ZeroLength { a: edge.a, b: edge.b });
+                return Err(WorldError::ZeroLength {
+                    a: edge.a,
+                    b: edge.b,
+                });
             }
         }
         let adjacency = Adjacency::build(node_count, || {
-            edges.iter().flat_map(|e| [(e.a, (e.b, e.length)), (e.b, (e.a, e.length))])
+            edges
+                .iter()
+                .flat_map(|e| [(e.a, (e.b, e.length)), (e.b, (e.a, e.length))])
         })?;
-        Ok(Self { adjacency, edge_count: edges.len() })
+        Ok(Self {
+            adjacency,
+            edge_count: edges.len(),
+        })
     }
 
     /// The lanes leaving `node`: `(neighbour, length)`; empty for a bad id.
@@ -383,11 +404,15 @@ impl SpreadGraph {
             }
             // Written so that NaN fails too.
             if !(edge.coupling > 0.0 && edge.coupling <= 1.0) {
-                return Err(WorldError::BadCoupling { from: edge.from, to: edge.to });
+                return Err(WorldError::BadCoupling {
+                    from: edge.from,
+                    to: edge.to,
+                });
             }
         }
-        let adjacency =
-            Adjacency::build(node_count, || edges.iter().map(|e| (e.from, (e.to, e.coupling))))?;
+        let adjacency = Adjacency::build(node_count, || {
+            edges.iter().map(|e| (e.from, (e.to, e.coupling)))
+        })?;
         Ok(Self { adjacency })
     }
 
@@ -432,20 +457,33 @@ impl Site {
         let nodes_vec: Vec<Node, MAX_NODES> =
             Vec::from_slice(nodes).map_err(|_| WorldError::TooManyNodes { count: nodes.len() })?;
         let categories_vec: Vec<AssetCategory, MAX_CATEGORIES> = Vec::from_slice(categories)
-            .map_err(|_| WorldError::TooManyCategories { count: categories.len() })?;
+            .map_err(|_| WorldError::TooManyCategories {
+                count: categories.len(),
+            })?;
         for (index, category) in categories.iter().enumerate() {
             if !(0.0..=1.0).contains(&category.flammability) {
-                return Err(WorldError::BadFlammability { category: index as u8 });
+                return Err(WorldError::BadFlammability {
+                    category: index as u8,
+                });
             }
         }
         for (index, node) in nodes.iter().enumerate() {
             let id = NodeId(index as u16);
             if usize::from(node.category) >= categories.len() {
-                return Err(WorldError::UnknownCategory { node: id, category: node.category });
+                return Err(WorldError::UnknownCategory {
+                    node: id,
+                    category: node.category,
+                });
             }
-            if let Some(first) = nodes.iter().take(index).position(|other| other.cell == node.cell)
+            if let Some(first) = nodes
+                .iter()
+                .take(index)
+                .position(|other| other.cell == node.cell)
             {
-                return Err(WorldError::SharedCell { first: NodeId(first as u16), second: id });
+                return Err(WorldError::SharedCell {
+                    first: NodeId(first as u16),
+                    second: id,
+                });
             }
         }
         Ok(Self {
@@ -556,7 +594,14 @@ pub struct VehicleState {
 impl VehicleState {
     /// A vehicle parked at `node` with nothing to do.
     pub const fn parked(node: NodeId) -> Self {
-        Self { at: node, heading: None, travelled: 0, action: None, load: 0, work_done: 0 }
+        Self {
+            at: node,
+            heading: None,
+            travelled: 0,
+            action: None,
+            load: 0,
+            work_done: 0,
+        }
     }
 
     /// The grid cell the vehicle is on. A lane from cell a to cell b runs first
@@ -576,7 +621,9 @@ impl VehicleState {
 pub fn lane_cell(from: Cell, to: Cell, travelled: u16) -> Cell {
     let dx = u16::from(from.x.abs_diff(to.x));
     let step_x = travelled.min(dx);
-    let step_y = travelled.saturating_sub(dx).min(u16::from(from.y.abs_diff(to.y)));
+    let step_y = travelled
+        .saturating_sub(dx)
+        .min(u16::from(from.y.abs_diff(to.y)));
     let x = if to.x >= from.x {
         from.x.saturating_add(step_x as u8)
     } else {
@@ -595,27 +642,56 @@ mod tests {
     use super::*;
 
     fn node(x: u8, y: u8) -> Node {
-        Node { cell: Cell::new(x, y), ..Node::default() }
+        Node {
+            cell: Cell::new(x, y),
+            ..Node::default()
+        }
     }
 
     fn small_site() -> Site {
         let nodes = [node(0, 0), node(3, 0), node(3, 2)];
         let lanes = [
-            OperationEdge { a: NodeId(0), b: NodeId(1), length: 3 },
-            OperationEdge { a: NodeId(1), b: NodeId(2), length: 2 },
+            OperationEdge {
+                a: NodeId(0),
+                b: NodeId(1),
+                length: 3,
+            },
+            OperationEdge {
+                a: NodeId(1),
+                b: NodeId(2),
+                length: 2,
+            },
         ];
         let spread = [
-            SpreadEdge { from: NodeId(0), to: NodeId(2), coupling: 0.5 },
-            SpreadEdge { from: NodeId(2), to: NodeId(0), coupling: 0.5 },
+            SpreadEdge {
+                from: NodeId(0),
+                to: NodeId(2),
+                coupling: 0.5,
+            },
+            SpreadEdge {
+                from: NodeId(2),
+                to: NodeId(0),
+                coupling: 0.5,
+            },
         ];
-        Site::new(4, 3, &nodes, &[AssetCategory { flammability: 1.0 }], &lanes, &spread)
-            .unwrap_or_else(|e| panic!("{e}"))
+        Site::new(
+            4,
+            3,
+            &nodes,
+            &[AssetCategory { flammability: 1.0 }],
+            &lanes,
+            &spread,
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
     }
 
     #[test]
     fn adjacency_lists_both_directions_of_a_lane() {
         let site = small_site();
-        assert_eq!(site.operation.neighbours(NodeId(1)), &[(NodeId(0), 3), (NodeId(2), 2)]);
+        assert_eq!(
+            site.operation.neighbours(NodeId(1)),
+            &[(NodeId(0), 3), (NodeId(2), 2)]
+        );
         assert_eq!(site.operation.lane_length(NodeId(2), NodeId(1)), Some(2));
         assert_eq!(site.operation.lane_length(NodeId(0), NodeId(2)), None);
         assert_eq!(site.spread.out_edges(NodeId(2)), &[(NodeId(0), 0.5)]);
@@ -626,24 +702,41 @@ mod tests {
     fn bad_parts_are_rejected_with_a_reason() {
         let nodes = [node(0, 0), node(1, 0)];
         let cat = [AssetCategory { flammability: 0.5 }];
-        let lane = |a, b, length| OperationEdge { a: NodeId(a), b: NodeId(b), length };
+        let lane = |a, b, length| OperationEdge {
+            a: NodeId(a),
+            b: NodeId(b),
+            length,
+        };
         assert_eq!(
             Site::new(2, 1, &nodes, &cat, &[lane(0, 5, 1)], &[]).err(),
             Some(WorldError::UnknownNode { node: NodeId(5) })
         );
         assert_eq!(
             Site::new(2, 1, &nodes, &cat, &[lane(0, 1, 0)], &[]).err(),
-            Some(WorldError::ZeroLength { a: NodeId(0), b: NodeId(1) })
+            Some(WorldError::ZeroLength {
+                a: NodeId(0),
+                b: NodeId(1)
+            })
         );
-        let spread = [SpreadEdge { from: NodeId(0), to: NodeId(1), coupling: f32::NAN }];
+        let spread = [SpreadEdge {
+            from: NodeId(0),
+            to: NodeId(1),
+            coupling: f32::NAN,
+        }];
         assert_eq!(
             Site::new(2, 1, &nodes, &cat, &[], &spread).err(),
-            Some(WorldError::BadCoupling { from: NodeId(0), to: NodeId(1) })
+            Some(WorldError::BadCoupling {
+                from: NodeId(0),
+                to: NodeId(1)
+            })
         );
         let same = [node(1, 1), node(1, 1)];
         assert_eq!(
             Site::new(2, 2, &same, &cat, &[], &[]).err(),
-            Some(WorldError::SharedCell { first: NodeId(0), second: NodeId(1) })
+            Some(WorldError::SharedCell {
+                first: NodeId(0),
+                second: NodeId(1)
+            })
         );
     }
 
@@ -656,7 +749,8 @@ mod tests {
             v.travelled = t as u16;
             v.cell(&site)
         });
-        let expected = [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2)].map(|(x, y)| Cell::new(x, y));
+        let expected =
+            [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2)].map(|(x, y)| Cell::new(x, y));
         assert_eq!(cells, expected);
     }
 }

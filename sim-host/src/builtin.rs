@@ -22,7 +22,11 @@ pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {
             field: String::new(),
             message: format!(
                 "no such scenario file, and not a built-in site ({})",
-                BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+                BUILTIN
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         }),
     }

@@ -171,7 +171,12 @@ impl Observation<'_> {
         match v.heading {
             None => paths.distance(v.at, node).unwrap_or(u16::MAX),
             Some(h) => {
-                let lane = self.scenario.site.operation.lane_length(v.at, h).unwrap_or(0);
+                let lane = self
+                    .scenario
+                    .site
+                    .operation
+                    .lane_length(v.at, h)
+                    .unwrap_or(0);
                 let rest = lane.saturating_sub(v.travelled);
                 rest.saturating_add(paths.distance(h, node).unwrap_or(u16::MAX))
             }
@@ -181,7 +186,12 @@ impl Observation<'_> {
     /// P_j of every node from the team's view (Eq. Pj).
     pub fn ignition_probabilities(&self) -> Vec<f32> {
         let mut p = vec![0.0; self.view.len()];
-        ignition_probabilities(&self.scenario.site, self.view, &self.scenario.incident, &mut p);
+        ignition_probabilities(
+            &self.scenario.site,
+            self.view,
+            &self.scenario.incident,
+            &mut p,
+        );
         p
     }
 
@@ -232,7 +242,13 @@ impl<'s> Episode<'s> {
     /// A new episode with `agents` vehicles and `incidents` initial incidents,
     /// all randomness drawn from `seed` (the same seed gives the same episode).
     /// With `record` set, every event is kept in a trace.
-    pub fn new(scenario: &'s Scenario, agents: usize, incidents: usize, seed: u64, record: bool) -> Self {
+    pub fn new(
+        scenario: &'s Scenario,
+        agents: usize,
+        incidents: usize,
+        seed: u64,
+        record: bool,
+    ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut nodes: Vec<Node> = scenario.site.nodes.to_vec();
         let view = nodes.clone();
@@ -255,7 +271,12 @@ impl<'s> Episode<'s> {
             node.state = NodeState::Incident;
             node.severity = scenario.incident.initial_severity;
             if let Some(trace) = trace.as_mut() {
-                trace.push(Event { t: 0, kind: EventKind::Ignited { node: candidates[i].0 } });
+                trace.push(Event {
+                    t: 0,
+                    kind: EventKind::Ignited {
+                        node: candidates[i].0,
+                    },
+                });
             }
         }
         let total_value: u64 = assignments.iter().map(|a| u64::from(a.value)).sum();
@@ -333,7 +354,10 @@ impl<'s> Episode<'s> {
 
     /// The cell of every vehicle.
     pub fn vehicle_cells(&self) -> Vec<Cell> {
-        self.vehicles.iter().map(|v| v.cell(&self.scenario.site)).collect()
+        self.vehicles
+            .iter()
+            .map(|v| v.cell(&self.scenario.site))
+            .collect()
     }
 
     /// Phase 1: vehicles perceive, and the shared view is updated. Call before
@@ -347,11 +371,17 @@ impl<'s> Episode<'s> {
                     continue;
                 }
                 let known = &mut self.view[i];
-                if node.state == NodeState::Incident && known.state != NodeState::Incident {
-                    if let Some(trace) = self.trace.as_mut() {
+                if node.state == NodeState::Incident
+                    && known.state != NodeState::Incident
+                    && let Some(trace) = self.trace.as_mut()
+                {
+                    {
                         trace.push(Event {
                             t: self.t,
-                            kind: EventKind::Discovered { node: i as u16, vehicle: v as u8 },
+                            kind: EventKind::Discovered {
+                                node: i as u16,
+                                vehicle: v as u8,
+                            },
                         });
                     }
                 }
@@ -414,7 +444,10 @@ impl<'s> Episode<'s> {
                 Some(a) if self.observation().is_valid(&a) => Some(a),
                 Some(a) => {
                     self.tally.rejected_actions += 1;
-                    self.event(EventKind::Rejected { vehicle: v as u8, target: a.target.0 });
+                    self.event(EventKind::Rejected {
+                        vehicle: v as u8,
+                        target: a.target.0,
+                    });
                     None
                 }
                 None => None,
@@ -484,12 +517,18 @@ impl<'s> Episode<'s> {
         vehicle.action = None;
         vehicle.work_done = 0;
         if self.t <= self.assignments[k].deadline {
-            self.status[k] = AssignmentStatus::Completed { by: VehicleId(v as u8), at: self.t };
+            self.status[k] = AssignmentStatus::Completed {
+                by: VehicleId(v as u8),
+                at: self.t,
+            };
             self.tally.completed_by[v] += 1;
             self.tally.value_by[v] += u64::from(self.assignments[k].value);
             self.tally.reward_parts[0] +=
                 self.scenario.reward.succ * f64::from(self.assignments[k].value) / self.mean_value;
-            self.event(EventKind::Completed { assignment: k as u16, vehicle: v as u8 });
+            self.event(EventKind::Completed {
+                assignment: k as u16,
+                vehicle: v as u8,
+            });
         }
     }
 
@@ -514,7 +553,11 @@ impl<'s> Episode<'s> {
             vehicle.load = amount;
             self.cargo[v] = Some(Cargo { from: node });
             self.tally.switched[v] = true;
-            self.event(EventKind::Loaded { node: node.0, vehicle: v as u8, amount });
+            self.event(EventKind::Loaded {
+                node: node.0,
+                vehicle: v as u8,
+                amount,
+            });
             self.send_to_safety(v);
         } else {
             // Unloading at the destination, if it is still safe.
@@ -530,7 +573,11 @@ impl<'s> Episode<'s> {
             vehicle.action = None;
             self.cargo[v] = None;
             self.tally.assets_salvaged += u64::from(amount);
-            self.event(EventKind::Unloaded { node: node.0, vehicle: v as u8, amount });
+            self.event(EventKind::Unloaded {
+                node: node.0,
+                vehicle: v as u8,
+                amount,
+            });
         }
     }
 
@@ -543,27 +590,49 @@ impl<'s> Episode<'s> {
         let exposed = |n: NodeId| {
             self.view.iter().enumerate().any(|(i, other)| {
                 other.state == NodeState::Incident
-                    && site.spread.out_edges(NodeId(i as u16)).iter().any(|(to, _)| *to == n)
+                    && site
+                        .spread
+                        .out_edges(NodeId(i as u16))
+                        .iter()
+                        .any(|(to, _)| *to == n)
             })
         };
         let safe = site
             .node_ids()
             .filter(|n| Some(*n) != source && *n != from)
             .filter(|n| self.view[n.index()].state == NodeState::Normal && !exposed(*n))
-            .min_by_key(|n| (self.scenario.paths.distance(from, *n).unwrap_or(u16::MAX), n.0));
+            .min_by_key(|n| {
+                (
+                    self.scenario.paths.distance(from, *n).unwrap_or(u16::MAX),
+                    n.0,
+                )
+            });
         // With no safe node anywhere, any normal node will do; failing that, stay.
         let fallback = || {
             site.node_ids()
                 .filter(|n| *n != from && self.nodes[n.index()].state == NodeState::Normal)
-                .min_by_key(|n| (self.scenario.paths.distance(from, *n).unwrap_or(u16::MAX), n.0))
+                .min_by_key(|n| {
+                    (
+                        self.scenario.paths.distance(from, *n).unwrap_or(u16::MAX),
+                        n.0,
+                    )
+                })
         };
         let target = safe.or_else(fallback).unwrap_or(from);
-        self.vehicles[v].action = Some(Action { target, kind: ActionKind::Salvage });
+        self.vehicles[v].action = Some(Action {
+            target,
+            kind: ActionKind::Salvage,
+        });
     }
 
     fn evolve_incidents(&mut self) {
         let params: IncidentParams = self.scenario.incident;
-        ignition_probabilities(&self.scenario.site, &self.nodes, &params, &mut self.ignition);
+        ignition_probabilities(
+            &self.scenario.site,
+            &self.nodes,
+            &params,
+            &mut self.ignition,
+        );
         for i in 0..self.nodes.len() {
             if self.nodes[i].state != NodeState::Incident {
                 continue;
@@ -585,9 +654,14 @@ impl<'s> Episode<'s> {
                 node.state = NodeState::Scrapped;
                 node.assets = 0;
                 self.tally.assets_lost += u64::from(lost);
-                self.event(EventKind::Destroyed { node: i as u16, assets_lost: lost });
+                self.event(EventKind::Destroyed {
+                    node: i as u16,
+                    assets_lost: lost,
+                });
                 for k in 0..self.assignments.len() {
-                    if self.assignments[k].node.index() == i && self.status[k] == AssignmentStatus::Pending {
+                    if self.assignments[k].node.index() == i
+                        && self.status[k] == AssignmentStatus::Pending
+                    {
                         self.fail(k);
                     }
                 }
@@ -613,12 +687,15 @@ impl<'s> Episode<'s> {
         self.tally.failed += 1;
         self.tally.reward_parts[0] -=
             self.scenario.reward.succ * f64::from(self.assignments[k].value) / self.mean_value;
-        self.event(EventKind::Failed { assignment: k as u16 });
+        self.event(EventKind::Failed {
+            assignment: k as u16,
+        });
     }
 
     fn expire_assignments(&mut self) {
         for k in 0..self.assignments.len() {
-            if self.status[k] == AssignmentStatus::Pending && self.assignments[k].deadline <= self.t {
+            if self.status[k] == AssignmentStatus::Pending && self.assignments[k].deadline <= self.t
+            {
                 self.fail(k);
             }
         }

@@ -15,7 +15,11 @@ use sim_host::scenario::check_team;
 use sim_host::{builtin, calibrate, policy, render, report};
 
 #[derive(Parser)]
-#[command(name = "sim-host", version, about = "Simulator of emergency decision-making for spreading incidents (P-MADDPG paper)")]
+#[command(
+    name = "sim-host",
+    version,
+    about = "Simulator of emergency decision-making for spreading incidents (P-MADDPG paper)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -75,7 +79,7 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Search incident growth and spread rates that bring greedy close to the paper's greedy figures.
+    /// Search incident growth, spread rate and perception radius that bring greedy close to the paper's greedy figures.
     Calibrate {
         /// A built-in site or a scenario file.
         #[arg(long)]
@@ -86,6 +90,9 @@ enum Command {
         /// Spread rates to try, comma separated.
         #[arg(long, value_delimiter = ',', required = true)]
         spread: Vec<f32>,
+        /// Perception radii to try, comma separated (default: the site's).
+        #[arg(long, value_delimiter = ',')]
+        radius: Vec<u16>,
         /// Calibration seeds (kept apart from the seeds of reported runs).
         #[arg(long, default_value = "1000000..1000024", value_parser = parse_seeds)]
         seeds: Range<u64>,
@@ -96,11 +103,21 @@ enum Command {
 }
 
 fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
-    let (a, b) = text.split_once("..").ok_or("expected A..B, for example 0..20")?;
-    let a: u64 = a.trim().parse().map_err(|e| format!("bad start `{a}`: {e}"))?;
-    let b: u64 = b.trim().parse().map_err(|e| format!("bad end `{b}`: {e}"))?;
+    let (a, b) = text
+        .split_once("..")
+        .ok_or("expected A..B, for example 0..20")?;
+    let a: u64 = a
+        .trim()
+        .parse()
+        .map_err(|e| format!("bad start `{a}`: {e}"))?;
+    let b: u64 = b
+        .trim()
+        .parse()
+        .map_err(|e| format!("bad end `{b}`: {e}"))?;
     if a >= b {
-        return Err(format!("empty range {a}..{b}: the end must be greater than the start"));
+        return Err(format!(
+            "empty range {a}..{b}: the end must be greater than the start"
+        ));
     }
     Ok(a..b)
 }
@@ -133,7 +150,14 @@ fn main() -> ExitCode {
 
 fn execute(command: Command) -> Result<(), Failure> {
     match command {
-        Command::Run { scenario, agents, incidents, policy: policies, seeds, json } => {
+        Command::Run {
+            scenario,
+            agents,
+            incidents,
+            policy: policies,
+            seeds,
+            json,
+        } => {
             let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
             let agents = agents.unwrap_or(scenario.default_team.0);
             let incidents = incidents.unwrap_or(scenario.default_team.1);
@@ -151,9 +175,17 @@ fn execute(command: Command) -> Result<(), Failure> {
             let mut summaries = Vec::new();
             for name in &policies {
                 progress.label(name);
-                let episodes = run_seeds(&scenario, agents, incidents, name, seeds.clone(), &progress)
-                    .map_err(bad_input)?;
-                summaries.push(Summary::of(&scenario.name, scenario.metrics, agents, incidents, name, &episodes));
+                let episodes =
+                    run_seeds(&scenario, agents, incidents, name, seeds.clone(), &progress)
+                        .map_err(bad_input)?;
+                summaries.push(Summary::of(
+                    &scenario.name,
+                    scenario.metrics,
+                    agents,
+                    incidents,
+                    name,
+                    &episodes,
+                ));
             }
             progress.finish();
             if json {
@@ -166,7 +198,8 @@ fn execute(command: Command) -> Result<(), Failure> {
         }
         Command::Scenarios => {
             for (name, text) in builtin::BUILTIN {
-                let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}")).map_err(|e| Failure(1, e.to_string()))?;
+                let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))
+                    .map_err(|e| Failure(1, e.to_string()))?;
                 println!(
                     "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
                     s.site.height,
@@ -193,34 +226,88 @@ fn execute(command: Command) -> Result<(), Failure> {
             );
             Ok(())
         }
-        Command::Render { scenario, agents, incidents, seed, policy: name, frames, out } => {
+        Command::Render {
+            scenario,
+            agents,
+            incidents,
+            seed,
+            policy: name,
+            frames,
+            out,
+        } => {
             let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
             let agents = agents.unwrap_or(scenario.default_team.0);
             let incidents = incidents.unwrap_or(scenario.default_team.1);
             check_team(&scenario, agents, incidents).map_err(bad_input)?;
             let mut policy = policy::by_name(&name).map_err(bad_input)?;
-            let (svg, metrics) = render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);
-            std::fs::write(&out, svg).map_err(|e| Failure(1, format!("cannot write {}: {e}", out.display())))?;
-            let values: Vec<String> = metrics.values.iter().map(|(n, v)| format!("{n}={v:.4}")).collect();
+            let (svg, metrics) =
+                render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);
+            std::fs::write(&out, svg)
+                .map_err(|e| Failure(1, format!("cannot write {}: {e}", out.display())))?;
+            let values: Vec<String> = metrics
+                .values
+                .iter()
+                .map(|(n, v)| format!("{n}={v:.4}"))
+                .collect();
             println!("wrote {} ({})", out.display(), values.join(", "));
             Ok(())
         }
-        Command::Calibrate { scenario, growth, spread, seeds, top } => {
+        Command::Calibrate {
+            scenario,
+            growth,
+            spread,
+            radius,
+            seeds,
+            top,
+        } => {
             let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
-            let total = (growth.len() * spread.len() * 3) as u64 * (seeds.end - seeds.start);
+            let radius = if radius.is_empty() {
+                vec![scenario.perception_radius]
+            } else {
+                radius
+            };
+            let total =
+                (growth.len() * spread.len() * radius.len() * 3) as u64 * (seeds.end - seeds.start);
             let progress = Progress::new(total, "calibrating", true);
-            let points = calibrate::search(&scenario, &growth, &spread, seeds, &progress);
+            let points = calibrate::search(
+                &scenario,
+                &growth,
+                &spread,
+                &radius,
+                seeds.clone(),
+                &progress,
+            );
             progress.finish();
             for point in points.iter().take(top) {
-                println!("growth {} spread_rate {}: loss {:.5}", point.growth, point.spread_rate, point.loss);
+                println!(
+                    "growth {} spread_rate {} perception_radius {}: loss {:.5} (greedy, seeds {}..{})",
+                    point.growth,
+                    point.spread_rate,
+                    point.radius,
+                    point.loss,
+                    seeds.start,
+                    seeds.end
+                );
                 for s in &point.summaries {
-                    let ours: Vec<String> = s.metrics.iter().filter(|(n, _)| *n != "reward").map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0)).collect();
-                    let paper: Vec<String> = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
-                        .unwrap_or(&[])
+                    let ours: Vec<String> = s
+                        .metrics
                         .iter()
-                        .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+                        .filter(|(n, _)| *n != "reward")
+                        .map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0))
                         .collect();
-                    println!("  ({}, {}): ours {} | paper {}", s.agents, s.incidents, ours.join(", "), paper.join(", "));
+                    let paper: Vec<String> =
+                        sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
+                            .unwrap_or(&[])
+                            .iter()
+                            .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+                            .collect();
+                    println!(
+                        "  ({}, {}): ours {} | paper {}",
+                        s.agents,
+                        s.incidents,
+                        ours.join(", "),
+                        paper.join(", ")
+                    );
                 }
             }
             Ok(())

@@ -63,13 +63,24 @@ impl EpisodeMetrics {
                 let k = f64::from(scenario.segments);
                 let dt = f64::from(scenario.service_steps);
                 let tp = f64::from(completed) / ((n_o_team + k - 1.0) * dt);
-                vec![("TP", tp), ("rate_s", rate_s), ("rate_f", rate_f), ("reward", reward)]
+                vec![
+                    ("TP", tp),
+                    ("rate_s", rate_s),
+                    ("rate_f", rate_f),
+                    ("reward", reward),
+                ]
             }
             MetricKind::Airport => {
                 let bags: u64 = assignments.iter().map(|a| u64::from(a.value)).sum();
                 let te = delivered as f64 / (n_o_team * 2.0);
                 let it = delivered as f64 / (bags.max(1) as f64 * 2.0);
-                vec![("TE", te), ("IT", it), ("rate_s", rate_s), ("rate_f", rate_f), ("reward", reward)]
+                vec![
+                    ("TE", te),
+                    ("IT", it),
+                    ("rate_s", rate_s),
+                    ("rate_f", rate_f),
+                    ("reward", reward),
+                ]
             }
         };
         Self {
@@ -84,7 +95,10 @@ impl EpisodeMetrics {
 
     /// The value of metric `name`, if the site reports it.
     pub fn get(&self, name: &str) -> Option<f64> {
-        self.values.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+        self.values
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
     }
 }
 
@@ -103,7 +117,10 @@ impl Estimate {
     pub fn of(samples: &[f64]) -> Self {
         let n = samples.len();
         if n == 0 {
-            return Self { mean: f64::NAN, ci95: f64::NAN };
+            return Self {
+                mean: f64::NAN,
+                ci95: f64::NAN,
+            };
         }
         let mean = samples.iter().sum::<f64>() / n as f64;
         if n < 2 {
@@ -113,7 +130,10 @@ impl Estimate {
         let t = StudentsT::new(0.0, 1.0, (n - 1) as f64)
             .map(|d| d.inverse_cdf(0.975))
             .unwrap_or(f64::NAN);
-        Self { mean, ci95: t * (variance / n as f64).sqrt() }
+        Self {
+            mean,
+            ci95: t * (variance / n as f64).sqrt(),
+        }
     }
 }
 
@@ -176,7 +196,10 @@ impl Summary {
 
     /// The estimate of metric `name`.
     pub fn get(&self, name: &str) -> Option<Estimate> {
-        self.metrics.iter().find(|(n, _)| *n == name).map(|(_, e)| *e)
+        self.metrics
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, e)| *e)
     }
 }
 

@@ -29,7 +29,10 @@ impl Paths {
             distance[t * n + t] = 0;
             next[t * n + t] = target.0;
             let tree = dijkstra_all(&target, |node: &NodeId| {
-                site.operation.neighbours(*node).iter().map(|&(m, len)| (m, u32::from(len)))
+                site.operation
+                    .neighbours(*node)
+                    .iter()
+                    .map(|&(m, len)| (m, u32::from(len)))
             });
             for (source, (parent, cost)) in tree {
                 let s = source.index();

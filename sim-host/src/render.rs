@@ -20,11 +20,13 @@ struct Frame {
 }
 
 /// Vehicle colours (up to eight vehicles).
-const VEHICLE_COLOURS: [&str; 8] =
-    ["#1f77b4", "#2ca02c", "#9467bd", "#17becf", "#e377c2", "#8c564b", "#bcbd22", "#7f7f7f"];
+const VEHICLE_COLOURS: [&str; 8] = [
+    "#1f77b4", "#2ca02c", "#9467bd", "#17becf", "#e377c2", "#8c564b", "#bcbd22", "#7f7f7f",
+];
 /// Area tints for normal nodes.
-const AREA_COLOURS: [&str; 8] =
-    ["#cfe3f7", "#d9f0d3", "#fde9c9", "#e8dcf5", "#d5f2f0", "#f7d9e6", "#e9e9c7", "#e0e0e0"];
+const AREA_COLOURS: [&str; 8] = [
+    "#cfe3f7", "#d9f0d3", "#fde9c9", "#e8dcf5", "#d5f2f0", "#f7d9e6", "#e9e9c7", "#e0e0e0",
+];
 
 /// Runs one episode and draws `frames` evenly spaced frames of it as an SVG
 /// document; returns the document and the episode's metrics.
@@ -46,9 +48,18 @@ pub fn render_episode(
     let metrics = EpisodeMetrics::of(&episode, seed);
     let frames = frames.clamp(1, history.len());
     let picks: Vec<usize> = (0..frames)
-        .map(|k| if frames == 1 { history.len() - 1 } else { k * (history.len() - 1) / (frames - 1) })
+        .map(|k| {
+            if frames == 1 {
+                history.len() - 1
+            } else {
+                k * (history.len() - 1) / (frames - 1)
+            }
+        })
         .collect();
-    (draw(scenario, &history, &picks, policy.name(), seed, &metrics), metrics)
+    (
+        draw(scenario, &history, &picks, policy.name(), seed, &metrics),
+        metrics,
+    )
 }
 
 fn snapshot(episode: &Episode<'_>) -> Frame {
@@ -61,7 +72,11 @@ fn snapshot(episode: &Episode<'_>) -> Frame {
     }
     Frame {
         t: episode.t(),
-        states: episode.nodes().iter().map(|n| (n.state, n.severity)).collect(),
+        states: episode
+            .nodes()
+            .iter()
+            .map(|n| (n.state, n.severity))
+            .collect(),
         pending,
         vehicles: episode.vehicle_cells(),
     }
@@ -96,20 +111,34 @@ fn draw(
     let width = columns as f64 * (frame_w + gap) + gap;
     let height = header + rows as f64 * (frame_h + title_h + gap) + legend_h;
     let centre = |c: Cell| {
-        ((f64::from(c.x) + 0.5) * cell_px, (f64::from(c.y) + 0.5) * cell_px)
+        (
+            (f64::from(c.x) + 0.5) * cell_px,
+            (f64::from(c.y) + 0.5) * cell_px,
+        )
     };
 
     let summary: Vec<String> = metrics
         .values
         .iter()
-        .map(|(n, v)| if *n == "reward" { format!("{n} {v:.1}") } else { format!("{n} {:.1}%", v * 100.0) })
+        .map(|(n, v)| {
+            if *n == "reward" {
+                format!("{n} {v:.1}")
+            } else {
+                format!("{n} {:.1}%", v * 100.0)
+            }
+        })
         .collect();
     let mut doc = Document::new()
         .set("viewBox", (0, 0, width, height))
         .set("width", width)
         .set("height", height)
         .set("font-family", "sans-serif")
-        .add(Rectangle::new().set("width", width).set("height", height).set("fill", "white"))
+        .add(
+            Rectangle::new()
+                .set("width", width)
+                .set("height", height)
+                .set("fill", "white"),
+        )
         .add(
             Text::new(format!(
                 "{}: {} vehicles, policy {policy}, seed {seed}",
@@ -120,7 +149,12 @@ fn draw(
             .set("y", 18)
             .set("font-size", 15),
         )
-        .add(Text::new(summary.join("   ")).set("x", gap).set("y", 36).set("font-size", 12));
+        .add(
+            Text::new(summary.join("   "))
+                .set("x", gap)
+                .set("y", 36)
+                .set("font-size", 12),
+        );
 
     for (k, &index) in picks.iter().enumerate() {
         let frame = &history[index];
@@ -187,15 +221,24 @@ fn draw(
             let (state, severity) = frame.states[id.index()];
             let (x, y) = centre(node.cell);
             let fill = match state {
-                NodeState::Normal => AREA_COLOURS[usize::from(node.area) % AREA_COLOURS.len()].to_string(),
+                NodeState::Normal => {
+                    AREA_COLOURS[usize::from(node.area) % AREA_COLOURS.len()].to_string()
+                }
                 NodeState::Incident => severity_colour(severity, scenario.incident.tau),
                 NodeState::Scrapped => "#333333".to_string(),
             };
-            let stroke = if frame.pending[id.index()] { "#000" } else { "#888" };
+            let stroke = if frame.pending[id.index()] {
+                "#000"
+            } else {
+                "#888"
+            };
             let label = format!(
                 "node {} ({}) {:?} f={severity:.1}",
                 id.0,
-                scenario.areas.get(usize::from(node.area)).map_or("?", String::as_str),
+                scenario
+                    .areas
+                    .get(usize::from(node.area))
+                    .map_or("?", String::as_str),
                 state
             );
             g = g.add(
@@ -205,7 +248,10 @@ fn draw(
                     .set("r", cell_px * 0.38)
                     .set("fill", fill)
                     .set("stroke", stroke)
-                    .set("stroke-width", if frame.pending[id.index()] { 1.6 } else { 0.6 })
+                    .set(
+                        "stroke-width",
+                        if frame.pending[id.index()] { 1.6 } else { 0.6 },
+                    )
                     .add(Title::new(label)),
             );
         }
@@ -241,14 +287,25 @@ fn draw(
                     .add(Title::new(format!("vehicle {v}"))),
             );
         }
-        let burning = frame.states.iter().filter(|s| s.0 == NodeState::Incident).count();
-        let scrapped = frame.states.iter().filter(|s| s.0 == NodeState::Scrapped).count();
+        let burning = frame
+            .states
+            .iter()
+            .filter(|s| s.0 == NodeState::Incident)
+            .count();
+        let scrapped = frame
+            .states
+            .iter()
+            .filter(|s| s.0 == NodeState::Scrapped)
+            .count();
         doc = doc
             .add(
-                Text::new(format!("t = {}   on incident {burning}, scrapped {scrapped}", frame.t))
-                    .set("x", x0)
-                    .set("y", y0 + 15.0)
-                    .set("font-size", 13),
+                Text::new(format!(
+                    "t = {}   on incident {burning}, scrapped {scrapped}",
+                    frame.t
+                ))
+                .set("x", x0)
+                .set("y", y0 + 15.0)
+                .set("font-size", 13),
             )
             .add(g);
     }
@@ -257,7 +314,12 @@ fn draw(
     let mut legend = Group::new().set("font-size", 12);
     let mut lx = gap;
     let swatch = |fill: &str, stroke: &str, x: f64| {
-        Circle::new().set("cx", x).set("cy", ly).set("r", 6).set("fill", fill.to_string()).set("stroke", stroke.to_string())
+        Circle::new()
+            .set("cx", x)
+            .set("cy", ly)
+            .set("r", 6)
+            .set("fill", fill.to_string())
+            .set("stroke", stroke.to_string())
     };
     for (fill, stroke, text) in [
         (AREA_COLOURS[0], "#888", "normal (tint = area)"),
@@ -275,9 +337,11 @@ fn draw(
         lx += 30.0 + 7.0 * text.len() as f64;
     }
     legend = legend.add(
-        Text::new("squares: vehicles, lines: their paths; red lines: spread edges of burning nodes")
-            .set("x", gap)
-            .set("y", ly + 20.0),
+        Text::new(
+            "squares: vehicles, lines: their paths; red lines: spread edges of burning nodes",
+        )
+        .set("x", gap)
+        .set("y", ly + 20.0),
     );
     doc = doc.add(legend);
     doc.to_string()

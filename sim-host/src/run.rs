@@ -26,7 +26,10 @@ pub fn run_episode(
     while !episode.is_done() {
         episode.step(policy);
     }
-    (EpisodeMetrics::of(&episode, seed), episode.trace().map(<[Event]>::to_vec))
+    (
+        EpisodeMetrics::of(&episode, seed),
+        episode.trace().map(<[Event]>::to_vec),
+    )
 }
 
 /// Runs policy `name` on every seed of `seeds` (in parallel; results in seed
@@ -43,8 +46,10 @@ pub fn run_seeds(
     let results: Vec<EpisodeMetrics> = seeds
         .into_par_iter()
         .map(|seed| {
-            let mut policy = policy::by_name(name).unwrap_or_else(|_| unreachable!("checked above"));
-            let (metrics, _) = run_episode(scenario, agents, incidents, policy.as_mut(), seed, false);
+            let mut policy =
+                policy::by_name(name).unwrap_or_else(|_| unreachable!("checked above"));
+            let (metrics, _) =
+                run_episode(scenario, agents, incidents, policy.as_mut(), seed, false);
             progress.tick();
             metrics
         })
@@ -65,11 +70,17 @@ impl Progress {
     /// keeps it silent.
     pub fn new(total: u64, label: &str, enabled: bool) -> Self {
         let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
-        if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} episodes, {elapsed} (eta {eta})") {
+        if let Ok(style) = ProgressStyle::with_template(
+            "{msg} [{bar:30}] {pos}/{len} episodes, {elapsed} (eta {eta})",
+        ) {
             bar.set_style(style.progress_chars("=> "));
         }
         bar.set_message(label.to_string());
-        Self { bar, shown: AtomicBool::new(false), enabled }
+        Self {
+            bar,
+            shown: AtomicBool::new(false),
+            enabled,
+        }
     }
 
     /// A progress that never shows.
@@ -85,7 +96,10 @@ impl Progress {
     /// One unit done.
     pub fn tick(&self) {
         self.bar.inc(1);
-        if self.enabled && self.bar.elapsed() > Duration::from_secs(1) && !self.shown.swap(true, Ordering::Relaxed) {
+        if self.enabled
+            && self.bar.elapsed() > Duration::from_secs(1)
+            && !self.shown.swap(true, Ordering::Relaxed)
+        {
             self.bar.set_draw_target(ProgressDrawTarget::stderr());
         }
     }

@@ -51,7 +51,11 @@ fn one() -> f64 {
 
 impl Default for RewardWeights {
     fn default() -> Self {
-        Self { succ: 1.0, spread: 1.0, remaining: 1.0 }
+        Self {
+            succ: 1.0,
+            spread: 1.0,
+            remaining: 1.0,
+        }
     }
 }
 
@@ -126,7 +130,13 @@ impl Scenario {
     pub fn assignment_sequence(&self, agents: usize) -> Vec<Assignment> {
         let mut sequence = match &self.assignments {
             AssignmentPlan::Fixed(list) => list.clone(),
-            AssignmentPlan::Rule { nodes, per_vehicle, first_deadline, interval, stride } => {
+            AssignmentPlan::Rule {
+                nodes,
+                per_vehicle,
+                first_deadline,
+                interval,
+                stride,
+            } => {
                 let agents = agents.max(1);
                 let total = (usize::from(*per_vehicle) * agents).min(MAX_ASSIGNMENTS);
                 (0..total)
@@ -135,7 +145,11 @@ impl Scenario {
                         let round = u16::try_from(k / agents).unwrap_or(u16::MAX);
                         let deadline =
                             first_deadline.saturating_add(round.saturating_mul(*interval));
-                        Some(Assignment { node, deadline, value: self.task_value(node) })
+                        Some(Assignment {
+                            node,
+                            deadline,
+                            value: self.task_value(node),
+                        })
                     })
                     .collect()
             }
@@ -386,7 +400,10 @@ pub fn parse_bytes(bytes: &[u8], file: &str) -> Result<Scenario, ScenarioError> 
 pub fn parse_str(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
     let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
         let span = e.span();
-        let field = span.as_ref().map(|s| field_at(text, s.start)).unwrap_or_default();
+        let field = span
+            .as_ref()
+            .map(|s| field_at(text, s.start))
+            .unwrap_or_default();
         ScenarioError {
             file: file.to_string(),
             position: span.map(|s| line_column(text, s.start)),
@@ -416,7 +433,10 @@ fn field_at(text: &str, offset: usize) -> String {
         .find(|l| l.starts_with('['))
         .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
     let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line = text.get(line_start..).and_then(|l| l.lines().next()).unwrap_or("");
+    let line = text
+        .get(line_start..)
+        .and_then(|l| l.lines().next())
+        .unwrap_or("");
     let key = line
         .split_once('=')
         .map(|(k, _)| k.trim())
@@ -435,7 +455,12 @@ struct Builder<'a> {
 }
 
 impl Builder<'_> {
-    fn error(&self, span: Option<Range<usize>>, field: impl Into<String>, message: impl Into<String>) -> ScenarioError {
+    fn error(
+        &self,
+        span: Option<Range<usize>>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> ScenarioError {
         ScenarioError {
             file: self.file.to_string(),
             position: span.map(|s| line_column(self.text, s.start)),
@@ -447,7 +472,10 @@ impl Builder<'_> {
     fn build(&self, raw: ScenarioFile) -> Result<Scenario, ScenarioError> {
         let width = *raw.grid.width.get_ref();
         let height = *raw.grid.height.get_ref();
-        for (name, side) in [("grid.width", &raw.grid.width), ("grid.height", &raw.grid.height)] {
+        for (name, side) in [
+            ("grid.width", &raw.grid.width),
+            ("grid.height", &raw.grid.height),
+        ] {
             if *side.get_ref() == 0 || *side.get_ref() > MAX_GRID_SIDE {
                 return Err(self.error(
                     Some(side.span()),
@@ -466,7 +494,11 @@ impl Builder<'_> {
         for (i, c) in raw.categories.iter().enumerate() {
             let field = format!("category[{i}]");
             if category_names.contains(c.name.get_ref()) {
-                return Err(self.error(Some(c.name.span()), format!("{field}.name"), "duplicate category name"));
+                return Err(self.error(
+                    Some(c.name.span()),
+                    format!("{field}.name"),
+                    "duplicate category name",
+                ));
             }
             let flammability = *c.flammability.get_ref();
             if !(0.0..=1.0).contains(&flammability) {
@@ -491,7 +523,11 @@ impl Builder<'_> {
                     self.error(
                         Some(name.span()),
                         field,
-                        format!("unknown category `{}` (known: {})", name.get_ref(), category_names.join(", ")),
+                        format!(
+                            "unknown category `{}` (known: {})",
+                            name.get_ref(),
+                            category_names.join(", ")
+                        ),
                     )
                 })
         };
@@ -500,32 +536,45 @@ impl Builder<'_> {
         let mut area_names: Vec<String> = Vec::new();
         for (i, a) in raw.areas.iter().enumerate() {
             if area_names.contains(a.name.get_ref()) {
-                return Err(self.error(Some(a.name.span()), format!("area[{i}].name"), "duplicate area name"));
+                return Err(self.error(
+                    Some(a.name.span()),
+                    format!("area[{i}].name"),
+                    "duplicate area name",
+                ));
             }
             area_names.push(a.name.get_ref().clone());
         }
         let area_index = |name: &Spanned<String>, field: &str| -> Result<u8, ScenarioError> {
-            area_names.iter().position(|n| n == name.get_ref()).map(|i| i as u8).ok_or_else(|| {
-                self.error(
-                    Some(name.span()),
-                    field,
-                    format!("unknown area `{}` (known: {})", name.get_ref(), area_names.join(", ")),
-                )
-            })
+            area_names
+                .iter()
+                .position(|n| n == name.get_ref())
+                .map(|i| i as u8)
+                .ok_or_else(|| {
+                    self.error(
+                        Some(name.span()),
+                        field,
+                        format!(
+                            "unknown area `{}` (known: {})",
+                            name.get_ref(),
+                            area_names.join(", ")
+                        ),
+                    )
+                })
         };
         let mut nodes: Vec<Node> = Vec::new();
         // Where each node was defined, for error messages.
         let mut node_spans: Vec<(Range<usize>, String)> = Vec::new();
-        let place = |x: u16, y: u16, span: &Range<usize>, field: &str| -> Result<Cell, ScenarioError> {
-            if x >= width || y >= height {
-                return Err(self.error(
-                    Some(span.clone()),
-                    field,
-                    format!("cell ({x}, {y}) is outside the {width} x {height} grid"),
-                ));
-            }
-            Ok(Cell::new(x as u8, y as u8))
-        };
+        let place =
+            |x: u16, y: u16, span: &Range<usize>, field: &str| -> Result<Cell, ScenarioError> {
+                if x >= width || y >= height {
+                    return Err(self.error(
+                        Some(span.clone()),
+                        field,
+                        format!("cell ({x}, {y}) is outside the {width} x {height} grid"),
+                    ));
+                }
+                Ok(Cell::new(x as u8, y as u8))
+            };
         for (i, a) in raw.areas.iter().enumerate() {
             let field = format!("area[{i}].lattice");
             let Some(lattice) = &a.lattice else { continue };
@@ -533,7 +582,13 @@ impl Builder<'_> {
             for &y in &lattice.get_ref().ys {
                 for &x in &lattice.get_ref().xs {
                     let cell = place(x, y, &lattice.span(), &field)?;
-                    nodes.push(Node { cell, area: i as u8, category, assets: a.assets, ..Node::default() });
+                    nodes.push(Node {
+                        cell,
+                        area: i as u8,
+                        category,
+                        assets: a.assets,
+                        ..Node::default()
+                    });
                     node_spans.push((lattice.span(), field.clone()));
                 }
             }
@@ -552,41 +607,63 @@ impl Builder<'_> {
             let [x, y] = *n.at.get_ref();
             let cell = place(x, y, &n.at.span(), &format!("{field}.at"))?;
             let assets = n.assets.or(area_spec.map(|a| a.assets)).unwrap_or(0);
-            nodes.push(Node { cell, area, category, assets, ..Node::default() });
+            nodes.push(Node {
+                cell,
+                area,
+                category,
+                assets,
+                ..Node::default()
+            });
             node_spans.push((n.at.span(), format!("{field}.at")));
         }
         if nodes.is_empty() {
-            return Err(self.error(None, "node", "the site has no nodes (give [[node]] entries or an area lattice)"));
+            return Err(self.error(
+                None,
+                "node",
+                "the site has no nodes (give [[node]] entries or an area lattice)",
+            ));
         }
         if nodes.len() > runtime::world::MAX_NODES {
             return Err(self.error(
                 None,
                 "node",
-                format!("{} nodes, more than the {} a site may have", nodes.len(), runtime::world::MAX_NODES),
+                format!(
+                    "{} nodes, more than the {} a site may have",
+                    nodes.len(),
+                    runtime::world::MAX_NODES
+                ),
             ));
         }
         for (j, node) in nodes.iter().enumerate() {
-            if let Some(i) = nodes.iter().take(j).position(|other| other.cell == node.cell) {
+            if let Some(i) = nodes
+                .iter()
+                .take(j)
+                .position(|other| other.cell == node.cell)
+            {
                 let (span, field) = node_spans.get(j).cloned().unwrap_or_default();
                 return Err(self.error(
                     Some(span),
                     field,
-                    format!("node {j} is on cell ({}, {}), already taken by node {i}", node.cell.x, node.cell.y),
+                    format!(
+                        "node {j} is on cell ({}, {}), already taken by node {i}",
+                        node.cell.x, node.cell.y
+                    ),
                 ));
             }
         }
         let node_count = nodes.len();
-        let node_id = |raw_id: u16, span: Range<usize>, field: &str| -> Result<NodeId, ScenarioError> {
-            if usize::from(raw_id) < node_count {
-                Ok(NodeId(raw_id))
-            } else {
-                Err(self.error(
-                    Some(span),
-                    field,
-                    format!("unknown node id {raw_id} (the site has nodes 0..{node_count})"),
-                ))
-            }
-        };
+        let node_id =
+            |raw_id: u16, span: Range<usize>, field: &str| -> Result<NodeId, ScenarioError> {
+                if usize::from(raw_id) < node_count {
+                    Ok(NodeId(raw_id))
+                } else {
+                    Err(self.error(
+                        Some(span),
+                        field,
+                        format!("unknown node id {raw_id} (the site has nodes 0..{node_count})"),
+                    ))
+                }
+            };
 
         // Operation graph G.
         let mut lanes: Vec<OperationEdge> = Vec::new();
@@ -594,7 +671,11 @@ impl Builder<'_> {
             let (lo, hi) = if a < b { (a, b) } else { (b, a) };
             if !lanes.iter().any(|l| l.a == lo && l.b == hi) {
                 let length = nodes[lo.index()].cell.manhattan(nodes[hi.index()].cell);
-                lanes.push(OperationEdge { a: lo, b: hi, length });
+                lanes.push(OperationEdge {
+                    a: lo,
+                    b: hi,
+                    length,
+                });
             }
         };
         if let Some(gap) = raw.operation_graph.link_gap {
@@ -622,7 +703,11 @@ impl Builder<'_> {
             let a = node_id(a, e.span(), &field)?;
             let b = node_id(b, e.span(), &field)?;
             if a == b {
-                return Err(self.error(Some(e.span()), field, "a lane must join two different nodes"));
+                return Err(self.error(
+                    Some(e.span()),
+                    field,
+                    "a lane must join two different nodes",
+                ));
             }
             add_lane(a, b, &mut lanes);
         }
@@ -653,14 +738,30 @@ impl Builder<'_> {
             let from = node_id(spec.from, e.span(), &field)?;
             let to = node_id(spec.to, e.span(), &field)?;
             if from == to {
-                return Err(self.error(Some(e.span()), field, "a spread edge must join two different nodes"));
+                return Err(self.error(
+                    Some(e.span()),
+                    field,
+                    "a spread edge must join two different nodes",
+                ));
             }
             if !(spec.coupling > 0.0 && spec.coupling <= 1.0) {
-                return Err(self.error(Some(e.span()), format!("{field}.coupling"), "must lie in (0, 1]"));
+                return Err(self.error(
+                    Some(e.span()),
+                    format!("{field}.coupling"),
+                    "must lie in (0, 1]",
+                ));
             }
-            spread.push(SpreadEdge { from, to, coupling: spec.coupling });
+            spread.push(SpreadEdge {
+                from,
+                to,
+                coupling: spec.coupling,
+            });
             if spec.both_ways {
-                spread.push(SpreadEdge { from: to, to: from, coupling: spec.coupling });
+                spread.push(SpreadEdge {
+                    from: to,
+                    to: from,
+                    coupling: spec.coupling,
+                });
             }
         }
 
@@ -669,7 +770,10 @@ impl Builder<'_> {
 
         // G must be connected: every node reachable from node 0.
         let paths = Paths::new(&site);
-        if let Some(lonely) = site.node_ids().find(|n| paths.distance(NodeId(0), *n).is_none()) {
+        if let Some(lonely) = site
+            .node_ids()
+            .find(|n| paths.distance(NodeId(0), *n).is_none())
+        {
             let (span, field) = node_spans.get(lonely.index()).cloned().unwrap_or_default();
             return Err(self.error(
                 Some(span),
@@ -687,7 +791,11 @@ impl Builder<'_> {
         let spec = &raw.assignments;
         let service_steps = *spec.service_steps.get_ref();
         if service_steps == 0 {
-            return Err(self.error(Some(spec.service_steps.span()), "assignments.service_steps", "must be at least 1"));
+            return Err(self.error(
+                Some(spec.service_steps.span()),
+                "assignments.service_steps",
+                "must be at least 1",
+            ));
         }
         let assignments = match (&spec.nodes, &spec.sequence) {
             (Some(_), Some(sequence)) => {
@@ -698,7 +806,11 @@ impl Builder<'_> {
                 ));
             }
             (None, None) => {
-                return Err(self.error(None, "assignments", "give `nodes` (with per_vehicle, first_deadline, interval) or `sequence`"));
+                return Err(self.error(
+                    None,
+                    "assignments",
+                    "give `nodes` (with per_vehicle, first_deadline, interval) or `sequence`",
+                ));
             }
             (Some(list), None) => {
                 let mut ids = Vec::new();
@@ -706,10 +818,20 @@ impl Builder<'_> {
                     ids.push(node_id(raw_id, list.span(), "assignments.nodes")?);
                 }
                 if ids.is_empty() {
-                    return Err(self.error(Some(list.span()), "assignments.nodes", "needs at least one node"));
+                    return Err(self.error(
+                        Some(list.span()),
+                        "assignments.nodes",
+                        "needs at least one node",
+                    ));
                 }
                 let need = |value: Option<u16>, name: &str| {
-                    value.ok_or_else(|| self.error(None, format!("assignments.{name}"), "missing: the `nodes` rule needs it"))
+                    value.ok_or_else(|| {
+                        self.error(
+                            None,
+                            format!("assignments.{name}"),
+                            "missing: the `nodes` rule needs it",
+                        )
+                    })
                 };
                 let per_vehicle = need(spec.per_vehicle, "per_vehicle")?;
                 let stride = spec.stride.unwrap_or(1);
@@ -727,9 +849,17 @@ impl Builder<'_> {
             (None, Some(sequence)) => {
                 let mut list = Vec::new();
                 for (k, a) in sequence.get_ref().iter().enumerate() {
-                    let node = node_id(a.node, sequence.span(), &format!("assignments.sequence[{k}].node"))?;
+                    let node = node_id(
+                        a.node,
+                        sequence.span(),
+                        &format!("assignments.sequence[{k}].node"),
+                    )?;
                     let value = a.value.unwrap_or(nodes[node.index()].assets);
-                    list.push(Assignment { node, deadline: a.deadline, value });
+                    list.push(Assignment {
+                        node,
+                        deadline: a.deadline,
+                        value,
+                    });
                 }
                 if list.len() > MAX_ASSIGNMENTS {
                     return Err(self.error(
@@ -744,10 +874,16 @@ impl Builder<'_> {
 
         // Vehicles.
         let start_area = area_index(&raw.vehicles.start_area, "vehicles.start_area")?;
-        let start_nodes: Vec<NodeId> =
-            site.node_ids().filter(|n| nodes[n.index()].area == start_area).collect();
+        let start_nodes: Vec<NodeId> = site
+            .node_ids()
+            .filter(|n| nodes[n.index()].area == start_area)
+            .collect();
         if start_nodes.is_empty() {
-            return Err(self.error(Some(raw.vehicles.start_area.span()), "vehicles.start_area", "the area has no nodes"));
+            return Err(self.error(
+                Some(raw.vehicles.start_area.span()),
+                "vehicles.start_area",
+                "the area has no nodes",
+            ));
         }
         if raw.vehicles.carry_capacity == 0 {
             return Err(self.error(None, "vehicles.carry_capacity", "must be at least 1"));
@@ -763,22 +899,37 @@ impl Builder<'_> {
             rescue_rate: inc.rescue_rate,
             extinguish_below: inc.extinguish_below,
         };
-        incident.validate().map_err(|m| self.error(Some(raw.incident.span()), "incident", m))?;
+        incident
+            .validate()
+            .map_err(|m| self.error(Some(raw.incident.span()), "incident", m))?;
         let incident_candidates: Vec<NodeId> = match &inc.initial_areas {
-            None => site.node_ids().filter(|n| nodes[n.index()].area != start_area).collect(),
+            None => site
+                .node_ids()
+                .filter(|n| nodes[n.index()].area != start_area)
+                .collect(),
             Some(names) => {
                 let mut allowed = Vec::new();
                 for name in names.get_ref() {
                     let index = area_names.iter().position(|a| a == name).ok_or_else(|| {
-                        self.error(Some(names.span()), "incident.initial_areas", format!("unknown area `{name}`"))
+                        self.error(
+                            Some(names.span()),
+                            "incident.initial_areas",
+                            format!("unknown area `{name}`"),
+                        )
                     })?;
                     allowed.push(index as u8);
                 }
-                site.node_ids().filter(|n| allowed.contains(&nodes[n.index()].area)).collect()
+                site.node_ids()
+                    .filter(|n| allowed.contains(&nodes[n.index()].area))
+                    .collect()
             }
         };
         if incident_candidates.is_empty() {
-            return Err(self.error(None, "incident.initial_areas", "no node may hold an initial incident"));
+            return Err(self.error(
+                None,
+                "incident.initial_areas",
+                "no node may hold an initial incident",
+            ));
         }
 
         let metrics = raw.metrics.kind;
@@ -788,7 +939,11 @@ impl Builder<'_> {
             }
             (Some(s), _) => *s.get_ref(),
             (None, MetricKind::Factory) => {
-                return Err(self.error(None, "metrics.segments", "the factory metric TP needs the number of flow-line segments k"));
+                return Err(self.error(
+                    None,
+                    "metrics.segments",
+                    "the factory metric TP needs the number of flow-line segments k",
+                ));
             }
             (None, _) => 1,
         };
@@ -838,7 +993,10 @@ impl Builder<'_> {
 /// can run on the scenario.
 pub fn check_team(scenario: &Scenario, agents: usize, incidents: usize) -> Result<(), String> {
     if agents == 0 || agents > runtime::world::MAX_VEHICLES {
-        return Err(format!("agents must be between 1 and {}, not {agents}", runtime::world::MAX_VEHICLES));
+        return Err(format!(
+            "agents must be between 1 and {}, not {agents}",
+            runtime::world::MAX_VEHICLES
+        ));
     }
     if incidents > scenario.incident_candidates.len() {
         return Err(format!(
@@ -865,6 +1023,9 @@ mod tests {
     #[test]
     fn field_path_comes_from_header_and_key() {
         let text = "[incident]\ngrowth = -1\n";
-        assert_eq!(field_at(text, text.find("-1").unwrap_or(0)), "incident.growth");
+        assert_eq!(
+            field_at(text, text.find("-1").unwrap_or(0)),
+            "incident.growth"
+        );
     }
 }

@@ -29,12 +29,13 @@ pub struct AssignmentPolicy;
 
 /// Weight units per mean assignment value.
 const VALUE: f64 = 1000.0;
-/// Weight units per step a target costs.
-const STEP: f64 = 8.0;
-/// Bonus for keeping the current target, against dithering.
-const KEEP: i64 = 40;
+/// Factor on the weight of a vehicle's current target, against dithering.
+const KEEP: f64 = 1.3;
 /// Steps of spread looked ahead when valuing a rescue.
-const HORIZON: f64 = 30.0;
+const HORIZON: u16 = 30;
+/// Share of the assets an incident is expected to spread to that a rescue
+/// is credited with.
+const SPREAD_SHARE: f64 = 0.5;
 
 impl Policy for AssignmentPolicy {
     fn name(&self) -> &'static str {
@@ -67,12 +68,22 @@ impl Policy for AssignmentPolicy {
             / observation.assignments.len().max(1) as f64;
         let mean_value = mean_value.max(1.0);
         let pending_value = |node: NodeId| -> f64 {
-            observation.pending().filter(|(_, a)| a.node == node).map(|(_, a)| f64::from(a.value)).sum()
+            observation
+                .pending()
+                .filter(|(_, a)| a.node == node)
+                .map(|(_, a)| f64::from(a.value))
+                .sum()
         };
         let busy_rescuers = |node: NodeId| {
             (0..actions.len())
                 .filter(|v| !free.contains(v))
-                .filter(|&v| actions[v] == Some(Action { target: node, kind: ActionKind::Rescue }))
+                .filter(|&v| {
+                    actions[v]
+                        == Some(Action {
+                            target: node,
+                            kind: ActionKind::Rescue,
+                        })
+                })
                 .count()
         };
 
@@ -89,40 +100,73 @@ impl Policy for AssignmentPolicy {
             let view = &observation.view[node.index()];
             match c.action.kind {
                 ActionKind::Serve => {
-                    let exposure = 1.0 + f64::from(p[node.index()]) + if view.state == NodeState::Incident { 0.5 } else { 0.0 };
+                    let exposure = 1.0
+                        + f64::from(p[node.index()])
+                        + if view.state == NodeState::Incident {
+                            0.5
+                        } else {
+                            0.0
+                        };
                     let value = observation
                         .pending()
                         .filter(|(_, a)| a.node == node && a.deadline == c.deadline)
                         .map(|(_, a)| f64::from(a.value))
                         .next()
                         .unwrap_or(0.0);
-                    columns.push(Column { action: c.action, value: value * exposure, work: f64::from(scenario.service_steps), deadline: Some(c.deadline) });
+                    columns.push(Column {
+                        action: c.action,
+                        value: value * exposure,
+                        work: f64::from(scenario.service_steps),
+                        deadline: Some(c.deadline),
+                    });
                 }
                 ActionKind::Rescue => {
+                    let lasts = params.steps_to_destruction(view.severity);
+                    // Assets of the normal G' neighbours expected to catch fire
+                    // before this one burns out, counted at half (they can be
+                    // rescued in turn).
                     let spread: f64 = site
                         .spread
                         .out_edges(node)
                         .iter()
                         .filter(|(to, _)| observation.view[to.index()].state == NodeState::Normal)
                         .map(|&(to, coupling)| {
-                            let g = params.spread_probability(view.severity, coupling, site.flammability(to));
-                            f64::from(g) * HORIZON * f64::from(observation.view[to.index()].assets)
+                            let g = params.spread_probability(
+                                view.severity,
+                                coupling,
+                                site.flammability(to),
+                            );
+                            let caught =
+                                1.0 - (1.0 - f64::from(g)).powf(f64::from(lasts.min(HORIZON)));
+                            SPREAD_SHARE * caught * f64::from(observation.view[to.index()].assets)
                         })
                         .sum();
                     let stake = f64::from(view.assets) + pending_value(node) + spread;
-                    let lasts = params.steps_to_destruction(view.severity);
                     let helpers = busy_rescuers(node);
                     let work = f64::from(params.steps_to_extinguish(view.severity, 1));
                     let deadline = Some(observation.t.saturating_add(lasts));
                     for slot in helpers..2 {
                         let share = if slot == 0 { 1.0 } else { 0.5 };
-                        columns.push(Column { action: c.action, value: stake * share, work: work / (slot as f64 + 1.0), deadline });
+                        columns.push(Column {
+                            action: c.action,
+                            value: stake * share,
+                            work: work / (slot as f64 + 1.0),
+                            deadline,
+                        });
                     }
                     // Salvage when one vehicle could not put it out in time.
                     if view.assets > 0 && f64::from(lasts) < work {
                         let amount = f64::from(view.assets.min(scenario.carry_capacity));
-                        let action = Action { target: node, kind: ActionKind::Salvage };
-                        columns.push(Column { action, value: amount, work: f64::from(2 * scenario.load_steps) + 6.0, deadline });
+                        let action = Action {
+                            target: node,
+                            kind: ActionKind::Salvage,
+                        };
+                        columns.push(Column {
+                            action,
+                            value: amount,
+                            work: f64::from(2 * scenario.load_steps) + 6.0,
+                            deadline,
+                        });
                     }
                 }
                 ActionKind::Salvage => {}
@@ -131,10 +175,18 @@ impl Policy for AssignmentPolicy {
         // Pre-emptive salvage from exposed normal nodes.
         for (i, node) in observation.view.iter().enumerate() {
             let risk = f64::from(p[i]);
-            if node.state == NodeState::Normal && risk > 0.25 && node.assets > 0 {
+            if node.state == NodeState::Normal && risk > 2.0 && node.assets > 0 {
                 let amount = f64::from(node.assets.min(scenario.carry_capacity));
-                let action = Action { target: NodeId(i as u16), kind: ActionKind::Salvage };
-                columns.push(Column { action, value: amount * risk, work: f64::from(2 * scenario.load_steps) + 6.0, deadline: None });
+                let action = Action {
+                    target: NodeId(i as u16),
+                    kind: ActionKind::Salvage,
+                };
+                columns.push(Column {
+                    action,
+                    value: amount * risk,
+                    work: f64::from(2 * scenario.load_steps) + 6.0,
+                    deadline: None,
+                });
             }
         }
 
@@ -152,11 +204,15 @@ impl Policy for AssignmentPolicy {
                     (_, None) => true,
                 };
                 let weight = if feasible && d != u16::MAX {
-                    let slack = column.deadline.map_or(f64::INFINITY, |dl| f64::from(dl) - finish);
-                    let urgency = if column.action.kind == ActionKind::Serve { 1.0 + 1.0 / (1.0 + slack.max(0.0) / 10.0) } else { 1.0 };
-                    let w = VALUE * urgency * column.value / mean_value - STEP * (f64::from(d) + column.work);
-                    let keep = if actions[v] == Some(column.action) { KEEP } else { 0 };
-                    (w.round() as i64).saturating_add(keep)
+                    // Value secured per step spent.
+                    let rate =
+                        VALUE * column.value / mean_value / (f64::from(d) + column.work + 1.0);
+                    let keep = if actions[v] == Some(column.action) {
+                        KEEP
+                    } else {
+                        1.0
+                    };
+                    (rate * keep).round() as i64
                 } else {
                     -1_000_000_000
                 };

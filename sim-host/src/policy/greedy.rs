@@ -28,7 +28,11 @@ impl Policy for GreedyPolicy {
                 .iter()
                 .min_by_key(|c| {
                     let rescue_first = c.action.kind != ActionKind::Rescue;
-                    (observation.distance(vehicle, c.action.target), rescue_first, c.action.target)
+                    (
+                        observation.distance(vehicle, c.action.target),
+                        rescue_first,
+                        c.action.target,
+                    )
                 })
                 .map(|c| c.action);
         }

@@ -40,8 +40,11 @@ pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
     match name {
         "greedy" => Ok(Box::new(GreedyPolicy)),
         "urgency" => Ok(Box::new(UrgencyPolicy::default())),
-        "assignment" => Ok(Box::new(AssignmentPolicy::default())),
-        other => Err(format!("unknown policy `{other}` (known: {})", POLICY_NAMES.join(", "))),
+        "assignment" => Ok(Box::new(AssignmentPolicy)),
+        other => Err(format!(
+            "unknown policy `{other}` (known: {})",
+            POLICY_NAMES.join(", ")
+        )),
     }
 }
 
@@ -74,16 +77,24 @@ pub(crate) fn candidates(observation: &Observation<'_>) -> Vec<Candidate> {
         if node.state == runtime::world::NodeState::Incident {
             let lasts = params.steps_to_destruction(node.severity);
             out.push(Candidate {
-                action: Action { target: id, kind: ActionKind::Rescue },
+                action: Action {
+                    target: id,
+                    kind: ActionKind::Rescue,
+                },
                 deadline: earliest[i].unwrap_or(observation.t.saturating_add(lasts)),
                 severity: node.severity,
                 assets: node.assets,
             });
         }
-        if let Some(deadline) = earliest[i] {
-            if node.state != runtime::world::NodeState::Scrapped {
+        if let Some(deadline) = earliest[i]
+            && node.state != runtime::world::NodeState::Scrapped
+        {
+            {
                 out.push(Candidate {
-                    action: Action { target: id, kind: ActionKind::Serve },
+                    action: Action {
+                        target: id,
+                        kind: ActionKind::Serve,
+                    },
                     deadline,
                     severity: node.severity,
                     assets: node.assets,

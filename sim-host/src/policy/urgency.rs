@@ -26,7 +26,9 @@ pub struct UrgencyPolicy {
 
 impl Default for UrgencyPolicy {
     fn default() -> Self {
-        Self { rng: ChaCha8Rng::seed_from_u64(0) }
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(0),
+        }
     }
 }
 
@@ -41,7 +43,12 @@ fn dense_ranks(keys: &[f64]) -> Vec<f64> {
 }
 
 impl UrgencyPolicy {
-    fn pick(&mut self, observation: &Observation<'_>, vehicle: usize, taken: &[Option<Action>]) -> Option<Action> {
+    fn pick(
+        &mut self,
+        observation: &Observation<'_>,
+        vehicle: usize,
+        taken: &[Option<Action>],
+    ) -> Option<Action> {
         let v = observation.vehicles.get(vehicle)?;
         let service = observation.scenario.service_steps;
         let options: Vec<(Candidate, u16)> = candidates(observation)
@@ -59,9 +66,16 @@ impl UrgencyPolicy {
             return None;
         }
         let deadline: Vec<f64> = options.iter().map(|(c, _)| f64::from(c.deadline)).collect();
-        let severity: Vec<f64> = options.iter().map(|(c, _)| -f64::from(c.severity)).collect();
+        let severity: Vec<f64> = options
+            .iter()
+            .map(|(c, _)| -f64::from(c.severity))
+            .collect();
         let distance: Vec<f64> = options.iter().map(|(_, d)| f64::from(*d)).collect();
-        let (re, rf, rd) = (dense_ranks(&deadline), dense_ranks(&severity), dense_ranks(&distance));
+        let (re, rf, rd) = (
+            dense_ranks(&deadline),
+            dense_ranks(&severity),
+            dense_ranks(&distance),
+        );
         let score = |k: usize| {
             let cell = |a: f64, b: f64| (a * a + b * b).sqrt();
             cell(re[k], rf[k]) + cell(re[k], rd[k]) + cell(rd[k], rf[k])
@@ -69,7 +83,10 @@ impl UrgencyPolicy {
         let best = (0..options.len()).map(score).fold(f64::INFINITY, f64::min);
         let top: Vec<usize> = (0..options.len()).filter(|&k| score(k) == best).collect();
         let most_assets = top.iter().map(|&k| options[k].0.assets).max().unwrap_or(0);
-        let tied: Vec<usize> = top.into_iter().filter(|&k| options[k].0.assets == most_assets).collect();
+        let tied: Vec<usize> = top
+            .into_iter()
+            .filter(|&k| options[k].0.assets == most_assets)
+            .collect();
         let chosen = match tied.len() {
             0 => return None,
             1 => tied[0],
@@ -85,12 +102,15 @@ impl Policy for UrgencyPolicy {
     }
 
     fn reset(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0f_0a9e_c7);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0f0a_9ec7);
     }
 
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
         for vehicle in 0..actions.len() {
-            let loaded = observation.vehicles.get(vehicle).is_some_and(|v| v.load > 0);
+            let loaded = observation
+                .vehicles
+                .get(vehicle)
+                .is_some_and(|v| v.load > 0);
             if loaded || still_valid(observation, &actions[vehicle]) {
                 continue;
             }
