@@ -1,0 +1,199 @@
+//! Broken scenario files get a located, named error and never a panic.
+
+use proptest::prelude::*;
+use sim_host::builtin::BUILTIN;
+use sim_host::scenario::{ScenarioError, parse_bytes, parse_str};
+
+fn storage() -> &'static str {
+    BUILTIN[0].1
+}
+
+fn factory() -> &'static str {
+    BUILTIN[1].1
+}
+
+fn error_of(text: &str) -> ScenarioError {
+    match parse_str(text, "broken.toml") {
+        Ok(_) => panic!("the broken file was accepted"),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn shipped_sites_are_valid() {
+    for (name, text) in BUILTIN {
+        let scenario = parse_str(text, name).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(&scenario.name, name);
+    }
+}
+
+#[test]
+fn missing_field_is_named() {
+    let text = storage().replace("steps = 700\n", "");
+    let e = error_of(&text);
+    assert!(e.message.contains("missing field `steps`"), "{e}");
+    assert_eq!(e.file, "broken.toml");
+}
+
+#[test]
+fn negative_assets_are_located() {
+    let text = storage().replacen("assets = 200", "assets = -5", 1);
+    let e = error_of(&text);
+    let line = text
+        .lines()
+        .position(|l| l.contains("assets = -5"))
+        .unwrap()
+        + 1;
+    assert_eq!(e.position.map(|p| p.0), Some(line), "{e}");
+    assert_eq!(e.field, "area.assets", "{e}");
+}
+
+#[test]
+fn unknown_node_id_is_reported() {
+    let e = error_of(&storage().replacen("{ from = 196,", "{ from = 900,", 1));
+    assert!(e.message.contains("unknown node id 900"), "{e}");
+    assert_eq!(e.field, "spread_graph.edges[0]");
+    let text = storage().replacen("nodes = [\n    0,", "nodes = [\n    4000,", 1);
+    let e = error_of(&text);
+    assert!(e.message.contains("unknown node id 4000"), "{e}");
+    assert_eq!(e.field, "assignments.nodes");
+    assert!(e.position.is_some());
+}
+
+#[test]
+fn disconnected_graph_is_reported() {
+    // Without its cross aisles the factory's four lines fall apart.
+    let start = factory().find("edges = [[").unwrap();
+    let end = start + factory()[start..].find('\n').unwrap();
+    let text = format!("{}edges = []{}", &factory()[..start], &factory()[end..]);
+    let e = error_of(&text);
+    assert!(e.message.contains("disconnected"), "{e}");
+    assert!(e.field.starts_with("operation_graph"), "{e}");
+}
+
+#[test]
+fn unknown_area_and_category_are_named() {
+    let e = error_of(&storage().replacen("start_area = \"inbound\"", "start_area = \"lobby\"", 1));
+    assert!(e.message.contains("unknown area `lobby`"), "{e}");
+    let e = error_of(&storage().replacen("category = \"stock\"", "category = \"gold\"", 1));
+    assert!(e.message.contains("unknown category `gold`"), "{e}");
+}
+
+#[test]
+fn bad_incident_parameters_are_rejected() {
+    let e = error_of(&storage().replacen("tau = 100.0", "tau = -1.0", 1));
+    assert_eq!(e.field, "incident");
+    let e = error_of(&storage().replacen("tau = 100.0", "tau = nan", 1));
+    assert!(e.message.contains("finite"), "{e}");
+}
+
+#[test]
+fn garbage_bytes_are_not_text() {
+    let mut bytes = storage().as_bytes().to_vec();
+    bytes.splice(100..100, [0xff, 0xfe, 0x00, 0x9c]);
+    let e = parse_bytes(&bytes, "garbage.toml").err().unwrap();
+    assert!(e.message.contains("not UTF-8"), "{e}");
+    assert_eq!(
+        e.position.map(|p| p.0),
+        Some(storage()[..100].matches('\n').count() + 1)
+    );
+    let e = parse_bytes(b"\x00\x01\x02 binary = [", "garbage.toml")
+        .err()
+        .unwrap();
+    assert!(!e.message.is_empty());
+}
+
+/// One mutation of a scenario text.
+#[derive(Debug, Clone)]
+enum Mutation {
+    DeleteLine(usize),
+    DuplicateLine(usize),
+    Truncate(usize),
+    NegateNumber(usize),
+    HugeNumber(usize),
+    InsertBytes(usize, Vec<u8>),
+    FlipByte(usize, u8),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        any::<usize>().prop_map(Mutation::DeleteLine),
+        any::<usize>().prop_map(Mutation::DuplicateLine),
+        any::<usize>().prop_map(Mutation::Truncate),
+        any::<usize>().prop_map(Mutation::NegateNumber),
+        any::<usize>().prop_map(Mutation::HugeNumber),
+        (any::<usize>(), proptest::collection::vec(any::<u8>(), 1..8))
+            .prop_map(|(a, b)| Mutation::InsertBytes(a, b)),
+        (any::<usize>(), any::<u8>()).prop_map(|(a, b)| Mutation::FlipByte(a, b)),
+    ]
+}
+
+fn apply(text: &str, m: &Mutation) -> Vec<u8> {
+    let lines: Vec<&str> = text.lines().collect();
+    let digits: Vec<usize> = text
+        .char_indices()
+        .filter(|(_, c)| c.is_ascii_digit())
+        .map(|(i, _)| i)
+        .collect();
+    let bytes = text.as_bytes();
+    match m {
+        Mutation::DeleteLine(i) => {
+            let k = i % lines.len();
+            lines
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != k)
+                .map(|(_, l)| *l)
+                .collect::<Vec<_>>()
+                .join("\n")
+                .into_bytes()
+        }
+        Mutation::DuplicateLine(i) => {
+            let k = i % lines.len();
+            let mut out: Vec<&str> = lines.clone();
+            out.insert(k, lines[k]);
+            out.join("\n").into_bytes()
+        }
+        Mutation::Truncate(i) => bytes[..i % bytes.len()].to_vec(),
+        Mutation::NegateNumber(i) => {
+            let at = digits[i % digits.len()];
+            [&bytes[..at], b"-", &bytes[at..]].concat()
+        }
+        Mutation::HugeNumber(i) => {
+            let at = digits[i % digits.len()];
+            [&bytes[..at], b"99999", &bytes[at..]].concat()
+        }
+        Mutation::InsertBytes(i, b) => {
+            let at = i % bytes.len();
+            [&bytes[..at], b.as_slice(), &bytes[at..]].concat()
+        }
+        Mutation::FlipByte(i, b) => {
+            let mut out = bytes.to_vec();
+            let at = i % out.len();
+            out[at] ^= b | 1;
+            out
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    /// Any mutation of a shipped file is either still a valid scenario or a
+    /// located error with a message; parsing never panics.
+    #[test]
+    fn mutated_files_never_panic(site in 0usize..3, mutations in proptest::collection::vec(mutation(), 1..4)) {
+        let mut bytes = BUILTIN[site].1.as_bytes().to_vec();
+        for m in &mutations {
+            let text = String::from_utf8_lossy(&bytes).into_owned();
+            bytes = apply(&text, m);
+        }
+        match parse_bytes(&bytes, "mutated.toml") {
+            Ok(scenario) => prop_assert!(scenario.site.node_count() > 0),
+            Err(e) => {
+                prop_assert!(!e.message.is_empty());
+                prop_assert!(e.to_string().starts_with("mutated.toml"));
+            }
+        }
+    }
+}

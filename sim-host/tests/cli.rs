@@ -1,0 +1,176 @@
+//! The command line: outputs, JSON shape and exit codes.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn sim_host(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args(args)
+        .output()
+        .expect("sim-host runs")
+}
+
+fn temp_file(name: &str, contents: &[u8]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sim-host-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, contents).unwrap();
+    path
+}
+
+#[test]
+fn json_is_repeatable_and_has_the_documented_shape() {
+    let args = [
+        "run",
+        "--scenario",
+        "airport",
+        "--agents",
+        "2",
+        "--incidents",
+        "4",
+        "--seeds",
+        "3..9",
+        "--json",
+    ];
+    let first = sim_host(&args);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert_eq!(first.stdout, sim_host(&args).stdout);
+    let rows: serde_json::Value = serde_json::from_slice(&first.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for row in rows {
+        assert_eq!(row["scenario"], "airport");
+        assert_eq!(row["agents"], 2);
+        assert_eq!(row["incidents"], 4);
+        assert_eq!(row["episodes"], 6);
+        for metric in ["rate_s", "rate_f", "reward", "TE", "IT"] {
+            let m = &row["metrics"][metric];
+            assert!(
+                m["mean"].is_number() && m["ci95"].is_number(),
+                "{metric} in {row}"
+            );
+        }
+        for rate in ["rate_s", "rate_f", "TE", "IT"] {
+            let x = row["metrics"][rate]["mean"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&x));
+        }
+    }
+}
+
+#[test]
+fn table_has_a_row_per_policy() {
+    let out = sim_host(&[
+        "run",
+        "--scenario",
+        "factory",
+        "--policy",
+        "greedy,assignment",
+        "--seeds",
+        "0..4",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("TP") && text.contains("rate_f"));
+    assert!(text.lines().any(|l| l.starts_with("greedy ")));
+    assert!(text.lines().any(|l| l.starts_with("assignment ")));
+    assert!(text.lines().any(|l| l.starts_with("paper greedy")));
+}
+
+#[test]
+fn broken_scenario_exits_2_with_its_place() {
+    let text = sim_host_builtin("storage").replacen("assets = 100", "assets = -100", 1);
+    let path = temp_file("broken.toml", text.as_bytes());
+    let out = sim_host(&["validate", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    let line = text
+        .lines()
+        .position(|l| l.contains("assets = -100"))
+        .unwrap()
+        + 1;
+    assert!(stderr.contains(&format!("broken.toml:{line}:")), "{stderr}");
+    assert!(stderr.contains("area.assets"), "{stderr}");
+
+    let garbage = temp_file("garbage.toml", &[0x89, b'P', b'N', b'G', 0, 0, 0xff]);
+    let out = sim_host(&[
+        "run",
+        "--scenario",
+        garbage.to_str().unwrap(),
+        "--seeds",
+        "0..1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not UTF-8"));
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    for args in [
+        &["run", "--seeds", "5..5"][..],
+        &["run", "--seeds", "x"][..],
+        &["run", "--policy", "nope", "--seeds", "0..1"][..],
+        &["run", "--agents", "20", "--seeds", "0..1"][..],
+        &["run", "--incidents", "1000", "--seeds", "0..1"][..],
+        &["run", "--scenario", "no-such-site", "--seeds", "0..1"][..],
+    ] {
+        let out = sim_host(args);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!out.stderr.is_empty());
+    }
+}
+
+#[test]
+fn render_writes_an_svg() {
+    let path = std::env::temp_dir().join(format!("sim-host-render-{}.svg", std::process::id()));
+    let out = sim_host(&[
+        "render",
+        "--scenario",
+        "factory",
+        "--seed",
+        "2",
+        "--policy",
+        "assignment",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("t = 0") && svg.contains("t = 500"));
+    let _ = std::fs::remove_file(path);
+}
+
+#[test]
+fn scenarios_lists_the_three_sites() {
+    let out = sim_host(&["scenarios"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for (site, size) in [
+        ("storage", "24x36 grid, 224 nodes, 700 steps"),
+        ("factory", "25x32 grid, 40 nodes, 500 steps"),
+        ("airport", "13x21 grid, 31 nodes, 180 steps"),
+    ] {
+        assert!(text.contains(site) && text.contains(size), "{text}");
+    }
+}
+
+fn sim_host_builtin(name: &str) -> String {
+    sim_host::builtin::BUILTIN
+        .iter()
+        .find(|(n, _)| *n == name)
+        .unwrap()
+        .1
+        .to_string()
+}
