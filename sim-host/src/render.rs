@@ -1,6 +1,6 @@
 //! A picture of an episode: a strip of frames of the grid over time, with
 //! nodes coloured by state, the spread edges of burning nodes, pending
-//! assignments and the vehicles' paths so far.
+//! assignments and the vehicles' paths since the previous frame.
 
 use runtime::world::{AssignmentStatus, Cell, NodeState};
 use svg::Document;
@@ -255,10 +255,11 @@ fn draw(
                     .add(Title::new(label)),
             );
         }
-        // Vehicle paths so far and positions.
+        // Vehicle paths since the previous frame, and positions.
+        let since = if k == 0 { 0 } else { picks[k - 1] };
         for v in 0..frame.vehicles.len() {
             let colour = VEHICLE_COLOURS[v % VEHICLE_COLOURS.len()];
-            let points: Vec<String> = history[..=index]
+            let points: Vec<String> = history[since..=index]
                 .iter()
                 .map(|f| {
                     let (x, y) = centre(f.vehicles[v]);
@@ -338,7 +339,7 @@ fn draw(
     }
     legend = legend.add(
         Text::new(
-            "squares: vehicles, lines: their paths; red lines: spread edges of burning nodes",
+            "squares: vehicles, coloured lines: their paths since the previous frame; red lines: spread edges of burning nodes",
         )
         .set("x", gap)
         .set("y", ly + 20.0),

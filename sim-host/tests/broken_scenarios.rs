@@ -197,3 +197,14 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_documented_example_is_valid() {
+    let doc = include_str!("../../docs/SCENARIOS.md");
+    let start = doc.find("```toml\n").expect("an example") + "```toml\n".len();
+    let end = start + doc[start..].find("```").expect("its end");
+    let scenario =
+        parse_str(&doc[start..end], "docs/SCENARIOS.md").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(scenario.site.node_count(), 3);
+    assert_eq!(scenario.assignment_sequence(1).len(), 4);
+}

@@ -138,7 +138,7 @@ fn check_episode(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
     fn invariants_hold(site in 0usize..3, policy in 0usize..3, team in 1usize..=4, seed in any::<u64>()) {
