@@ -8,7 +8,8 @@ use std::ops::Range;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
+use sim_host::Scenario;
 use sim_host::metrics::Summary;
 use sim_host::run::{Progress, run_seeds};
 use sim_host::scenario::check_team;
@@ -29,15 +30,8 @@ struct Cli {
 enum Command {
     /// Run policies over a range of seeds and print every metric as mean and 95% CI.
     Run {
-        /// A built-in site (storage, factory, airport) or a scenario file.
-        #[arg(long, default_value = "storage")]
-        scenario: String,
-        /// Vehicles (default: the site's).
-        #[arg(long)]
-        agents: Option<usize>,
-        /// Initial incidents (default: the site's).
-        #[arg(long)]
-        incidents: Option<usize>,
+        #[command(flatten)]
+        team: Team,
         /// Policies, comma separated (default: all built-in).
         #[arg(long, value_delimiter = ',')]
         policy: Vec<String>,
@@ -57,15 +51,8 @@ enum Command {
     },
     /// Draw one episode as an SVG strip of frames.
     Render {
-        /// A built-in site or a scenario file.
-        #[arg(long, default_value = "storage")]
-        scenario: String,
-        /// Vehicles (default: the site's).
-        #[arg(long)]
-        agents: Option<usize>,
-        /// Initial incidents (default: the site's).
-        #[arg(long)]
-        incidents: Option<usize>,
+        #[command(flatten)]
+        team: Team,
         /// Episode seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -102,6 +89,31 @@ enum Command {
     },
 }
 
+/// The site and the team to run on it.
+#[derive(Args)]
+struct Team {
+    /// A built-in site (storage, factory, airport) or a scenario file.
+    #[arg(long, default_value = "storage")]
+    scenario: String,
+    /// Vehicles (default: the site's).
+    #[arg(long)]
+    agents: Option<usize>,
+    /// Initial incidents (default: the site's).
+    #[arg(long)]
+    incidents: Option<usize>,
+}
+
+impl Team {
+    /// The scenario, vehicles and initial incidents, checked against each other.
+    fn resolve(&self) -> Result<(Scenario, usize, usize), Failure> {
+        let scenario = builtin::resolve(&self.scenario).map_err(bad_input)?;
+        let agents = self.agents.unwrap_or(scenario.default_team.0);
+        let incidents = self.incidents.unwrap_or(scenario.default_team.1);
+        check_team(&scenario, agents, incidents).map_err(bad_input)?;
+        Ok((scenario, agents, incidents))
+    }
+}
+
 fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
     let (a, b) = text
         .split_once("..")
@@ -132,9 +144,11 @@ fn bad_input(message: impl ToString) -> Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let command = cli.command.unwrap_or(Command::Run {
-        scenario: "storage".to_string(),
-        agents: Some(4),
-        incidents: Some(8),
+        team: Team {
+            scenario: "storage".to_string(),
+            agents: Some(4),
+            incidents: Some(8),
+        },
         policy: Vec::new(),
         seeds: 0..50,
         json: false,
@@ -151,17 +165,12 @@ fn main() -> ExitCode {
 fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Run {
-            scenario,
-            agents,
-            incidents,
+            team,
             policy: policies,
             seeds,
             json,
         } => {
-            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
-            let agents = agents.unwrap_or(scenario.default_team.0);
-            let incidents = incidents.unwrap_or(scenario.default_team.1);
-            check_team(&scenario, agents, incidents).map_err(bad_input)?;
+            let (scenario, agents, incidents) = team.resolve()?;
             let policies: Vec<String> = if policies.is_empty() {
                 policy::POLICY_NAMES.iter().map(|s| s.to_string()).collect()
             } else {
@@ -227,18 +236,13 @@ fn execute(command: Command) -> Result<(), Failure> {
             Ok(())
         }
         Command::Render {
-            scenario,
-            agents,
-            incidents,
+            team,
             seed,
             policy: name,
             frames,
             out,
         } => {
-            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
-            let agents = agents.unwrap_or(scenario.default_team.0);
-            let incidents = incidents.unwrap_or(scenario.default_team.1);
-            check_team(&scenario, agents, incidents).map_err(bad_input)?;
+            let (scenario, agents, incidents) = team.resolve()?;
             let mut policy = policy::by_name(&name).map_err(bad_input)?;
             let (svg, metrics) =
                 render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);

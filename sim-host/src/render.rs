@@ -116,6 +116,15 @@ fn draw(
             (f64::from(c.y) + 0.5) * cell_px,
         )
     };
+    let points = |cells: &mut dyn Iterator<Item = Cell>| -> String {
+        let pairs: Vec<String> = cells
+            .map(|c| {
+                let (x, y) = centre(c);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect();
+        pairs.join(" ")
+    };
 
     let summary: Vec<String> = metrics
         .values
@@ -176,16 +185,9 @@ fn draw(
                 }
                 let (ca, cb) = (site.nodes[a.index()].cell, site.nodes[b.index()].cell);
                 let corner = Cell::new(cb.x, ca.y);
-                let points: Vec<String> = [ca, corner, cb]
-                    .iter()
-                    .map(|c| {
-                        let (x, y) = centre(*c);
-                        format!("{x:.1},{y:.1}")
-                    })
-                    .collect();
                 g = g.add(
                     Polyline::new()
-                        .set("points", points.join(" "))
+                        .set("points", points(&mut [ca, corner, cb].into_iter()))
                         .set("fill", "none")
                         .set("stroke", "#d0d0d0")
                         .set("stroke-width", 1),
@@ -259,16 +261,10 @@ fn draw(
         let since = if k == 0 { 0 } else { picks[k - 1] };
         for v in 0..frame.vehicles.len() {
             let colour = VEHICLE_COLOURS[v % VEHICLE_COLOURS.len()];
-            let points: Vec<String> = history[since..=index]
-                .iter()
-                .map(|f| {
-                    let (x, y) = centre(f.vehicles[v]);
-                    format!("{x:.1},{y:.1}")
-                })
-                .collect();
+            let mut trail = history[since..=index].iter().map(|f| f.vehicles[v]);
             g = g.add(
                 Polyline::new()
-                    .set("points", points.join(" "))
+                    .set("points", points(&mut trail))
                     .set("fill", "none")
                     .set("stroke", colour)
                     .set("stroke-opacity", 0.55)

@@ -469,6 +469,31 @@ impl Builder<'_> {
         }
     }
 
+    /// Index of `name` in `names`, or an error naming the known ones.
+    fn lookup(
+        &self,
+        names: &[String],
+        what: &str,
+        name: &Spanned<String>,
+        field: &str,
+    ) -> Result<u8, ScenarioError> {
+        names
+            .iter()
+            .position(|n| n == name.get_ref())
+            .map(|i| i as u8)
+            .ok_or_else(|| {
+                self.error(
+                    Some(name.span()),
+                    field,
+                    format!(
+                        "unknown {what} `{}` (known: {})",
+                        name.get_ref(),
+                        names.join(", ")
+                    ),
+                )
+            })
+    }
+
     fn build(&self, raw: ScenarioFile) -> Result<Scenario, ScenarioError> {
         let width = *raw.grid.width.get_ref();
         let height = *raw.grid.height.get_ref();
@@ -514,22 +539,8 @@ impl Builder<'_> {
         if categories.is_empty() {
             return Err(self.error(None, "category", "at least one [[category]] is needed"));
         }
-        let category_index = |name: &Spanned<String>, field: &str| -> Result<u8, ScenarioError> {
-            category_names
-                .iter()
-                .position(|n| n == name.get_ref())
-                .map(|i| i as u8)
-                .ok_or_else(|| {
-                    self.error(
-                        Some(name.span()),
-                        field,
-                        format!(
-                            "unknown category `{}` (known: {})",
-                            name.get_ref(),
-                            category_names.join(", ")
-                        ),
-                    )
-                })
+        let category_index = |name: &Spanned<String>, field: &str| {
+            self.lookup(&category_names, "category", name, field)
         };
 
         // Areas and nodes: lattice nodes first, area by area, then explicit nodes.
@@ -544,23 +555,8 @@ impl Builder<'_> {
             }
             area_names.push(a.name.get_ref().clone());
         }
-        let area_index = |name: &Spanned<String>, field: &str| -> Result<u8, ScenarioError> {
-            area_names
-                .iter()
-                .position(|n| n == name.get_ref())
-                .map(|i| i as u8)
-                .ok_or_else(|| {
-                    self.error(
-                        Some(name.span()),
-                        field,
-                        format!(
-                            "unknown area `{}` (known: {})",
-                            name.get_ref(),
-                            area_names.join(", ")
-                        ),
-                    )
-                })
-        };
+        let area_index =
+            |name: &Spanned<String>, field: &str| self.lookup(&area_names, "area", name, field);
         let mut nodes: Vec<Node> = Vec::new();
         // Where each node was defined, for error messages.
         let mut node_spans: Vec<(Range<usize>, String)> = Vec::new();
