@@ -524,6 +524,8 @@ impl Site {
 pub struct Assignment {
     /// Node v_k where the work is done.
     pub node: NodeId,
+    /// First step at which the work may be done (the task is released).
+    pub release: u16,
     /// Deadline et_k: the last step at which the work may finish.
     pub deadline: u16,
     /// Value w_k (assets, or bags on the airport site).

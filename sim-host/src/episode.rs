@@ -164,6 +164,11 @@ impl Observation<'_> {
             .filter(|(k, _)| matches!(self.status.get(*k), Some(AssignmentStatus::Pending)))
     }
 
+    /// Pending assignments that are released: the ones that can be served now.
+    pub fn open(&self) -> impl Iterator<Item = (usize, &Assignment)> + '_ {
+        self.pending().filter(|(_, a)| a.release <= self.t)
+    }
+
     /// Route length in cells from where vehicle `v` is to `node`: a vehicle on
     /// a lane first finishes it.
     pub fn distance(&self, v: &VehicleState, node: NodeId) -> u16 {
@@ -205,7 +210,7 @@ impl Observation<'_> {
         match action.kind {
             ActionKind::Serve => {
                 node.state != NodeState::Scrapped
-                    && self.pending().any(|(_, a)| a.node == action.target)
+                    && self.open().any(|(_, a)| a.node == action.target)
             }
             ActionKind::Rescue => node.state == NodeState::Incident,
             ActionKind::Salvage => node.state != NodeState::Scrapped && node.assets > 0,
@@ -501,8 +506,10 @@ impl<'s> Episode<'s> {
     }
 
     fn serve(&mut self, v: usize, node: NodeId) {
+        let t = self.t;
         let pending = (0..self.assignments.len()).find(|&k| {
-            self.assignments[k].node == node && self.status[k] == AssignmentStatus::Pending
+            let a = &self.assignments[k];
+            a.node == node && a.release <= t && self.status[k] == AssignmentStatus::Pending
         });
         let Some(k) = pending.filter(|_| self.nodes[node.index()].state != NodeState::Scrapped)
         else {

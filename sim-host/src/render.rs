@@ -66,7 +66,7 @@ fn snapshot(episode: &Episode<'_>) -> Frame {
     let (assignments, status) = episode.assignments();
     let mut pending = vec![false; episode.nodes().len()];
     for (a, s) in assignments.iter().zip(status) {
-        if *s == AssignmentStatus::Pending {
+        if *s == AssignmentStatus::Pending && a.release <= episode.t() {
             pending[a.node.index()] = true;
         }
     }
@@ -324,7 +324,7 @@ fn draw(
         ("rgb(255,200,0)", "#888", "incident, low"),
         ("rgb(180,0,0)", "#888", "incident, near tau"),
         ("#333333", "#888", "scrapped"),
-        ("white", "#000", "pending assignment (black ring)"),
+        ("white", "#000", "open assignment (black ring)"),
     ] {
         if text.is_empty() {
             continue;

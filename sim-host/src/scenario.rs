@@ -64,7 +64,8 @@ impl Default for RewardWeights {
 pub enum AssignmentPlan {
     /// `per_vehicle` tasks per vehicle over the listed nodes: task k (from 0)
     /// is at `nodes[(k * stride) % len]` with deadline
-    /// `first_deadline + (k / N) * interval`.
+    /// `first_deadline + (k / N) * interval`, released `window` steps before
+    /// its deadline (from step 0 when there is no window).
     Rule {
         /// The primary-assignment nodes.
         nodes: Vec<NodeId>,
@@ -76,6 +77,8 @@ pub enum AssignmentPlan {
         interval: u16,
         /// Step through the node list (coprime with its length spreads tasks).
         stride: u16,
+        /// Steps before its deadline at which a task is released.
+        window: Option<u16>,
     },
     /// A fixed list, the same for every team size.
     Fixed(Vec<Assignment>),
@@ -136,6 +139,7 @@ impl Scenario {
                 first_deadline,
                 interval,
                 stride,
+                window,
             } => {
                 let agents = agents.max(1);
                 let total = (usize::from(*per_vehicle) * agents).min(MAX_ASSIGNMENTS);
@@ -145,8 +149,10 @@ impl Scenario {
                         let round = u16::try_from(k / agents).unwrap_or(u16::MAX);
                         let deadline =
                             first_deadline.saturating_add(round.saturating_mul(*interval));
+                        let release = window.map_or(0, |w| deadline.saturating_sub(w));
                         Some(Assignment {
                             node,
+                            release,
                             deadline,
                             value: self.task_value(node),
                         })
@@ -335,6 +341,8 @@ struct AssignmentSpec {
     #[serde(default)]
     stride: Option<u16>,
     #[serde(default)]
+    window: Option<u16>,
+    #[serde(default)]
     sequence: Option<Spanned<Vec<FixedAssignmentSpec>>>,
 }
 
@@ -342,6 +350,8 @@ struct AssignmentSpec {
 #[serde(deny_unknown_fields)]
 struct FixedAssignmentSpec {
     node: u16,
+    #[serde(default)]
+    release: u16,
     deadline: u16,
     #[serde(default)]
     value: Option<u32>,
@@ -840,6 +850,7 @@ impl Builder<'_> {
                     first_deadline: need(spec.first_deadline, "first_deadline")?,
                     interval: need(spec.interval, "interval")?,
                     stride,
+                    window: spec.window,
                 }
             }
             (None, Some(sequence)) => {
@@ -851,8 +862,16 @@ impl Builder<'_> {
                         &format!("assignments.sequence[{k}].node"),
                     )?;
                     let value = a.value.unwrap_or(nodes[node.index()].assets);
+                    if a.release > a.deadline {
+                        return Err(self.error(
+                            Some(sequence.span()),
+                            format!("assignments.sequence[{k}].release"),
+                            "a task cannot be released after its deadline",
+                        ));
+                    }
                     list.push(Assignment {
                         node,
+                        release: a.release,
                         deadline: a.deadline,
                         value,
                     });

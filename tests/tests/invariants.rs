@@ -88,6 +88,7 @@ fn check_episode(
         for (a, s) in assignments.iter().zip(status) {
             if let AssignmentStatus::Completed { at, .. } = s {
                 assert!(*at <= a.deadline, "completed after its deadline");
+                assert!(*at >= a.release, "completed before its release");
             }
         }
 

@@ -29,6 +29,8 @@ pub struct AssignmentPolicy;
 
 /// Weight units per mean assignment value.
 const VALUE: f64 = 1000.0;
+/// Slack (steps) at which an assignment's urgency bonus has halved.
+const SLACK: f64 = 10.0;
 /// Factor on the weight of a vehicle's current target, against dithering.
 const KEEP: f64 = 1.3;
 /// Steps of spread looked ahead when valuing a rescue.
@@ -108,7 +110,7 @@ impl Policy for AssignmentPolicy {
                             0.0
                         };
                     let value = observation
-                        .pending()
+                        .open()
                         .filter(|(_, a)| a.node == node && a.deadline == c.deadline)
                         .map(|(_, a)| f64::from(a.value))
                         .next()
@@ -141,7 +143,15 @@ impl Policy for AssignmentPolicy {
                             SPREAD_SHARE * caught * f64::from(observation.view[to.index()].assets)
                         })
                         .sum();
-                    let stake = f64::from(view.assets) + pending_value(node) + spread;
+                    // Assets are only lost if the node is destroyed before the
+                    // episode ends; spread damage likewise needs time to land.
+                    let left = f64::from(scenario.steps.saturating_sub(observation.t));
+                    let direct = if f64::from(lasts) < left {
+                        f64::from(view.assets) + pending_value(node)
+                    } else {
+                        0.0
+                    };
+                    let stake = direct + spread * (left / f64::from(scenario.steps));
                     let helpers = busy_rescuers(node);
                     let work = f64::from(params.steps_to_extinguish(view.severity, 1));
                     let deadline = Some(observation.t.saturating_add(lasts));
@@ -204,9 +214,17 @@ impl Policy for AssignmentPolicy {
                     (_, None) => true,
                 };
                 let weight = if feasible && d != u16::MAX {
-                    // Value secured per step spent.
-                    let rate =
-                        VALUE * column.value / mean_value / (f64::from(d) + column.work + 1.0);
+                    // Value secured per step spent; an assignment is worth up
+                    // to twice as much as its slack runs out.
+                    let urgency = match (column.action.kind, column.deadline) {
+                        (ActionKind::Serve, Some(deadline)) => {
+                            1.0 + 1.0 / (1.0 + (f64::from(deadline) - finish).max(0.0) / SLACK)
+                        }
+                        _ => 1.0,
+                    };
+                    let rate = VALUE * urgency * column.value
+                        / mean_value
+                        / (f64::from(d) + column.work + 1.0);
                     let keep = if actions[v] == Some(column.action) {
                         KEEP
                     } else {

@@ -52,7 +52,7 @@ pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Candidate {
     pub action: Action,
-    /// Deadline of the earliest pending assignment there (for an incident
+    /// Deadline of the earliest open assignment there (for an incident
     /// with no assignment: the step it would be destroyed if left alone).
     pub deadline: u16,
     /// Known severity f_i(t) (0 for a normal node).
@@ -61,11 +61,12 @@ pub(crate) struct Candidate {
     pub assets: u32,
 }
 
-/// The valid targets now: one Serve per node with a pending assignment (its
-/// earliest deadline), one Rescue per known incident node.
+/// The valid targets now: one Serve per node with an open (pending and
+/// released) assignment, at its earliest deadline; one Rescue per known
+/// incident node.
 pub(crate) fn candidates(observation: &Observation<'_>) -> Vec<Candidate> {
     let mut earliest: Vec<Option<u16>> = vec![None; observation.view.len()];
-    for (_, a) in observation.pending() {
+    for (_, a) in observation.open() {
         if let Some(slot) = earliest.get_mut(a.node.index()) {
             *slot = Some(slot.map_or(a.deadline, |d| d.min(a.deadline)));
         }
