@@ -9,7 +9,9 @@
 //!
 //! * [`spread`]: the spread probability g_ij = g_j(f_i(t)), the spread matrix
 //!   G* and the superposed ignition probability P_j (Eq. Pj);
-//! * [`features`]: the node vulnerability F_xi (Eq. 5-1).
+//! * [`features`]: the node vulnerability F_xi (Eq. 5-1);
+//! * [`message`] and [`frame`]: what a vehicle receives and sends each step
+//!   (Algorithm 1), in versioned, sequenced, CRC-protected frames.
 //!
 //! The host simulator and the trainer use these same types and functions;
 //! nothing here is copied elsewhere.
@@ -29,6 +31,8 @@
 )]
 
 pub mod features;
+pub mod frame;
+pub mod message;
 pub mod spread;
 pub mod world;
 

@@ -12,6 +12,7 @@
 //! [`WorldError`] instead of panicking.
 
 use heapless::Vec;
+use serde::{Deserialize, Serialize};
 
 /// Most nodes a site may have. Node ids are `0..MAX_NODES`.
 pub const MAX_NODES: usize = 256;
@@ -29,7 +30,7 @@ pub const MAX_ASSIGNMENTS: usize = 1024;
 pub const MAX_GRID_SIDE: u16 = 255;
 
 /// Index of a node of the site, `0..node_count`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct NodeId(pub u16);
 
 impl NodeId {
@@ -76,7 +77,7 @@ impl Cell {
 }
 
 /// Incident state of a node (Def. 1): normal V^n, on incident V^f, scrapped V^s.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum NodeState {
     /// Not touched by an incident (V^n).
     #[default]
@@ -554,7 +555,7 @@ pub enum AssignmentStatus {
 
 /// What a vehicle is told to do at its target node (the paper's action: direct
 /// the agent to a valid node, U = {U_O, U_I}, Eq. action).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum ActionKind {
     /// Do the pending primary assignment at the node (U_O).
     Serve,
@@ -565,7 +566,7 @@ pub enum ActionKind {
 }
 
 /// A decision: which node to go to and what to do there.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Action {
     /// The target node g_i.
     pub target: NodeId,

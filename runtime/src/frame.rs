@@ -1,0 +1,548 @@
+//! Frames: the wire format of every message between a vehicle and its peers.
+//!
+//! A frame is a fixed header, a postcard payload and a CRC, in the spirit of
+//! AUTOSAR E2E protection (profile 4: version, data id, counter, CRC-32P4):
+//!
+//! ```text
+//! offset  size  field
+//! 0       1     format version (PROTOCOL_VERSION)
+//! 1       1     kind (1 = vehicle input, 2 = vehicle output)
+//! 2       1     vehicle id
+//! 3       4     sequence counter, little endian
+//! 7       2     payload length n, little endian
+//! 9       n     payload: the message, postcard-encoded
+//! 9 + n   4     CRC-32/AUTOSAR of bytes 0 .. 9 + n, little endian
+//! ```
+//!
+//! On a byte stream each frame is COBS-encoded and ends with one 0x00 byte
+//! ([`encode_cobs`], [`decode_cobs`]). A [`SequenceGuard`] per sender finds
+//! repeated and reordered frames. Every failure is a [`FrameError`]; nothing
+//! here panics on any input. The full specification is `docs/PROTOCOL.md`.
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+/// Format version written in every frame; a frame of another version is
+/// rejected.
+pub const PROTOCOL_VERSION: u8 = 1;
+/// Header bytes before the payload.
+pub const HEADER_LEN: usize = 9;
+/// CRC bytes after the payload.
+pub const CRC_LEN: usize = 4;
+/// Largest payload a frame may carry.
+pub const MAX_PAYLOAD: usize = 4096;
+/// Largest raw frame.
+pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + CRC_LEN;
+/// Largest COBS-encoded frame, with its 0x00 delimiter.
+pub const MAX_ENCODED: usize = cobs::max_encoding_length(MAX_FRAME) + 1;
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
+
+/// What a frame carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum FrameKind {
+    /// A [`crate::message::VehicleInput`].
+    Input = 1,
+    /// A [`crate::message::VehicleOutput`].
+    Output = 2,
+}
+
+impl FrameKind {
+    fn from_byte(byte: u8) -> Option<Self> {
+        match byte {
+            1 => Some(Self::Input),
+            2 => Some(Self::Output),
+            _ => None,
+        }
+    }
+}
+
+/// The header of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// What the payload is.
+    pub kind: FrameKind,
+    /// The vehicle the message is for (inputs) or from (outputs).
+    pub vehicle: u8,
+    /// The sender's sequence counter.
+    pub seq: u32,
+}
+
+/// Why a frame was not accepted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameError {
+    /// Fewer bytes than the header, length and CRC need.
+    Truncated {
+        /// Bytes received.
+        len: usize,
+    },
+    /// More bytes than the header's payload length says.
+    TrailingBytes {
+        /// Bytes received.
+        len: usize,
+    },
+    /// The CRC does not match: the frame was corrupted.
+    BadChecksum {
+        /// CRC computed over the bytes received.
+        computed: u32,
+        /// CRC carried by the frame.
+        carried: u32,
+    },
+    /// A format version this runtime does not speak.
+    UnsupportedVersion {
+        /// The version in the frame.
+        found: u8,
+    },
+    /// A kind byte that is not a known kind.
+    UnknownKind {
+        /// The kind byte.
+        found: u8,
+    },
+    /// A known kind, but not the one expected here.
+    WrongKind {
+        /// The kind expected.
+        expected: FrameKind,
+        /// The kind received.
+        found: FrameKind,
+    },
+    /// A frame for or from another vehicle.
+    WrongVehicle {
+        /// The vehicle expected.
+        expected: u8,
+        /// The vehicle in the frame.
+        found: u8,
+    },
+    /// The same sequence number again: a repeated (replayed) frame.
+    Repeated {
+        /// Its sequence number.
+        seq: u32,
+    },
+    /// An older sequence number than one already accepted: reordered.
+    Reordered {
+        /// The last accepted sequence number.
+        last: u32,
+        /// The sequence number received.
+        found: u32,
+    },
+    /// The payload does not decode as the expected message.
+    Malformed,
+    /// The message does not fit in [`MAX_PAYLOAD`] bytes or the given buffer.
+    TooLarge,
+    /// The byte stream is not valid COBS.
+    BadEncoding,
+}
+
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            Self::Truncated { len } => write!(f, "truncated frame ({len} bytes)"),
+            Self::TrailingBytes { len } => {
+                write!(f, "frame of {len} bytes is longer than its header says")
+            }
+            Self::BadChecksum { computed, carried } => {
+                write!(
+                    f,
+                    "CRC mismatch: computed {computed:#010x}, frame carries {carried:#010x}"
+                )
+            }
+            Self::UnsupportedVersion { found } => {
+                write!(
+                    f,
+                    "format version {found}, this runtime speaks {PROTOCOL_VERSION}"
+                )
+            }
+            Self::UnknownKind { found } => write!(f, "unknown frame kind {found}"),
+            Self::WrongKind { expected, found } => {
+                write!(f, "expected a {expected:?} frame, got {found:?}")
+            }
+            Self::WrongVehicle { expected, found } => {
+                write!(f, "frame for vehicle {found}, this is vehicle {expected}")
+            }
+            Self::Repeated { seq } => write!(f, "repeated frame (sequence {seq})"),
+            Self::Reordered { last, found } => {
+                write!(f, "reordered frame: sequence {found} after {last}")
+            }
+            Self::Malformed => write!(f, "payload does not decode as the expected message"),
+            Self::TooLarge => write!(f, "message too large for a frame"),
+            Self::BadEncoding => write!(f, "invalid COBS encoding"),
+        }
+    }
+}
+
+impl core::error::Error for FrameError {}
+
+fn read_u32(bytes: &[u8], at: usize) -> Option<u32> {
+    let b = bytes.get(at..at + 4)?;
+    Some(u32::from_le_bytes([
+        *b.first()?,
+        *b.get(1)?,
+        *b.get(2)?,
+        *b.get(3)?,
+    ]))
+}
+
+/// Writes `message` as a raw frame into `out`; returns the frame length.
+pub fn encode<T: Serialize>(
+    header: Header,
+    message: &T,
+    out: &mut [u8],
+) -> Result<usize, FrameError> {
+    let room = out.len().min(MAX_FRAME);
+    if room < HEADER_LEN + CRC_LEN {
+        return Err(FrameError::TooLarge);
+    }
+    let (head, rest) = out.split_at_mut(HEADER_LEN);
+    let payload_room = (room - HEADER_LEN - CRC_LEN).min(rest.len());
+    let payload_buf = rest.get_mut(..payload_room).ok_or(FrameError::TooLarge)?;
+    let n = postcard::to_slice(message, payload_buf)
+        .map_err(|_| FrameError::TooLarge)?
+        .len();
+    let length = u16::try_from(n).map_err(|_| FrameError::TooLarge)?;
+    head.copy_from_slice(&[
+        PROTOCOL_VERSION,
+        header.kind as u8,
+        header.vehicle,
+        header.seq.to_le_bytes()[0],
+        header.seq.to_le_bytes()[1],
+        header.seq.to_le_bytes()[2],
+        header.seq.to_le_bytes()[3],
+        length.to_le_bytes()[0],
+        length.to_le_bytes()[1],
+    ]);
+    let end = HEADER_LEN + n;
+    let crc = CRC.checksum(out.get(..end).ok_or(FrameError::TooLarge)?);
+    out.get_mut(end..end + CRC_LEN)
+        .ok_or(FrameError::TooLarge)?
+        .copy_from_slice(&crc.to_le_bytes());
+    Ok(end + CRC_LEN)
+}
+
+/// Checks a raw frame (length, CRC, version, kind) and decodes its payload.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameError> {
+    let truncated = FrameError::Truncated { len: bytes.len() };
+    if bytes.len() < HEADER_LEN + CRC_LEN {
+        return Err(truncated);
+    }
+    let length = usize::from(u16::from_le_bytes([
+        *bytes.get(7).ok_or(truncated)?,
+        *bytes.get(8).ok_or(truncated)?,
+    ]));
+    let end = HEADER_LEN + length;
+    if bytes.len() < end + CRC_LEN {
+        return Err(truncated);
+    }
+    if bytes.len() > end + CRC_LEN {
+        return Err(FrameError::TrailingBytes { len: bytes.len() });
+    }
+    let carried = read_u32(bytes, end).ok_or(truncated)?;
+    let computed = CRC.checksum(bytes.get(..end).ok_or(truncated)?);
+    if computed != carried {
+        return Err(FrameError::BadChecksum { computed, carried });
+    }
+    let version = *bytes.first().ok_or(truncated)?;
+    if version != PROTOCOL_VERSION {
+        return Err(FrameError::UnsupportedVersion { found: version });
+    }
+    let kind_byte = *bytes.get(1).ok_or(truncated)?;
+    let kind =
+        FrameKind::from_byte(kind_byte).ok_or(FrameError::UnknownKind { found: kind_byte })?;
+    let header = Header {
+        kind,
+        vehicle: *bytes.get(2).ok_or(truncated)?,
+        seq: read_u32(bytes, 3).ok_or(truncated)?,
+    };
+    let payload = bytes.get(HEADER_LEN..end).ok_or(truncated)?;
+    let (message, rest) =
+        postcard::take_from_bytes::<T>(payload).map_err(|_| FrameError::Malformed)?;
+    if !rest.is_empty() {
+        return Err(FrameError::Malformed);
+    }
+    Ok((header, message))
+}
+
+/// Writes `message` as a COBS-encoded frame ending in 0x00 into `out`, using
+/// `scratch` (at least [`MAX_FRAME`] bytes, or as many as the frame needs)
+/// for the raw frame; returns the encoded length.
+pub fn encode_cobs<T: Serialize>(
+    header: Header,
+    message: &T,
+    scratch: &mut [u8],
+    out: &mut [u8],
+) -> Result<usize, FrameError> {
+    let raw_len = encode(header, message, scratch)?;
+    let raw = scratch.get(..raw_len).ok_or(FrameError::TooLarge)?;
+    let n = cobs::try_encode(raw, out).map_err(|_| FrameError::TooLarge)?;
+    let delimiter = out.get_mut(n).ok_or(FrameError::TooLarge)?;
+    *delimiter = 0;
+    Ok(n + 1)
+}
+
+/// Decodes one COBS-encoded frame (with or without its trailing 0x00) using
+/// `scratch` for the raw bytes.
+pub fn decode_cobs<T: DeserializeOwned>(
+    encoded: &[u8],
+    scratch: &mut [u8],
+) -> Result<(Header, T), FrameError> {
+    let body = match encoded.split_last() {
+        Some((0, body)) => body,
+        _ => encoded,
+    };
+    if body.is_empty() {
+        return Err(FrameError::Truncated { len: 0 });
+    }
+    if body.contains(&0) {
+        return Err(FrameError::BadEncoding);
+    }
+    let report = cobs::decode(body, scratch).map_err(|e| match e {
+        cobs::DecodeError::TargetBufTooSmall => FrameError::TooLarge,
+        _ => FrameError::BadEncoding,
+    })?;
+    decode(
+        scratch
+            .get(..report.frame_size())
+            .ok_or(FrameError::TooLarge)?,
+    )
+}
+
+/// Tracks one sender's sequence counter: a frame must carry a number newer
+/// than the last accepted one. Counters wrap: "newer" means ahead by less
+/// than 2^31.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SequenceGuard {
+    last: Option<u32>,
+}
+
+impl SequenceGuard {
+    /// A guard that has accepted nothing yet.
+    pub const fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// Accepts `seq` if it is newer than the last accepted number, and
+    /// returns how many numbers were skipped (frames lost in between).
+    pub fn accept(&mut self, seq: u32) -> Result<u32, FrameError> {
+        let lost = match self.last {
+            None => 0,
+            Some(last) if seq == last => return Err(FrameError::Repeated { seq }),
+            Some(last) => {
+                let ahead = seq.wrapping_sub(last);
+                if ahead >= 1 << 31 {
+                    return Err(FrameError::Reordered { last, found: seq });
+                }
+                ahead - 1
+            }
+        };
+        self.last = Some(seq);
+        Ok(lost)
+    }
+
+    /// The last accepted sequence number.
+    pub fn last(&self) -> Option<u32> {
+        self.last
+    }
+}
+
+/// Receives one kind of frame for one vehicle: checks the frame, its kind,
+/// its vehicle and its sequence number.
+#[derive(Clone, Copy, Debug)]
+pub struct Receiver {
+    kind: FrameKind,
+    vehicle: u8,
+    guard: SequenceGuard,
+}
+
+impl Receiver {
+    /// A receiver of `kind` frames for `vehicle`.
+    pub const fn new(kind: FrameKind, vehicle: u8) -> Self {
+        Self {
+            kind,
+            vehicle,
+            guard: SequenceGuard::new(),
+        }
+    }
+
+    /// Checks a raw frame and returns its message and the number of frames
+    /// lost before it.
+    pub fn receive<T: DeserializeOwned>(&mut self, bytes: &[u8]) -> Result<(T, u32), FrameError> {
+        let (header, message) = decode::<T>(bytes)?;
+        self.check(header)?;
+        let lost = self.guard.accept(header.seq)?;
+        Ok((message, lost))
+    }
+
+    /// Like [`Receiver::receive`] for a COBS-encoded frame.
+    pub fn receive_cobs<T: DeserializeOwned>(
+        &mut self,
+        encoded: &[u8],
+        scratch: &mut [u8],
+    ) -> Result<(T, u32), FrameError> {
+        let (header, message) = decode_cobs::<T>(encoded, scratch)?;
+        self.check(header)?;
+        let lost = self.guard.accept(header.seq)?;
+        Ok((message, lost))
+    }
+
+    fn check(&self, header: Header) -> Result<(), FrameError> {
+        if header.kind != self.kind {
+            return Err(FrameError::WrongKind {
+                expected: self.kind,
+                found: header.kind,
+            });
+        }
+        if header.vehicle != self.vehicle {
+            return Err(FrameError::WrongVehicle {
+                expected: self.vehicle,
+                found: header.vehicle,
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::message::{NodeReport, Position, VehicleInput};
+    use crate::world::{Action, ActionKind, NodeId, NodeState};
+
+    fn input() -> VehicleInput {
+        let mut perceived = heapless::Vec::new();
+        perceived
+            .push(NodeReport {
+                node: NodeId(3),
+                state: NodeState::Incident,
+                severity: 4.5,
+                assets: 100,
+                seen_at: 7,
+            })
+            .unwrap();
+        VehicleInput {
+            t: 7,
+            position: Position {
+                at: NodeId(2),
+                heading: Some(NodeId(3)),
+                travelled: 1,
+                load: 0,
+                work_done: 0,
+                current: Some(Action {
+                    target: NodeId(3),
+                    kind: ActionKind::Rescue,
+                }),
+            },
+            perceived: perceived.clone(),
+            incidents: heapless::Vec::from_slice(&perceived).unwrap(),
+            teammates: heapless::Vec::new(),
+            finished: Default::default(),
+        }
+    }
+
+    fn header(seq: u32) -> Header {
+        Header {
+            kind: FrameKind::Input,
+            vehicle: 2,
+            seq,
+        }
+    }
+
+    #[test]
+    fn a_frame_round_trips_raw_and_cobs() {
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(header(41), &input(), &mut raw).unwrap();
+        let (h, m): (Header, VehicleInput) = decode(&raw[..n]).unwrap();
+        assert_eq!((h, m), (header(41), input()));
+        let mut scratch = [0u8; MAX_FRAME];
+        let mut wire = [0u8; MAX_ENCODED];
+        let n = encode_cobs(header(42), &input(), &mut scratch, &mut wire).unwrap();
+        assert_eq!(wire[n - 1], 0);
+        assert!(!wire[..n - 1].contains(&0));
+        let (h, m): (Header, VehicleInput) = decode_cobs(&wire[..n], &mut scratch).unwrap();
+        assert_eq!((h, m), (header(42), input()));
+    }
+
+    #[test]
+    fn damage_is_detected() {
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(header(1), &input(), &mut raw).unwrap();
+        for cut in 0..n {
+            let e = decode::<VehicleInput>(&raw[..cut]).unwrap_err();
+            assert!(
+                matches!(e, FrameError::Truncated { .. }),
+                "cut at {cut}: {e:?}"
+            );
+        }
+        for i in 0..n {
+            let mut bad = raw;
+            bad[i] ^= 0x10;
+            assert!(
+                decode::<VehicleInput>(&bad[..n]).is_err(),
+                "flip at {i} accepted"
+            );
+        }
+        let mut longer = raw;
+        longer[n] = 9;
+        assert_eq!(
+            decode::<VehicleInput>(&longer[..n + 1]).unwrap_err(),
+            FrameError::TrailingBytes { len: n + 1 }
+        );
+    }
+
+    #[test]
+    fn receiver_rejects_replays_reorders_and_strangers() {
+        let mut rx = Receiver::new(FrameKind::Input, 2);
+        let frame = |h: Header| {
+            let mut raw = [0u8; MAX_FRAME];
+            let n = encode(h, &input(), &mut raw).unwrap();
+            raw[..n].to_vec()
+        };
+        assert_eq!(rx.receive::<VehicleInput>(&frame(header(10))).unwrap().1, 0);
+        assert_eq!(
+            rx.receive::<VehicleInput>(&frame(header(10))).unwrap_err(),
+            FrameError::Repeated { seq: 10 }
+        );
+        assert_eq!(rx.receive::<VehicleInput>(&frame(header(13))).unwrap().1, 2);
+        assert_eq!(
+            rx.receive::<VehicleInput>(&frame(header(12))).unwrap_err(),
+            FrameError::Reordered {
+                last: 13,
+                found: 12
+            }
+        );
+        let other = Header {
+            vehicle: 5,
+            ..header(14)
+        };
+        assert_eq!(
+            rx.receive::<VehicleInput>(&frame(other)).unwrap_err(),
+            FrameError::WrongVehicle {
+                expected: 2,
+                found: 5
+            }
+        );
+        let output = Header {
+            kind: FrameKind::Output,
+            ..header(15)
+        };
+        assert!(matches!(
+            rx.receive::<VehicleInput>(&frame(output)),
+            Err(FrameError::WrongKind { .. })
+        ));
+        // Counters wrap around.
+        let mut guard = SequenceGuard::new();
+        guard.accept(u32::MAX).unwrap();
+        assert_eq!(guard.accept(0), Ok(0));
+    }
+
+    #[test]
+    fn other_versions_are_refused() {
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(header(1), &input(), &mut raw).unwrap();
+        raw[0] = 2;
+        let crc = CRC.checksum(&raw[..n - CRC_LEN]);
+        raw[n - CRC_LEN..n].copy_from_slice(&crc.to_le_bytes());
+        assert_eq!(
+            decode::<VehicleInput>(&raw[..n]).unwrap_err(),
+            FrameError::UnsupportedVersion { found: 2 }
+        );
+    }
+}

@@ -1,0 +1,197 @@
+//! What a vehicle receives and sends each step (Algorithm 1 of the paper).
+//!
+//! Inputs: its perception of nearby nodes, the shared incident set V^f, its
+//! teammates' predicted sets T_{t+1} and next decisions u_{t+1}, the
+//! assignment progress omega_t, and its own position. Outputs: the chosen
+//! target and next move, and its broadcast of T_{t+1}, the V^f changes it saw
+//! and u_{t+1}. The byte layout is in `docs/PROTOCOL.md`; [`crate::frame`]
+//! wraps these in versioned, sequenced, CRC-protected frames.
+
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+use crate::world::{Action, MAX_ASSIGNMENTS, MAX_NODES, MAX_VEHICLES, NodeId, NodeState};
+
+/// Most node observations in one input (local perception).
+pub const MAX_PERCEIVED: usize = 64;
+/// Most entries of the shared incident set carried in one frame.
+pub const MAX_INCIDENTS: usize = MAX_NODES;
+/// Most V^f changes reported in one output.
+pub const MAX_CHANGES: usize = 64;
+
+/// A set of node ids, one bit per node (`MAX_NODES` bits).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NodeSet(pub [u32; MAX_NODES / 32]);
+
+impl NodeSet {
+    /// Adds `node`; ids out of range are ignored.
+    pub fn insert(&mut self, node: NodeId) {
+        if let Some(word) = self.0.get_mut(node.index() / 32) {
+            *word |= 1 << (node.index() % 32);
+        }
+    }
+
+    /// Whether `node` is in the set (false out of range).
+    pub fn contains(&self, node: NodeId) -> bool {
+        self.0
+            .get(node.index() / 32)
+            .is_some_and(|word| word & (1 << (node.index() % 32)) != 0)
+    }
+
+    /// Number of members.
+    pub fn len(&self) -> usize {
+        self.0.iter().map(|w| w.count_ones() as usize).sum()
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.0.iter().all(|w| *w == 0)
+    }
+
+    /// The union of two sets.
+    pub fn union(&self, other: &NodeSet) -> NodeSet {
+        let mut out = *self;
+        for (a, b) in out.0.iter_mut().zip(other.0.iter()) {
+            *a |= *b;
+        }
+        out
+    }
+}
+
+/// A set of assignment indices, one bit per assignment
+/// (`MAX_ASSIGNMENTS` bits): the finished part of omega_t.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AssignmentSet(pub [u32; MAX_ASSIGNMENTS / 32]);
+
+impl AssignmentSet {
+    /// Adds assignment `k`; indices out of range are ignored.
+    pub fn insert(&mut self, k: usize) {
+        if let Some(word) = self.0.get_mut(k / 32) {
+            *word |= 1 << (k % 32);
+        }
+    }
+
+    /// Whether assignment `k` is in the set (false out of range).
+    pub fn contains(&self, k: usize) -> bool {
+        self.0
+            .get(k / 32)
+            .is_some_and(|word| word & (1 << (k % 32)) != 0)
+    }
+}
+
+/// What is known of one node: its state, severity and assets, and when.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NodeReport {
+    /// The node.
+    pub node: NodeId,
+    /// Its state.
+    pub state: NodeState,
+    /// Its severity f_i(t).
+    pub severity: f32,
+    /// Its asset count w_i.
+    pub assets: u32,
+    /// The step at which it was seen.
+    pub seen_at: u16,
+}
+
+/// Where the vehicle is and what it is doing (its own sensors).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Position {
+    /// Last node reached.
+    pub at: NodeId,
+    /// Next node when on a lane.
+    pub heading: Option<NodeId>,
+    /// Cells travelled along the lane.
+    pub travelled: u16,
+    /// Assets carried for a salvage.
+    pub load: u32,
+    /// Steps of work done for the current decision.
+    pub work_done: u16,
+    /// The decision being carried out.
+    pub current: Option<Action>,
+}
+
+/// What a teammate broadcast last step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TeammateReport {
+    /// The teammate's vehicle id.
+    pub vehicle: u8,
+    /// Its position (last node reached).
+    pub at: NodeId,
+    /// Its next decision u_{t+1}.
+    pub decision: Option<Action>,
+    /// Its predicted set T_{t+1}.
+    pub predicted: NodeSet,
+}
+
+/// A vehicle's inputs for one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VehicleInput {
+    /// The step these inputs are for.
+    pub t: u16,
+    /// The vehicle's own position and decision.
+    pub position: Position,
+    /// Nodes within its perception radius, as seen now.
+    pub perceived: Vec<NodeReport, MAX_PERCEIVED>,
+    /// The shared incident set V^f as the team knows it (incident and
+    /// scrapped nodes).
+    pub incidents: Vec<NodeReport, MAX_INCIDENTS>,
+    /// Teammates' broadcasts.
+    pub teammates: Vec<TeammateReport, { MAX_VEHICLES - 1 }>,
+    /// omega_t: assignments completed or failed so far.
+    pub finished: AssignmentSet,
+}
+
+/// Why a decision was taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DecisionReason {
+    /// The learned policy chose it.
+    Policy,
+    /// The safe rule chose it because the inputs were stale (older than the
+    /// step the runtime expected).
+    StaleInput,
+    /// The safe rule chose it because the inputs were invalid (an id out of
+    /// range, a position off the graph, a severity that is not a number).
+    InvalidInput,
+    /// The safe rule chose it because the step budget would be exceeded.
+    OverBudget,
+    /// The vehicle carries a salvage load and keeps delivering it.
+    Delivering,
+}
+
+/// A vehicle's outputs for one step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VehicleOutput {
+    /// The step these outputs are for.
+    pub t: u16,
+    /// The chosen target and what to do there (g_i), if any.
+    pub decision: Option<Action>,
+    /// The next node to drive to (the next move), if the vehicle moves.
+    pub next: Option<NodeId>,
+    /// Why this decision.
+    pub reason: DecisionReason,
+    /// The predicted set T_{t+1} to broadcast.
+    pub predicted: NodeSet,
+    /// V^f changes this vehicle saw, to broadcast.
+    pub changes: Vec<NodeReport, MAX_CHANGES>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sets_hold_their_members() {
+        let mut s = NodeSet::default();
+        s.insert(NodeId(0));
+        s.insert(NodeId(255));
+        s.insert(NodeId(256));
+        assert!(s.contains(NodeId(0)) && s.contains(NodeId(255)));
+        assert!(!s.contains(NodeId(1)) && !s.contains(NodeId(256)));
+        assert_eq!(s.len(), 2);
+        let mut a = AssignmentSet::default();
+        a.insert(1023);
+        a.insert(5000);
+        assert!(a.contains(1023) && !a.contains(1022) && !a.contains(5000));
+    }
+}
