@@ -33,7 +33,9 @@
 pub mod features;
 pub mod frame;
 pub mod message;
+pub mod predictor;
 pub mod spread;
+pub mod weights;
 pub mod world;
 
 pub use world::{

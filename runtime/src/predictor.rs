@@ -1,0 +1,349 @@
+//! The GRU incident predictor (Sec. V-B): per node, the four features go
+//! through a GRU cell whose weights are shared by all nodes, and a 1 x H
+//! head maps the node's hidden state to the probability of an incident at
+//! t+1. Nodes above the threshold form T_{t+1}.
+//!
+//! Gate equations (reset r, update z, new n; the order of the weight rows):
+//!
+//! ```text
+//! r  = sigmoid(W_r x + b_ir + U_r h + b_hr)
+//! z  = sigmoid(W_z x + b_iz + U_z h + b_hz)
+//! n  = tanh(W_n x + b_in + r * (U_n h + b_hn))
+//! h' = (1 - z) * n + z * h
+//! p  = sigmoid(c . h' + b_c)
+//! ```
+//!
+//! Integer kernels: int8 inputs (scale `input`), int8 weights (per-tensor
+//! scales), int8 hidden state (scale 1/127), i32 accumulation; the gate
+//! non-linearities read a 257-point table of sigmoid and tanh over [-8, 8]
+//! (made once with `libm`) with linear interpolation. Everything is `f32`
+//! and integer arithmetic in a fixed order, so host and target agree bit for
+//! bit. [`FloatGru`] is the f32 reference of the same network.
+
+use crate::features::FEATURES;
+use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruQuantization, GruWeights, Provenance};
+use crate::world::MAX_NODES;
+
+/// Scale of the int8 hidden state: h = h_q / 127.
+pub const HIDDEN_SCALE: f32 = 1.0 / 127.0;
+const LUT_HALF_RANGE: f32 = 8.0;
+const LUT_STEPS_PER_UNIT: f32 = 16.0;
+const LUT_POINTS: usize = 257;
+
+/// A function tabulated on [-8, 8] in steps of 1/16, read with linear
+/// interpolation and clamped outside.
+#[derive(Clone, Debug, PartialEq)]
+struct Table {
+    values: [f32; LUT_POINTS],
+}
+
+impl Table {
+    fn new(f: fn(f32) -> f32) -> Self {
+        let mut values = [0.0; LUT_POINTS];
+        for (i, v) in values.iter_mut().enumerate() {
+            *v = f(i as f32 / LUT_STEPS_PER_UNIT - LUT_HALF_RANGE);
+        }
+        Self { values }
+    }
+
+    #[inline]
+    fn eval(&self, x: f32) -> f32 {
+        // NaN clamps to the lower end.
+        let pos = ((x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT).clamp(0.0, (LUT_POINTS - 1) as f32);
+        let pos = if pos.is_nan() { 0.0 } else { pos };
+        let i = (pos as usize).min(LUT_POINTS - 2);
+        let frac = pos - i as f32;
+        let a = self.values.get(i).copied().unwrap_or(0.0);
+        let b = self.values.get(i + 1).copied().unwrap_or(a);
+        a + (b - a) * frac
+    }
+}
+
+/// sigmoid(x) = 1 / (1 + exp(-x)), with `libm`.
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + libm::expf(-x))
+}
+
+fn tanh(x: f32) -> f32 {
+    libm::tanhf(x)
+}
+
+fn quantize(x: f32, scale: f32) -> i8 {
+    libm::roundf(x / scale).clamp(-127.0, 127.0) as i8
+}
+
+/// The predictor: weights, one hidden state per node, and the gate tables.
+#[derive(Clone, Debug)]
+pub struct Predictor {
+    weights: GruWeights,
+    hidden: [[i8; GRU_HIDDEN]; MAX_NODES],
+    sigmoid: Table,
+    tanh: Table,
+}
+
+impl Predictor {
+    /// A predictor with zero hidden state.
+    pub fn new(weights: GruWeights) -> Self {
+        Self {
+            weights,
+            hidden: [[0; GRU_HIDDEN]; MAX_NODES],
+            sigmoid: Table::new(sigmoid),
+            tanh: Table::new(tanh),
+        }
+    }
+
+    /// The weights in use.
+    pub fn weights(&self) -> &GruWeights {
+        &self.weights
+    }
+
+    /// Forgets every node's hidden state (a new episode).
+    pub fn reset(&mut self) {
+        self.hidden = [[0; GRU_HIDDEN]; MAX_NODES];
+    }
+
+    /// The int8 hidden state of node `i` (zeros out of range).
+    pub fn hidden(&self, i: usize) -> [i8; GRU_HIDDEN] {
+        self.hidden.get(i).copied().unwrap_or([0; GRU_HIDDEN])
+    }
+
+    /// One step for every node: reads the feature rows, updates the hidden
+    /// states, writes each node's probability to `out` (as many as all three
+    /// of `features`, `out` and [`MAX_NODES`] hold).
+    ///
+    /// Cost per node: 3H(4 + H) + H multiply-adds and 3H + 1 table reads.
+    pub fn step(&mut self, features: &[[f32; FEATURES]], out: &mut [f32]) {
+        let w = &self.weights;
+        let q = w.quantization;
+        let input_scale = q.input * q.input_weights;
+        let recurrent_scale = HIDDEN_SCALE * q.recurrent_weights;
+        let head_scale = HIDDEN_SCALE * q.head;
+        for ((x, p), h) in features
+            .iter()
+            .zip(out.iter_mut())
+            .zip(self.hidden.iter_mut())
+        {
+            let xq: [i8; GRU_INPUTS] =
+                core::array::from_fn(|k| quantize(x.get(k).copied().unwrap_or(0.0), q.input));
+            let mut pre_x = [0.0f32; GRU_GATES];
+            let mut pre_h = [0.0f32; GRU_GATES];
+            for (g, (px, ph)) in pre_x.iter_mut().zip(pre_h.iter_mut()).enumerate() {
+                let (wx, uh) = (w.input_weights.get(g), w.recurrent_weights.get(g));
+                let ax: i32 = wx.map_or(0, |row| {
+                    row.iter()
+                        .zip(xq.iter())
+                        .map(|(a, b)| i32::from(*a) * i32::from(*b))
+                        .sum()
+                });
+                let ah: i32 = uh.map_or(0, |row| {
+                    row.iter()
+                        .zip(h.iter())
+                        .map(|(a, b)| i32::from(*a) * i32::from(*b))
+                        .sum()
+                });
+                *px = (ax + w.input_bias.get(g).copied().unwrap_or(0)) as f32 * input_scale;
+                *ph = (ah + w.recurrent_bias.get(g).copied().unwrap_or(0)) as f32 * recurrent_scale;
+            }
+            let mut next = [0i8; GRU_HIDDEN];
+            for (j, slot) in next.iter_mut().enumerate() {
+                let at = |g: usize| {
+                    (
+                        pre_x.get(g).copied().unwrap_or(0.0),
+                        pre_h.get(g).copied().unwrap_or(0.0),
+                    )
+                };
+                let (xr, hr) = at(j);
+                let (xz, hz) = at(GRU_HIDDEN + j);
+                let (xn, hn) = at(2 * GRU_HIDDEN + j);
+                let r = self.sigmoid.eval(xr + hr);
+                let z = self.sigmoid.eval(xz + hz);
+                let n = self.tanh.eval(xn + r * hn);
+                let old = f32::from(h.get(j).copied().unwrap_or(0)) * HIDDEN_SCALE;
+                *slot = quantize((1.0 - z) * n + z * old, HIDDEN_SCALE);
+            }
+            *h = next;
+            let acc: i32 = w
+                .head
+                .iter()
+                .zip(next.iter())
+                .map(|(a, b)| i32::from(*a) * i32::from(*b))
+                .sum();
+            *p = self.sigmoid.eval((acc + w.head_bias) as f32 * head_scale);
+        }
+    }
+}
+
+/// The same network in f32: the reference the int8 kernels are checked
+/// against, and what a trainer fits before quantizing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FloatGru {
+    /// W, rows reset, update, new.
+    pub input_weights: [[f32; GRU_INPUTS]; GRU_GATES],
+    /// U.
+    pub recurrent_weights: [[f32; GRU_HIDDEN]; GRU_GATES],
+    /// b_i.
+    pub input_bias: [f32; GRU_GATES],
+    /// b_h.
+    pub recurrent_bias: [f32; GRU_GATES],
+    /// The head c.
+    pub head: [f32; GRU_HIDDEN],
+    /// The head bias b_c.
+    pub head_bias: f32,
+}
+
+impl FloatGru {
+    /// One step of one node: updates `h`, returns the probability.
+    pub fn step(&self, x: &[f32; GRU_INPUTS], h: &mut [f32; GRU_HIDDEN]) -> f32 {
+        let dot =
+            |row: &[f32], v: &[f32]| row.iter().zip(v.iter()).map(|(a, b)| a * b).sum::<f32>();
+        let pre = |g: usize| {
+            let wx = self.input_weights.get(g).map_or(0.0, |row| dot(row, x));
+            let uh = self.recurrent_weights.get(g).map_or(0.0, |row| dot(row, h));
+            (
+                wx + self.input_bias.get(g).copied().unwrap_or(0.0),
+                uh + self.recurrent_bias.get(g).copied().unwrap_or(0.0),
+            )
+        };
+        let mut next = [0.0f32; GRU_HIDDEN];
+        for (j, slot) in next.iter_mut().enumerate() {
+            let (xr, hr) = pre(j);
+            let (xz, hz) = pre(GRU_HIDDEN + j);
+            let (xn, hn) = pre(2 * GRU_HIDDEN + j);
+            let r = sigmoid(xr + hr);
+            let z = sigmoid(xz + hz);
+            let n = tanh(xn + r * hn);
+            *slot = (1.0 - z) * n + z * h.get(j).copied().unwrap_or(0.0);
+        }
+        *h = next;
+        sigmoid(dot(&self.head, &next) + self.head_bias)
+    }
+
+    /// Quantizes to int8 with per-tensor scales (largest magnitude maps to
+    /// 127); inputs are taken to lie in [-1, 1] (scale 1/127).
+    pub fn quantize(
+        &self,
+        provenance: Provenance,
+        threshold: f32,
+        assets_scale: f32,
+    ) -> GruWeights {
+        let scale_of = |values: &mut dyn Iterator<Item = f32>| {
+            let max = values.fold(0.0f32, |m, v| m.max(v.abs()));
+            if max > 0.0 { max / 127.0 } else { 1.0 }
+        };
+        let input = 1.0 / 127.0;
+        let sw = scale_of(&mut self.input_weights.iter().flatten().copied());
+        let su = scale_of(&mut self.recurrent_weights.iter().flatten().copied());
+        let sc = scale_of(&mut self.head.iter().copied());
+        let bias = |b: f32, scale: f32| libm::roundf(b / scale) as i32;
+        GruWeights {
+            provenance,
+            quantization: GruQuantization {
+                input,
+                input_weights: sw,
+                recurrent_weights: su,
+                head: sc,
+            },
+            threshold,
+            assets_scale,
+            input_weights: self.input_weights.map(|row| row.map(|v| quantize(v, sw))),
+            recurrent_weights: self
+                .recurrent_weights
+                .map(|row| row.map(|v| quantize(v, su))),
+            input_bias: self.input_bias.map(|b| bias(b, input * sw)),
+            recurrent_bias: self.recurrent_bias.map(|b| bias(b, HIDDEN_SCALE * su)),
+            head: self.head.map(|v| quantize(v, sc)),
+            head_bias: bias(self.head_bias, HIDDEN_SCALE * sc),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::weights::WeightKind;
+
+    fn float_model(seed: u32) -> FloatGru {
+        // A small deterministic generator: weights in [-1.5, 1.5].
+        let mut state = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state % 3001) as f32 / 1000.0 - 1.5
+        };
+        FloatGru {
+            input_weights: core::array::from_fn(|_| core::array::from_fn(|_| next())),
+            recurrent_weights: core::array::from_fn(|_| core::array::from_fn(|_| next())),
+            input_bias: core::array::from_fn(|_| next() * 0.5),
+            recurrent_bias: core::array::from_fn(|_| next() * 0.5),
+            head: core::array::from_fn(|_| next() * 2.0),
+            head_bias: next(),
+        }
+    }
+
+    fn provenance() -> Provenance {
+        Provenance {
+            kind: WeightKind::Untrained,
+            seed: 0,
+            episodes: 0,
+            wall_seconds: 0,
+            commit: heapless::String::new(),
+            note: heapless::String::new(),
+        }
+    }
+
+    #[test]
+    fn tables_match_libm() {
+        let s = Table::new(sigmoid);
+        let t = Table::new(tanh);
+        let mut worst = (0.0f32, 0.0f32);
+        for i in -1000..=1000 {
+            let x = i as f32 / 100.0;
+            worst.0 = worst.0.max((s.eval(x) - sigmoid(x)).abs());
+            worst.1 = worst.1.max((t.eval(x) - tanh(x)).abs());
+        }
+        // Interpolation error h^2/8 max|f''| plus the clamp beyond +-8.
+        assert!(worst.0 < 4e-4, "sigmoid table error {}", worst.0);
+        assert!(worst.1 < 5e-4, "tanh table error {}", worst.1);
+        assert_eq!(s.eval(f32::NAN), s.eval(-8.0));
+    }
+
+    /// The int8 predictor follows the f32 reference over 50 steps of varied
+    /// inputs within 0.03 in probability (int8 weights and hidden state,
+    /// table gates).
+    #[test]
+    fn int8_kernels_follow_the_f32_reference() {
+        for seed in 1..6 {
+            let float = float_model(seed);
+            let mut predictor = Predictor::new(float.quantize(provenance(), 0.5, 100.0));
+            let mut h = [0.0f32; GRU_HIDDEN];
+            let mut worst = 0.0f32;
+            for t in 0..50 {
+                let x = [
+                    (t % 7) as f32 / 7.0,
+                    0.8,
+                    ((t * 3) % 5) as f32 / 5.0,
+                    libm::sinf(t as f32 * 0.3).abs(),
+                ];
+                let reference = float.step(&x, &mut h);
+                let mut p = [0.0f32; 1];
+                predictor.step(&[x], &mut p);
+                worst = worst.max((p[0] - reference).abs());
+                assert!((0.0..=1.0).contains(&p[0]));
+            }
+            assert!(worst < 0.03, "seed {seed}: worst probability error {worst}");
+        }
+    }
+
+    #[test]
+    fn nodes_keep_separate_hidden_states() {
+        let mut predictor = Predictor::new(float_model(9).quantize(provenance(), 0.5, 100.0));
+        let rows = [[1.0, 0.8, 1.0, 1.0], [0.0, 0.8, 1.0, 0.0]];
+        let mut p = [0.0f32; 2];
+        predictor.step(&rows, &mut p);
+        predictor.step(&rows, &mut p);
+        assert_ne!(predictor.hidden(0), predictor.hidden(1));
+        predictor.reset();
+        assert_eq!(predictor.hidden(0), [0; GRU_HIDDEN]);
+    }
+}
