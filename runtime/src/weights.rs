@@ -222,7 +222,7 @@ impl GruWeights {
         ]
         .into_iter()
         .all(positive);
-        if !scales_ok || !(file.threshold > 0.0 && file.threshold < 1.0) {
+        if !(scales_ok && file.threshold > 0.0 && file.threshold < 1.0) {
             return Err(WeightError::BadParameter);
         }
         Ok(Self {
