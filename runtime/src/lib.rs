@@ -30,10 +30,15 @@
     )
 )]
 
+pub mod actor;
+pub mod candidates;
+pub mod decision;
 pub mod features;
 pub mod frame;
 pub mod message;
+pub mod mission;
 pub mod predictor;
+pub mod route;
 pub mod spread;
 pub mod weights;
 pub mod world;

@@ -30,6 +30,10 @@ pub const GRU_FORMAT_VERSION: u16 = 1;
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
+/// The default predictor weights embedded in the runtime
+/// (`models/gru.bin`); their header says how they were made.
+pub const DEFAULT_GRU: &[u8] = include_bytes!("../models/gru.bin");
+
 /// How a set of weights came to be. Anything but `Trained` must never be
 /// presented as trained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -181,6 +185,11 @@ fn positive(x: f32) -> bool {
 }
 
 impl GruWeights {
+    /// The embedded default weights ([`DEFAULT_GRU`]).
+    pub fn embedded() -> Result<Self, WeightError> {
+        Self::from_bytes(DEFAULT_GRU)
+    }
+
     /// Reads and checks a weight file.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, WeightError> {
         let split = bytes.len().checked_sub(4).ok_or(WeightError::Truncated)?;

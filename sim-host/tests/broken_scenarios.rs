@@ -136,6 +136,10 @@ fn apply(text: &str, m: &Mutation) -> Vec<u8> {
         .map(|(i, _)| i)
         .collect();
     let bytes = text.as_bytes();
+    if lines.is_empty() || digits.is_empty() || bytes.is_empty() {
+        // Nothing left to mutate in this way; keep the text.
+        return bytes.to_vec();
+    }
     match m {
         Mutation::DeleteLine(i) => {
             let k = i % lines.len();

@@ -3,10 +3,12 @@
 
 mod assignment;
 mod greedy;
+pub mod onboard;
 mod urgency;
 
 pub use assignment::AssignmentPolicy;
 pub use greedy::GreedyPolicy;
+pub use onboard::RuntimePolicy;
 pub use urgency::UrgencyPolicy;
 
 use runtime::world::{Action, ActionKind, NodeId};
@@ -32,8 +34,12 @@ pub trait Policy: Send {
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]);
 }
 
-/// Every built-in policy name, in the order the comparison prints them.
+/// Every built-in baseline, in the order the comparison prints them.
 pub const POLICY_NAMES: &[&str] = &["greedy", "urgency", "assignment"];
+
+/// The policies run by the on-vehicle runtime: with its predictor's output
+/// in the actor's features, and without.
+pub const RUNTIME_POLICY_NAMES: &[&str] = &["runtime", "runtime-nopred"];
 
 /// A fresh policy by name.
 pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
@@ -41,9 +47,12 @@ pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
         "greedy" => Ok(Box::new(GreedyPolicy)),
         "urgency" => Ok(Box::new(UrgencyPolicy::default())),
         "assignment" => Ok(Box::new(AssignmentPolicy)),
+        "runtime" => Ok(Box::new(RuntimePolicy::embedded(true)?)),
+        "runtime-nopred" => Ok(Box::new(RuntimePolicy::embedded(false)?)),
         other => Err(format!(
-            "unknown policy `{other}` (known: {})",
-            POLICY_NAMES.join(", ")
+            "unknown policy `{other}` (known: {}, {})",
+            POLICY_NAMES.join(", "),
+            RUNTIME_POLICY_NAMES.join(", ")
         )),
     }
 }

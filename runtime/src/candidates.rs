@@ -1,0 +1,310 @@
+//! The candidate targets a vehicle may choose from, and the feature row the
+//! actor scores for each.
+//!
+//! The paper's action directs a vehicle to a valid node: a pending primary
+//! assignment (serve) or an incident node (rescue, or salvage of its assets).
+//! One set of actor weights serves every site because the actor scores each
+//! candidate from its own features with shared weights; at most
+//! [`MAX_CANDIDATES`] candidates are scored, the nearest ones.
+//!
+//! Feature row (all about [0, 1] or [-1, 1]):
+//!
+//! | index | feature |
+//! |---|---|
+//! | 0, 1, 2 | kind: serve, rescue, salvage (one-hot) |
+//! | 3 | route distance / (grid width + height) |
+//! | 4 | slack / 100, clamped to [-1, 1]: serve: deadline - t - d - Delta t; rescue and salvage: steps to destruction - d |
+//! | 5 | severity f / tau |
+//! | 6 | assets, min(1, w / assets_scale) |
+//! | 7 | value: the assignment's (serve) or the node's pending assignments' (rescue, salvage), min(1, v / assets_scale) |
+//! | 8 | predicted probability of an incident at the node at t+1 (0 without prediction) |
+//! | 9 | predicted spread: min(1, sum over G' out-neighbours of p_j w_j / assets_scale) (0 without prediction) |
+//! | 10 | 1 if a teammate's predicted set T_{t+1} holds the node (0 without prediction) |
+//! | 11 | teammates heading for the node, / 2, clamped to 1 |
+//! | 12 | 1 if it is the vehicle's current decision |
+//! | 13 | share of the episode left, (t_max - t) / t_max |
+//! | 14 | work: steps at the node / 100, clamped to 1 (rescue: to put it out alone) |
+//! | 15 | known incidents / nodes |
+
+use heapless::Vec;
+
+use crate::message::{AssignmentSet, NodeSet};
+use crate::mission::Mission;
+use crate::route::Routes;
+use crate::world::{Action, ActionKind, MAX_VEHICLES, Node, NodeId, NodeState};
+
+/// Features per candidate.
+pub const ACTOR_FEATURES: usize = 16;
+/// Most candidates scored per decision.
+pub const MAX_CANDIDATES: usize = 32;
+
+/// One candidate and its feature row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Where to go and what to do.
+    pub action: Action,
+    /// Route length to it.
+    pub distance: u16,
+    /// The actor's input row.
+    pub features: [f32; ACTOR_FEATURES],
+}
+
+/// What the candidate features are computed from.
+pub struct Context<'a> {
+    /// The site and its rules.
+    pub mission: &'a Mission,
+    /// The vehicle's view of every node.
+    pub view: &'a [Node],
+    /// omega_t: finished assignments.
+    pub finished: &'a AssignmentSet,
+    /// The step.
+    pub t: u16,
+    /// Routes from the vehicle.
+    pub routes: &'a Routes,
+    /// Predicted probability per node (ignored without prediction).
+    pub predicted: &'a [f32],
+    /// Union of the teammates' predicted sets.
+    pub team_predicted: &'a NodeSet,
+    /// This vehicle's id.
+    pub vehicle: u8,
+    /// Teammates' next decisions, indexed by vehicle id (own slot `None`).
+    pub teammates: &'a TeamDecisions,
+    /// The vehicle's current decision.
+    pub current: Option<Action>,
+    /// Whether the prediction features are used (P-MADDPG) or zero (MADDPG).
+    pub use_prediction: bool,
+    /// Assets that map to feature value 1.
+    pub assets_scale: f32,
+}
+
+impl Context<'_> {
+    fn node(&self, id: NodeId) -> Option<&Node> {
+        self.view.get(id.index())
+    }
+
+    /// Index and assignment of the earliest-deadline open assignment at `node`.
+    fn open_assignment(&self, node: NodeId) -> Option<(usize, u16, u32)> {
+        self.mission
+            .assignments
+            .iter()
+            .enumerate()
+            .filter(|(k, a)| {
+                a.node == node
+                    && a.release <= self.t
+                    && a.deadline >= self.t
+                    && !self.finished.contains(*k)
+            })
+            .map(|(k, a)| (k, a.deadline, a.value))
+            .min_by_key(|(_, deadline, _)| *deadline)
+    }
+
+    fn pending_value(&self, node: NodeId) -> u32 {
+        self.mission
+            .assignments
+            .iter()
+            .enumerate()
+            .filter(|(k, a)| a.node == node && a.deadline >= self.t && !self.finished.contains(*k))
+            .map(|(_, a)| a.value)
+            .fold(0u32, u32::saturating_add)
+    }
+
+    /// Whether `action` is valid in this view (the rules of the simulator).
+    pub fn is_valid(&self, action: &Action) -> bool {
+        let Some(node) = self.node(action.target) else {
+            return false;
+        };
+        match action.kind {
+            ActionKind::Serve => {
+                node.state != NodeState::Scrapped && self.open_assignment(action.target).is_some()
+            }
+            ActionKind::Rescue => node.state == NodeState::Incident,
+            ActionKind::Salvage => node.state != NodeState::Scrapped && node.assets > 0,
+        }
+    }
+
+    fn features(
+        &self,
+        action: Action,
+        distance: u16,
+        known_incidents: usize,
+    ) -> [f32; ACTOR_FEATURES] {
+        let mission = self.mission;
+        let site = &mission.site;
+        let params = &mission.incident;
+        let node = self.node(action.target).copied().unwrap_or_default();
+        let scale = if self.assets_scale > 0.0 {
+            self.assets_scale
+        } else {
+            1.0
+        };
+        let d = f32::from(distance);
+        let (slack, value, work) = match action.kind {
+            ActionKind::Serve => {
+                let (_, deadline, value) = self
+                    .open_assignment(action.target)
+                    .unwrap_or((0, self.t, 0));
+                let slack =
+                    f32::from(deadline) - f32::from(self.t) - d - f32::from(mission.service_steps);
+                (slack, value as f32, f32::from(mission.service_steps))
+            }
+            ActionKind::Rescue => {
+                let lasts = f32::from(params.steps_to_destruction(node.severity));
+                let work = f32::from(params.steps_to_extinguish(node.severity, 1));
+                (lasts - d, self.pending_value(action.target) as f32, work)
+            }
+            ActionKind::Salvage => {
+                let lasts = f32::from(params.steps_to_destruction(node.severity));
+                (
+                    lasts - d,
+                    self.pending_value(action.target) as f32,
+                    f32::from(2 * mission.load_steps),
+                )
+            }
+        };
+        let (p, spread, team) = if self.use_prediction {
+            let p = self
+                .predicted
+                .get(action.target.index())
+                .copied()
+                .unwrap_or(0.0);
+            let spread: f32 = site
+                .spread
+                .out_edges(action.target)
+                .iter()
+                .filter(|(to, _)| self.node(*to).is_some_and(|n| n.state == NodeState::Normal))
+                .map(|(to, _)| {
+                    let w = self.node(*to).map_or(0.0, |n| n.assets as f32);
+                    self.predicted.get(to.index()).copied().unwrap_or(0.0) * w / scale
+                })
+                .sum();
+            (
+                p,
+                spread.min(1.0),
+                if self.team_predicted.contains(action.target) {
+                    1.0
+                } else {
+                    0.0
+                },
+            )
+        } else {
+            (0.0, 0.0, 0.0)
+        };
+        let heading = self
+            .teammates
+            .iter()
+            .flatten()
+            .filter(|a| a.target == action.target)
+            .count();
+        let steps = f32::from(mission.steps.max(1));
+        let kind = |k: ActionKind| if action.kind == k { 1.0 } else { 0.0 };
+        [
+            kind(ActionKind::Serve),
+            kind(ActionKind::Rescue),
+            kind(ActionKind::Salvage),
+            d / (f32::from(site.width) + f32::from(site.height)).max(1.0),
+            (slack / 100.0).clamp(-1.0, 1.0),
+            (node.severity / params.tau).clamp(0.0, 1.0),
+            (node.assets as f32 / scale).min(1.0),
+            (value / scale).min(1.0),
+            p,
+            spread,
+            team,
+            (heading as f32 / 2.0).min(1.0),
+            if self.current == Some(action) {
+                1.0
+            } else {
+                0.0
+            },
+            (steps - f32::from(self.t)).max(0.0) / steps,
+            (work / 100.0).min(1.0),
+            known_incidents as f32 / (site.node_count().max(1) as f32),
+        ]
+    }
+
+    /// The valid candidates, nearest first (ties: serve, rescue, salvage,
+    /// then node id), at most [`MAX_CANDIDATES`]. An assignment a teammate of
+    /// lower id heads for is left out (vehicles decide in id order, so two
+    /// never keep swapping one task); incidents stay (n vehicles rescue in
+    /// CT / n). Salvage is offered where one vehicle could not put the
+    /// incident out before the node is destroyed.
+    ///
+    /// Cost: one pass over the nodes, one over the assignments per node with
+    /// an open assignment, and an insertion into a list of at most
+    /// [`MAX_CANDIDATES`] per valid candidate.
+    pub fn candidates(&self) -> Vec<Candidate, MAX_CANDIDATES> {
+        let known_incidents = self
+            .view
+            .iter()
+            .filter(|n| n.state == NodeState::Incident)
+            .count();
+        let params = &self.mission.incident;
+        let mut best: Vec<(u16, u8, u16, Action), MAX_CANDIDATES> = Vec::new();
+        let mut offer = |action: Action, distance: u16| {
+            let key = (distance, action.kind as u8, action.target.0, action);
+            let position = best
+                .iter()
+                .position(|b| (b.0, b.1, b.2) > (key.0, key.1, key.2))
+                .unwrap_or(best.len());
+            if position < MAX_CANDIDATES {
+                if best.is_full() {
+                    best.pop();
+                }
+                let _ = best.insert(position, key);
+            }
+        };
+        let taken = |action: &Action| {
+            self.teammates
+                .iter()
+                .take(usize::from(self.vehicle))
+                .flatten()
+                .any(|a| a == action)
+        };
+        for (i, node) in self.view.iter().enumerate() {
+            let id = NodeId(i as u16);
+            let Some(distance) = self.routes.distance(id) else {
+                continue;
+            };
+            if node.state == NodeState::Incident {
+                offer(
+                    Action {
+                        target: id,
+                        kind: ActionKind::Rescue,
+                    },
+                    distance,
+                );
+                let lasts = params.steps_to_destruction(node.severity);
+                if node.assets > 0 && lasts < params.steps_to_extinguish(node.severity, 1) {
+                    offer(
+                        Action {
+                            target: id,
+                            kind: ActionKind::Salvage,
+                        },
+                        distance,
+                    );
+                }
+            }
+            let serve = Action {
+                target: id,
+                kind: ActionKind::Serve,
+            };
+            if node.state != NodeState::Scrapped
+                && !taken(&serve)
+                && self.open_assignment(id).is_some()
+            {
+                offer(serve, distance);
+            }
+        }
+        let mut out = Vec::new();
+        for (distance, _, _, action) in best {
+            let _ = out.push(Candidate {
+                action,
+                distance,
+                features: self.features(action, distance, known_incidents),
+            });
+        }
+        out
+    }
+}
+
+/// Teammates' decisions by vehicle id (`None` where unknown or own).
+pub type TeamDecisions = [Option<Action>; MAX_VEHICLES];

@@ -1,0 +1,418 @@
+//! The fixed-step decision loop: `Runtime::step(&input) -> output`.
+//!
+//! One step (see `docs/RUNTIME.md` for the cost model):
+//!
+//! 1. check the input (fresh step, ids in range, position on G, finite
+//!    values); merge perception and the shared V^f into the view;
+//! 2. features (F_f, f_c, w_i, F_xi) per node, the GRU, T_{t+1};
+//! 3. routes from the vehicle (Dijkstra over G);
+//! 4. candidates and their features; the actor scores them; the best valid
+//!    one is the decision, and the first hop of its route the next move.
+//!
+//! A stale or invalid input, or a step whose cost would exceed the budget,
+//! gets the safe decision instead: the greedy rule (keep a valid current
+//! decision, else the nearest open assignment or known incident no teammate
+//! holds), and the output says why.
+
+use core::borrow::Borrow;
+
+use heapless::Vec;
+
+use crate::actor::Actor;
+use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
+use crate::features::{FEATURES, node_features};
+use crate::message::{
+    DecisionReason, MAX_CHANGES, NodeReport, NodeSet, VehicleInput, VehicleOutput,
+};
+use crate::mission::Mission;
+use crate::predictor::Predictor;
+use crate::route::Routes;
+use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruWeights};
+use crate::world::{Action, MAX_NODES, MAX_OPERATION_EDGES, MAX_VEHICLES, Node, NodeId, NodeState};
+
+/// Abstract operations of one step, by part (see the cost model).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Cost {
+    /// F_xi: nodes x known incidents.
+    pub features: u32,
+    /// GRU multiply-adds: nodes x (3H(4 + H) + H).
+    pub predictor: u32,
+    /// Route search: 2 |E| relaxations.
+    pub routes: u32,
+    /// Actor multiply-adds: candidates x the MLP's multiply-adds.
+    pub actor: u32,
+}
+
+impl Cost {
+    /// The sum of the parts.
+    pub fn total(&self) -> u32 {
+        self.features
+            .saturating_add(self.predictor)
+            .saturating_add(self.routes)
+            .saturating_add(self.actor)
+    }
+
+    /// The cost of a step over `nodes` nodes with `incidents` known
+    /// incidents, `edges` lanes and `candidates` candidates.
+    pub fn of(nodes: usize, incidents: usize, edges: usize, candidates: usize) -> Self {
+        let gru = (GRU_GATES * (GRU_INPUTS + GRU_HIDDEN) + GRU_HIDDEN) as u32;
+        Self {
+            features: (nodes * incidents) as u32,
+            predictor: nodes as u32 * gru,
+            routes: 2 * edges as u32,
+            actor: candidates as u32 * Actor::MULTIPLY_ADDS,
+        }
+    }
+
+    /// The cost at full capacity: every node on incident, the most lanes and
+    /// candidates. The default budget, so no input can exceed it.
+    pub fn worst_case() -> Self {
+        Self::of(MAX_NODES, MAX_NODES, MAX_OPERATION_EDGES, MAX_CANDIDATES)
+    }
+}
+
+/// Options of a runtime.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Options {
+    /// The vehicle this runtime drives.
+    pub vehicle: u8,
+    /// Use the predictor's output in the actor (P-MADDPG); without it the
+    /// prediction features are zero (MADDPG).
+    pub use_prediction: bool,
+    /// Most abstract operations a step may cost before the safe rule is used.
+    pub budget: u32,
+}
+
+/// A step prepared up to the actor.
+pub struct Prepared {
+    /// The candidates, nearest first, with their feature rows.
+    pub candidates: Vec<Candidate, MAX_CANDIDATES>,
+    /// Routes from the vehicle.
+    pub routes: Routes,
+    /// T_{t+1}.
+    pub predicted: NodeSet,
+    /// V^f changes this vehicle saw.
+    pub changes: Vec<NodeReport, MAX_CHANGES>,
+}
+
+/// A vehicle's decision runtime: the mission, the predictor, the actor, and
+/// the view of the site the vehicle has built. `M` is how the mission is
+/// held: `&'static Mission` on a controller, a shared pointer on a host.
+pub struct Runtime<M: Borrow<Mission>> {
+    mission: M,
+    options: Options,
+    predictor: Predictor,
+    actor: Actor,
+    view: [Node; MAX_NODES],
+    last_t: Option<u16>,
+    predicted: [f32; MAX_NODES],
+}
+
+impl<M: Borrow<Mission>> Runtime<M> {
+    /// A runtime for one vehicle of `mission` with the given predictor
+    /// weights and the compiled-in actor.
+    pub fn new(mission: M, weights: GruWeights, options: Options) -> Self {
+        let mut view = [Node::default(); MAX_NODES];
+        for (slot, node) in view.iter_mut().zip(mission.borrow().site.nodes.iter()) {
+            *slot = *node;
+        }
+        Self {
+            mission,
+            options,
+            predictor: Predictor::new(weights),
+            actor: Actor::new(),
+            view,
+            last_t: None,
+            predicted: [0.0; MAX_NODES],
+        }
+    }
+
+    /// The options in force.
+    pub fn options(&self) -> Options {
+        self.options
+    }
+
+    /// The predictor (weights and hidden state).
+    pub fn predictor(&self) -> &Predictor {
+        &self.predictor
+    }
+
+    /// The predicted probability of an incident at t+1 per node, from the
+    /// last step.
+    pub fn predicted(&self) -> &[f32] {
+        self.predicted.get(..self.node_count()).unwrap_or(&[])
+    }
+
+    /// The mission this runtime serves.
+    pub fn mission(&self) -> &Mission {
+        self.mission.borrow()
+    }
+
+    fn node_count(&self) -> usize {
+        self.mission().site.node_count()
+    }
+
+    /// One decision.
+    pub fn step(&mut self, input: &VehicleInput) -> VehicleOutput {
+        let prepared = match self.prepare(input) {
+            Ok(prepared) => prepared,
+            Err(safe) => return safe,
+        };
+        let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
+        for (row, c) in rows.iter_mut().zip(prepared.candidates.iter()) {
+            *row = c.features;
+        }
+        let scores = self.actor.scores(&rows);
+        let decision = prepared
+            .candidates
+            .iter()
+            .zip(scores.iter())
+            .fold(None::<(f32, Action)>, |best, (c, s)| match best {
+                Some((b, _)) if b >= *s => best,
+                _ => Some((*s, c.action)),
+            })
+            .map(|(_, a)| a);
+        VehicleOutput {
+            t: input.t,
+            decision,
+            next: decision.and_then(|a| next_move(&prepared.routes, input, a.target)),
+            reason: DecisionReason::Policy,
+            predicted: prepared.predicted,
+            changes: prepared.changes,
+        }
+    }
+
+    /// Everything of a step up to the actor: checks, view, prediction,
+    /// routes and candidates; or the safe output when the policy cannot be
+    /// used. A trainer calls it to see exactly the candidates the actor will.
+    // Without a heap both outcomes are returned by value.
+    #[allow(clippy::result_large_err)]
+    pub fn prepare(&mut self, input: &VehicleInput) -> Result<Prepared, VehicleOutput> {
+        let stale = self.last_t.is_some_and(|last| input.t <= last);
+        if stale {
+            return Err(self.safe(input, DecisionReason::StaleInput, Vec::new()));
+        }
+        if !self.is_valid(input) {
+            return Err(self.safe(input, DecisionReason::InvalidInput, Vec::new()));
+        }
+        self.last_t = Some(input.t);
+        let changes = self.merge(input);
+        let n = self.node_count();
+        let known_incidents = self
+            .view
+            .iter()
+            .take(n)
+            .filter(|node| node.state == NodeState::Incident)
+            .count();
+        let cost = Cost::of(
+            n,
+            known_incidents,
+            self.mission().site.operation.edge_count(),
+            MAX_CANDIDATES,
+        );
+        if cost.total() > self.options.budget {
+            return Err(self.safe(input, DecisionReason::OverBudget, changes));
+        }
+
+        // Prediction (every step, so each node's hidden state follows it).
+        let mut rows = [[0.0f32; FEATURES]; MAX_NODES];
+        let assets_scale = self.predictor.weights().assets_scale;
+        let view = self.view.get(..n).unwrap_or(&[]);
+        node_features(
+            &self.mission().site,
+            view,
+            self.mission().incident.tau,
+            assets_scale,
+            &mut rows,
+        );
+        self.predictor
+            .step(rows.get(..n).unwrap_or(&[]), &mut self.predicted);
+        let predicted = self.predicted_set();
+        if input.position.load > 0 {
+            return Err(self.safe(input, DecisionReason::Delivering, changes));
+        }
+
+        let routes = Routes::from_position(
+            &self.mission().site,
+            input.position.at,
+            input.position.heading,
+            input.position.travelled,
+        );
+        let team = teammates(input, self.options.vehicle);
+        let team_predicted = input
+            .teammates
+            .iter()
+            .fold(NodeSet::default(), |acc, m| acc.union(&m.predicted));
+        let context = Context {
+            mission: self.mission(),
+            view: self.view.get(..n).unwrap_or(&[]),
+            finished: &input.finished,
+            t: input.t,
+            routes: &routes,
+            predicted: self.predicted.get(..n).unwrap_or(&[]),
+            team_predicted: &team_predicted,
+            vehicle: self.options.vehicle,
+            teammates: &team,
+            current: input.position.current,
+            use_prediction: self.options.use_prediction,
+            assets_scale,
+        };
+        let candidates = context.candidates();
+        Ok(Prepared {
+            candidates,
+            routes,
+            predicted,
+            changes,
+        })
+    }
+
+    /// Normal nodes whose predicted probability is above the threshold.
+    fn predicted_set(&self) -> NodeSet {
+        let threshold = self.predictor.weights().threshold;
+        let mut set = NodeSet::default();
+        for (i, (p, node)) in self
+            .predicted
+            .iter()
+            .zip(self.view.iter())
+            .take(self.node_count())
+            .enumerate()
+        {
+            if *p > threshold && node.state == NodeState::Normal {
+                set.insert(NodeId(i as u16));
+            }
+        }
+        set
+    }
+
+    /// Checks ids, position and numbers against the mission.
+    fn is_valid(&self, input: &VehicleInput) -> bool {
+        let n = self.node_count();
+        let site = &self.mission().site;
+        let id_ok = |id: NodeId| id.index() < n;
+        let action_ok = |a: &Option<Action>| a.is_none_or(|a| id_ok(a.target));
+        let report_ok =
+            |r: &NodeReport| id_ok(r.node) && r.severity.is_finite() && r.severity >= 0.0;
+        let p = &input.position;
+        let on_graph = id_ok(p.at)
+            && match p.heading {
+                None => p.travelled == 0,
+                Some(h) => site
+                    .operation
+                    .lane_length(p.at, h)
+                    .is_some_and(|len| p.travelled < len),
+            };
+        on_graph
+            && action_ok(&p.current)
+            && input.perceived.iter().all(report_ok)
+            && input.incidents.iter().all(report_ok)
+            && input.teammates.iter().all(|m| {
+                usize::from(m.vehicle) < MAX_VEHICLES && id_ok(m.at) && action_ok(&m.decision)
+            })
+    }
+
+    /// Merges the shared V^f and the vehicle's perception into its view;
+    /// returns the V^f changes this vehicle saw.
+    fn merge(&mut self, input: &VehicleInput) -> Vec<NodeReport, MAX_CHANGES> {
+        for report in &input.incidents {
+            if let Some(node) = self.view.get_mut(report.node.index()) {
+                node.state = report.state;
+                node.severity = report.severity;
+                node.assets = report.assets;
+            }
+        }
+        let mut changes = Vec::new();
+        for report in &input.perceived {
+            if let Some(node) = self.view.get_mut(report.node.index()) {
+                let is_incident = report.state != NodeState::Normal;
+                if node.state != report.state && (is_incident || node.state == NodeState::Incident)
+                {
+                    let _ = changes.push(*report);
+                }
+                node.state = report.state;
+                node.severity = report.severity;
+                node.assets = report.assets;
+            }
+        }
+        changes
+    }
+
+    /// The greedy rule, used whenever the policy cannot be: keep the current
+    /// decision while it is valid, else take the nearest open assignment or
+    /// known incident that no teammate holds. With an unusable position the
+    /// vehicle stops (no decision).
+    fn safe(
+        &self,
+        input: &VehicleInput,
+        reason: DecisionReason,
+        changes: Vec<NodeReport, MAX_CHANGES>,
+    ) -> VehicleOutput {
+        let stop = VehicleOutput {
+            t: input.t,
+            decision: None,
+            next: None,
+            reason,
+            predicted: self.predicted_set(),
+            changes: changes.clone(),
+        };
+        let p = &input.position;
+        let usable = p.at.index() < self.node_count()
+            && p.heading
+                .is_none_or(|h| self.mission().site.operation.lane_length(p.at, h).is_some());
+        if !usable {
+            return stop;
+        }
+        let routes = Routes::from_position(&self.mission().site, p.at, p.heading, p.travelled);
+        let team = if reason == DecisionReason::InvalidInput {
+            [None; MAX_VEHICLES]
+        } else {
+            teammates(input, self.options.vehicle)
+        };
+        let n = self.node_count();
+        let context = Context {
+            mission: self.mission(),
+            view: self.view.get(..n).unwrap_or(&[]),
+            finished: &input.finished,
+            t: input.t,
+            routes: &routes,
+            predicted: &[],
+            team_predicted: &NodeSet::default(),
+            vehicle: self.options.vehicle,
+            teammates: &team,
+            current: p.current,
+            use_prediction: false,
+            assets_scale: 1.0,
+        };
+        let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
+        let decision = keep.or_else(|| {
+            context
+                .candidates()
+                .iter()
+                .find(|c| c.action.kind != crate::world::ActionKind::Salvage)
+                .map(|c| c.action)
+        });
+        VehicleOutput {
+            decision,
+            next: decision.and_then(|a| next_move(&routes, input, a.target)),
+            ..stop
+        }
+    }
+}
+
+fn teammates(input: &VehicleInput, own: u8) -> TeamDecisions {
+    let mut team = [None; MAX_VEHICLES];
+    for mate in input.teammates.iter().filter(|m| m.vehicle != own) {
+        if let Some(slot) = team.get_mut(usize::from(mate.vehicle)) {
+            *slot = mate.decision;
+        }
+    }
+    team
+}
+
+/// The next node to drive to: the lane's end when on a lane, else the first
+/// hop of the route (none when already there).
+fn next_move(routes: &Routes, input: &VehicleInput, target: NodeId) -> Option<NodeId> {
+    match input.position.heading {
+        Some(h) => Some(h),
+        None => routes.first_hop(target),
+    }
+}

@@ -1,0 +1,140 @@
+//! Shortest routes over the operation graph G from where a vehicle is, on
+//! board: one Dijkstra per decision over a fixed-capacity heap.
+//!
+//! Cost: at most 2|E| + 1 heap pushes and pops, each O(log |E|).
+
+use heapless::BinaryHeap;
+use heapless::binary_heap::Min;
+
+use crate::world::{MAX_NODES, MAX_OPERATION_EDGES, NodeId, Site};
+
+const UNREACHED: u16 = u16::MAX;
+const HEAP: usize = 2 * MAX_OPERATION_EDGES + 1;
+
+/// Distances and a shortest-path tree from a vehicle's position.
+#[derive(Clone, Debug)]
+pub struct Routes {
+    source: NodeId,
+    distance: [u16; MAX_NODES],
+    parent: [u16; MAX_NODES],
+}
+
+impl Routes {
+    /// Routes from a vehicle at `at`, or on the lane from `at` to `heading`
+    /// after `travelled` cells (it finishes the lane first, so routes start
+    /// at `heading` with the rest of the lane already counted).
+    pub fn from_position(site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) -> Self {
+        let (source, start) = match heading {
+            Some(next) => {
+                let lane = site.operation.lane_length(at, next).unwrap_or(0);
+                (next, lane.saturating_sub(travelled))
+            }
+            None => (at, 0),
+        };
+        let mut routes = Self {
+            source,
+            distance: [UNREACHED; MAX_NODES],
+            parent: [UNREACHED; MAX_NODES],
+        };
+        let mut heap: BinaryHeap<(u16, u16), Min, HEAP> = BinaryHeap::new();
+        if let Some(d) = routes.distance.get_mut(source.index()) {
+            *d = start;
+            let _ = heap.push((start, source.0));
+        }
+        while let Some((d, node)) = heap.pop() {
+            if routes
+                .distance
+                .get(usize::from(node))
+                .is_some_and(|best| d > *best)
+            {
+                continue;
+            }
+            for &(next, length) in site.operation.neighbours(NodeId(node)) {
+                let candidate = d.saturating_add(length);
+                let Some(best) = routes.distance.get_mut(next.index()) else {
+                    continue;
+                };
+                if candidate < *best {
+                    *best = candidate;
+                    if let Some(p) = routes.parent.get_mut(next.index()) {
+                        *p = node;
+                    }
+                    // The heap holds at most one entry per lane direction, so
+                    // it cannot overflow; a full heap would only drop work.
+                    let _ = heap.push((candidate, next.0));
+                }
+            }
+        }
+        routes
+    }
+
+    /// Route length in cells to `node`, if reachable.
+    pub fn distance(&self, node: NodeId) -> Option<u16> {
+        self.distance
+            .get(node.index())
+            .copied()
+            .filter(|d| *d != UNREACHED)
+    }
+
+    /// The node to drive to next on the way to `target`: the lane's end when
+    /// on a lane, else the first node of the route (`None` at the target or
+    /// when it cannot be reached).
+    pub fn first_hop(&self, target: NodeId) -> Option<NodeId> {
+        self.distance(target)?;
+        if target == self.source {
+            return None;
+        }
+        let mut node = target;
+        for _ in 0..MAX_NODES {
+            let parent = NodeId(*self.parent.get(node.index())?);
+            if parent == self.source {
+                return Some(node);
+            }
+            node = parent;
+        }
+        None
+    }
+
+    /// Where routes start: the vehicle's node, or the end of its lane.
+    pub fn source(&self) -> NodeId {
+        self.source
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{AssetCategory, Cell, Node, OperationEdge};
+
+    #[test]
+    fn routes_follow_the_lanes() {
+        // 0 - 1 - 2 in a row, and a long way 0 - 3 - 2.
+        let nodes = [(0, 0), (2, 0), (4, 0), (2, 3)].map(|(x, y)| Node {
+            cell: Cell::new(x, y),
+            ..Node::default()
+        });
+        let lane = |a, b, length| OperationEdge {
+            a: NodeId(a),
+            b: NodeId(b),
+            length,
+        };
+        let site = Site::new(
+            5,
+            4,
+            &nodes,
+            &[AssetCategory { flammability: 1.0 }],
+            &[lane(0, 1, 2), lane(1, 2, 2), lane(0, 3, 5), lane(3, 2, 5)],
+            &[],
+        )
+        .unwrap();
+        let r = Routes::from_position(&site, NodeId(0), None, 0);
+        assert_eq!(r.distance(NodeId(2)), Some(4));
+        assert_eq!(r.first_hop(NodeId(2)), Some(NodeId(1)));
+        assert_eq!(r.first_hop(NodeId(0)), None);
+        // On the lane 0 -> 3 after 2 cells: 3 more to node 3, then 5 to node 2.
+        let r = Routes::from_position(&site, NodeId(0), Some(NodeId(3)), 2);
+        assert_eq!(r.source(), NodeId(3));
+        assert_eq!(r.distance(NodeId(2)), Some(8));
+        assert_eq!(r.distance(NodeId(9)), None);
+    }
+}

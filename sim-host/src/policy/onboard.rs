@@ -1,0 +1,249 @@
+//! The on-vehicle runtime as a policy: every vehicle is driven by its own
+//! `runtime::decision::Runtime`, fed through real frames (encoded, checked
+//! and decoded each step, both ways).
+
+use std::sync::Arc;
+
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::frame::{FrameKind, Header, MAX_FRAME, Receiver, encode};
+use runtime::message::{
+    AssignmentSet, NodeReport, NodeSet, Position, TeammateReport, VehicleInput, VehicleOutput,
+};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+use runtime::world::{Action, AssignmentStatus, NodeId, NodeState};
+
+use super::Policy;
+use crate::episode::Observation;
+use crate::scenario::Scenario;
+
+/// One vehicle's runtime and the links to it.
+struct Vehicle {
+    runtime: Runtime<Arc<Mission>>,
+    inbox: Receiver,
+    outbox: Receiver,
+    last: Option<VehicleOutput>,
+}
+
+/// Drives every vehicle through the runtime (P-MADDPG-style, with
+/// prediction; [`RuntimePolicy::without_prediction`] is the MADDPG-style
+/// variant).
+pub struct RuntimePolicy {
+    weights: GruWeights,
+    use_prediction: bool,
+    vehicles: Vec<Vehicle>,
+    mission: Option<Arc<Mission>>,
+    frame_errors: u64,
+}
+
+impl RuntimePolicy {
+    /// The runtime with the given predictor weights.
+    pub fn new(weights: GruWeights, use_prediction: bool) -> Self {
+        Self {
+            weights,
+            use_prediction,
+            vehicles: Vec::new(),
+            mission: None,
+            frame_errors: 0,
+        }
+    }
+
+    /// The runtime with its embedded default weights.
+    pub fn embedded(use_prediction: bool) -> Result<Self, String> {
+        let weights =
+            GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))?;
+        Ok(Self::new(weights, use_prediction))
+    }
+
+    /// Vehicle `v`'s predicted probability per node, from its last step.
+    pub fn predicted(&self, v: usize) -> Option<&[f32]> {
+        self.vehicles
+            .get(v)
+            .map(|vehicle| vehicle.runtime.predicted())
+    }
+
+    /// Vehicle `v`'s last output.
+    pub fn last_output(&self, v: usize) -> Option<&VehicleOutput> {
+        self.vehicles
+            .get(v)
+            .and_then(|vehicle| vehicle.last.as_ref())
+    }
+
+    /// Frames that failed their checks (should stay 0 in process).
+    pub fn frame_errors(&self) -> u64 {
+        self.frame_errors
+    }
+
+    fn start(&mut self, observation: &Observation<'_>) {
+        let mission = Arc::new(mission(observation.scenario, observation.assignments));
+        self.vehicles = (0..observation.agents())
+            .map(|v| {
+                let options = Options {
+                    vehicle: v as u8,
+                    use_prediction: self.use_prediction,
+                    budget: Cost::worst_case().total(),
+                };
+                Vehicle {
+                    runtime: Runtime::new(Arc::clone(&mission), self.weights.clone(), options),
+                    inbox: Receiver::new(FrameKind::Input, v as u8),
+                    outbox: Receiver::new(FrameKind::Output, v as u8),
+                    last: None,
+                }
+            })
+            .collect();
+        self.mission = Some(mission);
+    }
+}
+
+/// The runtime's mission for a scenario and its assignment sequence.
+pub fn mission(scenario: &Scenario, assignments: &[runtime::world::Assignment]) -> Mission {
+    let mut list = heapless::Vec::new();
+    for a in assignments {
+        let _ = list.push(*a);
+    }
+    Mission {
+        site: (*scenario.site).clone(),
+        assignments: list,
+        incident: scenario.incident,
+        steps: scenario.steps,
+        service_steps: scenario.service_steps,
+        carry_capacity: scenario.carry_capacity,
+        load_steps: scenario.load_steps,
+    }
+}
+
+/// Vehicle `v`'s inputs for this step, from the team's shared view and the
+/// teammates' broadcasts: vehicles decide in id order, so a teammate of
+/// lower id has already sent this step's decision (`decided[u]`); the others
+/// are known by their current decision. Predicted sets are last step's.
+pub fn vehicle_input(
+    observation: &Observation<'_>,
+    v: usize,
+    last: &[Option<VehicleOutput>],
+    decided: &[Option<Action>],
+) -> VehicleInput {
+    let site = &observation.scenario.site;
+    let vehicle = &observation.vehicles[v];
+    let here = vehicle.cell(site);
+    let report = |i: usize| NodeReport {
+        node: NodeId(i as u16),
+        state: observation.view[i].state,
+        severity: observation.view[i].severity,
+        assets: observation.view[i].assets,
+        seen_at: observation.last_seen[i].min(observation.t),
+    };
+    let mut perceived = heapless::Vec::new();
+    for (i, node) in observation.view.iter().enumerate() {
+        if here.manhattan(node.cell) <= observation.scenario.perception_radius {
+            let _ = perceived.push(report(i));
+        }
+    }
+    let mut incidents = heapless::Vec::new();
+    for (i, node) in observation.view.iter().enumerate() {
+        if node.state != NodeState::Normal {
+            let _ = incidents.push(report(i));
+        }
+    }
+    let mut teammates = heapless::Vec::new();
+    for (u, other) in observation.vehicles.iter().enumerate() {
+        if u == v {
+            continue;
+        }
+        let out = last.get(u).and_then(Option::as_ref);
+        let _ = teammates.push(TeammateReport {
+            vehicle: u as u8,
+            at: other.at,
+            decision: if u < v {
+                decided.get(u).copied().flatten()
+            } else {
+                other.action
+            },
+            predicted: out.map_or(NodeSet::default(), |o| o.predicted),
+        });
+    }
+    let mut finished = AssignmentSet::default();
+    for (k, status) in observation.status.iter().enumerate() {
+        if *status != AssignmentStatus::Pending {
+            finished.insert(k);
+        }
+    }
+    VehicleInput {
+        t: observation.t,
+        position: Position {
+            at: vehicle.at,
+            heading: vehicle.heading,
+            travelled: vehicle.travelled,
+            load: vehicle.load,
+            work_done: vehicle.work_done,
+            current: vehicle.action,
+        },
+        perceived,
+        incidents,
+        teammates,
+        finished,
+    }
+}
+
+impl Policy for RuntimePolicy {
+    fn name(&self) -> &'static str {
+        if self.use_prediction {
+            "runtime"
+        } else {
+            "runtime-nopred"
+        }
+    }
+
+    fn reset(&mut self, _seed: u64) {
+        self.vehicles.clear();
+        self.mission = None;
+    }
+
+    fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
+        if self.vehicles.len() != observation.agents() {
+            self.start(observation);
+        }
+        let last: Vec<Option<VehicleOutput>> =
+            self.vehicles.iter().map(|v| v.last.clone()).collect();
+        let mut raw = vec![0u8; MAX_FRAME];
+        for v in 0..actions.len() {
+            let input = vehicle_input(observation, v, &last, actions);
+            let seq = u32::from(observation.t);
+            let vehicle = &mut self.vehicles[v];
+            let Ok(n) = encode(
+                Header {
+                    kind: FrameKind::Input,
+                    vehicle: v as u8,
+                    seq,
+                },
+                &input,
+                &mut raw,
+            ) else {
+                self.frame_errors += 1;
+                continue;
+            };
+            let Ok((received, _)) = vehicle.inbox.receive::<VehicleInput>(&raw[..n]) else {
+                self.frame_errors += 1;
+                continue;
+            };
+            let output = vehicle.runtime.step(&received);
+            let Ok(n) = encode(
+                Header {
+                    kind: FrameKind::Output,
+                    vehicle: v as u8,
+                    seq,
+                },
+                &output,
+                &mut raw,
+            ) else {
+                self.frame_errors += 1;
+                continue;
+            };
+            let Ok((output, _)) = vehicle.outbox.receive::<VehicleOutput>(&raw[..n]) else {
+                self.frame_errors += 1;
+                continue;
+            };
+            actions[v] = output.decision;
+            vehicle.last = Some(output);
+        }
+    }
+}

@@ -1,0 +1,387 @@
+//! Imitation weights: the runtime's defaults until reinforcement-learned
+//! weights exist. They are fitted to hand-made rules, not trained, and say so
+//! in their headers.
+//!
+//! * Predictor: the GRU is fitted to the analytic P_j of the spread model
+//!   (binary cross-entropy against P_j computed from the true state), from
+//!   the features a vehicle computes from the team's view. The fit uses the
+//!   new gate only (reset and recurrent weights zero, update gate closed), so
+//!   the GRU acts as a per-node tanh layer; training all gates is the RL
+//!   trainer's job.
+//! * Actor: the candidate scorer is fitted to the choices of the assignment
+//!   baseline (softmax cross-entropy over the runtime's own candidate rows).
+//!
+//! Data come from episodes of the assignment baseline on all nine
+//! configurations, with seeds from [`IMITATION_SEEDS`].
+
+use std::sync::Arc;
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use runtime::candidates::ACTOR_FEATURES;
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::features::{FEATURES, node_features};
+use runtime::message::VehicleOutput;
+use runtime::predictor::FloatGru;
+use runtime::spread::ignition_probabilities;
+use runtime::weights::{GRU_GATES, GRU_HIDDEN, GruWeights, Provenance, WeightKind};
+use runtime::world::{Action, NodeState};
+use sim_host::Episode;
+use sim_host::paper::CONFIGURATIONS;
+use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::policy::{AssignmentPolicy, Policy};
+use sim_host::scenario::Scenario;
+
+use crate::mlp::Mlp;
+use crate::tflite;
+
+/// First seed of the imitation episodes (kept apart from evaluation seeds).
+pub const IMITATION_SEEDS: u64 = 3_000_000;
+/// Assets mapped to feature value 1 in the default weights.
+pub const ASSETS_SCALE: f32 = 200.0;
+/// Predicted probability above which a node joins T_{t+1}.
+pub const THRESHOLD: f32 = 0.1;
+/// Widths of the actor network, input to output.
+pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, 16, 16, 1];
+
+/// How the imitation fit is run.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    /// Episodes per site and configuration.
+    pub episodes: u64,
+    /// Seed of the fits.
+    pub seed: u64,
+    /// Epochs of the actor fit.
+    pub epochs: usize,
+    /// Revision recorded in the headers.
+    pub commit: String,
+}
+
+/// A candidate-choice sample: the runtime's rows and the teacher's pick.
+pub type ChoiceSample = (Vec<Vec<f32>>, usize);
+
+/// Every step's (features, P_j) pair of normal nodes, every `stride` steps.
+fn predictor_rows(
+    scenarios: &[Scenario],
+    settings: &Settings,
+    stride: u16,
+) -> Vec<([f32; FEATURES], f32)> {
+    let mut rows = Vec::new();
+    for (s, scenario) in scenarios.iter().enumerate() {
+        for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
+            for e in 0..settings.episodes {
+                let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + e;
+                let mut teacher = AssignmentPolicy;
+                let mut episode = Episode::new(scenario, agents, incidents, seed, false);
+                let n = scenario.site.node_count();
+                let mut features = vec![[0.0f32; FEATURES]; n];
+                let mut truth = vec![0.0f32; n];
+                while !episode.is_done() {
+                    if episode.t() % stride == 0 {
+                        episode.perceive();
+                        let observation = episode.observation();
+                        node_features(
+                            &scenario.site,
+                            observation.view,
+                            scenario.incident.tau,
+                            ASSETS_SCALE,
+                            &mut features,
+                        );
+                        ignition_probabilities(
+                            &scenario.site,
+                            episode.nodes(),
+                            &scenario.incident,
+                            &mut truth,
+                        );
+                        for i in 0..n {
+                            if observation.view[i].state == NodeState::Normal
+                                && episode.nodes()[i].state == NodeState::Normal
+                            {
+                                rows.push((features[i], truth[i]));
+                            }
+                        }
+                    }
+                    episode.step(&mut teacher);
+                }
+            }
+        }
+    }
+    rows
+}
+
+/// Fits the new gate and head of the GRU to P_j by full-batch Adam on the
+/// binary cross-entropy; returns the float model.
+pub fn fit_predictor(rows: &[([f32; FEATURES], f32)], seed: u64, iterations: usize) -> FloatGru {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    // Parameters: W_n (H x 4), b_n (H), c (H), b_c.
+    let mut w: Vec<f32> = (0..GRU_HIDDEN * FEATURES).map(|_| uniform()).collect();
+    let mut b = [0.0f32; GRU_HIDDEN];
+    let mut c: Vec<f32> = (0..GRU_HIDDEN).map(|_| uniform()).collect();
+    let mut bc = -2.0f32;
+    let mut params_m = vec![0.0f32; w.len() + 2 * GRU_HIDDEN + 1];
+    let mut params_v = params_m.clone();
+    for step in 1..=iterations {
+        let mut gw = vec![0.0f32; w.len()];
+        let mut gb = [0.0f32; GRU_HIDDEN];
+        let mut gc = [0.0f32; GRU_HIDDEN];
+        let mut gbc = 0.0f32;
+        for (x, y) in rows {
+            let n: Vec<f32> = (0..GRU_HIDDEN)
+                .map(|j| {
+                    (b[j]
+                        + (0..FEATURES)
+                            .map(|k| w[j * FEATURES + k] * x[k])
+                            .sum::<f32>())
+                    .tanh()
+                })
+                .collect();
+            let logit = bc + n.iter().zip(&c).map(|(a, b)| a * b).sum::<f32>();
+            let p = 1.0 / (1.0 + (-logit).exp());
+            let d = p - y;
+            gbc += d;
+            for j in 0..GRU_HIDDEN {
+                gc[j] += d * n[j];
+                let dpre = d * c[j] * (1.0 - n[j] * n[j]);
+                gb[j] += dpre;
+                for k in 0..FEATURES {
+                    gw[j * FEATURES + k] += dpre * x[k];
+                }
+            }
+        }
+        let scale = 1.0 / rows.len().max(1) as f32;
+        let mut params: Vec<&mut f32> = w
+            .iter_mut()
+            .chain(b.iter_mut())
+            .chain(c.iter_mut())
+            .chain(std::iter::once(&mut bc))
+            .collect();
+        let grads: Vec<f32> = gw
+            .iter()
+            .chain(&gb)
+            .chain(&gc)
+            .chain(std::iter::once(&gbc))
+            .map(|g| g * scale)
+            .collect();
+        let (b1, b2, lr) = (0.9f32, 0.999f32, 0.05f32);
+        for (i, p) in params.iter_mut().enumerate() {
+            params_m[i] = b1 * params_m[i] + (1.0 - b1) * grads[i];
+            params_v[i] = b2 * params_v[i] + (1.0 - b2) * grads[i] * grads[i];
+            let mh = params_m[i] / (1.0 - b1.powi(step as i32));
+            let vh = params_v[i] / (1.0 - b2.powi(step as i32));
+            **p -= lr * mh / (vh.sqrt() + 1e-8);
+        }
+    }
+    let mut input_weights = [[0.0f32; FEATURES]; GRU_GATES];
+    let mut input_bias = [0.0f32; GRU_GATES];
+    for j in 0..GRU_HIDDEN {
+        // Update gate closed: z = sigmoid(-8), so h' = n.
+        input_bias[GRU_HIDDEN + j] = -8.0;
+        for k in 0..FEATURES {
+            input_weights[2 * GRU_HIDDEN + j][k] = w[j * FEATURES + k];
+        }
+        input_bias[2 * GRU_HIDDEN + j] = b[j];
+    }
+    FloatGru {
+        input_weights,
+        recurrent_weights: [[0.0; GRU_HIDDEN]; GRU_GATES],
+        input_bias,
+        recurrent_bias: [0.0; GRU_GATES],
+        head: core::array::from_fn(|j| c[j]),
+        head_bias: bc,
+    }
+}
+
+/// Candidate-choice samples: the assignment baseline drives the episodes;
+/// a shadow runtime per vehicle (with `weights`) gives the candidate rows.
+fn choice_samples(
+    scenarios: &[Scenario],
+    settings: &Settings,
+    weights: &GruWeights,
+) -> Vec<ChoiceSample> {
+    let mut samples = Vec::new();
+    for (s, scenario) in scenarios.iter().enumerate() {
+        for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
+            for e in 0..settings.episodes {
+                let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
+                let mut teacher = AssignmentPolicy;
+                let mut episode = Episode::new(scenario, agents, incidents, seed, false);
+                let plan = Arc::new(mission(scenario, episode.assignments().0));
+                let mut shadows: Vec<_> = (0..agents)
+                    .map(|v| {
+                        let options = Options {
+                            vehicle: v as u8,
+                            use_prediction: true,
+                            budget: Cost::worst_case().total(),
+                        };
+                        Runtime::new(Arc::clone(&plan), weights.clone(), options)
+                    })
+                    .collect();
+                let mut last: Vec<Option<VehicleOutput>> = vec![None; agents];
+                while !episode.is_done() {
+                    episode.perceive();
+                    let observation = episode.observation();
+                    let mut actions: Vec<Option<Action>> =
+                        observation.vehicles.iter().map(|v| v.action).collect();
+                    teacher.decide(&observation, &mut actions);
+                    let mut outputs = Vec::new();
+                    for (v, shadow) in shadows.iter_mut().enumerate() {
+                        let input = vehicle_input(&observation, v, &last, &actions);
+                        let output = match shadow.prepare(&input) {
+                            Ok(prepared) => {
+                                let label = prepared
+                                    .candidates
+                                    .iter()
+                                    .position(|c| Some(c.action) == actions[v]);
+                                if let (Some(label), true) = (label, prepared.candidates.len() > 1)
+                                {
+                                    let rows = prepared
+                                        .candidates
+                                        .iter()
+                                        .map(|c| c.features.to_vec())
+                                        .collect();
+                                    samples.push((rows, label));
+                                }
+                                VehicleOutput {
+                                    t: input.t,
+                                    decision: actions[v],
+                                    next: None,
+                                    reason: runtime::message::DecisionReason::Policy,
+                                    predicted: prepared.predicted,
+                                    changes: prepared.changes,
+                                }
+                            }
+                            Err(safe) => safe,
+                        };
+                        outputs.push(Some(output));
+                    }
+                    last = outputs;
+                    episode.apply(&actions);
+                }
+            }
+        }
+    }
+    samples
+}
+
+/// Fits the actor to the samples; returns the network and the mean loss of
+/// the first and last epochs.
+pub fn fit_actor(samples: &[ChoiceSample], seed: u64, epochs: usize) -> (Mlp, f32, f32) {
+    let mut mlp = Mlp::new(&ACTOR_SIZES, seed);
+    let mut order: Vec<usize> = (0..samples.len()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xac70);
+    let (mut first, mut last) = (f32::NAN, f32::NAN);
+    for epoch in 0..epochs {
+        for i in (1..order.len()).rev() {
+            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+        }
+        let lr = 0.01 * (1.0 - epoch as f32 / epochs.max(1) as f32).max(0.1);
+        let mut total = 0.0;
+        for batch in order.chunks(64) {
+            let mut grads = mlp.zero_gradients();
+            for &k in batch {
+                let (rows, label) = &samples[k];
+                total += mlp.choice_loss(rows, *label, &mut grads);
+            }
+            mlp.apply(&grads, batch.len(), lr);
+        }
+        let mean = total / samples.len().max(1) as f32;
+        if epoch == 0 {
+            first = mean;
+        }
+        last = mean;
+    }
+    (mlp, first, last)
+}
+
+/// What [`run`] made.
+pub struct Imitation {
+    /// The predictor weights file.
+    pub gru: Vec<u8>,
+    /// The actor TFLite file.
+    pub actor: Vec<u8>,
+    /// A report for the user.
+    pub report: String,
+}
+
+/// Fits both networks on the given sites and returns their files.
+pub fn run(
+    scenarios: &[Scenario],
+    settings: &Settings,
+    progress: &dyn Fn(&str),
+) -> Result<Imitation, String> {
+    let started = std::time::Instant::now();
+    progress("collecting predictor data");
+    let rows = predictor_rows(scenarios, settings, 5);
+    progress(&format!(
+        "fitting the predictor on {} node-steps",
+        rows.len()
+    ));
+    let float = fit_predictor(&rows, settings.seed, 300);
+    let text =
+        |s: &str| heapless::String::<96>::try_from(&s[..s.len().min(96)]).unwrap_or_default();
+    let episodes = (scenarios.len() * CONFIGURATIONS.len()) as u64 * settings.episodes;
+    let provenance = |note: &str| Provenance {
+        kind: WeightKind::Imitation,
+        seed: settings.seed,
+        episodes: u32::try_from(2 * episodes).unwrap_or(u32::MAX),
+        wall_seconds: started.elapsed().as_secs() as u32,
+        commit: heapless::String::try_from(&settings.commit[..settings.commit.len().min(40)])
+            .unwrap_or_default(),
+        note: text(note),
+    };
+    let weights = float.quantize(
+        provenance("imitation of the analytic P_j (trainer imitate)"),
+        THRESHOLD,
+        ASSETS_SCALE,
+    );
+    let mut buffer = vec![0u8; 4096];
+    let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
+    buffer.truncate(n);
+
+    progress("collecting actor data");
+    let samples = choice_samples(scenarios, settings, &weights);
+    progress(&format!("fitting the actor on {} decisions", samples.len()));
+    let (mlp, first, last) = fit_actor(&samples, settings.seed, settings.epochs);
+    let agree = samples
+        .iter()
+        .filter(|(rows, label)| {
+            let best = rows
+                .iter()
+                .enumerate()
+                .max_by(|a, b| mlp.score(a.1).total_cmp(&mlp.score(b.1)))
+                .map(|(k, _)| k);
+            best == Some(*label)
+        })
+        .count();
+    let calibration: Vec<Vec<f32>> = samples
+        .iter()
+        .flat_map(|(rows, _)| rows.iter().cloned())
+        .step_by(7)
+        .collect();
+    let quantized = tflite::quantize(
+        &mlp.layers,
+        &calibration,
+        runtime::candidates::MAX_CANDIDATES,
+    );
+    let description = format!(
+        "edei-actor kind=imitation seed={} episodes={} wall_seconds={} commit={} note=imitation of the assignment baseline (trainer imitate)",
+        settings.seed,
+        2 * episodes,
+        started.elapsed().as_secs(),
+        settings.commit
+    );
+    let actor = tflite::write(&quantized, &description).map_err(|e| e.to_string())?;
+    let report = format!(
+        "predictor: {} node-steps; actor: {} decisions, loss {first:.3} -> {last:.3}, agrees with the teacher on {:.1}% (float, training data); {:.0} s",
+        rows.len(),
+        samples.len(),
+        100.0 * agree as f64 / samples.len().max(1) as f64,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(Imitation {
+        gru: buffer,
+        actor,
+        report,
+    })
+}

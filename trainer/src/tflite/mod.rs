@@ -1,0 +1,387 @@
+//! A TensorFlow Lite writer for int8 fully-connected ReLU networks, shaped
+//! for what `microflow` 0.1.3 reads (it is how the actor reaches the
+//! runtime):
+//!
+//! * one subgraph; input tensor 0 of shape `[batch, features]`, int8;
+//! * per layer a FULLY_CONNECTED operator with inputs (activation, weights,
+//!   bias): int8 weights `[out, in]` with one per-tensor scale and zero point
+//!   0, int32 bias with scale `s_in * s_w` and zero point 0, int8 output with
+//!   its own scale and zero point; fused activation RELU or NONE;
+//! * buffer 0 empty (activations point at it), one buffer per weight or
+//!   bias tensor, little endian;
+//! * the operator code carries both `deprecated_builtin_code` (which
+//!   microflow reads) and `builtin_code`; no QUANTIZE or DEQUANTIZE
+//!   operators (microflow has none): the model's input and output are int8.
+
+#[allow(
+    unused_imports,
+    dead_code,
+    clippy::all,
+    clippy::pedantic,
+    deprecated,
+    non_camel_case_types,
+    mismatched_lifetime_syntaxes,
+    unsafe_op_in_unsafe_fn
+)]
+mod schema_generated;
+
+use flatbuffers::{FlatBufferBuilder, WIPOffset};
+use schema_generated::tflite as tfl;
+
+/// One quantized dense layer: y = act(W x + b).
+#[derive(Clone, Debug, PartialEq)]
+pub struct QuantizedDense {
+    /// Inputs.
+    pub inputs: usize,
+    /// Outputs.
+    pub outputs: usize,
+    /// int8 weights, row-major `[outputs][inputs]`.
+    pub weights: Vec<i8>,
+    /// Per-tensor weight scale (zero point 0).
+    pub weight_scale: f32,
+    /// int32 bias at scale `input scale * weight_scale`.
+    pub bias: Vec<i32>,
+    /// Output scale.
+    pub output_scale: f32,
+    /// Output zero point.
+    pub output_zero_point: i8,
+    /// Fused ReLU.
+    pub relu: bool,
+}
+
+/// A quantized MLP on a `[batch, features]` int8 input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct QuantizedMlp {
+    /// Rows scored per call.
+    pub batch: usize,
+    /// Input scale.
+    pub input_scale: f32,
+    /// Input zero point.
+    pub input_zero_point: i8,
+    /// The layers, in order.
+    pub layers: Vec<QuantizedDense>,
+}
+
+/// A float dense layer, weights row-major `[outputs][inputs]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dense {
+    /// Inputs.
+    pub inputs: usize,
+    /// Outputs.
+    pub outputs: usize,
+    /// Weights.
+    pub weights: Vec<f32>,
+    /// Bias.
+    pub bias: Vec<f32>,
+    /// ReLU after the layer.
+    pub relu: bool,
+}
+
+impl Dense {
+    /// y = act(W x + b).
+    pub fn forward(&self, x: &[f32]) -> Vec<f32> {
+        (0..self.outputs)
+            .map(|o| {
+                let row = &self.weights[o * self.inputs..(o + 1) * self.inputs];
+                let acc = self.bias[o] + row.iter().zip(x).map(|(w, v)| w * v).sum::<f32>();
+                if self.relu { acc.max(0.0) } else { acc }
+            })
+            .collect()
+    }
+}
+
+/// A float MLP's output for one row.
+pub fn forward(layers: &[Dense], x: &[f32]) -> Vec<f32> {
+    layers.iter().fold(x.to_vec(), |h, l| l.forward(&h))
+}
+
+/// Asymmetric int8 parameters covering [lo, hi] with 25% headroom (the
+/// range always includes 0): microflow saturates silently, so a margin over
+/// the calibration range matters.
+fn activation_params(lo: f32, hi: f32) -> (f32, i8) {
+    let (lo, hi) = (lo.min(0.0) * 1.25, hi.max(0.0) * 1.25);
+    let scale = ((hi - lo) / 255.0).max(1e-8);
+    let zero_point = (-128.0 - lo / scale).round().clamp(-128.0, 127.0) as i8;
+    (scale, zero_point)
+}
+
+/// Post-training quantization: per-tensor symmetric int8 weights, int32
+/// biases, activation ranges calibrated on `calibration` rows.
+pub fn quantize(layers: &[Dense], calibration: &[Vec<f32>], batch: usize) -> QuantizedMlp {
+    let mut ranges = vec![(0f32, 0f32); layers.len() + 1];
+    let mut widen = |i: usize, xs: &[f32]| {
+        for &x in xs {
+            ranges[i].0 = ranges[i].0.min(x);
+            ranges[i].1 = ranges[i].1.max(x);
+        }
+    };
+    for x in calibration {
+        widen(0, x);
+        let mut h = x.clone();
+        for (i, l) in layers.iter().enumerate() {
+            h = l.forward(&h);
+            widen(i + 1, &h);
+        }
+    }
+    let (input_scale, input_zero_point) = activation_params(ranges[0].0, ranges[0].1);
+    let mut scale_in = input_scale;
+    let mut out = Vec::new();
+    for (i, l) in layers.iter().enumerate() {
+        let max = l
+            .weights
+            .iter()
+            .fold(0f32, |a, &v| a.max(v.abs()))
+            .max(1e-8);
+        let weight_scale = max / 127.0;
+        let bias_scale = scale_in * weight_scale;
+        let (output_scale, output_zero_point) = activation_params(ranges[i + 1].0, ranges[i + 1].1);
+        out.push(QuantizedDense {
+            inputs: l.inputs,
+            outputs: l.outputs,
+            weights: l
+                .weights
+                .iter()
+                .map(|&v| (v / weight_scale).round().clamp(-127.0, 127.0) as i8)
+                .collect(),
+            weight_scale,
+            bias: l
+                .bias
+                .iter()
+                .map(|&v| (v / bias_scale).round() as i32)
+                .collect(),
+            output_scale,
+            output_zero_point,
+            relu: l.relu,
+        });
+        scale_in = output_scale;
+    }
+    QuantizedMlp {
+        batch,
+        input_scale,
+        input_zero_point,
+        layers: out,
+    }
+}
+
+fn quantization<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    scale: f32,
+    zero_point: i64,
+) -> WIPOffset<tfl::QuantizationParameters<'a>> {
+    let scale = fbb.create_vector(&[scale]);
+    let zero_point = fbb.create_vector(&[zero_point]);
+    tfl::QuantizationParameters::create(
+        fbb,
+        &tfl::QuantizationParametersArgs {
+            scale: Some(scale),
+            zero_point: Some(zero_point),
+            quantized_dimension: 0,
+            ..Default::default()
+        },
+    )
+}
+
+fn tensor<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    name: &str,
+    shape: &[i32],
+    type_: tfl::TensorType,
+    buffer: u32,
+    quant: (f32, i64),
+) -> WIPOffset<tfl::Tensor<'a>> {
+    let shape = fbb.create_vector(shape);
+    let name = fbb.create_string(name);
+    let q = quantization(fbb, quant.0, quant.1);
+    tfl::Tensor::create(
+        fbb,
+        &tfl::TensorArgs {
+            shape: Some(shape),
+            type_,
+            buffer,
+            name: Some(name),
+            quantization: Some(q),
+            ..Default::default()
+        },
+    )
+}
+
+/// Why a model could not be written.
+#[derive(Debug, PartialEq, Eq)]
+pub struct ShapeError(pub String);
+
+impl std::fmt::Display for ShapeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write the model: {}", self.0)
+    }
+}
+
+impl std::error::Error for ShapeError {}
+
+/// The model as TFLite flatbuffer bytes.
+pub fn write(model: &QuantizedMlp, description: &str) -> Result<Vec<u8>, ShapeError> {
+    if model.layers.is_empty() {
+        return Err(ShapeError("no layers".into()));
+    }
+    for (i, (a, b)) in model
+        .layers
+        .iter()
+        .zip(model.layers.iter().skip(1))
+        .enumerate()
+    {
+        if a.outputs != b.inputs {
+            return Err(ShapeError(format!(
+                "layer {i} gives {} outputs, layer {} takes {}",
+                a.outputs,
+                i + 1,
+                b.inputs
+            )));
+        }
+    }
+    for (i, l) in model.layers.iter().enumerate() {
+        if l.weights.len() != l.inputs * l.outputs || l.bias.len() != l.outputs {
+            return Err(ShapeError(format!(
+                "layer {i}: weights or bias of the wrong length"
+            )));
+        }
+    }
+    let mut fbb = FlatBufferBuilder::with_capacity(4096);
+    let batch = model.batch as i32;
+    let mut buffers = vec![tfl::Buffer::create(
+        &mut fbb,
+        &tfl::BufferArgs { data: None },
+    )];
+    for l in &model.layers {
+        let bytes: Vec<u8> = l.weights.iter().map(|&v| v as u8).collect();
+        let data = fbb.create_vector(&bytes);
+        buffers.push(tfl::Buffer::create(
+            &mut fbb,
+            &tfl::BufferArgs { data: Some(data) },
+        ));
+        let bytes: Vec<u8> = l.bias.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let data = fbb.create_vector(&bytes);
+        buffers.push(tfl::Buffer::create(
+            &mut fbb,
+            &tfl::BufferArgs { data: Some(data) },
+        ));
+    }
+    let first = &model.layers[0];
+    let mut tensors = vec![tensor(
+        &mut fbb,
+        "input",
+        &[batch, first.inputs as i32],
+        tfl::TensorType::INT8,
+        0,
+        (model.input_scale, i64::from(model.input_zero_point)),
+    )];
+    let mut operators = Vec::new();
+    let mut activation = 0i32;
+    let mut scale_in = model.input_scale;
+    for (i, l) in model.layers.iter().enumerate() {
+        let (w, b, o) = (
+            tensors.len() as i32,
+            tensors.len() as i32 + 1,
+            tensors.len() as i32 + 2,
+        );
+        let buffer = 1 + 2 * i as u32;
+        tensors.push(tensor(
+            &mut fbb,
+            &format!("fc{i}/weights"),
+            &[l.outputs as i32, l.inputs as i32],
+            tfl::TensorType::INT8,
+            buffer,
+            (l.weight_scale, 0),
+        ));
+        tensors.push(tensor(
+            &mut fbb,
+            &format!("fc{i}/bias"),
+            &[l.outputs as i32],
+            tfl::TensorType::INT32,
+            buffer + 1,
+            (scale_in * l.weight_scale, 0),
+        ));
+        tensors.push(tensor(
+            &mut fbb,
+            &format!("fc{i}/out"),
+            &[batch, l.outputs as i32],
+            tfl::TensorType::INT8,
+            0,
+            (l.output_scale, i64::from(l.output_zero_point)),
+        ));
+        let options = tfl::FullyConnectedOptions::create(
+            &mut fbb,
+            &tfl::FullyConnectedOptionsArgs {
+                fused_activation_function: if l.relu {
+                    tfl::ActivationFunctionType::RELU
+                } else {
+                    tfl::ActivationFunctionType::NONE
+                },
+                weights_format: tfl::FullyConnectedOptionsWeightsFormat::DEFAULT,
+                keep_num_dims: false,
+                asymmetric_quantize_inputs: false,
+            },
+        );
+        let inputs = fbb.create_vector(&[activation, w, b]);
+        let outputs = fbb.create_vector(&[o]);
+        operators.push(tfl::Operator::create(
+            &mut fbb,
+            &tfl::OperatorArgs {
+                opcode_index: 0,
+                inputs: Some(inputs),
+                outputs: Some(outputs),
+                builtin_options_type: tfl::BuiltinOptions::FullyConnectedOptions,
+                builtin_options: Some(options.as_union_value()),
+                ..Default::default()
+            },
+        ));
+        activation = o;
+        scale_in = l.output_scale;
+    }
+    let tensors = fbb.create_vector(&tensors);
+    let inputs = fbb.create_vector(&[0i32]);
+    let outputs = fbb.create_vector(&[activation]);
+    let operators = fbb.create_vector(&operators);
+    let name = fbb.create_string("main");
+    let subgraph = tfl::SubGraph::create(
+        &mut fbb,
+        &tfl::SubGraphArgs {
+            tensors: Some(tensors),
+            inputs: Some(inputs),
+            outputs: Some(outputs),
+            operators: Some(operators),
+            name: Some(name),
+        },
+    );
+    let code = tfl::OperatorCode::create(
+        &mut fbb,
+        &tfl::OperatorCodeArgs {
+            deprecated_builtin_code: tfl::BuiltinOperator::FULLY_CONNECTED.0 as i8,
+            builtin_code: tfl::BuiltinOperator::FULLY_CONNECTED,
+            version: 4,
+            custom_code: None,
+        },
+    );
+    let codes = fbb.create_vector(&[code]);
+    let subgraphs = fbb.create_vector(&[subgraph]);
+    let buffers = fbb.create_vector(&buffers);
+    let description = fbb.create_string(description);
+    let root = tfl::Model::create(
+        &mut fbb,
+        &tfl::ModelArgs {
+            version: 3,
+            operator_codes: Some(codes),
+            subgraphs: Some(subgraphs),
+            description: Some(description),
+            buffers: Some(buffers),
+            ..Default::default()
+        },
+    );
+    tfl::finish_model_buffer(&mut fbb, root);
+    Ok(fbb.finished_data().to_vec())
+}
+
+/// Reads back the description string of a model written by [`write`]
+/// (checks the file with the flatbuffers verifier).
+pub fn description(bytes: &[u8]) -> Option<String> {
+    let model = tfl::root_as_model(bytes).ok()?;
+    model.description().map(str::to_string)
+}
