@@ -31,7 +31,7 @@ use heapless::Vec;
 use crate::message::{AssignmentSet, NodeSet};
 use crate::mission::Mission;
 use crate::route::Routes;
-use crate::world::{Action, ActionKind, MAX_VEHICLES, Node, NodeId, NodeState};
+use crate::world::{Action, ActionKind, MAX_NODES, MAX_VEHICLES, Node, NodeId, NodeState};
 
 /// Features per candidate.
 pub const ACTOR_FEATURES: usize = 16;
@@ -98,16 +98,6 @@ impl Context<'_> {
             .min_by_key(|(_, deadline, _)| *deadline)
     }
 
-    fn pending_value(&self, node: NodeId) -> u32 {
-        self.mission
-            .assignments
-            .iter()
-            .enumerate()
-            .filter(|(k, a)| a.node == node && a.deadline >= self.t && !self.finished.contains(*k))
-            .map(|(_, a)| a.value)
-            .fold(0u32, u32::saturating_add)
-    }
-
     /// Whether `action` is valid in this view (the rules of the simulator).
     pub fn is_valid(&self, action: &Action) -> bool {
         let Some(node) = self.node(action.target) else {
@@ -122,11 +112,36 @@ impl Context<'_> {
         }
     }
 
+    /// Per node: the earliest open assignment (deadline, value) and the
+    /// value of all pending assignments, in one pass over O.
+    fn tables(&self) -> Tables {
+        let mut tables = Tables {
+            open: [None; MAX_NODES],
+            pending: [0; MAX_NODES],
+        };
+        for (k, a) in self.mission.assignments.iter().enumerate() {
+            if a.deadline < self.t || self.finished.contains(k) {
+                continue;
+            }
+            if let Some(p) = tables.pending.get_mut(a.node.index()) {
+                *p = p.saturating_add(a.value);
+            }
+            if a.release <= self.t
+                && let Some(slot) = tables.open.get_mut(a.node.index())
+                && slot.is_none_or(|(deadline, _)| a.deadline < deadline)
+            {
+                *slot = Some((a.deadline, a.value));
+            }
+        }
+        tables
+    }
+
     fn features(
         &self,
         action: Action,
         distance: u16,
         known_incidents: usize,
+        tables: &Tables,
     ) -> [f32; ACTOR_FEATURES] {
         let mission = self.mission;
         let site = &mission.site;
@@ -138,11 +153,19 @@ impl Context<'_> {
             1.0
         };
         let d = f32::from(distance);
+        let pending = tables
+            .pending
+            .get(action.target.index())
+            .copied()
+            .unwrap_or(0);
         let (slack, value, work) = match action.kind {
             ActionKind::Serve => {
-                let (_, deadline, value) = self
-                    .open_assignment(action.target)
-                    .unwrap_or((0, self.t, 0));
+                let (deadline, value) = tables
+                    .open
+                    .get(action.target.index())
+                    .copied()
+                    .flatten()
+                    .unwrap_or((self.t, 0));
                 let slack =
                     f32::from(deadline) - f32::from(self.t) - d - f32::from(mission.service_steps);
                 (slack, value as f32, f32::from(mission.service_steps))
@@ -150,15 +173,11 @@ impl Context<'_> {
             ActionKind::Rescue => {
                 let lasts = f32::from(params.steps_to_destruction(node.severity));
                 let work = f32::from(params.steps_to_extinguish(node.severity, 1));
-                (lasts - d, self.pending_value(action.target) as f32, work)
+                (lasts - d, pending as f32, work)
             }
             ActionKind::Salvage => {
                 let lasts = f32::from(params.steps_to_destruction(node.severity));
-                (
-                    lasts - d,
-                    self.pending_value(action.target) as f32,
-                    f32::from(2 * mission.load_steps),
-                )
+                (lasts - d, pending as f32, f32::from(2 * mission.load_steps))
             }
         };
         let (p, spread, team) = if self.use_prediction {
@@ -237,6 +256,7 @@ impl Context<'_> {
             .iter()
             .filter(|n| n.state == NodeState::Incident)
             .count();
+        let tables = self.tables();
         let params = &self.mission.incident;
         let mut best: Vec<(u16, u8, u16, Action), MAX_CANDIDATES> = Vec::new();
         let mut offer = |action: Action, distance: u16| {
@@ -287,10 +307,8 @@ impl Context<'_> {
                 target: id,
                 kind: ActionKind::Serve,
             };
-            if node.state != NodeState::Scrapped
-                && !taken(&serve)
-                && self.open_assignment(id).is_some()
-            {
+            let has_open = tables.open.get(i).copied().flatten().is_some();
+            if node.state != NodeState::Scrapped && has_open && !taken(&serve) {
                 offer(serve, distance);
             }
         }
@@ -299,11 +317,17 @@ impl Context<'_> {
             let _ = out.push(Candidate {
                 action,
                 distance,
-                features: self.features(action, distance, known_incidents),
+                features: self.features(action, distance, known_incidents, &tables),
             });
         }
         out
     }
+}
+
+/// Per-node assignment facts for one step.
+struct Tables {
+    open: [Option<(u16, u32)>; MAX_NODES],
+    pending: [u32; MAX_NODES],
 }
 
 /// Teammates' decisions by vehicle id (`None` where unknown or own).

@@ -98,6 +98,7 @@ pub struct Prepared {
 /// A vehicle's decision runtime: the mission, the predictor, the actor, and
 /// the view of the site the vehicle has built. `M` is how the mission is
 /// held: `&'static Mission` on a controller, a shared pointer on a host.
+#[derive(Clone)]
 pub struct Runtime<M: Borrow<Mission>> {
     mission: M,
     options: Options,

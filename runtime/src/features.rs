@@ -13,7 +13,7 @@
 //! A change to this table must change [`FEATURE_SCHEMA`], whose hash every
 //! weight file carries.
 
-use crate::world::{Node, NodeState, Site};
+use crate::world::{MAX_NODES, Node, NodeState, Site};
 
 /// The feature schema, in words; its hash is checked against weight files.
 pub const FEATURE_SCHEMA: &str = "edei-features-v1: F_f=f/tau (scrapped 1); f_c=phi; \
@@ -52,7 +52,9 @@ pub fn node_features(
     } else {
         1.0
     };
-    for (i, (row, node)) in out.iter_mut().zip(nodes.iter()).enumerate() {
+    let mut xi = [0.0f32; MAX_NODES];
+    vulnerabilities(nodes, &mut xi);
+    for ((row, node), xi) in out.iter_mut().zip(nodes.iter()).zip(xi.iter()) {
         let f_f = match node.state {
             NodeState::Normal => 0.0,
             NodeState::Incident => (node.severity / tau).clamp(0.0, 1.0),
@@ -63,37 +65,120 @@ pub fn node_features(
             .get(usize::from(node.category))
             .map_or(0.0, |c| c.flammability);
         let w = (node.assets as f32 / scale).min(1.0);
-        let xi = (libm::log1pf(vulnerability(nodes, i) / (scale * tau)) / 4.0).clamp(0.0, 1.0);
+        let xi = (libm::log1pf(xi / (scale * tau)) / 4.0).clamp(0.0, 1.0);
         *row = [f_f, phi, w, xi];
     }
+}
+
+/// Largest Manhattan distance between two cells of a grid.
+const MAX_DISTANCE: usize = 2 * 255;
+
+/// The nodes on incident, in id order, with their cells and severities.
+struct Sources {
+    id: [u16; MAX_NODES],
+    x: [u8; MAX_NODES],
+    y: [u8; MAX_NODES],
+    severity: [f32; MAX_NODES],
+    len: usize,
+}
+
+impl Sources {
+    fn of(nodes: &[Node]) -> Self {
+        let mut s = Self {
+            id: [0; MAX_NODES],
+            x: [0; MAX_NODES],
+            y: [0; MAX_NODES],
+            severity: [0.0; MAX_NODES],
+            len: 0,
+        };
+        for (j, node) in nodes.iter().enumerate().take(MAX_NODES) {
+            if node.state != NodeState::Incident {
+                continue;
+            }
+            if let (Some(id), Some(x), Some(y), Some(f)) = (
+                s.id.get_mut(s.len),
+                s.x.get_mut(s.len),
+                s.y.get_mut(s.len),
+                s.severity.get_mut(s.len),
+            ) {
+                *id = j as u16;
+                *x = node.cell.x;
+                *y = node.cell.y;
+                *f = node.severity;
+                s.len += 1;
+            }
+        }
+        s
+    }
+
+    /// sum_j f_j / d(cell, j) over the sources other than `own`, in a fixed
+    /// order: four partial sums by source index mod 4, added pairwise.
+    fn exposure(
+        &self,
+        cell: crate::world::Cell,
+        own: u16,
+        reciprocal: &[f32; MAX_DISTANCE + 1],
+    ) -> f32 {
+        let mut acc = [0.0f32; 4];
+        let len = self.len.min(MAX_NODES);
+        for k in 0..len {
+            let (Some(id), Some(x), Some(y), Some(f)) = (
+                self.id.get(k),
+                self.x.get(k),
+                self.y.get(k),
+                self.severity.get(k),
+            ) else {
+                continue;
+            };
+            if *id == own {
+                continue;
+            }
+            let d = usize::from(cell.x.abs_diff(*x)) + usize::from(cell.y.abs_diff(*y));
+            let r = reciprocal.get(d.max(1)).copied().unwrap_or(0.0);
+            if let Some(a) = acc.get_mut(k % 4) {
+                *a += f * r;
+            }
+        }
+        let [a, b, c, d] = acc;
+        (a + b) + (c + d)
+    }
+}
+
+/// 1 / d for every distance d (entry 0 unused).
+fn reciprocals() -> [f32; MAX_DISTANCE + 1] {
+    let mut r = [0.0f32; MAX_DISTANCE + 1];
+    for (d, v) in r.iter_mut().enumerate().skip(1) {
+        *v = 1.0 / d as f32;
+    }
+    r
 }
 
 /// Node vulnerability F_xi_i = w_i * sum_j f_j(t) / d_ij (Eq. 5-1), the sum
 /// running over the nodes j != i that are on incident, with d_ij the Manhattan
 /// distance between the two nodes' cells (nodes never share a cell, so
 /// d_ij >= 1). `nodes` is the vehicle's view of the site; an out-of-range
-/// `i` gives 0.
-///
-/// Cost: one pass over `nodes`.
+/// `i` gives 0. Same numbers as [`vulnerabilities`].
 pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
     };
-    let exposure: f32 = nodes
-        .iter()
-        .enumerate()
-        .filter(|(j, other)| *j != i && other.state == NodeState::Incident)
-        .map(|(_, other)| other.severity / f32::from(node.cell.manhattan(other.cell).max(1)))
-        .sum();
+    let exposure = Sources::of(nodes).exposure(node.cell, i as u16, &reciprocals());
     node.assets as f32 * exposure
 }
 
 /// F_xi for every node of `nodes`, written to `out` (as many as both hold).
 ///
-/// Cost: |nodes| x |V^f| divisions.
+/// Cost: |nodes| x |V^f| multiply-adds (distances from a table of
+/// reciprocals), skipping nodes without assets.
 pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
-    for (i, slot) in out.iter_mut().enumerate().take(nodes.len()) {
-        *slot = vulnerability(nodes, i);
+    let sources = Sources::of(nodes);
+    let reciprocal = reciprocals();
+    for (i, (slot, node)) in out.iter_mut().zip(nodes.iter()).enumerate() {
+        *slot = if node.assets == 0 {
+            0.0
+        } else {
+            node.assets as f32 * sources.exposure(node.cell, i as u16, &reciprocal)
+        };
     }
 }
 

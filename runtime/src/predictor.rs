@@ -68,14 +68,24 @@ fn tanh(x: f32) -> f32 {
     libm::tanhf(x)
 }
 
+/// Rounds x / scale to the nearest int8 in [-127, 127] (halves away from
+/// zero); NaN gives 0.
 fn quantize(x: f32, scale: f32) -> i8 {
-    libm::roundf(x / scale).clamp(-127.0, 127.0) as i8
+    quantize_by(x, 1.0 / scale)
+}
+
+/// Rounds x * inverse_scale to the nearest int8 in [-127, 127] (halves away
+/// from zero); NaN gives 0. The kernel's form: a multiply, no division.
+fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
+    let y = (x * inverse_scale).clamp(-127.0, 127.0);
+    (if y >= 0.0 { y + 0.5 } else { y - 0.5 }) as i8
 }
 
 /// The predictor: weights, one hidden state per node, and the gate tables.
 #[derive(Clone, Debug)]
 pub struct Predictor {
     weights: GruWeights,
+    kernel: Kernel,
     hidden: [[i8; GRU_HIDDEN]; MAX_NODES],
     sigmoid: Table,
     tanh: Table,
@@ -85,6 +95,7 @@ impl Predictor {
     /// A predictor with zero hidden state.
     pub fn new(weights: GruWeights) -> Self {
         Self {
+            kernel: Kernel::of(&weights),
             weights,
             hidden: [[0; GRU_HIDDEN]; MAX_NODES],
             sigmoid: Table::new(sigmoid),
@@ -113,62 +124,111 @@ impl Predictor {
     ///
     /// Cost per node: 3H(4 + H) + H multiply-adds and 3H + 1 table reads.
     pub fn step(&mut self, features: &[[f32; FEATURES]], out: &mut [f32]) {
-        let w = &self.weights;
-        let q = w.quantization;
-        let input_scale = q.input * q.input_weights;
-        let recurrent_scale = HIDDEN_SCALE * q.recurrent_weights;
-        let head_scale = HIDDEN_SCALE * q.head;
+        let k = &self.kernel;
         for ((x, p), h) in features
             .iter()
             .zip(out.iter_mut())
             .zip(self.hidden.iter_mut())
         {
-            let xq: [i8; GRU_INPUTS] =
-                core::array::from_fn(|k| quantize(x.get(k).copied().unwrap_or(0.0), q.input));
-            let mut pre_x = [0.0f32; GRU_GATES];
-            let mut pre_h = [0.0f32; GRU_GATES];
-            for (g, (px, ph)) in pre_x.iter_mut().zip(pre_h.iter_mut()).enumerate() {
-                let (wx, uh) = (w.input_weights.get(g), w.recurrent_weights.get(g));
-                let ax: i32 = wx.map_or(0, |row| {
-                    row.iter()
-                        .zip(xq.iter())
-                        .map(|(a, b)| i32::from(*a) * i32::from(*b))
-                        .sum()
-                });
-                let ah: i32 = uh.map_or(0, |row| {
-                    row.iter()
-                        .zip(h.iter())
-                        .map(|(a, b)| i32::from(*a) * i32::from(*b))
-                        .sum()
-                });
-                *px = (ax + w.input_bias.get(g).copied().unwrap_or(0)) as f32 * input_scale;
-                *ph = (ah + w.recurrent_bias.get(g).copied().unwrap_or(0)) as f32 * recurrent_scale;
-            }
+            let xq: [i32; GRU_INPUTS] = x.map(|v| i32::from(quantize_by(v, k.inverse_input_scale)));
+            let hq: [i32; GRU_HIDDEN] = h.map(i32::from);
+            // Pre-activations of the three gate groups: (input part, recurrent part).
+            let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
+                let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
+                for ((o, (wx, bx)), (uh, bh)) in out
+                    .iter_mut()
+                    .zip(group.input.iter().zip(group.input_bias.iter()))
+                    .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
+                {
+                    let ax: i32 = wx.iter().zip(xq.iter()).map(|(a, b)| a * b).sum();
+                    let ah: i32 = uh.iter().zip(hq.iter()).map(|(a, b)| a * b).sum();
+                    *o = (
+                        (ax + bx) as f32 * k.input_product,
+                        (ah + bh) as f32 * k.recurrent_product,
+                    );
+                }
+                out
+            };
+            let [reset, update, new] = &k.groups;
+            let (r, z, n) = (pre(reset), pre(update), pre(new));
             let mut next = [0i8; GRU_HIDDEN];
-            for (j, slot) in next.iter_mut().enumerate() {
-                let at = |g: usize| {
-                    (
-                        pre_x.get(g).copied().unwrap_or(0.0),
-                        pre_h.get(g).copied().unwrap_or(0.0),
-                    )
-                };
-                let (xr, hr) = at(j);
-                let (xz, hz) = at(GRU_HIDDEN + j);
-                let (xn, hn) = at(2 * GRU_HIDDEN + j);
-                let r = self.sigmoid.eval(xr + hr);
-                let z = self.sigmoid.eval(xz + hz);
-                let n = self.tanh.eval(xn + r * hn);
-                let old = f32::from(h.get(j).copied().unwrap_or(0)) * HIDDEN_SCALE;
-                *slot = quantize((1.0 - z) * n + z * old, HIDDEN_SCALE);
+            for ((slot, old), ((r, z), n)) in next
+                .iter_mut()
+                .zip(h.iter())
+                .zip(r.iter().zip(z.iter()).zip(n.iter()))
+            {
+                let r = self.sigmoid.eval(r.0 + r.1);
+                let z = self.sigmoid.eval(z.0 + z.1);
+                let n = self.tanh.eval(n.0 + r * n.1);
+                *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
             }
             *h = next;
-            let acc: i32 = w
+            let acc: i32 = k
                 .head
                 .iter()
                 .zip(next.iter())
-                .map(|(a, b)| i32::from(*a) * i32::from(*b))
+                .map(|(a, b)| a * i32::from(*b))
                 .sum();
-            *p = self.sigmoid.eval((acc + w.head_bias) as f32 * head_scale);
+            *p = self
+                .sigmoid
+                .eval((acc + k.head_bias) as f32 * k.head_product);
+        }
+    }
+}
+
+/// One gate group (reset, update or new) of the weights, widened to i32.
+#[derive(Clone, Debug, PartialEq)]
+struct Group {
+    input: [[i32; GRU_INPUTS]; GRU_HIDDEN],
+    recurrent: [[i32; GRU_HIDDEN]; GRU_HIDDEN],
+    input_bias: [i32; GRU_HIDDEN],
+    recurrent_bias: [i32; GRU_HIDDEN],
+}
+
+/// The weights laid out for the kernel, with the products of scales.
+#[derive(Clone, Debug, PartialEq)]
+struct Kernel {
+    groups: [Group; 3],
+    head: [i32; GRU_HIDDEN],
+    head_bias: i32,
+    inverse_input_scale: f32,
+    input_product: f32,
+    recurrent_product: f32,
+    head_product: f32,
+}
+
+impl Kernel {
+    fn of(w: &GruWeights) -> Self {
+        let q = w.quantization;
+        let group = |g: usize| {
+            let row = |j: usize| g * GRU_HIDDEN + j;
+            Group {
+                input: core::array::from_fn(|j| {
+                    w.input_weights
+                        .get(row(j))
+                        .map_or([0; GRU_INPUTS], |r| r.map(i32::from))
+                }),
+                recurrent: core::array::from_fn(|j| {
+                    w.recurrent_weights
+                        .get(row(j))
+                        .map_or([0; GRU_HIDDEN], |r| r.map(i32::from))
+                }),
+                input_bias: core::array::from_fn(|j| {
+                    w.input_bias.get(row(j)).copied().unwrap_or(0)
+                }),
+                recurrent_bias: core::array::from_fn(|j| {
+                    w.recurrent_bias.get(row(j)).copied().unwrap_or(0)
+                }),
+            }
+        };
+        Self {
+            groups: [group(0), group(1), group(2)],
+            head: w.head.map(i32::from),
+            head_bias: w.head_bias,
+            inverse_input_scale: 1.0 / q.input,
+            input_product: q.input * q.input_weights,
+            recurrent_product: HIDDEN_SCALE * q.recurrent_weights,
+            head_product: HIDDEN_SCALE * q.head,
         }
     }
 }
