@@ -312,13 +312,25 @@ impl<M: Borrow<Mission>> Runtime<M> {
     }
 
     /// Merges the shared V^f and the vehicle's perception into its view;
-    /// returns the V^f changes this vehicle saw.
+    /// returns the V^f changes this vehicle saw. The shared set is complete
+    /// (it holds every node the team knows to be on incident or scrapped), so
+    /// a node the view had on incident that is no longer listed is normal
+    /// again.
     fn merge(&mut self, input: &VehicleInput) -> Vec<NodeReport, MAX_CHANGES> {
+        let mut listed = NodeSet::default();
         for report in &input.incidents {
+            listed.insert(report.node);
             if let Some(node) = self.view.get_mut(report.node.index()) {
                 node.state = report.state;
                 node.severity = report.severity;
                 node.assets = report.assets;
+            }
+        }
+        let n = self.node_count();
+        for (i, node) in self.view.iter_mut().enumerate().take(n) {
+            if node.state == NodeState::Incident && !listed.contains(NodeId(i as u16)) {
+                node.state = NodeState::Normal;
+                node.severity = 0.0;
             }
         }
         let mut changes = Vec::new();

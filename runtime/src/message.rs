@@ -133,8 +133,9 @@ pub struct VehicleInput {
     pub position: Position,
     /// Nodes within its perception radius, as seen now.
     pub perceived: Vec<NodeReport, MAX_PERCEIVED>,
-    /// The shared incident set V^f as the team knows it (incident and
-    /// scrapped nodes).
+    /// The shared incident set V^f as the team knows it: every node known to
+    /// be on incident or scrapped (a node not listed is normal as far as the
+    /// team knows).
     pub incidents: Vec<NodeReport, MAX_INCIDENTS>,
     /// Teammates' broadcasts.
     pub teammates: Vec<TeammateReport, { MAX_VEHICLES - 1 }>,

@@ -1,0 +1,149 @@
+//! The on-vehicle runtime driven by the simulator: determinism, the safe
+//! rule and its reasons, and valid decisions on every site.
+
+use std::sync::Arc;
+
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::message::{DecisionReason, VehicleInput};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+use runtime::world::{ActionKind, NodeId};
+use sim_host::builtin::resolve;
+use sim_host::metrics::EpisodeMetrics;
+use sim_host::policy::RuntimePolicy;
+use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::run::run_episode;
+use sim_host::{Episode, Scenario};
+
+fn options(budget: u32) -> Options {
+    Options {
+        vehicle: 0,
+        use_prediction: true,
+        budget,
+    }
+}
+
+/// Inputs of vehicle 0 over the first `steps` steps of a greedy episode.
+fn inputs(scenario: &Scenario, steps: u16) -> (Arc<Mission>, Vec<VehicleInput>) {
+    let mut policy = sim_host::policy::GreedyPolicy;
+    let mut episode = Episode::new(scenario, 3, 6, 5, false);
+    let plan = Arc::new(mission(scenario, episode.assignments().0));
+    let mut out = Vec::new();
+    while episode.t() < steps {
+        episode.perceive();
+        out.push(vehicle_input(&episode.observation(), 0, &[], &[]));
+        episode.step(&mut policy);
+    }
+    (plan, out)
+}
+
+fn runtime(plan: &Arc<Mission>, budget: u32) -> Runtime<Arc<Mission>> {
+    Runtime::new(
+        Arc::clone(plan),
+        GruWeights::embedded().unwrap(),
+        options(budget),
+    )
+}
+
+#[test]
+fn same_inputs_same_outputs() {
+    let scenario = resolve("factory").unwrap();
+    let (plan, inputs) = inputs(&scenario, 120);
+    let mut a = runtime(&plan, Cost::worst_case().total());
+    let mut b = runtime(&plan, Cost::worst_case().total());
+    let mut policy_steps = 0;
+    for input in &inputs {
+        let (x, y) = (a.step(input), b.step(input));
+        assert_eq!(x, y);
+        assert_eq!(a.predicted(), b.predicted());
+        policy_steps += usize::from(x.reason == DecisionReason::Policy);
+    }
+    assert!(
+        policy_steps > 60,
+        "the policy decided only {policy_steps} times"
+    );
+}
+
+#[test]
+fn stale_and_invalid_inputs_get_the_safe_rule() {
+    let scenario = resolve("storage").unwrap();
+    let (plan, inputs) = inputs(&scenario, 40);
+    let mut rt = runtime(&plan, Cost::worst_case().total());
+    for input in &inputs[..30] {
+        rt.step(input);
+    }
+    // The same step again, and an older one.
+    assert_eq!(rt.step(&inputs[29]).reason, DecisionReason::StaleInput);
+    assert_eq!(rt.step(&inputs[10]).reason, DecisionReason::StaleInput);
+    // A node id out of range, a severity that is not a number, a lane that is not in G.
+    let mut bad = inputs[30].clone();
+    bad.perceived[0].node = NodeId(4000);
+    let out = rt.step(&bad);
+    assert_eq!(out.reason, DecisionReason::InvalidInput);
+    let mut bad = inputs[30].clone();
+    bad.perceived[0].severity = f32::NAN;
+    assert_eq!(rt.step(&bad).reason, DecisionReason::InvalidInput);
+    let mut bad = inputs[30].clone();
+    bad.position.heading = Some(NodeId(223));
+    bad.position.travelled = 1;
+    let out = rt.step(&bad);
+    assert_eq!(out.reason, DecisionReason::InvalidInput);
+    assert_eq!(out.decision, None, "an unusable position stops the vehicle");
+    // A good input is decided by the policy again.
+    assert_eq!(rt.step(&inputs[30]).reason, DecisionReason::Policy);
+}
+
+#[test]
+fn over_budget_gets_the_greedy_rule() {
+    let scenario = resolve("airport").unwrap();
+    let (plan, inputs) = inputs(&scenario, 20);
+    let mut rt = runtime(&plan, 1000);
+    let out = rt.step(&inputs[5]);
+    assert_eq!(out.reason, DecisionReason::OverBudget);
+    // The greedy rule still gives a target: the nearest open assignment or incident.
+    assert!(out.decision.is_some());
+    assert!(Cost::of(31, 0, 54, 32).total() > 1000);
+}
+
+#[test]
+fn a_loaded_vehicle_keeps_delivering() {
+    let scenario = resolve("storage").unwrap();
+    let (plan, inputs) = inputs(&scenario, 3);
+    let mut rt = runtime(&plan, Cost::worst_case().total());
+    let mut input = inputs[2].clone();
+    input.position.load = 50;
+    let delivery = runtime::world::Action {
+        target: NodeId(30),
+        kind: ActionKind::Salvage,
+    };
+    input.position.current = Some(delivery);
+    let out = rt.step(&input);
+    assert_eq!(out.reason, DecisionReason::Delivering);
+    assert_eq!(out.decision, Some(delivery));
+}
+
+#[test]
+fn the_runtime_drives_every_site_with_valid_decisions() {
+    for site in ["storage", "factory", "airport"] {
+        let scenario = resolve(site).unwrap();
+        let (agents, incidents) = scenario.default_team;
+        let run = |seed| {
+            let mut policy = RuntimePolicy::embedded(true).unwrap();
+            let (metrics, trace) =
+                run_episode(&scenario, agents, incidents, &mut policy, seed, true);
+            assert_eq!(policy.frame_errors(), 0);
+            (metrics, trace)
+        };
+        let (metrics, trace): (EpisodeMetrics, _) = run(2);
+        assert_eq!(
+            metrics.rejected_actions, 0,
+            "{site}: the runtime gave invalid decisions"
+        );
+        assert!(metrics.completed > 0, "{site}: nothing completed");
+        assert_eq!(
+            (metrics.clone(), trace.clone()),
+            run(2),
+            "{site}: not deterministic"
+        );
+    }
+}
