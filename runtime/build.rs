@@ -15,6 +15,8 @@ fn main() {
     let model = manifest.join("models").join("actor.tflite");
     println!("cargo:rerun-if-changed={}", model.display());
     println!("cargo:rerun-if-changed=models/gru.bin");
+    let bytes = fs::read(&model).unwrap_or_default();
+    println!("cargo:rustc-env=EDEI_ACTOR_PROVENANCE={}", provenance(&bytes));
     let model = model.canonicalize().unwrap_or_else(|e| {
         panic!(
             "the actor model {} is missing ({e}); `trainer imitate` writes it",
@@ -30,4 +32,18 @@ fn main() {
     let out =
         PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("actor_model.rs");
     fs::write(out, source).expect("OUT_DIR is writable");
+}
+
+/// The description string the trainer writes into the model
+/// (`edei-actor kind=... seed=...`), or a note that there is none.
+fn provenance(bytes: &[u8]) -> String {
+    let marker = b"edei-actor";
+    let Some(start) = bytes.windows(marker.len()).position(|w| w == marker) else {
+        return "unknown (the model carries no edei-actor description)".to_string();
+    };
+    let end = bytes[start..]
+        .iter()
+        .position(|b| *b == 0)
+        .map_or(bytes.len(), |n| start + n);
+    String::from_utf8_lossy(&bytes[start..end]).replace(['\n', '\r'], " ")
 }

@@ -15,6 +15,10 @@ mod network {
 /// The model file, embedded so that a new model rebuilds the crate.
 pub const ACTOR_MODEL: &[u8] = include_bytes!("../models/actor.tflite");
 
+/// Where the compiled actor comes from: the description the trainer wrote
+/// into the model file (`edei-actor kind=imitation|trained seed=... ...`).
+pub const ACTOR_PROVENANCE: &str = env!("EDEI_ACTOR_PROVENANCE");
+
 /// Hidden units of the actor's two hidden layers.
 pub const ACTOR_HIDDEN: usize = 16;
 

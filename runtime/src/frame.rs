@@ -534,6 +534,46 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_example_is_what_the_code_writes() {
+        use crate::message::{DecisionReason, NodeSet, VehicleOutput};
+        let mut predicted = NodeSet::default();
+        predicted.insert(NodeId(5));
+        let output = VehicleOutput {
+            t: 300,
+            decision: Some(Action {
+                target: NodeId(17),
+                kind: ActionKind::Rescue,
+            }),
+            next: Some(NodeId(16)),
+            reason: DecisionReason::Policy,
+            predicted,
+            changes: heapless::Vec::new(),
+        };
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(
+            Header {
+                kind: FrameKind::Output,
+                vehicle: 2,
+                seq: 300,
+            },
+            &output,
+            &mut raw,
+        )
+        .unwrap();
+        let doc = include_str!("../../docs/PROTOCOL.md");
+        let start = doc.find("```\n01 02").unwrap() + 4;
+        let line = doc[start..].lines().next().unwrap();
+        let mut expected: heapless::Vec<u8, 64> = heapless::Vec::new();
+        for byte in line.split(' ') {
+            expected
+                .push(u8::from_str_radix(byte, 16).unwrap())
+                .unwrap();
+        }
+        assert_eq!(&raw[..n], expected.as_slice());
+        assert_eq!(CRC.checksum(b"123456789"), 0x1697_d06a);
+    }
+
+    #[test]
     fn other_versions_are_refused() {
         let mut raw = [0u8; MAX_FRAME];
         let n = encode(header(1), &input(), &mut raw).unwrap();

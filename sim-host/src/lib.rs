@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod paper;
 pub mod paths;
 pub mod policy;
+pub mod prediction;
 pub mod render;
 pub mod report;
 pub mod run;

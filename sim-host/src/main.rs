@@ -9,11 +9,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use rayon::prelude::*;
 use sim_host::Scenario;
 use sim_host::metrics::Summary;
 use sim_host::run::{Progress, run_seeds};
 use sim_host::scenario::check_team;
-use sim_host::{builtin, calibrate, policy, render, report};
+use sim_host::{builtin, calibrate, policy, prediction, render, report};
 
 #[derive(Parser)]
 #[command(
@@ -65,6 +66,18 @@ enum Command {
         /// Output SVG file.
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Score the runtime's incident predictions (precision, recall, AUC)
+    /// against what really ignites, beside the analytic P_j.
+    Predictions {
+        #[command(flatten)]
+        team: Team,
+        /// Half-open seed range A..B.
+        #[arg(long, default_value = "0..10", value_parser = parse_seeds)]
+        seeds: Range<u64>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// Search incident growth, spread rate and perception radius that bring greedy close to the paper's greedy figures.
     Calibrate {
@@ -202,6 +215,12 @@ fn execute(command: Command) -> Result<(), Failure> {
             } else {
                 print!("{}", report::table(&summaries));
                 println!("seeds {}..{}", seeds.start, seeds.end);
+                if policies
+                    .iter()
+                    .any(|p| policy::RUNTIME_POLICY_NAMES.contains(&p.as_str()))
+                {
+                    println!("{}", policy::onboard::provenance_line());
+                }
             }
             Ok(())
         }
@@ -254,6 +273,77 @@ fn execute(command: Command) -> Result<(), Failure> {
                 .map(|(n, v)| format!("{n}={v:.4}"))
                 .collect();
             println!("wrote {} ({})", out.display(), values.join(", "));
+            Ok(())
+        }
+        Command::Predictions { team, seeds, json } => {
+            let (scenario, agents, incidents) = team.resolve()?;
+            let weights = runtime::weights::GruWeights::embedded()
+                .map_err(|e| Failure(1, format!("the embedded predictor weights: {e}")))?;
+            let threshold = weights.threshold;
+            let progress = Progress::new(seeds.end - seeds.start, "predicting", true);
+            let parts: Vec<_> = seeds
+                .clone()
+                .into_par_iter()
+                .map(|seed| {
+                    let mut policy = sim_host::policy::RuntimePolicy::new(weights.clone(), true);
+                    let samples = prediction::collect(
+                        &scenario,
+                        agents,
+                        incidents,
+                        seed..seed + 1,
+                        &mut policy,
+                    );
+                    progress.tick();
+                    samples
+                })
+                .collect();
+            progress.finish();
+            let mut all = prediction::PredictionSamples::default();
+            for part in parts {
+                all.runtime.extend(part.runtime);
+                all.view.extend(part.view);
+                all.oracle.extend(part.oracle);
+            }
+            let rows = [
+                ("runtime GRU", &all.runtime),
+                ("P_j from the team's view", &all.view),
+                ("P_j from the true state", &all.oracle),
+            ];
+            if json {
+                let values: Vec<serde_json::Value> = rows
+                    .iter()
+                    .map(|(name, s)| {
+                        let score = s.score(threshold);
+                        serde_json::json!({"predictor": name, "samples": s.len(), "ignitions": s.positives(),
+                            "threshold": threshold, "precision": score.precision, "recall": score.recall, "auc": score.auc})
+                    })
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&values).unwrap_or_default()
+                );
+            } else {
+                println!(
+                    "{} with {agents} agents, {incidents} initial incidents, seeds {}..{}: predicted incident at t+1 (threshold {threshold})",
+                    scenario.name, seeds.start, seeds.end
+                );
+                println!(
+                    "{:<26} {:>9} {:>9} {:>10} {:>8} {:>7}",
+                    "predictor", "samples", "ignited", "precision", "recall", "AUC"
+                );
+                for (name, s) in rows {
+                    let score = s.score(threshold);
+                    println!(
+                        "{name:<26} {:>9} {:>9} {:>10.3} {:>8.3} {:>7.3}",
+                        s.len(),
+                        s.positives(),
+                        score.precision,
+                        score.recall,
+                        score.auc
+                    );
+                }
+                println!("{}", sim_host::policy::onboard::provenance_line());
+            }
             Ok(())
         }
         Command::Calibrate {

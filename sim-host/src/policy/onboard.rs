@@ -95,6 +95,25 @@ impl RuntimePolicy {
     }
 }
 
+/// One line on where the runtime's embedded weights come from, for every
+/// report that uses them (imitation weights must never pass for trained).
+pub fn provenance_line() -> String {
+    let gru = match GruWeights::embedded() {
+        Ok(w) => {
+            let p = &w.provenance;
+            format!(
+                "{:?} (seed {}, {} episodes, commit {}: {})",
+                p.kind, p.seed, p.episodes, p.commit, p.note
+            )
+        }
+        Err(e) => format!("unreadable ({e})"),
+    };
+    format!(
+        "runtime weights: predictor {gru}; actor {}",
+        runtime::actor::ACTOR_PROVENANCE
+    )
+}
+
 /// The runtime's mission for a scenario and its assignment sequence.
 pub fn mission(scenario: &Scenario, assignments: &[runtime::world::Assignment]) -> Mission {
     let mut list = heapless::Vec::new();
