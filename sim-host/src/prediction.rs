@@ -136,7 +136,6 @@ pub fn collect(
             let mut actions: Vec<_> = observation.vehicles.iter().map(|v| v.action).collect();
             policy.decide(&observation, &mut actions);
             let from_view = observation.ignition_probabilities();
-            drop(observation);
             ignition_probabilities(
                 &scenario.site,
                 episode.nodes(),
