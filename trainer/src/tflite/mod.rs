@@ -385,3 +385,131 @@ pub fn description(bytes: &[u8]) -> Option<String> {
     let model = tfl::root_as_model(bytes).ok()?;
     model.description().map(str::to_string)
 }
+
+/// Reads back a model written by [`write`]: its layers, scales and zero
+/// points (the flatbuffers verifier checks the file first).
+pub fn read(bytes: &[u8]) -> Result<QuantizedMlp, ShapeError> {
+    let bad = |what: &str| ShapeError(format!("not a model this writer makes: {what}"));
+    let model =
+        tfl::root_as_model(bytes).map_err(|e| ShapeError(format!("not a TFLite file: {e}")))?;
+    let buffers = model.buffers().ok_or_else(|| bad("no buffers"))?;
+    let subgraph = model
+        .subgraphs()
+        .and_then(|s| s.iter().next())
+        .ok_or_else(|| bad("no subgraph"))?;
+    let tensors = subgraph.tensors().ok_or_else(|| bad("no tensors"))?;
+    let quant = |index: i32| -> Result<(f32, i64), ShapeError> {
+        let t = tensors.get(index as usize);
+        let q = t
+            .quantization()
+            .ok_or_else(|| bad("a tensor without quantization"))?;
+        let scale = q
+            .scale()
+            .and_then(|s| s.iter().next())
+            .ok_or_else(|| bad("no scale"))?;
+        let zero = q.zero_point().and_then(|z| z.iter().next()).unwrap_or(0);
+        Ok((scale, zero))
+    };
+    let data = |index: i32| -> Vec<u8> {
+        let t = tensors.get(index as usize);
+        buffers
+            .get(t.buffer() as usize)
+            .data()
+            .map(|d| d.bytes().to_vec())
+            .unwrap_or_default()
+    };
+    let input = subgraph
+        .inputs()
+        .and_then(|i| i.iter().next())
+        .ok_or_else(|| bad("no input"))?;
+    let shape: Vec<i32> = tensors
+        .get(input as usize)
+        .shape()
+        .map(|s| s.iter().collect())
+        .unwrap_or_default();
+    let (input_scale, input_zero) = quant(input)?;
+    let mut layers = Vec::new();
+    for op in subgraph.operators().ok_or_else(|| bad("no operators"))? {
+        let ins: Vec<i32> = op.inputs().map(|v| v.iter().collect()).unwrap_or_default();
+        let outs: Vec<i32> = op.outputs().map(|v| v.iter().collect()).unwrap_or_default();
+        let (&[_, w, b], &[o]) = (ins.as_slice(), outs.as_slice()) else {
+            return Err(bad(
+                "an operator that is not (activation, weights, bias) -> output",
+            ));
+        };
+        let w_shape: Vec<i32> = tensors
+            .get(w as usize)
+            .shape()
+            .map(|s| s.iter().collect())
+            .unwrap_or_default();
+        let &[outputs, inputs] = w_shape.as_slice() else {
+            return Err(bad("weights that are not 2-D"));
+        };
+        let relu = op
+            .builtin_options_as_fully_connected_options()
+            .is_some_and(|o| o.fused_activation_function() == tfl::ActivationFunctionType::RELU);
+        let bias: Vec<i32> = data(b)
+            .chunks_exact(4)
+            .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let (output_scale, output_zero) = quant(o)?;
+        layers.push(QuantizedDense {
+            inputs: inputs as usize,
+            outputs: outputs as usize,
+            weights: data(w).iter().map(|b| *b as i8).collect(),
+            weight_scale: quant(w)?.0,
+            bias,
+            output_scale,
+            output_zero_point: output_zero as i8,
+            relu,
+        });
+    }
+    Ok(QuantizedMlp {
+        batch: shape.first().copied().unwrap_or(1) as usize,
+        input_scale,
+        input_zero_point: input_zero as i8,
+        layers,
+    })
+}
+
+impl QuantizedMlp {
+    /// The quantized network evaluated with integer accumulation and float
+    /// requantization, as an int8 runtime does: the reference the compiled
+    /// actor is checked against.
+    pub fn evaluate(&self, x: &[f32]) -> Vec<f32> {
+        let quantize = |v: f32, scale: f32, zero: i8| {
+            ((v / scale).round() + f32::from(zero)).clamp(-128.0, 127.0) as i32
+        };
+        let mut act: Vec<i32> = x
+            .iter()
+            .map(|v| quantize(*v, self.input_scale, self.input_zero_point))
+            .collect();
+        let (mut scale, mut zero) = (self.input_scale, self.input_zero_point);
+        for l in &self.layers {
+            act = (0..l.outputs)
+                .map(|o| {
+                    let row = &l.weights[o * l.inputs..(o + 1) * l.inputs];
+                    let acc: i32 = row
+                        .iter()
+                        .zip(&act)
+                        .map(|(w, a)| i32::from(*w) * (a - i32::from(zero)))
+                        .sum::<i32>()
+                        + l.bias[o];
+                    let y = (acc as f32 * scale * l.weight_scale / l.output_scale).round()
+                        + f32::from(l.output_zero_point);
+                    let y = y.clamp(-128.0, 127.0) as i32;
+                    if l.relu {
+                        y.max(i32::from(l.output_zero_point))
+                    } else {
+                        y
+                    }
+                })
+                .collect();
+            scale = l.output_scale;
+            zero = l.output_zero_point;
+        }
+        act.iter()
+            .map(|a| (a - i32::from(zero)) as f32 * scale)
+            .collect()
+    }
+}

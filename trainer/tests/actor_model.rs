@@ -1,0 +1,96 @@
+//! The actor compiled into the runtime is the network its model file holds,
+//! and the file says how it was made.
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use runtime::actor::{ACTOR_MODEL, ACTOR_PROVENANCE, Actor};
+use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
+use trainer::tflite;
+
+#[test]
+fn the_embedded_model_is_described_and_shaped_for_the_runtime() {
+    let model = tflite::read(ACTOR_MODEL).unwrap();
+    assert_eq!(model.batch, MAX_CANDIDATES);
+    assert_eq!(model.layers[0].inputs, ACTOR_FEATURES);
+    assert_eq!(model.layers.last().unwrap().outputs, 1);
+    let description = tflite::description(ACTOR_MODEL).unwrap();
+    assert!(description.starts_with("edei-actor kind="), "{description}");
+    assert_eq!(description, ACTOR_PROVENANCE);
+}
+
+#[test]
+fn the_compiled_actor_follows_its_file() {
+    let model = tflite::read(ACTOR_MODEL).unwrap();
+    let actor = Actor::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    let (mut agree, mut total, mut worst) = (0, 0, 0.0f32);
+    let out_scale = model.layers.last().unwrap().output_scale;
+    for _ in 0..200 {
+        let rows: [[f32; ACTOR_FEATURES]; MAX_CANDIDATES] = core::array::from_fn(|_| {
+            core::array::from_fn(|j| {
+                if j < 3 {
+                    f32::from(uniform() > 0.0)
+                } else {
+                    uniform()
+                }
+            })
+        });
+        let compiled = actor.scores(&rows);
+        let reference: Vec<f32> = rows.iter().map(|r| model.evaluate(r)[0]).collect();
+        for (a, b) in compiled.iter().zip(&reference) {
+            worst = worst.max((a - b).abs() / out_scale);
+        }
+        let best = |s: &[f32]| {
+            (0..s.len())
+                .max_by(|&i, &j| s[i].total_cmp(&s[j]).then(j.cmp(&i)))
+                .unwrap()
+        };
+        agree += usize::from(best(&compiled) == best(&reference));
+        total += 1;
+    }
+    assert!(
+        worst <= 1.0,
+        "compiled and reference differ by {worst} output steps"
+    );
+    assert!(
+        agree * 100 >= 99 * total,
+        "argmax agrees on {agree} of {total}"
+    );
+}
+
+#[test]
+fn a_written_model_reads_back() {
+    let layers = vec![
+        tflite::Dense {
+            inputs: 3,
+            outputs: 2,
+            weights: vec![0.5, -0.2, 0.1, 0.3, 0.8, -0.6],
+            bias: vec![0.1, -0.1],
+            relu: true,
+        },
+        tflite::Dense {
+            inputs: 2,
+            outputs: 1,
+            weights: vec![1.0, -0.5],
+            bias: vec![0.05],
+            relu: false,
+        },
+    ];
+    let calibration = vec![vec![0.2, -0.3, 0.9], vec![-0.5, 0.5, 0.1]];
+    let q = tflite::quantize(&layers, &calibration, 4);
+    let bytes = tflite::write(&q, "edei-actor kind=untrained").unwrap();
+    assert_eq!(tflite::read(&bytes).unwrap(), q);
+    assert_eq!(
+        tflite::description(&bytes).as_deref(),
+        Some("edei-actor kind=untrained")
+    );
+    assert!(tflite::read(&bytes[..bytes.len() / 2]).is_err());
+    let x = [0.2, -0.3, 0.9];
+    let float = tflite::forward(&layers, &x)[0];
+    assert!(
+        (q.evaluate(&x)[0] - float).abs() < 0.05,
+        "{} vs {float}",
+        q.evaluate(&x)[0]
+    );
+}
