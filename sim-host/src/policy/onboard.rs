@@ -203,6 +203,25 @@ pub fn vehicle_input(
     }
 }
 
+/// Sends `message` through a frame (encode, then check and decode with
+/// `receiver`), as it would cross a link; `None` if either side fails.
+fn through_frames<T: serde::Serialize + serde::de::DeserializeOwned>(
+    kind: FrameKind,
+    vehicle: usize,
+    seq: u32,
+    message: &T,
+    receiver: &mut Receiver,
+    raw: &mut [u8],
+) -> Option<T> {
+    let header = Header {
+        kind,
+        vehicle: vehicle as u8,
+        seq,
+    };
+    let n = encode(header, message, raw).ok()?;
+    receiver.receive::<T>(raw.get(..n)?).ok().map(|(m, _)| m)
+}
+
 impl Policy for RuntimePolicy {
     fn name(&self) -> &'static str {
         if self.use_prediction {
@@ -228,36 +247,26 @@ impl Policy for RuntimePolicy {
             let input = vehicle_input(observation, v, &last, actions);
             let seq = u32::from(observation.t);
             let vehicle = &mut self.vehicles[v];
-            let Ok(n) = encode(
-                Header {
-                    kind: FrameKind::Input,
-                    vehicle: v as u8,
-                    seq,
-                },
+            let Some(received) = through_frames(
+                FrameKind::Input,
+                v,
+                seq,
                 &input,
+                &mut vehicle.inbox,
                 &mut raw,
             ) else {
-                self.frame_errors += 1;
-                continue;
-            };
-            let Ok((received, _)) = vehicle.inbox.receive::<VehicleInput>(&raw[..n]) else {
                 self.frame_errors += 1;
                 continue;
             };
             let output = vehicle.runtime.step(&received);
-            let Ok(n) = encode(
-                Header {
-                    kind: FrameKind::Output,
-                    vehicle: v as u8,
-                    seq,
-                },
+            let Some(output) = through_frames(
+                FrameKind::Output,
+                v,
+                seq,
                 &output,
+                &mut vehicle.outbox,
                 &mut raw,
             ) else {
-                self.frame_errors += 1;
-                continue;
-            };
-            let Ok((output, _)) = vehicle.outbox.receive::<VehicleOutput>(&raw[..n]) else {
                 self.frame_errors += 1;
                 continue;
             };
