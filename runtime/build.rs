@@ -16,7 +16,10 @@ fn main() {
     println!("cargo:rerun-if-changed={}", model.display());
     println!("cargo:rerun-if-changed=models/gru.bin");
     let bytes = fs::read(&model).unwrap_or_default();
-    println!("cargo:rustc-env=EDEI_ACTOR_PROVENANCE={}", provenance(&bytes));
+    println!(
+        "cargo:rustc-env=EDEI_ACTOR_PROVENANCE={}",
+        provenance(&bytes)
+    );
     let model = model.canonicalize().unwrap_or_else(|e| {
         panic!(
             "the actor model {} is missing ({e}); `trainer imitate` writes it",
