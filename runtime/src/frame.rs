@@ -9,7 +9,7 @@
 //! 1       1     kind (1 = vehicle input, 2 = vehicle output)
 //! 2       1     vehicle id
 //! 3       4     sequence counter, little endian
-//! 7       2     payload length n, little endian
+//! 7       2     payload length n, little endian, at most MAX_PAYLOAD
 //! 9       n     payload: the message, postcard-encoded
 //! 9 + n   4     CRC-32/AUTOSAR of bytes 0 .. 9 + n, little endian
 //! ```
@@ -30,7 +30,7 @@ pub const HEADER_LEN: usize = 9;
 /// CRC bytes after the payload.
 pub const CRC_LEN: usize = 4;
 /// Largest payload a frame may carry.
-pub const MAX_PAYLOAD: usize = 4096;
+pub const MAX_PAYLOAD: usize = 6144;
 /// Largest raw frame.
 pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + CRC_LEN;
 /// Largest COBS-encoded frame, with its 0x00 delimiter.
@@ -218,8 +218,9 @@ pub fn encode<T: Serialize>(
     Ok(end + CRC_LEN)
 }
 
-/// Checks a raw frame (length, CRC, version, kind) and decodes its payload.
-pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameError> {
+/// Checks a raw frame (length, CRC, version, kind) and returns its header
+/// and payload bytes.
+pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), FrameError> {
     let truncated = FrameError::Truncated { len: bytes.len() };
     if bytes.len() < HEADER_LEN + CRC_LEN {
         return Err(truncated);
@@ -228,6 +229,9 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameErr
         *bytes.get(7).ok_or(truncated)?,
         *bytes.get(8).ok_or(truncated)?,
     ]));
+    if length > MAX_PAYLOAD {
+        return Err(FrameError::TooLarge);
+    }
     let end = HEADER_LEN + length;
     if bytes.len() < end + CRC_LEN {
         return Err(truncated);
@@ -252,13 +256,24 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameErr
         vehicle: *bytes.get(2).ok_or(truncated)?,
         seq: read_u32(bytes, 3).ok_or(truncated)?,
     };
-    let payload = bytes.get(HEADER_LEN..end).ok_or(truncated)?;
+    Ok((header, bytes.get(HEADER_LEN..end).ok_or(truncated)?))
+}
+
+/// Decodes a payload as the message `T`; all of it must be used.
+fn payload<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FrameError> {
     let (message, rest) =
-        postcard::take_from_bytes::<T>(payload).map_err(|_| FrameError::Malformed)?;
-    if !rest.is_empty() {
-        return Err(FrameError::Malformed);
+        postcard::take_from_bytes::<T>(bytes).map_err(|_| FrameError::Malformed)?;
+    if rest.is_empty() {
+        Ok(message)
+    } else {
+        Err(FrameError::Malformed)
     }
-    Ok((header, message))
+}
+
+/// Checks a raw frame (length, CRC, version, kind) and decodes its payload.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameError> {
+    let (header, body) = parse(bytes)?;
+    Ok((header, payload(body)?))
 }
 
 /// Writes `message` as a COBS-encoded frame ending in 0x00 into `out`, using
@@ -278,12 +293,9 @@ pub fn encode_cobs<T: Serialize>(
     Ok(n + 1)
 }
 
-/// Decodes one COBS-encoded frame (with or without its trailing 0x00) using
-/// `scratch` for the raw bytes.
-pub fn decode_cobs<T: DeserializeOwned>(
-    encoded: &[u8],
-    scratch: &mut [u8],
-) -> Result<(Header, T), FrameError> {
+/// Undoes the COBS encoding of one frame (with or without its trailing 0x00)
+/// into `scratch`; returns the raw frame.
+fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameError> {
     let body = match encoded.split_last() {
         Some((0, body)) => body,
         _ => encoded,
@@ -298,11 +310,18 @@ pub fn decode_cobs<T: DeserializeOwned>(
         cobs::DecodeError::TargetBufTooSmall => FrameError::TooLarge,
         _ => FrameError::BadEncoding,
     })?;
-    decode(
-        scratch
-            .get(..report.frame_size())
-            .ok_or(FrameError::TooLarge)?,
-    )
+    scratch
+        .get(..report.frame_size())
+        .ok_or(FrameError::TooLarge)
+}
+
+/// Decodes one COBS-encoded frame (with or without its trailing 0x00) using
+/// `scratch` for the raw bytes.
+pub fn decode_cobs<T: DeserializeOwned>(
+    encoded: &[u8],
+    scratch: &mut [u8],
+) -> Result<(Header, T), FrameError> {
+    decode(unstuff(encoded, scratch)?)
 }
 
 /// Tracks one sender's sequence counter: a frame must carry a number newer
@@ -365,8 +384,9 @@ impl Receiver {
     /// Checks a raw frame and returns its message and the number of frames
     /// lost before it.
     pub fn receive<T: DeserializeOwned>(&mut self, bytes: &[u8]) -> Result<(T, u32), FrameError> {
-        let (header, message) = decode::<T>(bytes)?;
+        let (header, body) = parse(bytes)?;
         self.check(header)?;
+        let message = payload::<T>(body)?;
         let lost = self.guard.accept(header.seq)?;
         Ok((message, lost))
     }
@@ -377,10 +397,8 @@ impl Receiver {
         encoded: &[u8],
         scratch: &mut [u8],
     ) -> Result<(T, u32), FrameError> {
-        let (header, message) = decode_cobs::<T>(encoded, scratch)?;
-        self.check(header)?;
-        let lost = self.guard.accept(header.seq)?;
-        Ok((message, lost))
+        let raw = unstuff(encoded, scratch)?;
+        self.receive(raw)
     }
 
     fn check(&self, header: Header) -> Result<(), FrameError> {
@@ -571,6 +589,76 @@ mod tests {
         }
         assert_eq!(&raw[..n], expected.as_slice());
         assert_eq!(CRC.checksum(b"123456789"), 0x1697_d06a);
+    }
+
+    #[test]
+    fn limits_are_the_documented_ones() {
+        assert_eq!((MAX_PAYLOAD, MAX_FRAME, MAX_ENCODED), (6144, 6157, 6183));
+    }
+
+    #[test]
+    fn an_input_at_full_capacity_fits_a_frame() {
+        use crate::message::{
+            AssignmentSet, MAX_INCIDENTS, MAX_PERCEIVED, NodeSet, TeammateReport,
+        };
+        let worst = NodeReport {
+            node: NodeId(255),
+            state: NodeState::Scrapped,
+            severity: f32::MAX,
+            assets: u32::MAX,
+            seen_at: u16::MAX,
+        };
+        let action = Some(Action {
+            target: NodeId(255),
+            kind: ActionKind::Salvage,
+        });
+        let mate = TeammateReport {
+            vehicle: 7,
+            at: NodeId(255),
+            decision: action,
+            predicted: NodeSet([u32::MAX; 8]),
+        };
+        let input = VehicleInput {
+            t: u16::MAX,
+            position: Position {
+                at: NodeId(255),
+                heading: Some(NodeId(254)),
+                travelled: u16::MAX,
+                load: u32::MAX,
+                work_done: u16::MAX,
+                current: action,
+            },
+            perceived: heapless::Vec::from_slice(&[worst; MAX_PERCEIVED]).unwrap(),
+            incidents: heapless::Vec::from_slice(&[worst; MAX_INCIDENTS]).unwrap(),
+            teammates: heapless::Vec::from_slice(&[mate; 7]).unwrap(),
+            finished: AssignmentSet([u32::MAX; 32]),
+        };
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(header(1), &input, &mut raw).unwrap();
+        assert!(n <= MAX_FRAME);
+        let (_, back): (Header, VehicleInput) = decode(&raw[..n]).unwrap();
+        assert_eq!(back, input);
+    }
+
+    #[test]
+    fn a_frame_of_the_other_kind_is_named_as_such() {
+        let mut raw = [0u8; MAX_FRAME];
+        let n = encode(header(3), &input(), &mut raw).unwrap();
+        let mut rx = Receiver::new(FrameKind::Output, 2);
+        assert_eq!(
+            rx.receive::<crate::message::VehicleOutput>(&raw[..n])
+                .unwrap_err(),
+            FrameError::WrongKind {
+                expected: FrameKind::Output,
+                found: FrameKind::Input
+            }
+        );
+        // A declared length above the limit is refused before anything else.
+        raw[7..9].copy_from_slice(&u16::MAX.to_le_bytes());
+        assert_eq!(
+            decode::<VehicleInput>(&raw[..n]).unwrap_err(),
+            FrameError::TooLarge
+        );
     }
 
     #[test]

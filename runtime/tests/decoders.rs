@@ -682,7 +682,7 @@ fn the_default_weights_load_and_round_trip() {
 #[test]
 fn an_oversized_cobs_frame_is_too_large() {
     let mut wire = Vec::new();
-    for _ in 0..20 {
+    for _ in 0..30 {
         wire.push(0xFF);
         wire.extend([0x01; 254]);
     }
