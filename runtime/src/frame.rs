@@ -295,7 +295,7 @@ pub fn encode_cobs<T: Serialize>(
 
 /// Undoes the COBS encoding of one frame (with or without its trailing 0x00)
 /// into `scratch`; returns the raw frame.
-fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameError> {
+pub fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameError> {
     let body = match encoded.split_last() {
         Some((0, body)) => body,
         _ => encoded,

@@ -175,17 +175,22 @@ impl Checked {
     /// model; a frame that was accepted must then be refused as repeated.
     fn feed<T: DeserializeOwned>(&mut self, frame: &[u8], cobs: bool) {
         let mut scratch = vec![0u8; MAX_FRAME];
-        let decoded = if cobs {
-            frame::decode_cobs::<T>(frame, &mut scratch)
+        // The receiver's order: frame checks, then kind and vehicle, then the
+        // payload, then the sequence counter.
+        let raw = if cobs {
+            frame::unstuff(frame, &mut scratch).map(<[u8]>::to_vec)
         } else {
-            frame::decode::<T>(frame)
+            Ok(frame.to_vec())
         };
-        let want = match decoded {
-            Err(e) => Err(e),
-            Ok((header, _)) => {
-                expected(self.kind, self.vehicle, self.last, header).map(|lost| (header.seq, lost))
+        let want = raw.and_then(|raw| {
+            let (header, _) = frame::parse(&raw)?;
+            let for_us = expected(self.kind, self.vehicle, None, header);
+            if let Err(e) = for_us {
+                return Err(e);
             }
-        };
+            frame::decode::<T>(&raw)?;
+            expected(self.kind, self.vehicle, self.last, header).map(|lost| (header.seq, lost))
+        });
         let mut receive = |rx: &mut Receiver| {
             if cobs {
                 rx.receive_cobs::<T>(frame, &mut scratch)
