@@ -174,3 +174,62 @@ fn sim_host_builtin(name: &str) -> String {
         .1
         .to_string()
 }
+
+#[test]
+fn runtime_results_say_where_their_weights_come_from() {
+    let out = sim_host(&[
+        "run",
+        "--scenario",
+        "airport",
+        "--policy",
+        "runtime,runtime-nopred",
+        "--seeds",
+        "0..2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.lines().any(|l| l.starts_with("runtime ")), "{text}");
+    let provenance = text
+        .lines()
+        .find(|l| l.starts_with("runtime weights:"))
+        .expect("a provenance line");
+    // The line names how the weights were made (imitation weights must never pass for trained).
+    assert!(
+        provenance.contains("predictor Imitation") || provenance.contains("predictor Trained"),
+        "{provenance}"
+    );
+    assert!(
+        provenance.contains("actor edei-actor kind="),
+        "{provenance}"
+    );
+}
+
+#[test]
+fn predictions_are_scored_beside_the_analytic_spread() {
+    let out = sim_host(&[
+        "predictions",
+        "--scenario",
+        "airport",
+        "--seeds",
+        "0..2",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    for row in rows {
+        let auc = row["auc"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&auc), "{row}");
+        assert!(row["samples"].as_u64().unwrap() > 0);
+        assert_eq!(row["samples"], rows[0]["samples"]);
+    }
+}
