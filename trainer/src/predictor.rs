@@ -1,0 +1,291 @@
+//! Training the runtime's GRU incident predictor (Sec. V-B) with burn.
+//!
+//! Data: simulator rollouts driven by the assignment baseline; at every step
+//! the feature rows a vehicle computes from the team's view, and for every
+//! node that is normal whether it ignites at t+1. Loss: binary cross-entropy
+//! over those nodes, through whole episodes (back-propagation through time
+//! from step 0, where the runtime's hidden state starts). The network is the
+//! runtime's GRU, with the same gate equations and order, so its weights go
+//! into `runtime::predictor::FloatGru` and are quantized by the runtime's own
+//! code.
+
+use burn::module::{Module, Param};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::activation::{log_sigmoid, sigmoid, tanh};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use runtime::features::{FEATURES, node_features};
+use runtime::predictor::{FloatGru, Predictor};
+use runtime::spread::ignition_probabilities;
+use runtime::weights::{GRU_GATES, GRU_HIDDEN};
+use runtime::world::NodeState;
+use sim_host::Episode;
+use sim_host::policy::AssignmentPolicy;
+use sim_host::prediction::Samples;
+use sim_host::scenario::Scenario;
+
+use crate::imitate::ASSETS_SCALE;
+
+const H: usize = GRU_HIDDEN;
+
+/// First seed of the training rollouts.
+pub const TRAINING_SEEDS: u64 = 4_000_000;
+/// First seed of the held-out rollouts (never used in training).
+pub const HELD_OUT_SEEDS: u64 = 5_000_000;
+
+/// One episode's data: per node and step the feature row, the label and
+/// whether the step counts (the node is normal, in truth and in the view).
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    /// Nodes.
+    pub nodes: usize,
+    /// Steps.
+    pub steps: usize,
+    /// `[nodes][steps][FEATURES]`, flattened.
+    pub features: Vec<f32>,
+    /// 1 if the node ignites at t+1.
+    pub labels: Vec<f32>,
+    /// 1 if the sample counts.
+    pub mask: Vec<f32>,
+    /// P_j from the team's view (the analytic baseline predictor).
+    pub analytic: Vec<f32>,
+}
+
+/// Records one episode of the assignment baseline.
+pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) -> Sequence {
+    let n = scenario.site.node_count();
+    let t_max = usize::from(scenario.steps);
+    let mut s = Sequence {
+        nodes: n,
+        steps: t_max,
+        features: vec![0.0; n * t_max * FEATURES],
+        labels: vec![0.0; n * t_max],
+        mask: vec![0.0; n * t_max],
+        analytic: vec![0.0; n * t_max],
+    };
+    let mut teacher = AssignmentPolicy;
+    let mut episode = Episode::new(scenario, agents, incidents, seed, false);
+    let mut rows = vec![[0.0f32; FEATURES]; n];
+    let mut from_view = vec![0.0f32; n];
+    while !episode.is_done() {
+        let t = usize::from(episode.t());
+        episode.perceive();
+        let observation = episode.observation();
+        node_features(
+            &scenario.site,
+            observation.view,
+            scenario.incident.tau,
+            ASSETS_SCALE,
+            &mut rows,
+        );
+        ignition_probabilities(
+            &scenario.site,
+            observation.view,
+            &scenario.incident,
+            &mut from_view,
+        );
+        let counts: Vec<bool> = (0..n)
+            .map(|i| {
+                episode.nodes()[i].state == NodeState::Normal
+                    && observation.view[i].state == NodeState::Normal
+            })
+            .collect();
+        for i in 0..n {
+            let at = i * t_max + t;
+            s.features[at * FEATURES..(at + 1) * FEATURES].copy_from_slice(&rows[i]);
+            s.mask[at] = f32::from(u8::from(counts[i]));
+            s.analytic[at] = from_view[i];
+        }
+        episode.step(&mut teacher);
+        for (i, counted) in counts.iter().enumerate() {
+            let ignited = *counted && episode.nodes()[i].state == NodeState::Incident;
+            s.labels[i * t_max + t] = f32::from(u8::from(ignited));
+        }
+    }
+    s
+}
+
+/// The runtime's GRU in burn: fused gates `[r | z | n]` along the 3H axis.
+#[derive(Module, Debug)]
+pub struct GruModel {
+    /// W, `[4, 3H]` (x W).
+    pub w: Param<Tensor<2>>,
+    /// U, `[H, 3H]` (h U).
+    pub u: Param<Tensor<2>>,
+    /// b_i, `[3H]`.
+    pub b_i: Param<Tensor<1>>,
+    /// b_h, `[3H]`.
+    pub b_h: Param<Tensor<1>>,
+    /// The head c, `[H, 1]`.
+    pub c: Param<Tensor<2>>,
+    /// The head bias, `[1]`.
+    pub b_c: Param<Tensor<1>>,
+}
+
+fn tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), device)
+}
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.try_into_vec_as::<f32>().unwrap_or_default()
+}
+
+impl GruModel {
+    /// Uniform(-1/sqrt(H), 1/sqrt(H)) weights from `seed` (as PyTorch's GRU).
+    pub fn new(device: &Device, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let k = 1.0 / (H as f32).sqrt();
+        let mut draw = |n: usize| -> Vec<f32> {
+            (0..n)
+                .map(|_| ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * k)
+                .collect()
+        };
+        Self {
+            w: Param::from_tensor(tensor(
+                draw(FEATURES * GRU_GATES),
+                [FEATURES, GRU_GATES],
+                device,
+            )),
+            u: Param::from_tensor(tensor(draw(H * GRU_GATES), [H, GRU_GATES], device)),
+            b_i: Param::from_tensor(tensor(draw(GRU_GATES), [GRU_GATES], device)),
+            b_h: Param::from_tensor(tensor(draw(GRU_GATES), [GRU_GATES], device)),
+            c: Param::from_tensor(tensor(draw(H), [H, 1], device)),
+            b_c: Param::from_tensor(tensor(draw(1), [1], device)),
+        }
+    }
+
+    /// Logits of an incident at t+1, `[N, T]`, for inputs `[N, T, 4]` from a
+    /// zero hidden state.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
+        let [n, t, _] = x.dims();
+        let device = x.device();
+        let xp =
+            x.reshape([n * t, FEATURES]).matmul(self.w.val()) + self.b_i.val().unsqueeze::<2>();
+        let xp = xp.reshape([n, t, GRU_GATES]);
+        let u = self.u.val();
+        let b_h = self.b_h.val().unsqueeze::<2>();
+        let mut h: Tensor<2> = Tensor::zeros([n, H], &device);
+        let mut states = Vec::with_capacity(t);
+        for s in 0..t {
+            let xs = xp
+                .clone()
+                .slice([0..n, s..s + 1, 0..GRU_GATES])
+                .reshape([n, GRU_GATES]);
+            let hp = h.clone().matmul(u.clone()) + b_h.clone();
+            let rz =
+                sigmoid(xs.clone().slice([0..n, 0..2 * H]) + hp.clone().slice([0..n, 0..2 * H]));
+            let r = rz.clone().slice([0..n, 0..H]);
+            let z = rz.slice([0..n, H..2 * H]);
+            let new = tanh(xs.slice([0..n, 2 * H..3 * H]) + r * hp.slice([0..n, 2 * H..3 * H]));
+            h = z.clone().neg().add_scalar(1.0) * new + z * h;
+            states.push(h.clone());
+        }
+        let hs: Tensor<3> = Tensor::stack(states, 1);
+        (hs.reshape([n * t, H]).matmul(self.c.val()) + self.b_c.val().unsqueeze::<2>())
+            .reshape([n, t])
+    }
+
+    /// The weights in the runtime's layout.
+    pub fn to_float(&self) -> FloatGru {
+        let w = values(self.w.val());
+        let u = values(self.u.val());
+        let b_i = values(self.b_i.val());
+        let b_h = values(self.b_h.val());
+        let c = values(self.c.val());
+        let b_c = values(self.b_c.val());
+        let at = |v: &[f32], i: usize| v.get(i).copied().unwrap_or(0.0);
+        FloatGru {
+            input_weights: core::array::from_fn(|g| {
+                core::array::from_fn(|i| at(&w, i * GRU_GATES + g))
+            }),
+            recurrent_weights: core::array::from_fn(|g| {
+                core::array::from_fn(|i| at(&u, i * GRU_GATES + g))
+            }),
+            input_bias: core::array::from_fn(|g| at(&b_i, g)),
+            recurrent_bias: core::array::from_fn(|g| at(&b_h, g)),
+            head: core::array::from_fn(|j| at(&c, j)),
+            head_bias: at(&b_c, 0),
+        }
+    }
+}
+
+/// Masked binary cross-entropy from logits.
+fn loss(logits: Tensor<2>, labels: Tensor<2>, mask: Tensor<2>) -> Tensor<1> {
+    let per = labels.clone().neg().add_scalar(1.0) * logits.clone() - log_sigmoid(logits);
+    let total = mask.clone().sum().add_scalar(1e-6);
+    (per * mask).sum() / total
+}
+
+fn batch(s: &Sequence, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+    (
+        tensor(s.features.clone(), [s.nodes, s.steps, FEATURES], device),
+        tensor(s.labels.clone(), [s.nodes, s.steps], device),
+        tensor(s.mask.clone(), [s.nodes, s.steps], device),
+    )
+}
+
+/// Trains for `epochs` passes over the sequences (one sequence per Adam
+/// step); returns the model and the mean loss of each epoch.
+pub fn train(
+    sequences: &[Sequence],
+    epochs: usize,
+    learning_rate: f64,
+    seed: u64,
+    progress: &dyn Fn(usize, f32),
+) -> (GruModel, Vec<f32>) {
+    let device = Device::flex().autodiff();
+    device.seed(seed);
+    let mut model = GruModel::new(&device, seed);
+    let mut optimizer = AdamConfig::new().init();
+    let mut curve = Vec::new();
+    for epoch in 0..epochs {
+        let mut total = 0.0f32;
+        for s in sequences {
+            let (x, y, m) = batch(s, &device);
+            let l = loss(model.forward(x), y, m);
+            total += l.clone().into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(l.backward(), &model);
+            model = optimizer.step(learning_rate, model, grads);
+        }
+        let mean = total / sequences.len().max(1) as f32;
+        progress(epoch, mean);
+        curve.push(mean);
+    }
+    (model, curve)
+}
+
+/// The samples of three predictors on held-out sequences: the float model,
+/// the runtime's int8 predictor with `quantized` weights, and the analytic
+/// P_j from the view.
+pub fn evaluate(
+    model: &FloatGru,
+    quantized: &runtime::weights::GruWeights,
+    sequences: &[Sequence],
+) -> [Samples; 3] {
+    let mut out = [Samples::default(), Samples::default(), Samples::default()];
+    for s in sequences {
+        let mut predictor = Predictor::new(quantized.clone());
+        let mut hidden = vec![[0.0f32; H]; s.nodes];
+        let mut rows = vec![[0.0f32; FEATURES]; s.nodes];
+        let mut p = vec![0.0f32; s.nodes];
+        for t in 0..s.steps {
+            for (i, row) in rows.iter_mut().enumerate() {
+                let at = (i * s.steps + t) * FEATURES;
+                row.copy_from_slice(&s.features[at..at + FEATURES]);
+            }
+            predictor.step(&rows, &mut p);
+            for i in 0..s.nodes {
+                let float = model.step(&rows[i], &mut hidden[i]);
+                let at = i * s.steps + t;
+                if s.mask[at] > 0.0 {
+                    let y = s.labels[at] > 0.5;
+                    out[0].push(float, y);
+                    out[1].push(p[i], y);
+                    out[2].push(s.analytic[at], y);
+                }
+            }
+        }
+    }
+    out
+}
