@@ -20,12 +20,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::candidates::ACTOR_FEATURES;
 use runtime::decision::{Cost, Options, Runtime};
-use runtime::features::{FEATURES, node_features};
+use runtime::features::FEATURES;
 use runtime::message::VehicleOutput;
 use runtime::predictor::FloatGru;
-use runtime::spread::ignition_probabilities;
 use runtime::weights::{GRU_GATES, GRU_HIDDEN, GruWeights, Provenance, WeightKind};
-use runtime::world::{Action, NodeState};
+use runtime::world::Action;
 use sim_host::Episode;
 use sim_host::paper::CONFIGURATIONS;
 use sim_host::policy::onboard::{mission, vehicle_input};
@@ -33,7 +32,7 @@ use sim_host::policy::{AssignmentPolicy, Policy};
 use sim_host::scenario::Scenario;
 
 use crate::mlp::Mlp;
-use crate::tflite;
+use crate::{predictor, tflite};
 
 /// First seed of the imitation episodes (kept apart from evaluation seeds).
 pub const IMITATION_SEEDS: u64 = 3_000_000;
@@ -60,48 +59,31 @@ pub struct Settings {
 /// A candidate-choice sample: the runtime's rows and the teacher's pick.
 pub type ChoiceSample = (Vec<Vec<f32>>, usize);
 
-/// Every step's (features, P_j) pair of normal nodes, every `stride` steps.
+/// Every step's (features, P_j from the true state) pair of the nodes that
+/// count (normal in truth and in the view), every `stride` steps, step by
+/// step.
 fn predictor_rows(
     scenarios: &[Scenario],
     settings: &Settings,
-    stride: u16,
+    stride: usize,
 ) -> Vec<([f32; FEATURES], f32)> {
     let mut rows = Vec::new();
     for (s, scenario) in scenarios.iter().enumerate() {
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
                 let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + e;
-                let mut teacher = AssignmentPolicy;
-                let mut episode = Episode::new(scenario, agents, incidents, seed, false);
-                let n = scenario.site.node_count();
-                let mut features = vec![[0.0f32; FEATURES]; n];
-                let mut truth = vec![0.0f32; n];
-                while !episode.is_done() {
-                    if episode.t() % stride == 0 {
-                        episode.perceive();
-                        let observation = episode.observation();
-                        node_features(
-                            &scenario.site,
-                            observation.view,
-                            scenario.incident.tau,
-                            ASSETS_SCALE,
-                            &mut features,
-                        );
-                        ignition_probabilities(
-                            &scenario.site,
-                            episode.nodes(),
-                            &scenario.incident,
-                            &mut truth,
-                        );
-                        for i in 0..n {
-                            if observation.view[i].state == NodeState::Normal
-                                && episode.nodes()[i].state == NodeState::Normal
-                            {
-                                rows.push((features[i], truth[i]));
-                            }
+                let sequence = predictor::rollout(scenario, agents, incidents, seed);
+                for t in (0..sequence.steps).step_by(stride) {
+                    for i in 0..sequence.nodes {
+                        let at = i * sequence.steps + t;
+                        if sequence.mask[at] > 0.0 {
+                            let mut row = [0.0f32; FEATURES];
+                            row.copy_from_slice(
+                                &sequence.features[at * FEATURES..(at + 1) * FEATURES],
+                            );
+                            rows.push((row, sequence.truth[at]));
                         }
                     }
-                    episode.step(&mut teacher);
                 }
             }
         }

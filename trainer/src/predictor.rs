@@ -50,6 +50,8 @@ pub struct Sequence {
     pub mask: Vec<f32>,
     /// P_j from the team's view (the analytic baseline predictor).
     pub analytic: Vec<f32>,
+    /// P_j from the true state: the probability the simulator draws with.
+    pub truth: Vec<f32>,
 }
 
 /// Records one episode of the assignment baseline.
@@ -63,11 +65,13 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
         labels: vec![0.0; n * t_max],
         mask: vec![0.0; n * t_max],
         analytic: vec![0.0; n * t_max],
+        truth: vec![0.0; n * t_max],
     };
     let mut teacher = AssignmentPolicy;
     let mut episode = Episode::new(scenario, agents, incidents, seed, false);
     let mut rows = vec![[0.0f32; FEATURES]; n];
     let mut from_view = vec![0.0f32; n];
+    let mut truth = vec![0.0f32; n];
     while !episode.is_done() {
         let t = usize::from(episode.t());
         episode.perceive();
@@ -85,6 +89,12 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
             &scenario.incident,
             &mut from_view,
         );
+        ignition_probabilities(
+            &scenario.site,
+            episode.nodes(),
+            &scenario.incident,
+            &mut truth,
+        );
         let counts: Vec<bool> = (0..n)
             .map(|i| {
                 episode.nodes()[i].state == NodeState::Normal
@@ -96,6 +106,7 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
             s.features[at * FEATURES..(at + 1) * FEATURES].copy_from_slice(&rows[i]);
             s.mask[at] = f32::from(u8::from(counts[i]));
             s.analytic[at] = from_view[i];
+            s.truth[at] = truth[i];
         }
         episode.step(&mut teacher);
         for (i, counted) in counts.iter().enumerate() {
