@@ -83,3 +83,44 @@ pub fn table(summaries: &[Summary]) -> String {
 pub fn json(summaries: &[Summary]) -> String {
     serde_json::to_string_pretty(summaries).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
 }
+
+/// The comparison table of one configuration as a Markdown table (with the
+/// paper's greedy row when the paper has one), for result documents.
+pub fn markdown(summaries: &[Summary]) -> String {
+    let Some(first) = summaries.first() else {
+        return String::new();
+    };
+    let names: Vec<&str> = first.metrics.iter().map(|(n, _)| *n).collect();
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "| policy | episodes | {} |\n|---|---|{}",
+        names.join(" | "),
+        "---|".repeat(names.len())
+    );
+    for s in summaries {
+        let cells: Vec<String> = s
+            .metrics
+            .iter()
+            .map(|(n, e)| cell(n, e.mean, e.ci95))
+            .collect();
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} |",
+            s.policy,
+            s.episodes,
+            cells.join(" | ")
+        );
+    }
+    if let Some(values) = paper::greedy(&first.scenario, first.agents, first.incidents) {
+        let cells: Vec<String> = names
+            .iter()
+            .map(|name| match values.iter().find(|(n, _)| n == name) {
+                Some((_, v)) => format!("{:.1}%", v * 100.0),
+                None => "-".to_string(),
+            })
+            .collect();
+        let _ = writeln!(out, "| paper greedy | - | {} |", cells.join(" | "));
+    }
+    out
+}

@@ -4,7 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use trainer::imitate;
+use trainer::marl::train::{Algo, Config};
+use trainer::{commands, imitate};
 
 #[derive(Parser)]
 #[command(
@@ -41,6 +42,87 @@ enum Command {
         /// Where to write gru.bin.
         #[arg(long, default_value = "runtime/models")]
         out: PathBuf,
+    },
+    /// Train the actor with MADDPG or P-MADDPG on one site and team; writes
+    /// checkpoint.bin (resumable), actor.float, actor.tflite (int8) and the
+    /// curve (curve.csv, curve.svg) into the run directory.
+    Train {
+        /// maddpg or p-maddpg.
+        #[arg(long, value_parser = ["maddpg", "p-maddpg"])]
+        algo: String,
+        /// A built-in site (storage, factory, airport) or a scenario file.
+        #[arg(long)]
+        scenario: String,
+        /// Vehicles (default: the site's default team).
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Initial incidents (default: the site's default team).
+        #[arg(long)]
+        incidents: Option<usize>,
+        /// Training episodes.
+        #[arg(long, default_value_t = 400)]
+        episodes: u64,
+        /// Seed of the run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run directory (default runs/<site>-<algo>-<agents>x<incidents>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue from the run directory's checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Start the actor from this TFLite file (dequantized), e.g. the
+        /// imitation actor; the critic then learns alone for
+        /// --critic-only-rounds rounds.
+        #[arg(long)]
+        init: Option<PathBuf>,
+        /// Rounds in which only the critic learns.
+        #[arg(long, default_value_t = 0)]
+        critic_only_rounds: u64,
+        /// Updates per round (a round is 2 parallel episodes).
+        #[arg(long, default_value_t = 32)]
+        updates: usize,
+        /// Rounds between checkpoints.
+        #[arg(long, default_value_t = 25)]
+        checkpoint_every: u64,
+        /// Actor learning rate.
+        #[arg(long, default_value_t = 1e-4)]
+        actor_lr: f64,
+        /// Exploration epsilon at the start.
+        #[arg(long, default_value_t = 0.1)]
+        epsilon: f32,
+    },
+    /// Quantize a run's float actor to the runtime's int8 TFLite file
+    /// (activation ranges calibrated on rollouts).
+    Export {
+        /// The run directory (its actor.float).
+        #[arg(long)]
+        run: PathBuf,
+        /// Where to write the model (default: the run's actor.tflite).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Compare the baselines and trained actors (float and int8) on held-out
+    /// seeds never used in training.
+    Eval {
+        /// A built-in site or a scenario file.
+        #[arg(long)]
+        scenario: String,
+        /// Team sizes as AGENTSxINCIDENTS (default: the paper's three).
+        #[arg(long, value_delimiter = ',')]
+        teams: Vec<String>,
+        /// A run directory of MADDPG.
+        #[arg(long)]
+        maddpg: Option<PathBuf>,
+        /// A run directory of P-MADDPG.
+        #[arg(long)]
+        p_maddpg: Option<PathBuf>,
+        /// Seeds 0..N.
+        #[arg(long, default_value_t = 50)]
+        seeds: u64,
+        /// Print Markdown tables.
+        #[arg(long)]
+        markdown: bool,
     },
     /// Fit imitation weights (not trained): the predictor to the analytic
     /// P_j, the actor to the assignment baseline; write gru.bin and
@@ -187,8 +269,110 @@ fn sites() -> Result<Vec<sim_host::Scenario>, sim_host::scenario::ScenarioError>
         .collect()
 }
 
+fn finish(result: Result<(), String>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Train {
+            algo,
+            scenario,
+            agents,
+            incidents,
+            episodes,
+            seed,
+            out,
+            resume,
+            init,
+            critic_only_rounds,
+            updates,
+            checkpoint_every,
+            actor_lr,
+            epsilon,
+        } => {
+            let site = match sim_host::builtin::resolve(&scenario) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let result = commands::algo(&algo).and_then(|algo| {
+                let (agents, incidents) = (
+                    agents.unwrap_or(site.default_team.0),
+                    incidents.unwrap_or(site.default_team.1),
+                );
+                let mut config = Config::new(algo, agents, incidents, episodes, seed);
+                config.critic_only_rounds = critic_only_rounds;
+                config.updates_per_round = updates;
+                config.checkpoint_every = checkpoint_every;
+                config.hyper.actor_lr = actor_lr;
+                config.epsilon.0 = epsilon;
+                if let Some(path) = &init {
+                    config.initial_actor = Some(commands::initial_actor(path)?);
+                }
+                let out = out.unwrap_or_else(|| {
+                    PathBuf::from(format!(
+                        "runs/{}-{}-{agents}x{incidents}",
+                        site.name,
+                        algo.name()
+                    ))
+                });
+                commands::run_train(
+                    &commands::TrainArgs {
+                        config,
+                        scenario,
+                        out,
+                        resume,
+                        commit: commit(),
+                    },
+                    &site,
+                )
+            });
+            finish(result)
+        }
+        Command::Export { run, out } => {
+            let result = trainer::marl::files::FloatActor::load(&run.join("actor.float"))
+                .and_then(|float| {
+                    sim_host::builtin::resolve(&float.scenario).map_err(|e| e.to_string())
+                })
+                .and_then(|site| commands::run_export(&run, out.as_deref(), &site, &commit()));
+            finish(result)
+        }
+        Command::Eval {
+            scenario,
+            teams,
+            maddpg,
+            p_maddpg,
+            seeds,
+            markdown,
+        } => {
+            let site = match sim_host::builtin::resolve(&scenario) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let mut runs = Vec::new();
+            if let Some(dir) = maddpg {
+                runs.push((Algo::Maddpg, dir));
+            }
+            if let Some(dir) = p_maddpg {
+                runs.push((Algo::PMaddpg, dir));
+            }
+            let result = commands::teams(&teams)
+                .and_then(|teams| commands::run_eval(&site, &teams, &runs, seeds, markdown))
+                .map(|table| print!("{table}"));
+            finish(result)
+        }
         Command::TrainPredictor {
             episodes,
             held_out,

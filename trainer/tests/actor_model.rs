@@ -1,10 +1,12 @@
 //! The actor compiled into the runtime is the network its model file holds,
-//! and the file says how it was made.
+//! and the file says how it was made; a trained actor decides as its float
+//! network on held-out states.
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::actor::{ACTOR_MODEL, ACTOR_PROVENANCE, Actor};
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
+use trainer::marl::files::FloatActor;
 use trainer::tflite;
 
 #[test]
@@ -93,4 +95,93 @@ fn a_written_model_reads_back() {
         "{} vs {float}",
         q.evaluate(&x)[0]
     );
+}
+
+/// The value of `key=` in the compiled actor's description.
+fn provenance(key: &str) -> Option<String> {
+    ACTOR_PROVENANCE
+        .split_whitespace()
+        .find_map(|f| f.strip_prefix(&format!("{key}=")))
+        .map(str::to_string)
+}
+
+#[test]
+fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() {
+    if provenance("kind").as_deref() != Some("trained") {
+        // Imitation weights have no float network on file; nothing to compare.
+        assert!(
+            ACTOR_PROVENANCE.contains("kind=imitation"),
+            "{ACTOR_PROVENANCE}"
+        );
+        return;
+    }
+    let (scenario, algo) = (provenance("scenario").unwrap(), provenance("algo").unwrap());
+    let run = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models")
+        .join(format!("{scenario}-{algo}"));
+    let float = FloatActor::load(&run.join("actor.float")).unwrap();
+    let site = sim_host::builtin::resolve(&scenario).unwrap();
+    let weights = runtime::weights::GruWeights::embedded().unwrap();
+    let layers = float.dense();
+    let actor = Actor::new();
+    let (mut agree, mut total) = (0usize, 0usize);
+    for e in 0..2 {
+        let rollout = trainer::marl::rollout::rollout(
+            &site,
+            float.agents,
+            float.incidents,
+            &weights,
+            float.algo.uses_prediction(),
+            &layers,
+            None,
+            1.0,
+            trainer::commands::AGREEMENT_SEEDS + 100 + e,
+        );
+        for t in &rollout.transitions {
+            for choice in t.choices.iter().filter(|c| c.rows.len() > 1) {
+                let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
+                rows[..choice.rows.len()].copy_from_slice(&choice.rows);
+                let compiled = actor.scores(&rows);
+                let int8 = trainer::team::best(&compiled[..choice.rows.len()]);
+                agree += usize::from(int8 == choice.chosen);
+                total += 1;
+            }
+        }
+    }
+    assert!(total > 1000, "only {total} decisions");
+    assert!(
+        agree * 100 >= 99 * total,
+        "the compiled actor agrees with the float one on {agree} of {total} decisions"
+    );
+}
+
+#[test]
+fn equalization_keeps_the_function() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    let sizes = [6usize, 5, 4, 1];
+    let layers: Vec<tflite::Dense> = sizes
+        .windows(2)
+        .enumerate()
+        .map(|(i, w)| tflite::Dense {
+            inputs: w[0],
+            outputs: w[1],
+            // Uneven ranges per unit, as trained weights have.
+            weights: (0..w[0] * w[1])
+                .map(|k| uniform() * (1 + k % 4 * 3) as f32)
+                .collect(),
+            bias: (0..w[1]).map(|_| uniform()).collect(),
+            relu: i + 2 < sizes.len(),
+        })
+        .collect();
+    let equal = tflite::equalize(&layers);
+    assert_ne!(equal, layers);
+    for _ in 0..50 {
+        let x: Vec<f32> = (0..6).map(|_| uniform()).collect();
+        let (a, b) = (
+            tflite::forward(&layers, &x)[0],
+            tflite::forward(&equal, &x)[0],
+        );
+        assert!((a - b).abs() < 1e-4 * a.abs().max(1.0), "{a} vs {b}");
+    }
 }

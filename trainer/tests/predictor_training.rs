@@ -1,5 +1,6 @@
-//! The predictor trains on rollouts (its loss goes down), and the weights it
-//! exports into the runtime's layout compute what burn computed.
+//! The predictor trains on rollouts (its loss goes down), its int8 form
+//! loses at most 0.01 of AUC, and the weights it exports into the runtime's
+//! layout compute what burn computed.
 
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -35,6 +36,13 @@ fn the_predictor_loss_goes_down() {
     );
     let [f, q, p] = evaluate(&float, &weights, &held);
     assert!(!f.is_empty() && f.len() == q.len() && q.len() == p.len());
+    // Quantization costs the predictor at most 0.01 of AUC on held-out
+    // episodes.
+    let (float_auc, int8_auc) = (f.score(0.1).auc, q.score(0.1).auc);
+    assert!(
+        float_auc - int8_auc <= 0.01,
+        "AUC float {float_auc:.4}, int8 {int8_auc:.4}"
+    );
 }
 
 #[test]

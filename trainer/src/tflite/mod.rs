@@ -63,7 +63,7 @@ pub struct QuantizedMlp {
 }
 
 /// A float dense layer, weights row-major `[outputs][inputs]`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Dense {
     /// Inputs.
     pub inputs: usize,
@@ -95,20 +95,78 @@ pub fn forward(layers: &[Dense], x: &[f32]) -> Vec<f32> {
     layers.iter().fold(x.to_vec(), |h, l| l.forward(&h))
 }
 
-/// Asymmetric int8 parameters covering [lo, hi] with 25% headroom (the
-/// range always includes 0): microflow saturates silently, so a margin over
-/// the calibration range matters.
+/// Widening of a calibrated activation range: microflow saturates
+/// silently, so a small margin over the calibration range is kept; a wider
+/// one costs resolution (25% lost about 0.3% of decisions against the float
+/// actor, 5% does not).
+const HEADROOM: f32 = 1.05;
+
+/// Asymmetric int8 parameters covering [lo, hi] widened by [`HEADROOM`] (the
+/// range always includes 0).
 fn activation_params(lo: f32, hi: f32) -> (f32, i8) {
-    let (lo, hi) = (lo.min(0.0) * 1.25, hi.max(0.0) * 1.25);
+    let (lo, hi) = (lo.min(0.0) * HEADROOM, hi.max(0.0) * HEADROOM);
     let scale = ((hi - lo) / 255.0).max(1e-8);
     let zero_point = (-128.0 - lo / scale).round().clamp(-128.0, 127.0) as i8;
     (scale, zero_point)
 }
 
+/// Cross-layer equalization (Nagel et al., "Data-Free Quantization through
+/// Weight Equalization and Bias Correction", 2019): hidden unit j of a ReLU
+/// layer may be scaled by 1/s_j if the next layer's input j is scaled by
+/// s_j, without changing the function. Choosing s_j so that the unit's
+/// outgoing and incoming weight ranges match lets per-tensor int8 weights
+/// (all microflow has) resolve every unit.
+pub fn equalize(layers: &[Dense]) -> Vec<Dense> {
+    let mut out = layers.to_vec();
+    for _ in 0..4 {
+        for l in 0..out.len().saturating_sub(1) {
+            if !out[l].relu {
+                continue;
+            }
+            let (head, tail) = out.split_at_mut(l + 1);
+            let (a, b) = (&mut head[l], &mut tail[0]);
+            for j in 0..a.outputs {
+                let r1 = (0..a.inputs)
+                    .map(|i| a.weights[j * a.inputs + i].abs())
+                    .fold(0.0f32, f32::max);
+                let r2 = (0..b.outputs)
+                    .map(|k| b.weights[k * b.inputs + j].abs())
+                    .fold(0.0f32, f32::max);
+                if r1 <= 1e-12 || r2 <= 1e-12 {
+                    continue;
+                }
+                let s = (r1 / r2).sqrt();
+                for i in 0..a.inputs {
+                    a.weights[j * a.inputs + i] /= s;
+                }
+                a.bias[j] /= s;
+                for k in 0..b.outputs {
+                    b.weights[k * b.inputs + j] *= s;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Post-training quantization: per-tensor symmetric int8 weights, int32
 /// biases, activation ranges calibrated on `calibration` rows.
 pub fn quantize(layers: &[Dense], calibration: &[Vec<f32>], batch: usize) -> QuantizedMlp {
+    quantize_with_output(layers, calibration, batch, None)
+}
+
+/// [`quantize`] with the output layer's range set by the caller: a scorer
+/// whose argmax is all that counts needs resolution among the best scores
+/// only (lower scores may saturate).
+pub fn quantize_with_output(
+    layers: &[Dense],
+    calibration: &[Vec<f32>],
+    batch: usize,
+    output_range: Option<(f32, f32)>,
+) -> QuantizedMlp {
     let mut ranges = vec![(0f32, 0f32); layers.len() + 1];
+    // Mean input of every layer, for the bias correction.
+    let mut means: Vec<Vec<f64>> = layers.iter().map(|l| vec![0.0; l.inputs]).collect();
     let mut widen = |i: usize, xs: &[f32]| {
         for &x in xs {
             ranges[i].0 = ranges[i].0.min(x);
@@ -119,9 +177,19 @@ pub fn quantize(layers: &[Dense], calibration: &[Vec<f32>], batch: usize) -> Qua
         widen(0, x);
         let mut h = x.clone();
         for (i, l) in layers.iter().enumerate() {
+            for (m, v) in means[i].iter_mut().zip(&h) {
+                *m += f64::from(*v);
+            }
             h = l.forward(&h);
             widen(i + 1, &h);
         }
+    }
+    let count = calibration.len().max(1) as f64;
+    means
+        .iter_mut()
+        .for_each(|m| m.iter_mut().for_each(|v| *v /= count));
+    if let (Some(range), Some(last)) = (output_range, ranges.last_mut()) {
+        *last = range;
     }
     let (input_scale, input_zero_point) = activation_params(ranges[0].0, ranges[0].1);
     let mut scale_in = input_scale;
@@ -135,20 +203,30 @@ pub fn quantize(layers: &[Dense], calibration: &[Vec<f32>], batch: usize) -> Qua
         let weight_scale = max / 127.0;
         let bias_scale = scale_in * weight_scale;
         let (output_scale, output_zero_point) = activation_params(ranges[i + 1].0, ranges[i + 1].1);
+        let weights: Vec<i8> = l
+            .weights
+            .iter()
+            .map(|&v| (v / weight_scale).round().clamp(-127.0, 127.0) as i8)
+            .collect();
+        // Bias correction (Nagel et al. 2019): remove the mean output shift
+        // the weights' rounding causes, E[(W_q - W) x] over the calibration.
+        let bias: Vec<i32> = (0..l.outputs)
+            .map(|o| {
+                let shift: f64 = (0..l.inputs)
+                    .map(|j| {
+                        let k = o * l.inputs + j;
+                        f64::from(f32::from(weights[k]) * weight_scale - l.weights[k]) * means[i][j]
+                    })
+                    .sum();
+                ((f64::from(l.bias[o]) - shift) / f64::from(bias_scale)).round() as i32
+            })
+            .collect();
         out.push(QuantizedDense {
             inputs: l.inputs,
             outputs: l.outputs,
-            weights: l
-                .weights
-                .iter()
-                .map(|&v| (v / weight_scale).round().clamp(-127.0, 127.0) as i8)
-                .collect(),
+            weights,
             weight_scale,
-            bias: l
-                .bias
-                .iter()
-                .map(|&v| (v / bias_scale).round() as i32)
-                .collect(),
+            bias,
             output_scale,
             output_zero_point,
             relu: l.relu,

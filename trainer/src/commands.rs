@@ -1,0 +1,442 @@
+//! The `trainer` subcommands for MADDPG / P-MADDPG: train, export, eval.
+//! The binary parses arguments; the work is here.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use runtime::weights::GruWeights;
+use sim_host::metrics::{EpisodeMetrics, Summary};
+use sim_host::run::{Progress, run_episode, run_seeds};
+use sim_host::scenario::Scenario;
+
+use crate::marl::files::{FloatActor, curve_svg, dequantize};
+use crate::marl::policy::{ActorPolicy, Scorer};
+use crate::marl::rollout::rollout;
+use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
+use crate::tflite;
+
+/// First seed of the episodes that calibrate the int8 actor.
+pub const CALIBRATION_SEEDS: u64 = 7_000_000;
+/// First seed of the held-out states the quantization is checked on.
+pub const AGREEMENT_SEEDS: u64 = 8_000_000;
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so a
+/// reader never sees half a file.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let temp = path.with_extension("partial");
+    std::fs::write(&temp, bytes)
+        .and_then(|()| std::fs::rename(&temp, path))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The settings of `trainer train` beyond the [`Config`].
+pub struct TrainArgs {
+    /// The run's configuration.
+    pub config: Config,
+    /// Site name or scenario file.
+    pub scenario: String,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Continue from the checkpoint.
+    pub resume: bool,
+    /// Revision for the model header.
+    pub commit: String,
+}
+
+/// The algorithm of a command-line name.
+pub fn algo(name: &str) -> Result<Algo, String> {
+    match name {
+        "maddpg" => Ok(Algo::Maddpg),
+        "p-maddpg" => Ok(Algo::PMaddpg),
+        other => Err(format!("unknown algorithm `{other}` (maddpg, p-maddpg)")),
+    }
+}
+
+/// The runtime's embedded predictor weights.
+fn predictor() -> Result<GruWeights, String> {
+    GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))
+}
+
+/// Warm-start layers from a TFLite actor file.
+pub fn initial_actor(path: &Path) -> Result<Vec<tflite::Dense>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let model = tflite::read(&bytes).map_err(|e| format!("{}: {}", path.display(), e.0))?;
+    Ok(dequantize(&model))
+}
+
+/// `trainer train`.
+pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
+    let weights = predictor()?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    let config = &args.config;
+    let bar = ProgressBar::new(config.rounds());
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix} [{bar:24}] {pos}/{len} rounds {elapsed} (eta {eta}) {msg}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(format!(
+        "{} {} {}x{}",
+        config.algo.name(),
+        scenario.name,
+        config.agents,
+        config.incidents
+    ));
+    let checkpoints = Checkpoints {
+        path: args.out.join("checkpoint.bin"),
+        resume: args.resume,
+        stop_after: None,
+    };
+    if !args.resume && checkpoints.path.exists() {
+        return Err(format!(
+            "{} exists: pass --resume to continue it, or choose another --out",
+            checkpoints.path.display()
+        ));
+    }
+    let started = Instant::now();
+    let lines = bar.is_hidden();
+    let mut log = |p: &crate::marl::train::CurvePoint| {
+        bar.set_position(p.round);
+        let message = format!(
+            "reward {:.2} rate_s {:.1}% rate_f {:.1}% td {:.4} q {:.2} eps {:.2} {:.0} steps/s{}",
+            p.reward,
+            100.0 * p.rate_s,
+            100.0 * p.rate_f,
+            p.critic_loss,
+            p.q,
+            p.epsilon,
+            p.env_steps as f64 / p.wall_seconds.max(1e-9),
+            if p.validation_reward.is_finite() {
+                format!(
+                    " | validation reward {:.2} rate_s {:.1}%",
+                    p.validation_reward,
+                    100.0 * p.validation_rate_s
+                )
+            } else {
+                String::new()
+            }
+        );
+        // Without a terminal the bar is hidden: a line per validation.
+        if lines && p.validation_reward.is_finite() {
+            eprintln!("round {}/{}: {message}", p.round, config.rounds());
+        }
+        bar.set_message(message);
+    };
+    let trained = train(scenario, &weights, config, Some(&checkpoints), &mut log)?;
+    bar.finish();
+    let wall = trained.curve.last().map_or(0.0, |p| p.wall_seconds);
+    let float = FloatActor {
+        algo: config.algo,
+        scenario: scenario.name.clone(),
+        agents: config.agents,
+        incidents: config.incidents,
+        seed: config.seed,
+        episodes: config.episodes,
+        wall_seconds: wall as u64,
+        round: trained.best_round,
+        layers: trained.actor.clone(),
+    };
+    write_atomically(&args.out.join("actor.float"), &float.to_bytes()?)?;
+    let last = FloatActor {
+        round: trained.curve.len() as u64,
+        layers: trained.last_actor.clone(),
+        ..float.clone()
+    };
+    write_atomically(&args.out.join("actor-last.float"), &last.to_bytes()?)?;
+    write_atomically(
+        &args.out.join("curve.csv"),
+        curve_csv(&trained.curve).as_bytes(),
+    )?;
+    let title = format!(
+        "{} on {} ({} vehicles, {} incidents)",
+        config.algo.name(),
+        scenario.name,
+        config.agents,
+        config.incidents
+    );
+    curve_svg(&trained.curve, &title, &args.out.join("curve.svg"))?;
+    let steps = trained.curve.last().map_or(0, |p| p.env_steps);
+    println!(
+        "trained {} rounds here ({} in all), {} episodes, {steps} environment steps in {wall:.0} s ({:.0} steps/s); this process {:.0} s; the actor of round {} validated best",
+        trained.rounds_run,
+        trained.curve.len(),
+        config.episodes,
+        steps as f64 / wall.max(1e-9),
+        started.elapsed().as_secs_f64(),
+        trained.best_round
+    );
+    run_export(&args.out, None, scenario, &args.commit)
+}
+
+/// `trainer export`: quantizes the run's float actor, checks it against the
+/// float one on held-out states, writes the TFLite file.
+pub fn run_export(
+    run: &Path,
+    out: Option<&Path>,
+    scenario: &Scenario,
+    commit: &str,
+) -> Result<(), String> {
+    let float = FloatActor::load(&run.join("actor.float"))?;
+    let weights = predictor()?;
+    let actor = float.dense();
+    let use_prediction = float.algo.uses_prediction();
+    let states = |first: u64| -> Vec<Vec<crate::team::Row>> {
+        (0..2u64)
+            .into_par_iter()
+            .map(|e| {
+                rollout(
+                    scenario,
+                    float.agents,
+                    float.incidents,
+                    &weights,
+                    use_prediction,
+                    &actor,
+                    None,
+                    1.0,
+                    first + e,
+                )
+            })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .flat_map(|r| r.transitions)
+            .flat_map(|t| t.choices)
+            .filter(|c| c.rows.len() > 1)
+            .map(|c| c.rows)
+            .collect()
+    };
+    let decisions = states(CALIBRATION_SEEDS);
+    let actor = tflite::equalize(&centre_scores(&actor, &decisions));
+    let (lo, hi) = contested_range(&actor, &decisions);
+    let calibration: Vec<Vec<f32>> = decisions
+        .iter()
+        .flatten()
+        .step_by(7)
+        .map(|r| r.to_vec())
+        .collect();
+    let quantized = tflite::quantize_with_output(
+        &actor,
+        &calibration,
+        runtime::candidates::MAX_CANDIDATES,
+        Some((lo, hi)),
+    );
+    let held_out = states(AGREEMENT_SEEDS);
+    let (agree, total) = agreement(&actor, &quantized, &held_out);
+    let description = format!(
+        "edei-actor kind=trained algo={} scenario={} agents={} incidents={} seed={} episodes={} round={} wall_seconds={} commit={commit}",
+        float.algo.name(),
+        float.scenario,
+        float.agents,
+        float.incidents,
+        float.seed,
+        float.episodes,
+        float.round,
+        float.wall_seconds
+    );
+    let bytes = tflite::write(&quantized, &description).map_err(|e| e.0)?;
+    let path = out.map_or_else(|| run.join("actor.tflite"), Path::to_path_buf);
+    write_atomically(&path, &bytes)?;
+    println!(
+        "wrote {}: int8 agrees with float on {agree} of {total} held-out decisions ({:.2}%)",
+        path.display(),
+        100.0 * agree as f64 / total.max(1) as f64
+    );
+    Ok(())
+}
+
+/// How many of the best scores of a decision must stay apart in int8.
+const CONTESTED: usize = 4;
+
+/// The lowest of the [`CONTESTED`] best scores and the highest score, over
+/// the decisions: the range the int8 output must resolve.
+fn contested_range(actor: &[tflite::Dense], decisions: &[Vec<crate::team::Row>]) -> (f32, f32) {
+    let float = Scorer::Float(actor.to_vec());
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for rows in decisions {
+        let mut s = float.scores(rows);
+        s.sort_by(|a, b| b.total_cmp(a));
+        if let (Some(best), Some(low)) = (s.first(), s.get(CONTESTED.min(s.len()) - 1)) {
+            hi = hi.max(*best);
+            lo = lo.min(*low);
+        }
+    }
+    if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (-1.0, 1.0)
+    }
+}
+
+/// The actor with its output bias shifted so the contested scores centre on
+/// zero (the int8 output range must hold zero; a shift of every score
+/// leaves each decision unchanged).
+fn centre_scores(
+    actor: &[tflite::Dense],
+    decisions: &[Vec<crate::team::Row>],
+) -> Vec<tflite::Dense> {
+    let (lo, hi) = contested_range(actor, decisions);
+    let mut out = actor.to_vec();
+    if let Some(last) = out.last_mut() {
+        last.bias.iter_mut().for_each(|b| *b -= (lo + hi) / 2.0);
+    }
+    out
+}
+
+/// Decisions on which the int8 network picks the float network's
+/// candidate, and the decisions counted.
+pub fn agreement(
+    actor: &[tflite::Dense],
+    quantized: &tflite::QuantizedMlp,
+    states: &[Vec<crate::team::Row>],
+) -> (usize, usize) {
+    let float = Scorer::Float(actor.to_vec());
+    let int8 = Scorer::Int8(quantized.clone());
+    let agree = states
+        .iter()
+        .filter(|rows| {
+            let f = float.scores(rows);
+            let q = int8.scores(rows);
+            let (bf, bq) = (crate::team::best(&f), crate::team::best(&q));
+            bf == bq
+        })
+        .count();
+    (agree, states.len())
+}
+
+/// Parses `AxK` team sizes.
+pub fn teams(texts: &[String]) -> Result<Vec<(usize, usize)>, String> {
+    if texts.is_empty() {
+        return Ok(sim_host::paper::CONFIGURATIONS.to_vec());
+    }
+    texts
+        .iter()
+        .map(|t| {
+            let (a, k) = t
+                .split_once('x')
+                .ok_or_else(|| format!("team `{t}` is not AGENTSxINCIDENTS, e.g. 4x8"))?;
+            let parse = |s: &str| {
+                s.parse::<usize>()
+                    .map_err(|_| format!("team `{t}`: `{s}` is not a number"))
+            };
+            Ok((parse(a)?, parse(k)?))
+        })
+        .collect()
+}
+
+/// A run's float actor and its two policies.
+type RunPolicies = (FloatActor, [(&'static str, Scorer); 2]);
+
+/// The policies of a run directory: float and int8.
+fn run_policies(
+    run: &Path,
+    name: &'static str,
+    int8_name: &'static str,
+) -> Result<RunPolicies, String> {
+    let float = FloatActor::load(&run.join("actor.float"))?;
+    let path = run.join("actor.tflite");
+    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let model = tflite::read(&bytes).map_err(|e| format!("{}: {}", path.display(), e.0))?;
+    let scorers = [
+        (name, Scorer::Float(float.dense())),
+        (int8_name, Scorer::Int8(model)),
+    ];
+    Ok((float, scorers))
+}
+
+/// `trainer eval`: one table per team size.
+pub fn run_eval(
+    scenario: &Scenario,
+    teams: &[(usize, usize)],
+    runs: &[(Algo, PathBuf)],
+    seeds: u64,
+    markdown: bool,
+) -> Result<String, String> {
+    let weights = predictor()?;
+    let mut policies = Vec::new();
+    for (algo, dir) in runs {
+        let (names, int8) = match algo {
+            Algo::Maddpg => ("maddpg", "maddpg-int8"),
+            Algo::PMaddpg => ("p-maddpg", "p-maddpg-int8"),
+        };
+        let (float, scorers) = run_policies(dir, names, int8)?;
+        if float.algo != *algo {
+            return Err(format!(
+                "{} holds a {} actor, not {}",
+                dir.display(),
+                float.algo.name(),
+                algo.name()
+            ));
+        }
+        for (name, scorer) in scorers {
+            policies.push((name, scorer, algo.uses_prediction(), float.clone()));
+        }
+    }
+    let mut out = String::new();
+    for &(agents, incidents) in teams {
+        let started = Instant::now();
+        let mut summaries = Vec::new();
+        let summary = |name: &str, metrics: &[EpisodeMetrics]| {
+            Summary::of(
+                &scenario.name,
+                scenario.metrics,
+                agents,
+                incidents,
+                name,
+                metrics,
+            )
+        };
+        for name in sim_host::policy::POLICY_NAMES {
+            let metrics = run_seeds(
+                scenario,
+                agents,
+                incidents,
+                name,
+                0..seeds,
+                &Progress::silent(),
+            )?;
+            summaries.push(summary(name, &metrics));
+        }
+        for (name, scorer, use_prediction, _) in &policies {
+            let metrics: Vec<EpisodeMetrics> = (0..seeds)
+                .into_par_iter()
+                .map(|seed| {
+                    let mut policy =
+                        ActorPolicy::new(name, scorer.clone(), weights.clone(), *use_prediction);
+                    run_episode(scenario, agents, incidents, &mut policy, seed, false).0
+                })
+                .collect();
+            summaries.push(summary(name, &metrics));
+        }
+        let table = if markdown {
+            format!(
+                "**{} with {agents} vehicles, {incidents} initial incidents** (seeds 0..{seeds}, mean ± 95% CI)\n\n{}",
+                scenario.name,
+                sim_host::report::markdown(&summaries)
+            )
+        } else {
+            sim_host::report::table(&summaries)
+        };
+        out.push_str(&table);
+        out.push('\n');
+        eprintln!(
+            "{} {agents}x{incidents}: {:.0} s",
+            scenario.name,
+            started.elapsed().as_secs_f64()
+        );
+    }
+    for (name, _, _, float) in policies.iter().step_by(2) {
+        out.push_str(&format!(
+            "{name}: trained on {} {}x{}, seed {}, {} episodes, {} s; actor of round {}\n",
+            float.scenario,
+            float.agents,
+            float.incidents,
+            float.seed,
+            float.episodes,
+            float.wall_seconds,
+            float.round
+        ));
+    }
+    Ok(out)
+}

@@ -1,0 +1,86 @@
+//! A trained actor as a simulator policy: the runtime prepares each
+//! vehicle's step and the actor (float, or int8 as the runtime computes it)
+//! picks the candidate with the best score.
+
+use runtime::weights::GruWeights;
+use runtime::world::Action;
+use sim_host::episode::Observation;
+use sim_host::policy::Policy;
+
+use crate::team::{Row, Team, best};
+use crate::tflite::{Dense, QuantizedMlp, forward};
+
+/// How candidates are scored.
+#[derive(Clone, Debug)]
+pub enum Scorer {
+    /// The float network, as trained.
+    Float(Vec<Dense>),
+    /// The int8 network of a TFLite file, with integer accumulation (the
+    /// reference the compiled runtime actor is tested against).
+    Int8(QuantizedMlp),
+}
+
+impl Scorer {
+    /// The score of every row.
+    pub fn scores(&self, rows: &[Row]) -> Vec<f32> {
+        rows.iter()
+            .map(|r| {
+                match self {
+                    Scorer::Float(layers) => forward(layers, r),
+                    Scorer::Int8(model) => model.evaluate(r),
+                }
+                .first()
+                .copied()
+                .unwrap_or(f32::NEG_INFINITY)
+            })
+            .collect()
+    }
+}
+
+/// Every vehicle runs the runtime's preparation and `scorer`.
+pub struct ActorPolicy {
+    name: &'static str,
+    scorer: Scorer,
+    weights: GruWeights,
+    use_prediction: bool,
+    team: Option<Team>,
+}
+
+impl ActorPolicy {
+    /// A policy named `name` (as the result tables print it).
+    pub fn new(
+        name: &'static str,
+        scorer: Scorer,
+        weights: GruWeights,
+        use_prediction: bool,
+    ) -> Self {
+        Self {
+            name,
+            scorer,
+            weights,
+            use_prediction,
+            team: None,
+        }
+    }
+}
+
+impl Policy for ActorPolicy {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn reset(&mut self, _seed: u64) {
+        self.team = None;
+    }
+
+    fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
+        let (weights, use_prediction) = (&self.weights, self.use_prediction);
+        let team = self
+            .team
+            .get_or_insert_with(|| Team::new(observation, weights, use_prediction));
+        let scorer = &self.scorer;
+        team.decide(observation, actions, &mut |_, rows| {
+            best(&scorer.scores(rows))
+        });
+    }
+}

@@ -1,0 +1,230 @@
+//! The replay buffer: a ring of transitions in flat arrays, so a sampled
+//! batch goes to tensors without reshaping, and the whole buffer goes into a
+//! checkpoint as it is.
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::Rng;
+use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
+use serde::{Deserialize, Serialize};
+
+use super::rollout::Transition;
+use crate::team::Choice;
+
+const K: usize = MAX_CANDIDATES;
+const X: usize = ACTOR_FEATURES;
+
+/// A ring of at most `capacity` transitions of a team of `agents`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Replay {
+    agents: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    /// `[capacity][agents][K][X]` candidate rows at t (zero past the count).
+    rows: Vec<f32>,
+    /// `[capacity][agents]` candidates at t (0: the vehicle had no choice).
+    counts: Vec<u8>,
+    /// `[capacity][agents]` chosen candidate.
+    chosen: Vec<u8>,
+    /// `[capacity]` team reward.
+    rewards: Vec<f32>,
+    /// `[capacity][agents][K][X]` candidate rows at t+1.
+    next_rows: Vec<f32>,
+    /// `[capacity][agents]` candidates at t+1.
+    next_counts: Vec<u8>,
+    /// `[capacity]` 1 if t+1 ends the episode.
+    done: Vec<u8>,
+}
+
+/// A sampled batch, flat, in the layouts the learner's tensors take.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch {
+    /// Transitions in the batch.
+    pub size: usize,
+    /// Vehicles.
+    pub agents: usize,
+    /// `[B][N][K][X]`.
+    pub rows: Vec<f32>,
+    /// `[B][N][K]`: 1 for a real candidate.
+    pub mask: Vec<f32>,
+    /// `[B][N][K]`: one-hot of the choice (all zero without a choice).
+    pub chosen: Vec<f32>,
+    /// `[B][N]`: 1 if the vehicle had a choice.
+    pub active: Vec<f32>,
+    /// `[B]`.
+    pub rewards: Vec<f32>,
+    /// `[B][N][K][X]`.
+    pub next_rows: Vec<f32>,
+    /// `[B][N][K]`.
+    pub next_mask: Vec<f32>,
+    /// `[B]`: 1 if not the end of the episode.
+    pub not_done: Vec<f32>,
+}
+
+impl Replay {
+    /// An empty buffer.
+    pub fn new(agents: usize, capacity: usize) -> Self {
+        let capacity = capacity.max(1);
+        Self {
+            agents,
+            capacity,
+            len: 0,
+            next: 0,
+            rows: vec![0.0; capacity * agents * K * X],
+            counts: vec![0; capacity * agents],
+            chosen: vec![0; capacity * agents],
+            rewards: vec![0.0; capacity],
+            next_rows: vec![0.0; capacity * agents * K * X],
+            next_counts: vec![0; capacity * agents],
+            done: vec![0; capacity],
+        }
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the buffer is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Vehicles per transition.
+    pub fn agents(&self) -> usize {
+        self.agents
+    }
+
+    fn write(rows: &mut [f32], counts: &mut [u8], choices: &[Choice]) {
+        rows.iter_mut().for_each(|v| *v = 0.0);
+        for (a, count) in counts.iter_mut().enumerate() {
+            let choice = choices.get(a);
+            let n = choice.map_or(0, |c| c.rows.len().min(K));
+            *count = n as u8;
+            if let Some(c) = choice {
+                for (k, row) in c.rows.iter().take(K).enumerate() {
+                    let at = (a * K + k) * X;
+                    rows[at..at + X].copy_from_slice(row);
+                }
+            }
+        }
+    }
+
+    /// Adds a transition, replacing the oldest when full.
+    pub fn push(&mut self, t: &Transition) {
+        let i = self.next;
+        let (n, span) = (self.agents, self.agents * K * X);
+        Self::write(
+            &mut self.rows[i * span..(i + 1) * span],
+            &mut self.counts[i * n..(i + 1) * n],
+            &t.choices,
+        );
+        for a in 0..n {
+            let count = usize::from(self.counts[i * n + a]);
+            let chosen = t.choices.get(a).map_or(0, |c| c.chosen);
+            self.chosen[i * n + a] = chosen.min(count.saturating_sub(1)) as u8;
+        }
+        self.rewards[i] = t.reward;
+        Self::write(
+            &mut self.next_rows[i * span..(i + 1) * span],
+            &mut self.next_counts[i * n..(i + 1) * n],
+            &t.next,
+        );
+        self.done[i] = u8::from(t.done);
+        self.next = (self.next + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// `size` transitions drawn uniformly (with replacement).
+    pub fn sample(&self, size: usize, rng: &mut ChaCha8Rng) -> Batch {
+        let (n, span) = (self.agents, self.agents * K * X);
+        let mut b = Batch {
+            size,
+            agents: n,
+            rows: Vec::with_capacity(size * span),
+            mask: vec![0.0; size * n * K],
+            chosen: vec![0.0; size * n * K],
+            active: vec![0.0; size * n],
+            rewards: Vec::with_capacity(size),
+            next_rows: Vec::with_capacity(size * span),
+            next_mask: vec![0.0; size * n * K],
+            not_done: Vec::with_capacity(size),
+        };
+        for j in 0..size {
+            let i = (rng.next_u64() % self.len.max(1) as u64) as usize;
+            b.rows
+                .extend_from_slice(&self.rows[i * span..(i + 1) * span]);
+            b.next_rows
+                .extend_from_slice(&self.next_rows[i * span..(i + 1) * span]);
+            b.rewards.push(self.rewards[i]);
+            b.not_done.push(1.0 - f32::from(self.done[i]));
+            for a in 0..n {
+                let count = usize::from(self.counts[i * n + a]);
+                let next_count = usize::from(self.next_counts[i * n + a]);
+                let at = (j * n + a) * K;
+                b.mask[at..at + count].iter_mut().for_each(|m| *m = 1.0);
+                b.next_mask[at..at + next_count]
+                    .iter_mut()
+                    .for_each(|m| *m = 1.0);
+                if count > 0 {
+                    b.active[j * n + a] = 1.0;
+                    b.chosen[at + usize::from(self.chosen[i * n + a])] = 1.0;
+                }
+            }
+        }
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_chacha::rand_core::SeedableRng;
+
+    fn choice(count: usize, chosen: usize, value: f32) -> Choice {
+        Choice {
+            rows: (0..count).map(|k| [value + k as f32; X]).collect(),
+            chosen,
+        }
+    }
+
+    #[test]
+    fn a_sampled_transition_is_the_one_pushed() {
+        let mut replay = Replay::new(2, 3);
+        let t = Transition {
+            choices: vec![choice(3, 2, 1.0), Choice::default()],
+            reward: 0.5,
+            next: vec![choice(1, 0, 7.0), choice(2, 1, 9.0)],
+            done: true,
+        };
+        replay.push(&t);
+        let b = replay.sample(1, &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(b.rows[0], 1.0);
+        assert_eq!(b.rows[2 * X], 3.0);
+        assert_eq!(b.rows[3 * X], 0.0);
+        assert_eq!(&b.mask[..K][..4], &[1.0, 1.0, 1.0, 0.0]);
+        assert_eq!(b.chosen[2], 1.0);
+        assert_eq!(b.active, vec![1.0, 0.0]);
+        assert_eq!(b.rewards, vec![0.5]);
+        assert_eq!(b.not_done, vec![0.0]);
+        assert_eq!(b.next_rows[K * X + X], 10.0);
+        assert_eq!(b.next_mask[K..K + 3], [1.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn the_ring_keeps_the_newest() {
+        let mut replay = Replay::new(1, 2);
+        for r in 0..5 {
+            replay.push(&Transition {
+                choices: vec![choice(1, 0, 0.0)],
+                reward: r as f32,
+                next: vec![Choice::default()],
+                done: false,
+            });
+        }
+        assert_eq!(replay.len(), 2);
+        let b = replay.sample(64, &mut ChaCha8Rng::seed_from_u64(2));
+        assert!(b.rewards.iter().all(|r| *r == 3.0 || *r == 4.0));
+        assert!(b.rewards.contains(&3.0) && b.rewards.contains(&4.0));
+    }
+}

@@ -1,0 +1,516 @@
+//! The training loop: rounds of parallel rollouts and updates, with
+//! checkpoints a killed run resumes from exactly.
+//!
+//! Every random draw of round r comes from seeds derived from (seed, r):
+//! the episodes' seeds, the exploration and the batches. A checkpoint holds
+//! everything else that changes (networks, optimizer states, replay buffer,
+//! curve), so a run resumed from the checkpoint after round r computes the
+//! same rounds r+1.. as a run that never stopped.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use runtime::candidates::ACTOR_FEATURES;
+use runtime::weights::GruWeights;
+use serde::{Deserialize, Serialize};
+use sim_host::scenario::Scenario;
+
+use super::learner::{Hyper, Learner, Losses, draw, glorot, round_rng};
+use super::replay::Replay;
+use super::rollout::{Explore, rollout};
+use crate::tflite::Dense;
+
+/// First seed of the training episodes (apart from evaluation seeds 0..,
+/// calibration 1,000,000.., imitation 3,000,000.., predictor 4,000,000..).
+pub const TRAINING_SEEDS: u64 = 6_000_000;
+/// First seed of the validation episodes the best actor is chosen on.
+pub const VALIDATION_SEEDS: u64 = 9_000_000;
+/// Widths of the actor, input to output (the runtime's actor).
+pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, 16, 16, 1];
+/// Standard deviation the per-step rewards are scaled to (the scale is set
+/// from the first round's transitions and kept for the run), so one set of
+/// learning rates serves sites whose rewards differ by 20 times.
+const REWARD_STD: f64 = 0.1;
+/// Version of the checkpoint layout.
+const CHECKPOINT_FORMAT: u32 = 1;
+
+/// MADDPG, or P-MADDPG with the predictor's T_{t+1} in every observation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Algo {
+    /// Prediction features zero.
+    Maddpg,
+    /// Prediction features from the runtime's GRU (Algorithm 3).
+    PMaddpg,
+}
+
+impl Algo {
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Maddpg => "maddpg",
+            Algo::PMaddpg => "p-maddpg",
+        }
+    }
+
+    /// Whether the actor sees the prediction features.
+    pub fn uses_prediction(self) -> bool {
+        self == Algo::PMaddpg
+    }
+}
+
+/// Everything a training run depends on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// The algorithm.
+    pub algo: Algo,
+    /// Vehicles.
+    pub agents: usize,
+    /// Initial incidents.
+    pub incidents: usize,
+    /// Training episodes in all.
+    pub episodes: u64,
+    /// Seed of the initialization, episodes and draws.
+    pub seed: u64,
+    /// Episodes per round (run in parallel).
+    pub episodes_per_round: usize,
+    /// Updates per round.
+    pub updates_per_round: usize,
+    /// Transitions per update.
+    pub batch: usize,
+    /// Transitions the buffer holds.
+    pub capacity: usize,
+    /// Probability that a step's transition is kept.
+    pub keep: f32,
+    /// Update hyper-parameters.
+    pub hyper: Hyper,
+    /// Exploration epsilon at the start and at the end of the schedule.
+    pub epsilon: (f32, f32),
+    /// Sample from the softmax of the scores when not exploring uniformly
+    /// (otherwise take the argmax).
+    pub sample: bool,
+    /// Share of the rounds over which epsilon falls linearly.
+    pub epsilon_share: f32,
+    /// Rounds in which only the critic learns (with a warm-started actor).
+    pub critic_only_rounds: u64,
+    /// Hidden width of the critic.
+    pub critic_hidden: usize,
+    /// The actor to start from (`None`: Glorot from the seed).
+    pub initial_actor: Option<Vec<Dense>>,
+    /// Rounds between checkpoints.
+    pub checkpoint_every: u64,
+    /// Rounds between validations (greedy episodes on validation seeds; the
+    /// actor with the best mean validation reward is the run's result).
+    pub validate_every: u64,
+    /// Episodes per validation.
+    pub validation_episodes: u64,
+}
+
+impl Config {
+    /// The defaults for `algo` on a team of `agents` with `incidents`.
+    pub fn new(algo: Algo, agents: usize, incidents: usize, episodes: u64, seed: u64) -> Self {
+        Self {
+            algo,
+            agents,
+            incidents,
+            episodes,
+            seed,
+            episodes_per_round: 2,
+            updates_per_round: 32,
+            batch: 128,
+            capacity: 16_384,
+            keep: 0.25,
+            hyper: Hyper {
+                gamma: 0.99,
+                tau: 0.01,
+                actor_lr: 1e-4,
+                critic_lr: 1e-3,
+                temperature: 1.0,
+                score_penalty: 0.0,
+            },
+            epsilon: (0.1, 0.02),
+            sample: false,
+            epsilon_share: 0.5,
+            critic_only_rounds: 0,
+            critic_hidden: 64,
+            initial_actor: None,
+            checkpoint_every: 25,
+            validate_every: 10,
+            validation_episodes: 8,
+        }
+    }
+
+    /// Rounds the run has.
+    pub fn rounds(&self) -> u64 {
+        self.episodes
+            .div_ceil(self.episodes_per_round.max(1) as u64)
+    }
+
+    fn epsilon_at(&self, round: u64) -> f32 {
+        let span = (self.rounds() as f32 * self.epsilon_share).max(1.0);
+        let x = (round as f32 / span).min(1.0);
+        self.epsilon.0 + (self.epsilon.1 - self.epsilon.0) * x
+    }
+
+    /// A text that changes when anything the results depend on changes
+    /// (the episode count aside: a run may be extended).
+    fn fingerprint(&self, scenario: &Scenario) -> String {
+        let mut c = self.clone();
+        c.episodes = 0;
+        c.checkpoint_every = 0;
+        format!("{} {c:?}", scenario.name)
+    }
+}
+
+/// One row of the training curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    /// Rounds done.
+    pub round: u64,
+    /// Training episodes done.
+    pub episodes: u64,
+    /// Environment steps done.
+    pub env_steps: u64,
+    /// Wall seconds of training so far (across resumes).
+    pub wall_seconds: f64,
+    /// Mean reward of the round's episodes.
+    pub reward: f64,
+    /// Mean rate_s of the round's episodes.
+    pub rate_s: f64,
+    /// Mean rate_f of the round's episodes.
+    pub rate_f: f64,
+    /// Mean critic loss of the round's updates (NaN without updates).
+    pub critic_loss: f32,
+    /// Mean actor loss of the round's updates (NaN without actor updates).
+    pub actor_loss: f32,
+    /// Mean Q of the round's batches.
+    pub q: f32,
+    /// Exploration epsilon of the round.
+    pub epsilon: f32,
+    /// Mean reward of the greedy validation episodes (NaN when the round
+    /// did not validate).
+    pub validation_reward: f64,
+    /// Mean rate_s of the validation episodes (NaN likewise).
+    pub validation_rate_s: f64,
+}
+
+/// Everything a resumed run needs.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    format: u32,
+    fingerprint: String,
+    round: u64,
+    nets: [Vec<Vec<f32>>; 4],
+    optimizers: [Vec<u8>; 2],
+    replay: Replay,
+    curve: Vec<CurvePoint>,
+    reward_scale: Option<f32>,
+    best: Option<Best>,
+}
+
+/// The best validated actor so far.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct Best {
+    round: u64,
+    reward: f64,
+    actor: Vec<Vec<f32>>,
+}
+
+/// The outcome of a run.
+pub struct Trained {
+    /// The actor with the best validation reward (the last one when no
+    /// round validated).
+    pub actor: Vec<Dense>,
+    /// The round it comes from.
+    pub best_round: u64,
+    /// The actor after the last round.
+    pub last_actor: Vec<Dense>,
+    /// The curve, one point per round.
+    pub curve: Vec<CurvePoint>,
+    /// Rounds this process ran (the rest came from a checkpoint).
+    pub rounds_run: u64,
+    /// Networks (actor, critic, targets), for comparisons.
+    pub nets: [Vec<Vec<f32>>; 4],
+}
+
+/// Where a run keeps its checkpoint, and whether it starts from it.
+pub struct Checkpoints {
+    /// The checkpoint file.
+    pub path: PathBuf,
+    /// Start from the file if it exists.
+    pub resume: bool,
+    /// Stop (as if killed) after this many rounds of this process; for tests.
+    pub stop_after: Option<u64>,
+}
+
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let temp = path.with_extension("partial");
+    {
+        let mut file = std::fs::File::create(&temp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    std::fs::rename(&temp, path)
+}
+
+fn load(path: &Path, fingerprint: &str) -> Result<Checkpoint, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let checkpoint: Checkpoint = postcard::from_bytes(&bytes)
+        .map_err(|e| format!("{} is not a training checkpoint: {e}", path.display()))?;
+    if checkpoint.format != CHECKPOINT_FORMAT {
+        return Err(format!(
+            "{} has checkpoint format {}, this trainer writes {CHECKPOINT_FORMAT}",
+            path.display(),
+            checkpoint.format
+        ));
+    }
+    if checkpoint.fingerprint != fingerprint {
+        return Err(format!(
+            "{} was written by a run with other settings:\n  it has  {}\n  this is {fingerprint}",
+            path.display(),
+            checkpoint.fingerprint
+        ));
+    }
+    Ok(checkpoint)
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { sum / n as f64 }
+}
+
+/// Trains on `scenario`; `weights` is the predictor the vehicles run.
+/// `progress` sees every curve point as it is made.
+pub fn train(
+    scenario: &Scenario,
+    weights: &GruWeights,
+    config: &Config,
+    checkpoints: Option<&Checkpoints>,
+    progress: &mut dyn FnMut(&CurvePoint),
+) -> Result<Trained, String> {
+    let started = Instant::now();
+    let fingerprint = config.fingerprint(scenario);
+    let actor = config
+        .initial_actor
+        .clone()
+        .unwrap_or_else(|| glorot(&ACTOR_SIZES, config.seed));
+    if actor.first().map(|l| l.inputs) != Some(ACTOR_FEATURES)
+        || actor.last().map(|l| l.outputs) != Some(1)
+    {
+        return Err("the initial actor is not shaped as the runtime's actor".to_string());
+    }
+    let critic = glorot(
+        &Learner::critic_sizes(config.agents, config.critic_hidden),
+        config.seed ^ 0xc417,
+    );
+    let mut learner = Learner::new(config.agents, &actor, &critic, config.hyper);
+    let mut replay = Replay::new(config.agents, config.capacity);
+    let mut curve: Vec<CurvePoint> = Vec::new();
+    let mut first_round = 0;
+    let mut reward_scale: Option<f32> = None;
+    let mut best: Option<Best> = None;
+    if let Some(c) = checkpoints.filter(|c| c.resume && c.path.exists()) {
+        let checkpoint = load(&c.path, &fingerprint)?;
+        learner.restore(&checkpoint.nets, &checkpoint.optimizers)?;
+        replay = checkpoint.replay;
+        curve = checkpoint.curve;
+        first_round = checkpoint.round;
+        reward_scale = checkpoint.reward_scale;
+        best = checkpoint.best;
+    }
+    let wall_before = curve.last().map_or(0.0, |p| p.wall_seconds);
+    let mut env_steps = curve.last().map_or(0, |p| p.env_steps);
+    let mut rounds_run = 0;
+    let save = |round: u64,
+                learner: &Learner,
+                replay: &Replay,
+                curve: &[CurvePoint],
+                reward_scale: Option<f32>,
+                best: &Option<Best>| {
+        let Some(c) = checkpoints else {
+            return Ok(());
+        };
+        let checkpoint = Checkpoint {
+            format: CHECKPOINT_FORMAT,
+            fingerprint: fingerprint.clone(),
+            round,
+            nets: learner.nets(),
+            optimizers: learner.optimizer_bytes()?,
+            replay: replay.clone(),
+            curve: curve.to_vec(),
+            reward_scale,
+            best: best.clone(),
+        };
+        let bytes = postcard::to_allocvec(&checkpoint).map_err(|e| e.to_string())?;
+        write_atomically(&c.path, &bytes)
+            .map_err(|e| format!("cannot write {}: {e}", c.path.display()))
+    };
+    for round in first_round..config.rounds() {
+        if checkpoints
+            .and_then(|c| c.stop_after)
+            .is_some_and(|n| rounds_run >= n)
+        {
+            break;
+        }
+        let epsilon = config.epsilon_at(round);
+        let explore = Explore {
+            epsilon,
+            sample: config.sample,
+        };
+        let actor = learner.actor.to_dense();
+        let per = config.episodes_per_round as u64;
+        let rollouts: Vec<_> = (0..per)
+            .into_par_iter()
+            .map(|e| {
+                rollout(
+                    scenario,
+                    config.agents,
+                    config.incidents,
+                    weights,
+                    config.algo.uses_prediction(),
+                    &actor,
+                    Some(explore),
+                    config.keep,
+                    TRAINING_SEEDS + config.seed * 1_000_000_000 + round * per + e,
+                )
+            })
+            .collect();
+        let scale = *reward_scale.get_or_insert_with(|| {
+            let rewards: Vec<f64> = rollouts
+                .iter()
+                .flat_map(|r| r.transitions.iter().map(|t| f64::from(t.reward)))
+                .collect();
+            let m = mean(rewards.iter().copied());
+            let var = mean(rewards.iter().map(|r| (r - m) * (r - m)));
+            if var.is_finite() && var > 0.0 {
+                (REWARD_STD / var.sqrt()) as f32
+            } else {
+                1.0
+            }
+        });
+        for r in &rollouts {
+            env_steps += r.steps;
+            for t in &r.transitions {
+                let mut t = t.clone();
+                t.reward *= scale;
+                replay.push(&t);
+            }
+        }
+        let mut rng = round_rng(config.seed, round);
+        let mut losses: Vec<Losses> = Vec::new();
+        if replay.len() >= 4 * config.batch {
+            for _ in 0..config.updates_per_round {
+                let batch = replay.sample(config.batch, &mut rng);
+                let noise = draw(&mut rng);
+                losses.push(learner.update(&batch, round >= config.critic_only_rounds, noise));
+            }
+        }
+        let metric = |name: &str| mean(rollouts.iter().filter_map(|r| r.metrics.get(name)));
+        let (mut validation_reward, mut validation_rate_s) = (f64::NAN, f64::NAN);
+        if (round + 1) % config.validate_every.max(1) == 0 || round + 1 == config.rounds() {
+            let actor = learner.actor.to_dense();
+            let runs: Vec<_> = (0..config.validation_episodes)
+                .into_par_iter()
+                .map(|e| {
+                    rollout(
+                        scenario,
+                        config.agents,
+                        config.incidents,
+                        weights,
+                        config.algo.uses_prediction(),
+                        &actor,
+                        None,
+                        0.0,
+                        VALIDATION_SEEDS + e,
+                    )
+                    .metrics
+                })
+                .collect();
+            validation_reward = mean(runs.iter().filter_map(|m| m.get("reward")));
+            validation_rate_s = mean(runs.iter().filter_map(|m| m.get("rate_s")));
+            // Only actors the updates have changed compete (a warm start is
+            // not a result of this run).
+            let trained = round >= config.critic_only_rounds && !losses.is_empty();
+            if trained && best.as_ref().is_none_or(|b| validation_reward > b.reward) {
+                best = Some(Best {
+                    round: round + 1,
+                    reward: validation_reward,
+                    actor: learner.actor.flat(),
+                });
+            }
+        }
+        let point = CurvePoint {
+            round: round + 1,
+            episodes: (round + 1) * per,
+            env_steps,
+            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
+            reward: metric("reward"),
+            rate_s: metric("rate_s"),
+            rate_f: metric("rate_f"),
+            critic_loss: mean(losses.iter().map(|l| f64::from(l.critic))) as f32,
+            actor_loss: mean(
+                losses
+                    .iter()
+                    .filter(|l| !l.actor.is_nan())
+                    .map(|l| f64::from(l.actor)),
+            ) as f32,
+            q: mean(losses.iter().map(|l| f64::from(l.q))) as f32,
+            epsilon,
+            validation_reward,
+            validation_rate_s,
+        };
+        progress(&point);
+        curve.push(point);
+        rounds_run += 1;
+        let last = round + 1 == config.rounds();
+        if last || (round + 1) % config.checkpoint_every.max(1) == 0 {
+            save(round + 1, &learner, &replay, &curve, reward_scale, &best)?;
+        }
+    }
+    let last_actor = learner.actor.to_dense();
+    let (actor, best_round) = match &best {
+        Some(b) => (
+            learner
+                .actor
+                .with_values(&b.actor, false)
+                .map_or_else(|| last_actor.clone(), |net| net.to_dense()),
+            b.round,
+        ),
+        None => (last_actor.clone(), curve.len() as u64),
+    };
+    Ok(Trained {
+        actor,
+        best_round,
+        last_actor,
+        curve,
+        rounds_run,
+        nets: learner.nets(),
+    })
+}
+
+/// The curve as CSV, with a header.
+pub fn curve_csv(curve: &[CurvePoint]) -> String {
+    let mut out = String::from(
+        "round,episodes,env_steps,wall_seconds,reward,rate_s,rate_f,critic_loss,actor_loss,q,epsilon,validation_reward,validation_rate_s\n",
+    );
+    for p in curve {
+        out.push_str(&format!(
+            "{},{},{},{:.1},{:.4},{:.4},{:.4},{:.6},{:.6},{:.4},{:.3},{:.4},{:.4}\n",
+            p.round,
+            p.episodes,
+            p.env_steps,
+            p.wall_seconds,
+            p.reward,
+            p.rate_s,
+            p.rate_f,
+            p.critic_loss,
+            p.actor_loss,
+            p.q,
+            p.epsilon,
+            p.validation_reward,
+            p.validation_rate_s
+        ));
+    }
+    out
+}

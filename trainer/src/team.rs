@@ -1,0 +1,130 @@
+//! A team of on-vehicle runtimes whose actor is replaced by a chooser: the
+//! runtime prepares each vehicle's step (checks, view, prediction, routes,
+//! candidate rows) exactly as on a vehicle, and the trainer's network (or a
+//! teacher) picks the candidate. Imitation, training and evaluation all
+//! drive vehicles through this one type.
+
+use std::sync::Arc;
+
+use runtime::candidates::ACTOR_FEATURES;
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::message::{DecisionReason, VehicleOutput};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+use runtime::world::Action;
+use sim_host::episode::Observation;
+use sim_host::policy::onboard::{mission, vehicle_input};
+
+/// One candidate's feature row.
+pub type Row = [f32; ACTOR_FEATURES];
+
+/// What one vehicle saw and chose in one step.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Choice {
+    /// The candidate rows, nearest first; empty when the runtime gave its
+    /// safe decision (delivering, invalid input) and the policy had no say.
+    pub rows: Vec<Row>,
+    /// Index of the chosen row (0 when `rows` is empty).
+    pub chosen: usize,
+}
+
+/// The vehicles' runtimes for one episode.
+pub struct Team {
+    runtimes: Vec<Runtime<Arc<Mission>>>,
+    last: Vec<Option<VehicleOutput>>,
+}
+
+impl Team {
+    /// Runtimes for every vehicle of the episode `observation` belongs to.
+    pub fn new(observation: &Observation<'_>, weights: &GruWeights, use_prediction: bool) -> Self {
+        let plan = Arc::new(mission(observation.scenario, observation.assignments));
+        let agents = observation.agents();
+        let runtimes = (0..agents)
+            .map(|v| {
+                let options = Options {
+                    vehicle: v as u8,
+                    use_prediction,
+                    budget: Cost::worst_case().total(),
+                };
+                Runtime::new(Arc::clone(&plan), weights.clone(), options)
+            })
+            .collect();
+        Self {
+            runtimes,
+            last: vec![None; agents],
+        }
+    }
+
+    /// Vehicles in the team.
+    pub fn len(&self) -> usize {
+        self.runtimes.len()
+    }
+
+    /// Whether the team has no vehicles.
+    pub fn is_empty(&self) -> bool {
+        self.runtimes.is_empty()
+    }
+
+    /// Vehicle `v`'s predicted probability per node, from its last step.
+    pub fn predicted(&self, v: usize) -> &[f32] {
+        self.runtimes.get(v).map_or(&[], |r| r.predicted())
+    }
+
+    /// One step: vehicles decide in id order (each sees the decisions of
+    /// lower ids, as on the link); `choose(v, rows)` picks vehicle `v`'s
+    /// candidate. `actions` holds the current decisions on entry and the new
+    /// ones on return.
+    pub fn decide(
+        &mut self,
+        observation: &Observation<'_>,
+        actions: &mut [Option<Action>],
+        choose: &mut dyn FnMut(usize, &[Row]) -> usize,
+    ) -> Vec<Choice> {
+        let mut choices = Vec::with_capacity(self.runtimes.len());
+        let mut outputs = Vec::with_capacity(self.runtimes.len());
+        for v in 0..self.runtimes.len() {
+            let input = vehicle_input(observation, v, &self.last, actions);
+            let output = match self.runtimes[v].prepare(&input) {
+                Ok(prepared) => {
+                    let rows: Vec<Row> = prepared.candidates.iter().map(|c| c.features).collect();
+                    let chosen = if rows.is_empty() {
+                        0
+                    } else {
+                        choose(v, &rows).min(rows.len() - 1)
+                    };
+                    let decision = prepared.candidates.get(chosen).map(|c| c.action);
+                    choices.push(Choice { rows, chosen });
+                    VehicleOutput {
+                        t: input.t,
+                        decision,
+                        next: None,
+                        reason: DecisionReason::Policy,
+                        predicted: prepared.predicted,
+                        changes: prepared.changes,
+                    }
+                }
+                Err(safe) => {
+                    choices.push(Choice::default());
+                    safe
+                }
+            };
+            if let Some(slot) = actions.get_mut(v) {
+                *slot = output.decision;
+            }
+            outputs.push(Some(output));
+        }
+        self.last = outputs;
+        choices
+    }
+}
+
+/// Index of the best score, the first of equals (the runtime's rule).
+pub fn best(scores: &[f32]) -> usize {
+    let mut best = 0;
+    for (k, s) in scores.iter().enumerate() {
+        if *s > scores[best] {
+            best = k;
+        }
+    }
+    best
+}
