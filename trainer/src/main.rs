@@ -137,7 +137,9 @@ enum Command {
         /// Epochs of the actor fit.
         #[arg(long, default_value_t = 30)]
         epochs: usize,
-        /// Where to write the files (the runtime embeds `runtime/models`).
+        /// Where to write the files (the runtime embeds `runtime/models`:
+        /// writing there replaces the embedded trained actor; the training
+        /// warm start lives in `models/imitation`).
         #[arg(long, default_value = "runtime/models")]
         out: PathBuf,
     },
