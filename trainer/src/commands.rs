@@ -13,7 +13,7 @@ use sim_host::scenario::Scenario;
 
 use crate::marl::files::{FloatActor, curve_svg, dequantize};
 use crate::marl::policy::{ActorPolicy, Scorer};
-use crate::marl::rollout::rollout;
+use crate::marl::rollout::Env;
 use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
 use crate::tflite;
 
@@ -182,23 +182,17 @@ pub fn run_export(
     let float = FloatActor::load(&run.join("actor.float"))?;
     let weights = predictor()?;
     let actor = float.dense();
-    let use_prediction = float.algo.uses_prediction();
+    let env = Env {
+        scenario,
+        agents: float.agents,
+        incidents: float.incidents,
+        weights: &weights,
+        use_prediction: float.algo.uses_prediction(),
+    };
     let states = |first: u64| -> Vec<Vec<crate::team::Row>> {
         (0..2u64)
             .into_par_iter()
-            .map(|e| {
-                rollout(
-                    scenario,
-                    float.agents,
-                    float.incidents,
-                    &weights,
-                    use_prediction,
-                    &actor,
-                    None,
-                    1.0,
-                    first + e,
-                )
-            })
+            .map(|e| env.rollout(&actor, None, 1.0, first + e))
             .collect::<Vec<_>>()
             .into_iter()
             .flat_map(|r| r.transitions)

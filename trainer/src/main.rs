@@ -39,6 +39,11 @@ enum Command {
         /// Seed of the initialization.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Fit to `ignitions` (0/1 at t+1) or to `probabilities` (the
+        /// simulator's P_j from the true state, the same target in
+        /// expectation without the draw's noise).
+        #[arg(long, default_value = "probabilities", value_parser = ["ignitions", "probabilities"])]
+        targets: String,
         /// Where to write gru.bin.
         #[arg(long, default_value = "runtime/models")]
         out: PathBuf,
@@ -169,6 +174,7 @@ fn train_predictor(
     epochs: usize,
     learning_rate: f64,
     seed: u64,
+    targets: trainer::predictor::Targets,
     out: &Path,
 ) -> Result<(), String> {
     use runtime::weights::{Provenance, WeightKind};
@@ -203,12 +209,17 @@ fn train_predictor(
         training.len(),
         held.len()
     );
-    let (model, curve) =
-        predictor::train(&training, epochs, learning_rate, seed, &|epoch, loss| {
-            eprintln!("epoch {epoch}: loss {loss:.5}")
-        });
+    let (model, curve) = predictor::train(
+        &training,
+        targets,
+        epochs,
+        learning_rate,
+        seed,
+        &|epoch, loss| eprintln!("epoch {epoch}: loss {loss:.5}"),
+    );
     let float = model.to_float();
-    let note = format!("trained on rollouts (trainer train-predictor, {epochs} epochs)");
+    let note =
+        format!("trained on rollouts (trainer train-predictor, {epochs} epochs, {targets:?})");
     let provenance = Provenance {
         kind: WeightKind::Trained,
         seed,
@@ -271,6 +282,14 @@ fn sites() -> Result<Vec<sim_host::Scenario>, sim_host::scenario::ScenarioError>
         .collect()
 }
 
+/// The scenario of a site name or file; a bad one is reported and exits 2.
+fn site(name: &str) -> Result<sim_host::Scenario, ExitCode> {
+    sim_host::builtin::resolve(name).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })
+}
+
 fn finish(result: Result<(), String>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -299,12 +318,9 @@ fn main() -> ExitCode {
             actor_lr,
             epsilon,
         } => {
-            let site = match sim_host::builtin::resolve(&scenario) {
+            let site = match site(&scenario) {
                 Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
+                Err(code) => return code,
             };
             let result = commands::algo(&algo).and_then(|algo| {
                 let (agents, incidents) = (
@@ -356,12 +372,9 @@ fn main() -> ExitCode {
             seeds,
             markdown,
         } => {
-            let site = match sim_host::builtin::resolve(&scenario) {
+            let site = match site(&scenario) {
                 Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(2);
-                }
+                Err(code) => return code,
             };
             let mut runs = Vec::new();
             if let Some(dir) = maddpg {
@@ -381,8 +394,21 @@ fn main() -> ExitCode {
             epochs,
             learning_rate,
             seed,
+            targets,
             out,
-        } => match train_predictor(episodes, held_out, epochs, learning_rate, seed, &out) {
+        } => match train_predictor(
+            episodes,
+            held_out,
+            epochs,
+            learning_rate,
+            seed,
+            if targets == "ignitions" {
+                trainer::predictor::Targets::Ignitions
+            } else {
+                trainer::predictor::Targets::Probabilities
+            },
+            &out,
+        ) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
                 eprintln!("error: {e}");

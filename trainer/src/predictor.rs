@@ -228,10 +228,25 @@ fn loss(logits: Tensor<2>, labels: Tensor<2>, mask: Tensor<2>) -> Tensor<1> {
     (per * mask).sum() / total
 }
 
-fn batch(s: &Sequence, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+/// What the predictor is fitted to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Targets {
+    /// Whether the node ignited at t+1 (0 or 1).
+    Ignitions,
+    /// The probability the simulator drew that ignition with (P_j from the
+    /// true state): the same minimiser of the cross-entropy in expectation,
+    /// without the draw's noise.
+    Probabilities,
+}
+
+fn batch(s: &Sequence, targets: Targets, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+    let y = match targets {
+        Targets::Ignitions => s.labels.clone(),
+        Targets::Probabilities => s.truth.clone(),
+    };
     (
         tensor(s.features.clone(), [s.nodes, s.steps, FEATURES], device),
-        tensor(s.labels.clone(), [s.nodes, s.steps], device),
+        tensor(y, [s.nodes, s.steps], device),
         tensor(s.mask.clone(), [s.nodes, s.steps], device),
     )
 }
@@ -240,6 +255,7 @@ fn batch(s: &Sequence, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
 /// step); returns the model and the mean loss of each epoch.
 pub fn train(
     sequences: &[Sequence],
+    targets: Targets,
     epochs: usize,
     learning_rate: f64,
     seed: u64,
@@ -253,7 +269,7 @@ pub fn train(
     for epoch in 0..epochs {
         let mut total = 0.0f32;
         for s in sequences {
-            let (x, y, m) = batch(s, &device);
+            let (x, y, m) = batch(s, targets, &device);
             let l = loss(model.forward(x), y, m);
             total += l.clone().into_scalar::<f32>();
             let grads = GradientsParams::from_grads(l.backward(), &model);

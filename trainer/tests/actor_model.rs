@@ -126,12 +126,14 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
     let actor = Actor::new();
     let (mut agree, mut total) = (0usize, 0usize);
     for e in 0..2 {
-        let rollout = trainer::marl::rollout::rollout(
-            &site,
-            float.agents,
-            float.incidents,
-            &weights,
-            float.algo.uses_prediction(),
+        let env = trainer::marl::rollout::Env {
+            scenario: &site,
+            agents: float.agents,
+            incidents: float.incidents,
+            weights: &weights,
+            use_prediction: float.algo.uses_prediction(),
+        };
+        let rollout = env.rollout(
             &layers,
             None,
             1.0,

@@ -54,10 +54,16 @@ pub fn scores(actor: &[Dense], rows: &[crate::team::Row]) -> Vec<f32> {
         .collect()
 }
 
-/// Uniform in (0, 1), never 0 or 1 (computed in f64: in f32 the largest
-/// draws round to 1).
+/// A raw 64-bit draw as a number in (0, 1), never 0 or 1: the largest
+/// draws would round to 1 (in f32 one in 2^25, in f64 one in 2^53), so they
+/// are held just below it.
+fn unit(raw: u64) -> f64 {
+    let below_one = f64::from_bits(1.0f64.to_bits() - 1);
+    (((raw >> 11) as f64 + 0.5) / (1u64 << 53) as f64).min(below_one)
+}
+
 fn uniform64(rng: &mut ChaCha8Rng) -> f64 {
-    ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    unit(rng.next_u64())
 }
 
 fn uniform(rng: &mut ChaCha8Rng) -> f32 {
@@ -69,21 +75,51 @@ pub fn gumbel(rng: &mut ChaCha8Rng) -> f32 {
     -(-uniform64(rng).ln()).ln() as f32
 }
 
-/// Runs one episode with `actor` choosing; keeps each transition with
-/// probability `keep` (all with 1). `seed` fixes both the episode and the
-/// exploration.
-#[allow(clippy::too_many_arguments)]
-pub fn rollout(
-    scenario: &Scenario,
-    agents: usize,
-    incidents: usize,
-    weights: &GruWeights,
-    use_prediction: bool,
+/// What every episode of a run shares: the site, the team, the predictor
+/// the vehicles run and whether the actor sees its output.
+#[derive(Clone, Copy)]
+pub struct Env<'a> {
+    /// The site.
+    pub scenario: &'a Scenario,
+    /// Vehicles.
+    pub agents: usize,
+    /// Initial incidents.
+    pub incidents: usize,
+    /// The vehicles' GRU weights.
+    pub weights: &'a GruWeights,
+    /// P-MADDPG (true) or MADDPG.
+    pub use_prediction: bool,
+}
+
+impl Env<'_> {
+    /// Runs one episode with `actor` choosing; keeps each transition with
+    /// probability `keep` (all with 1). `seed` fixes both the episode and
+    /// the exploration.
+    pub fn rollout(
+        &self,
+        actor: &[Dense],
+        explore: Option<Explore>,
+        keep: f32,
+        seed: u64,
+    ) -> Rollout {
+        rollout(self, actor, explore, keep, seed)
+    }
+}
+
+fn rollout(
+    env: &Env<'_>,
     actor: &[Dense],
     explore: Option<Explore>,
     keep: f32,
     seed: u64,
 ) -> Rollout {
+    let Env {
+        scenario,
+        agents,
+        incidents,
+        weights,
+        use_prediction,
+    } = *env;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e8b1_0e00_0000);
     let mut episode = Episode::new(scenario, agents, incidents, seed, false);
     let mut team: Option<Team> = None;
@@ -151,8 +187,8 @@ mod tests {
     fn gumbel_draws_are_finite_at_the_extremes() {
         // The largest and smallest draws of the generator.
         for raw in [u64::MAX, 0u64] {
-            let u = ((raw >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-            assert!(u > 0.0 && u < 1.0);
+            let u = unit(raw);
+            assert!(u > 0.0 && u < 1.0, "{u}");
             assert!((-(-u.ln()).ln()).is_finite());
         }
         let mut rng = ChaCha8Rng::seed_from_u64(3);

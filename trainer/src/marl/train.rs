@@ -18,7 +18,7 @@ use sim_host::scenario::Scenario;
 
 use super::learner::{Hyper, Learner, Losses, draw, glorot, round_rng};
 use super::replay::Replay;
-use super::rollout::{Explore, rollout};
+use super::rollout::{Env, Explore};
 use crate::tflite::Dense;
 
 /// First seed of the training episodes (apart from evaluation seeds 0..,
@@ -291,6 +291,13 @@ pub fn train(
 ) -> Result<Trained, String> {
     let started = Instant::now();
     let fingerprint = config.fingerprint(scenario);
+    let env = Env {
+        scenario,
+        agents: config.agents,
+        incidents: config.incidents,
+        weights,
+        use_prediction: config.algo.uses_prediction(),
+    };
     let actor = config
         .initial_actor
         .clone()
@@ -363,12 +370,7 @@ pub fn train(
         let rollouts: Vec<_> = (0..per)
             .into_par_iter()
             .map(|e| {
-                rollout(
-                    scenario,
-                    config.agents,
-                    config.incidents,
-                    weights,
-                    config.algo.uses_prediction(),
+                env.rollout(
                     &actor,
                     Some(explore),
                     config.keep,
@@ -412,20 +414,7 @@ pub fn train(
             let actor = learner.actor.to_dense();
             let runs: Vec<_> = (0..config.validation_episodes)
                 .into_par_iter()
-                .map(|e| {
-                    rollout(
-                        scenario,
-                        config.agents,
-                        config.incidents,
-                        weights,
-                        config.algo.uses_prediction(),
-                        &actor,
-                        None,
-                        0.0,
-                        VALIDATION_SEEDS + e,
-                    )
-                    .metrics
-                })
+                .map(|e| env.rollout(&actor, None, 0.0, VALIDATION_SEEDS + e).metrics)
                 .collect();
             validation_reward = mean(runs.iter().filter_map(|m| m.get("reward")));
             validation_rate_s = mean(runs.iter().filter_map(|m| m.get("rate_s")));
