@@ -8,7 +8,12 @@
 //! | F_f | f_i / tau for a node on incident, 1 for a scrapped node, else 0 |
 //! | f_c | the flammability phi of its asset category |
 //! | w_i | min(1, w_i / assets_scale) |
-//! | F_xi | min(1, ln(1 + F_xi / (assets_scale tau)) / 4) |
+//! | F_xi | min(1, ln(1 + 1000 F_xi / (assets_scale tau)) / 8) |
+//!
+//! F_xi's logarithm is stretched (the factor 1000) so that the typical,
+//! small exposures span the int8 range of the GRU's input (at 1/127 a step):
+//! under version 1 (ln(1 + F_xi / (assets_scale tau)) / 4) nine in ten
+//! normal nodes quantized to 0, and a fitted GRU lost 0.05 of AUC in int8.
 //!
 //! A change to this table must change [`FEATURE_SCHEMA`], whose hash every
 //! weight file carries.
@@ -16,8 +21,8 @@
 use crate::world::{MAX_NODES, Node, NodeState, Site};
 
 /// The feature schema, in words; its hash is checked against weight files.
-pub const FEATURE_SCHEMA: &str = "edei-features-v1: F_f=f/tau (scrapped 1); f_c=phi; \
-w=min(1,w/assets_scale); F_xi=min(1,ln(1+F_xi/(assets_scale*tau))/4) with d=manhattan";
+pub const FEATURE_SCHEMA: &str = "edei-features-v2: F_f=f/tau (scrapped 1); f_c=phi; \
+w=min(1,w/assets_scale); F_xi=min(1,ln(1+1000*F_xi/(assets_scale*tau))/8) with d=manhattan";
 
 /// FNV-1a hash of [`FEATURE_SCHEMA`].
 pub const FEATURE_SCHEMA_HASH: u32 = fnv1a(FEATURE_SCHEMA.as_bytes());
@@ -65,7 +70,7 @@ pub fn node_features(
             .get(usize::from(node.category))
             .map_or(0.0, |c| c.flammability);
         let w = (node.assets as f32 / scale).min(1.0);
-        let xi = (libm::log1pf(xi / (scale * tau)) / 4.0).clamp(0.0, 1.0);
+        let xi = (libm::log1pf(1000.0 * xi / (scale * tau)) / 8.0).clamp(0.0, 1.0);
         *row = [f_f, phi, w, xi];
     }
 }

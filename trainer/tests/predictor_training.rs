@@ -1,6 +1,6 @@
 //! The predictor trains on rollouts (its loss goes down), and the weights it
-//! exports into the runtime's layout compute what burn computed. The int8
-//! AUC bound is checked by an ignored test: it does not hold yet.
+//! exports into the runtime's layout compute what burn computed; the int8
+//! predictor loses at most 0.01 of AUC.
 
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -65,17 +65,20 @@ fn exported_weights_compute_what_burn_computed() {
     assert!(worst < 1e-5, "export differs from burn by {worst}");
 }
 
-/// The acceptance bound of the int8 predictor. It does not hold yet: the
-/// runtime quantizes every GRU input at one fixed scale (1/127), which
-/// flattens the small F_xi values that rank the unlikely nodes; a fitted
-/// GRU loses 0.05 (storage) to 0.08 (airport) of AUC. Run it with
-/// `cargo test -p trainer --test predictor_training -- --ignored`.
+/// The acceptance bound of the int8 predictor, on storage and the airport.
+/// (Under feature schema v1 it failed: F_xi quantized to 0 for nine in ten
+/// nodes and a fitted GRU lost 0.05 to 0.08 of AUC.)
 #[test]
-#[ignore = "fails: the int8 GRU loses 0.05-0.08 AUC (one input scale for all features)"]
 fn quantization_costs_a_fitted_predictor_at_most_0_01_of_auc() {
+    for site in ["storage", "airport"] {
+        quantization_auc_drop(site);
+    }
+}
+
+fn quantization_auc_drop(site: &str) {
     // A predictor that does predict (the imitation fit to P_j), so that the
     // AUC it could lose is there to lose.
-    let scenario = resolve("storage").unwrap();
+    let scenario = resolve(site).unwrap();
     let training = rollout(&scenario, 4, 8, TRAINING_SEEDS + 7);
     let rows: Vec<([f32; FEATURES], f32)> = (0..training.nodes * training.steps)
         .filter(|&at| training.mask[at] > 0.0)
@@ -105,6 +108,7 @@ fn quantization_costs_a_fitted_predictor_at_most_0_01_of_auc() {
         .collect();
     let [f, q, _] = evaluate(&float, &weights, &held);
     let (float_auc, int8_auc) = (f.score(0.1).auc, q.score(0.1).auc);
+    eprintln!("{site}: AUC float {float_auc:.4}, int8 {int8_auc:.4}");
     assert!(
         float_auc > 0.6,
         "the fit does not predict: AUC {float_auc:.4}"

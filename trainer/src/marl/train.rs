@@ -158,7 +158,15 @@ impl Config {
         let mut c = self.clone();
         c.episodes = 0;
         c.checkpoint_every = 0;
-        format!("{} {c:?}", scenario.name)
+        // The warm start by a hash of its weights, not the weights.
+        let start = c.initial_actor.take().map(|layers| {
+            format!("{layers:?}")
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                })
+        });
+        format!("{} {c:?} initial actor {start:x?}", scenario.name)
     }
 }
 
