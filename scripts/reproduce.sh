@@ -2,7 +2,7 @@
 # Trains MADDPG and P-MADDPG on each site's default team (warm-started from
 # the imitation actor), then compares them with the baselines on all nine
 # configurations over held-out seeds 0..50. Writes the run directories under
-# models/ and the tables to models/results.md. About 25 minutes on 2 cores.
+# models/ and the tables to models/results.md. About 17 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
