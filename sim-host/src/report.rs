@@ -18,12 +18,11 @@ fn cell(name: &str, mean: f64, ci95: f64) -> String {
     }
 }
 
-/// The comparison table of one configuration: one row per policy, every
-/// metric as mean ± 95% CI half-width, and the paper's greedy figures.
-pub fn table(summaries: &[Summary]) -> String {
-    let Some(first) = summaries.first() else {
-        return String::new();
-    };
+/// The cells of the comparison: a header, one row per policy (every metric
+/// as mean ± 95% CI half-width), and the paper's greedy figures when the
+/// paper has them. `None` without summaries.
+fn rows(summaries: &[Summary]) -> Option<Vec<Vec<String>>> {
+    let first = summaries.first()?;
     let names: Vec<&str> = first.metrics.iter().map(|(n, _)| *n).collect();
     let mut rows: Vec<Vec<String>> = Vec::new();
     let mut header = vec!["policy".to_string(), "episodes".to_string()];
@@ -44,6 +43,15 @@ pub fn table(summaries: &[Summary]) -> String {
         }
         rows.push(row);
     }
+    Some(rows)
+}
+
+/// The comparison table of one configuration: one row per policy, every
+/// metric as mean ± 95% CI half-width, and the paper's greedy figures.
+pub fn table(summaries: &[Summary]) -> String {
+    let (Some(first), Some(rows)) = (summaries.first(), rows(summaries)) else {
+        return String::new();
+    };
     let widths: Vec<usize> = (0..rows[0].len())
         .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
         .collect();
@@ -87,40 +95,15 @@ pub fn json(summaries: &[Summary]) -> String {
 /// The comparison table of one configuration as a Markdown table (with the
 /// paper's greedy row when the paper has one), for result documents.
 pub fn markdown(summaries: &[Summary]) -> String {
-    let Some(first) = summaries.first() else {
+    let Some(rows) = rows(summaries) else {
         return String::new();
     };
-    let names: Vec<&str> = first.metrics.iter().map(|(n, _)| *n).collect();
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "| policy | episodes | {} |\n|---|---|{}",
-        names.join(" | "),
-        "---|".repeat(names.len())
-    );
-    for s in summaries {
-        let cells: Vec<String> = s
-            .metrics
-            .iter()
-            .map(|(n, e)| cell(n, e.mean, e.ci95))
-            .collect();
-        let _ = writeln!(
-            out,
-            "| {} | {} | {} |",
-            s.policy,
-            s.episodes,
-            cells.join(" | ")
-        );
-    }
-    if let Some(values) = paper::greedy(&first.scenario, first.agents, first.incidents) {
-        let cells: Vec<String> = names
-            .iter()
-            .map(|name| match values.iter().find(|(n, _)| n == name) {
-                Some((_, v)) => format!("{:.1}%", v * 100.0),
-                None => "-".to_string(),
-            })
-            .collect();
-        let _ = writeln!(out, "| paper greedy | - | {} |", cells.join(" | "));
+    for (i, row) in rows.iter().enumerate() {
+        let _ = writeln!(out, "| {} |", row.join(" | "));
+        if i == 0 {
+            let _ = writeln!(out, "|{}", "---|".repeat(row.len()));
+        }
     }
     out
 }
