@@ -15,21 +15,12 @@ use crate::marl::files::{FloatActor, curve_svg, dequantize};
 use crate::marl::policy::{ActorPolicy, Scorer};
 use crate::marl::rollout::Env;
 use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
-use crate::tflite;
+use crate::{tflite, write_atomically};
 
 /// First seed of the episodes that calibrate the int8 actor.
 pub const CALIBRATION_SEEDS: u64 = 7_000_000;
 /// First seed of the held-out states the quantization is checked on.
 pub const AGREEMENT_SEEDS: u64 = 8_000_000;
-
-/// Writes `bytes` to `path` through a temporary file and a rename, so a
-/// reader never sees half a file.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    let temp = path.with_extension("partial");
-    std::fs::write(&temp, bytes)
-        .and_then(|()| std::fs::rename(&temp, path))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
-}
 
 /// The settings of `trainer train` beyond the [`Config`].
 pub struct TrainArgs {

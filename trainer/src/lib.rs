@@ -15,3 +15,18 @@ pub mod mlp;
 pub mod predictor;
 pub mod team;
 pub mod tflite;
+
+/// Writes `bytes` to `path` through a temporary file beside it, synced to
+/// disk before a rename: a reader, or a run killed at any moment, never
+/// sees half a file.
+pub fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> Result<(), String> {
+    use std::io::Write;
+    let temp = path.with_extension("partial");
+    std::fs::File::create(&temp)
+        .and_then(|mut file| {
+            file.write_all(bytes)?;
+            file.sync_all()
+        })
+        .and_then(|()| std::fs::rename(&temp, path))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}

@@ -150,14 +150,6 @@ enum Command {
     },
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename, so a
-/// reader never sees half a file.
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let temp = path.with_extension("partial");
-    std::fs::write(&temp, bytes)?;
-    std::fs::rename(&temp, path)
-}
-
 fn commit() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
@@ -265,8 +257,7 @@ fn train_predictor(
     let mut buffer = vec![0u8; 4096];
     let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
     let path = out.join("gru.bin");
-    write_atomically(&path, &buffer[..n])
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    trainer::write_atomically(&path, &buffer[..n])?;
     println!(
         "wrote {} (trained predictor, {:.0} s); rebuild to embed it",
         path.display(),
@@ -440,8 +431,8 @@ fn main() -> ExitCode {
                     let gru = out.join("gru.bin");
                     let actor = out.join("actor.tflite");
                     for (path, bytes) in [(&gru, &made.gru), (&actor, &made.actor)] {
-                        if let Err(e) = write_atomically(path, bytes) {
-                            eprintln!("error: cannot write {}: {e}", path.display());
+                        if let Err(e) = trainer::write_atomically(path, bytes) {
+                            eprintln!("error: {e}");
                             return ExitCode::FAILURE;
                         }
                     }

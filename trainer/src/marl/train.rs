@@ -251,17 +251,6 @@ pub struct Checkpoints {
     pub stop_after: Option<u64>,
 }
 
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let temp = path.with_extension("partial");
-    {
-        let mut file = std::fs::File::create(&temp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-    }
-    std::fs::rename(&temp, path)
-}
-
 fn load(path: &Path, fingerprint: &str) -> Result<Checkpoint, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let checkpoint: Checkpoint = postcard::from_bytes(&bytes)
@@ -358,8 +347,7 @@ pub fn train(
             best: best.clone(),
         };
         let bytes = postcard::to_allocvec(&checkpoint).map_err(|e| e.to_string())?;
-        write_atomically(&c.path, &bytes)
-            .map_err(|e| format!("cannot write {}: {e}", c.path.display()))
+        crate::write_atomically(&c.path, &bytes)
     };
     for round in first_round..config.rounds() {
         if checkpoints
