@@ -5,6 +5,7 @@
 //! * [`mlp`]: the small float network those fits use;
 //! * [`predictor`]: training the GRU incident predictor with burn;
 //! * [`marl`]: MADDPG and P-MADDPG training of the actor;
+//! * [`tensors`]: vectors to burn tensors and back;
 //! * [`team`]: the vehicles' runtimes with the actor replaced by a chooser;
 //! * [`tflite`]: the TensorFlow Lite writer the actor reaches the runtime by.
 
@@ -14,6 +15,7 @@ pub mod marl;
 pub mod mlp;
 pub mod predictor;
 pub mod team;
+pub mod tensors;
 pub mod tflite;
 
 /// Writes `bytes` to `path` through a temporary file beside it, synced to

@@ -12,7 +12,7 @@
 use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::activation::{log_sigmoid, sigmoid, tanh};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::features::{FEATURES, node_features};
@@ -26,6 +26,7 @@ use sim_host::prediction::Samples;
 use sim_host::scenario::Scenario;
 
 use crate::imitate::ASSETS_SCALE;
+use crate::tensors::{tensor, values};
 
 const H: usize = GRU_HIDDEN;
 
@@ -132,14 +133,6 @@ pub struct GruModel {
     pub c: Param<Tensor<2>>,
     /// The head bias, `[1]`.
     pub b_c: Param<Tensor<1>>,
-}
-
-fn tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::from_data(TensorData::new(values, shape), device)
-}
-
-fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.try_into_vec_as::<f32>().unwrap_or_default()
 }
 
 impl GruModel {

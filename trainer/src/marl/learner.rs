@@ -21,13 +21,14 @@
 use burn::module::{Module, Param, ParamId};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::relu;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 
 use super::replay::Batch;
 use super::rollout::gumbel;
+use crate::tensors::{tensor, values};
 use crate::tflite::Dense;
 
 const K: usize = MAX_CANDIDATES;
@@ -51,15 +52,6 @@ pub struct Layer {
 pub struct Net {
     /// The layers, input first.
     pub layers: Vec<Layer>,
-}
-
-fn tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::from_data(TensorData::new(values, shape), device)
-}
-
-/// The values of a tensor, row-major.
-pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.try_into_vec_as::<f32>().unwrap_or_default()
 }
 
 fn param<const D: usize>(id: u64, value: Tensor<D>) -> Param<Tensor<D>> {
