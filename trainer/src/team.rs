@@ -55,21 +55,6 @@ impl Team {
         }
     }
 
-    /// Vehicles in the team.
-    pub fn len(&self) -> usize {
-        self.runtimes.len()
-    }
-
-    /// Whether the team has no vehicles.
-    pub fn is_empty(&self) -> bool {
-        self.runtimes.is_empty()
-    }
-
-    /// Vehicle `v`'s predicted probability per node, from its last step.
-    pub fn predicted(&self, v: usize) -> &[f32] {
-        self.runtimes.get(v).map_or(&[], |r| r.predicted())
-    }
-
     /// One step: vehicles decide in id order (each sees the decisions of
     /// lower ids, as on the link); `choose(v, rows)` picks vehicle `v`'s
     /// candidate. `actions` holds the current decisions on entry and the new

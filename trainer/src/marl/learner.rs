@@ -23,7 +23,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
+use rand_chacha::rand_core::SeedableRng;
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 
 use super::replay::Batch;
@@ -251,7 +251,6 @@ pub struct Hyper {
 /// The networks, their targets and their optimizers.
 pub struct Learner {
     device: Device,
-    agents: usize,
     /// The actor.
     pub actor: Net,
     /// The centralised critic.
@@ -283,9 +282,10 @@ const TARGET_ACTOR_IDS: u64 = 3_000;
 const TARGET_CRITIC_IDS: u64 = 4_000;
 
 impl Learner {
-    /// A learner for teams of `agents`, the actor starting from `actor` and
-    /// the critic from `critic`.
-    pub fn new(agents: usize, actor: &[Dense], critic: &[Dense], hyper: Hyper) -> Self {
+    /// A learner with the actor starting from `actor` and the critic from
+    /// `critic` (whose input width fixes the team size, see
+    /// [`Learner::critic_sizes`]).
+    pub fn new(actor: &[Dense], critic: &[Dense], hyper: Hyper) -> Self {
         let device = Device::flex().autodiff();
         let actor = Net::from_dense(actor, &device, ACTOR_IDS);
         let critic = Net::from_dense(critic, &device, CRITIC_IDS);
@@ -297,7 +297,6 @@ impl Learner {
             actor_optimizer: adam(),
             critic_optimizer: adam(),
             device,
-            agents,
             hyper,
         }
     }
@@ -452,11 +451,6 @@ impl Learner {
         }
     }
 
-    /// Vehicles per team.
-    pub fn agents(&self) -> usize {
-        self.agents
-    }
-
     /// The optimizers' states, for a checkpoint.
     pub fn optimizer_bytes(&self) -> Result<[Vec<u8>; 2], String> {
         let a = self
@@ -512,9 +506,4 @@ impl Learner {
 /// Random draws for the learner's batches and noise, from a per-round seed.
 pub fn round_rng(seed: u64, round: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ round)
-}
-
-/// A fresh u64 from `rng`.
-pub fn draw(rng: &mut ChaCha8Rng) -> u64 {
-    rng.next_u64()
 }

@@ -23,18 +23,20 @@ pub enum Scorer {
 impl Scorer {
     /// The score of every row.
     pub fn scores(&self, rows: &[Row]) -> Vec<f32> {
-        rows.iter()
-            .map(|r| {
-                match self {
-                    Scorer::Float(layers) => forward(layers, r),
-                    Scorer::Int8(model) => model.evaluate(r),
-                }
-                .first()
-                .copied()
-                .unwrap_or(f32::NEG_INFINITY)
-            })
-            .collect()
+        match self {
+            Scorer::Float(layers) => float_scores(layers, rows),
+            Scorer::Int8(model) => rows.iter().map(|r| first(&model.evaluate(r))).collect(),
+        }
     }
+}
+
+fn first(outputs: &[f32]) -> f32 {
+    outputs.first().copied().unwrap_or(f32::NEG_INFINITY)
+}
+
+/// The float actor's score of every row (training rollouts use it too).
+pub fn float_scores(actor: &[Dense], rows: &[Row]) -> Vec<f32> {
+    rows.iter().map(|r| first(&forward(actor, r))).collect()
 }
 
 /// Every vehicle runs the runtime's preparation and `scorer`.

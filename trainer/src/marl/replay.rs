@@ -90,11 +90,6 @@ impl Replay {
         self.len == 0
     }
 
-    /// Vehicles per transition.
-    pub fn agents(&self) -> usize {
-        self.agents
-    }
-
     fn write(rows: &mut [f32], counts: &mut [u8], choices: &[Choice]) {
         rows.iter_mut().for_each(|v| *v = 0.0);
         for (a, count) in counts.iter_mut().enumerate() {

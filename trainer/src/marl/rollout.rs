@@ -9,8 +9,9 @@ use sim_host::Episode;
 use sim_host::metrics::EpisodeMetrics;
 use sim_host::scenario::Scenario;
 
+use super::policy::float_scores;
 use crate::team::{Choice, Team, best};
-use crate::tflite::{Dense, forward};
+use crate::tflite::Dense;
 
 /// How the behaviour policy departs from the actor's argmax.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -45,13 +46,6 @@ pub struct Rollout {
     pub metrics: EpisodeMetrics,
     /// Environment steps run.
     pub steps: u64,
-}
-
-/// The actor's score of every row.
-pub fn scores(actor: &[Dense], rows: &[crate::team::Row]) -> Vec<f32> {
-    rows.iter()
-        .map(|r| forward(actor, r).first().copied().unwrap_or(0.0))
-        .collect()
 }
 
 /// A raw 64-bit draw as a number in (0, 1), never 0 or 1: the largest
@@ -133,7 +127,7 @@ fn rollout(
         let mut actions: Vec<Option<Action>> =
             observation.vehicles.iter().map(|v| v.action).collect();
         let mut choose = |_: usize, rows: &[crate::team::Row]| -> usize {
-            let s = scores(actor, rows);
+            let s = float_scores(actor, rows);
             match explore {
                 Some(e) if uniform(&mut rng) < e.epsilon => {
                     (rng.next_u64() % rows.len() as u64) as usize

@@ -10,13 +10,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rand_chacha::rand_core::Rng;
 use rayon::prelude::*;
 use runtime::candidates::ACTOR_FEATURES;
 use runtime::weights::GruWeights;
 use serde::{Deserialize, Serialize};
 use sim_host::scenario::Scenario;
 
-use super::learner::{Hyper, Learner, Losses, draw, glorot, round_rng};
+use super::learner::{Hyper, Learner, Losses, glorot, round_rng};
 use super::replay::Replay;
 use super::rollout::{Env, Explore};
 use crate::tflite::Dense;
@@ -237,8 +238,6 @@ pub struct Trained {
     pub curve: Vec<CurvePoint>,
     /// Rounds this process ran (the rest came from a checkpoint).
     pub rounds_run: u64,
-    /// Networks (actor, critic, targets), for comparisons.
-    pub nets: [Vec<Vec<f32>>; 4],
 }
 
 /// Where a run keeps its checkpoint, and whether it starts from it.
@@ -308,7 +307,7 @@ pub fn train(
         &Learner::critic_sizes(config.agents, config.critic_hidden),
         config.seed ^ 0xc417,
     );
-    let mut learner = Learner::new(config.agents, &actor, &critic, config.hyper);
+    let mut learner = Learner::new(&actor, &critic, config.hyper);
     let mut replay = Replay::new(config.agents, config.capacity);
     let mut curve: Vec<CurvePoint> = Vec::new();
     let mut first_round = 0;
@@ -400,7 +399,7 @@ pub fn train(
         if replay.len() >= 4 * config.batch {
             for _ in 0..config.updates_per_round {
                 let batch = replay.sample(config.batch, &mut rng);
-                let noise = draw(&mut rng);
+                let noise = rng.next_u64();
                 losses.push(learner.update(&batch, round >= config.critic_only_rounds, noise));
             }
         }
@@ -470,7 +469,6 @@ pub fn train(
         last_actor,
         curve,
         rounds_run,
-        nets: learner.nets(),
     })
 }
 
