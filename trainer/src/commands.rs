@@ -193,8 +193,8 @@ pub fn run_export(
             .collect()
     };
     let decisions = states(CALIBRATION_SEEDS);
-    let actor = tflite::equalize(&centre_scores(&actor, &decisions));
-    let (lo, hi) = contested_range(&actor, &decisions);
+    let (centred, range) = centre_scores(&actor, &decisions);
+    let actor = tflite::equalize(&centred);
     let calibration: Vec<Vec<f32>> = decisions
         .iter()
         .flatten()
@@ -205,7 +205,7 @@ pub fn run_export(
         &actor,
         &calibration,
         runtime::candidates::MAX_CANDIDATES,
-        Some((lo, hi)),
+        Some(range),
     );
     let held_out = states(AGREEMENT_SEEDS);
     let (agree, total) = agreement(&actor, &quantized, &held_out);
@@ -256,17 +256,18 @@ fn contested_range(actor: &[tflite::Dense], decisions: &[Vec<crate::team::Row>])
 
 /// The actor with its output bias shifted so the contested scores centre on
 /// zero (the int8 output range must hold zero; a shift of every score
-/// leaves each decision unchanged).
+/// leaves each decision unchanged), and the contested range after the shift.
 fn centre_scores(
     actor: &[tflite::Dense],
     decisions: &[Vec<crate::team::Row>],
-) -> Vec<tflite::Dense> {
+) -> (Vec<tflite::Dense>, (f32, f32)) {
     let (lo, hi) = contested_range(actor, decisions);
+    let centre = (lo + hi) / 2.0;
     let mut out = actor.to_vec();
     if let Some(last) = out.last_mut() {
-        last.bias.iter_mut().for_each(|b| *b -= (lo + hi) / 2.0);
+        last.bias.iter_mut().for_each(|b| *b -= centre);
     }
-    out
+    (out, (lo - centre, hi - centre))
 }
 
 /// Decisions on which the int8 network picks the float network's
