@@ -11,6 +11,24 @@ use trainer::predictor::{
     GruModel, HELD_OUT_SEEDS, TRAINING_SEEDS, Targets, evaluate, rollout, train,
 };
 
+/// `float` quantized as the trainer writes it (threshold 0.1, assets scale
+/// 200), with a test provenance.
+fn quantized(
+    float: &runtime::predictor::FloatGru,
+    kind: runtime::weights::WeightKind,
+    episodes: u32,
+) -> runtime::weights::GruWeights {
+    let provenance = runtime::weights::Provenance {
+        kind,
+        seed: 1,
+        episodes,
+        wall_seconds: 0,
+        commit: heapless::String::new(),
+        note: heapless::String::new(),
+    };
+    float.quantize(provenance, 0.1, 200.0)
+}
+
 #[test]
 fn the_predictor_loss_goes_down() {
     let scenario = resolve("airport").unwrap();
@@ -24,18 +42,7 @@ fn the_predictor_loss_goes_down() {
     );
     let held = vec![rollout(&scenario, 4, 8, HELD_OUT_SEEDS)];
     let float = model.to_float();
-    let weights = float.quantize(
-        runtime::weights::Provenance {
-            kind: runtime::weights::WeightKind::Untrained,
-            seed: 1,
-            episodes: 3,
-            wall_seconds: 0,
-            commit: heapless::String::new(),
-            note: heapless::String::new(),
-        },
-        0.1,
-        200.0,
-    );
+    let weights = quantized(&float, runtime::weights::WeightKind::Untrained, 3);
     let [f, q, p] = evaluate(&float, &weights, &held);
     assert!(!f.is_empty() && f.len() == q.len() && q.len() == p.len());
 }
@@ -91,18 +98,7 @@ fn quantization_auc_drop(site: &str) {
         })
         .collect();
     let float = trainer::imitate::fit_predictor(&rows, 1, 300);
-    let weights = float.quantize(
-        runtime::weights::Provenance {
-            kind: runtime::weights::WeightKind::Imitation,
-            seed: 1,
-            episodes: 1,
-            wall_seconds: 0,
-            commit: heapless::String::new(),
-            note: heapless::String::new(),
-        },
-        0.1,
-        200.0,
-    );
+    let weights = quantized(&float, runtime::weights::WeightKind::Imitation, 1);
     let held: Vec<_> = (0..2)
         .map(|e| rollout(&scenario, 4, 8, HELD_OUT_SEEDS + 20 + e))
         .collect();
