@@ -1,6 +1,6 @@
 //! `trainer`: makes the weights the on-vehicle runtime holds.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -160,119 +160,6 @@ fn commit() -> String {
         .unwrap_or_else(|| "unknown".to_string())
 }
 
-fn train_predictor(
-    episodes: u64,
-    held_out: u64,
-    epochs: usize,
-    learning_rate: f64,
-    seed: u64,
-    targets: trainer::predictor::Targets,
-    out: &Path,
-) -> Result<(), String> {
-    use runtime::weights::{Provenance, WeightKind};
-    use trainer::predictor;
-    let started = std::time::Instant::now();
-    let scenarios = sites().map_err(|e| e.to_string())?;
-    let mut training = Vec::new();
-    let mut held = Vec::new();
-    for (s, scenario) in scenarios.iter().enumerate() {
-        for (c, &(agents, incidents)) in sim_host::paper::CONFIGURATIONS.iter().enumerate() {
-            for e in 0..episodes {
-                training.push(predictor::rollout(
-                    scenario,
-                    agents,
-                    incidents,
-                    predictor::TRAINING_SEEDS + (s as u64 * 10 + c as u64) * 1000 + e,
-                ));
-            }
-        }
-        let (agents, incidents) = scenario.default_team;
-        for e in 0..held_out {
-            held.push(predictor::rollout(
-                scenario,
-                agents,
-                incidents,
-                predictor::HELD_OUT_SEEDS + s as u64 * 1000 + e,
-            ));
-        }
-    }
-    eprintln!(
-        "{} training and {} held-out episodes recorded",
-        training.len(),
-        held.len()
-    );
-    let (model, curve) = predictor::train(
-        &training,
-        targets,
-        epochs,
-        learning_rate,
-        seed,
-        &|epoch, loss| eprintln!("epoch {epoch}: loss {loss:.5}"),
-    );
-    let float = model.to_float();
-    let note =
-        format!("trained on rollouts (trainer train-predictor, {epochs} epochs, {targets:?})");
-    let provenance = Provenance {
-        kind: WeightKind::Trained,
-        seed,
-        episodes: u32::try_from(training.len()).unwrap_or(u32::MAX),
-        wall_seconds: started.elapsed().as_secs() as u32,
-        commit: heapless::String::try_from(&commit()[..]).unwrap_or_default(),
-        note: heapless::String::try_from(&note[..note.len().min(96)]).unwrap_or_default(),
-    };
-    let weights = float.quantize(
-        provenance,
-        trainer::imitate::THRESHOLD,
-        trainer::imitate::ASSETS_SCALE,
-    );
-    let [float_samples, int8, analytic] = predictor::evaluate(&float, &weights, &held);
-    let threshold = weights.threshold;
-    println!(
-        "loss by epoch: {}",
-        curve
-            .iter()
-            .map(|l| format!("{l:.4}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    );
-    println!(
-        "held-out ({} episodes, {} samples, {} ignitions), threshold {threshold}:",
-        held.len(),
-        float_samples.len(),
-        float_samples.positives()
-    );
-    for (name, s) in [
-        ("GRU float", &float_samples),
-        ("GRU int8 (runtime)", &int8),
-        ("P_j from the team's view", &analytic),
-    ] {
-        let score = s.score(threshold);
-        println!(
-            "  {name:<26} precision {:.3} recall {:.3} AUC {:.4}",
-            score.precision, score.recall, score.auc
-        );
-    }
-    let drop = float_samples.score(threshold).auc - int8.score(threshold).auc;
-    println!("quantization AUC drop {drop:.4} (at most 0.01 expected)");
-    let mut buffer = vec![0u8; 4096];
-    let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
-    let path = out.join("gru.bin");
-    trainer::write_atomically(&path, &buffer[..n])?;
-    println!(
-        "wrote {} (trained predictor, {:.0} s); rebuild to embed it",
-        path.display(),
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-fn sites() -> Result<Vec<sim_host::Scenario>, sim_host::scenario::ScenarioError> {
-    ["storage", "factory", "airport"]
-        .iter()
-        .map(|s| sim_host::builtin::resolve(s))
-        .collect()
-}
-
 /// The scenario of a site name or file; a bad one is reported and exits 2.
 fn site(name: &str) -> Result<sim_host::Scenario, ExitCode> {
     sim_host::builtin::resolve(name).map_err(|e| {
@@ -387,7 +274,7 @@ fn main() -> ExitCode {
             seed,
             targets,
             out,
-        } => match train_predictor(
+        } => match commands::run_train_predictor(
             episodes,
             held_out,
             epochs,
@@ -399,6 +286,7 @@ fn main() -> ExitCode {
                 trainer::predictor::Targets::Probabilities
             },
             &out,
+            &commit(),
         ) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
@@ -412,7 +300,7 @@ fn main() -> ExitCode {
             epochs,
             out,
         } => {
-            let scenarios = match sites() {
+            let scenarios = match commands::sites() {
                 Ok(s) => s,
                 Err(e) => {
                     eprintln!("error: {e}");
