@@ -43,18 +43,33 @@ pub fn run_seeds(
     progress: &Progress,
 ) -> Result<Vec<EpisodeMetrics>, String> {
     policy::by_name(name)?;
-    let results: Vec<EpisodeMetrics> = seeds
+    let make = || policy::by_name(name).unwrap_or_else(|_| unreachable!("checked above"));
+    Ok(run_seeds_of(
+        scenario, agents, incidents, &make, seeds, progress,
+    ))
+}
+
+/// Runs a fresh policy from `make` on every seed of `seeds` (in parallel;
+/// results in seed order): for policies that are not built in, such as a
+/// trained actor.
+pub fn run_seeds_of(
+    scenario: &Scenario,
+    agents: usize,
+    incidents: usize,
+    make: &(dyn Fn() -> Box<dyn Policy> + Sync),
+    seeds: Range<u64>,
+    progress: &Progress,
+) -> Vec<EpisodeMetrics> {
+    seeds
         .into_par_iter()
         .map(|seed| {
-            let mut policy =
-                policy::by_name(name).unwrap_or_else(|_| unreachable!("checked above"));
+            let mut policy = make();
             let (metrics, _) =
                 run_episode(scenario, agents, incidents, policy.as_mut(), seed, false);
             progress.tick();
             metrics
         })
-        .collect();
-    Ok(results)
+        .collect()
 }
 
 /// A progress bar on stderr that only appears once the work has taken more

@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use runtime::weights::GruWeights;
 use sim_host::metrics::{EpisodeMetrics, Summary};
-use sim_host::run::{Progress, run_episode, run_seeds};
+use sim_host::run::{Progress, run_seeds, run_seeds_of};
 use sim_host::scenario::Scenario;
 
 use crate::marl::files::{FloatActor, curve_svg, dequantize};
@@ -385,14 +385,22 @@ pub fn run_eval(
             summaries.push(summary(name, &metrics));
         }
         for (name, scorer, use_prediction, _) in &policies {
-            let metrics: Vec<EpisodeMetrics> = (0..seeds)
-                .into_par_iter()
-                .map(|seed| {
-                    let mut policy =
-                        ActorPolicy::new(name, scorer.clone(), weights.clone(), *use_prediction);
-                    run_episode(scenario, agents, incidents, &mut policy, seed, false).0
-                })
-                .collect();
+            let make = || -> Box<dyn sim_host::policy::Policy> {
+                Box::new(ActorPolicy::new(
+                    name,
+                    scorer.clone(),
+                    weights.clone(),
+                    *use_prediction,
+                ))
+            };
+            let metrics = run_seeds_of(
+                scenario,
+                agents,
+                incidents,
+                &make,
+                0..seeds,
+                &Progress::silent(),
+            );
             summaries.push(summary(name, &metrics));
         }
         let table = if markdown {
