@@ -183,6 +183,26 @@ impl<M: Borrow<Mission>> Runtime<M> {
         }
     }
 
+    /// The safe output of step `t` when no valid input arrived by its
+    /// deadline: stop where you are, with no decision and no move, and keep
+    /// broadcasting the last predicted set. The runtime's state is left as
+    /// it was, so the next valid input is decided as usual.
+    pub fn missing(&self, t: u16) -> VehicleOutput {
+        VehicleOutput {
+            t,
+            decision: None,
+            next: None,
+            reason: DecisionReason::MissingInput,
+            predicted: self.predicted_set(),
+            changes: Vec::new(),
+        }
+    }
+
+    /// The last step decided from a valid input, if any.
+    pub fn last_step(&self) -> Option<u16> {
+        self.last_t
+    }
+
     /// Everything of a step up to the actor: checks, view, prediction,
     /// routes and candidates; or the safe output when the policy cannot be
     /// used. A trainer calls it to see exactly the candidates the actor will.

@@ -158,6 +158,9 @@ pub enum DecisionReason {
     OverBudget,
     /// The vehicle carries a salvage load and keeps delivering it.
     Delivering,
+    /// No valid input arrived by the step's deadline: the vehicle stops
+    /// where it is (no decision, no move) and raises its status line.
+    MissingInput,
 }
 
 /// A vehicle's outputs for one step.

@@ -1,10 +1,50 @@
 //! The static data a vehicle carries for a site: the map, the primary
-//! assignment sequence and the rules of the episode.
+//! assignment sequence and the rules of the episode, and the mission file
+//! that carries it to a vehicle.
+//!
+//! # Mission file
+//!
+//! A sequence of postcard values, then a CRC-32/AUTOSAR of everything before
+//! it (little endian). Counts are written before their items, so a decoder
+//! reads one item at a time and needs no buffer beyond the mission itself:
+//!
+//! ```text
+//! magic u32 "EDMS", format u16 (MISSION_FORMAT_VERSION)
+//! width u16, height u16, steps u16, service_steps u16, carry_capacity u32,
+//! load_steps u16
+//! incident: initial_severity, growth, tau, spread_rate, rescue_rate,
+//!           extinguish_below (f32 each)
+//! categories: count u8, then flammability f32 each
+//! nodes: count u16, then (x u8, y u8, area u8, category u8, assets u32,
+//!        severity f32, state NodeState) each
+//! lanes of G: count u16, then (a u16, b u16, length u16) each
+//! edges of G': count u16, then (from u16, to u16, coupling f32) each
+//! assignments: count u16, then (node u16, release u16, deadline u16,
+//!              value u32) each
+//! CRC-32 of all the bytes above, 4 bytes little endian
+//! ```
+//!
+//! The lanes are written in an order that rebuilds every node's neighbour
+//! list in the same order, so routes (and decisions) are the same on both
+//! ends. [`Mission::from_bytes`] checks the CRC, the magic and version, every
+//! id and range, and builds the site with the same checks as [`Site::new`];
+//! each failure is a [`MissionError`].
 
 use heapless::Vec;
 
 use crate::spread::IncidentParams;
-use crate::world::{Assignment, MAX_ASSIGNMENTS, Site};
+use crate::world::{
+    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_CATEGORIES, MAX_NODES,
+    MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, OperationEdge, Site,
+    SpreadEdge, WorldError,
+};
+
+/// First field of a mission file: "EDMS" read as a little-endian u32.
+pub const MISSION_MAGIC: u32 = u32::from_le_bytes(*b"EDMS");
+/// The mission file format this runtime reads and writes.
+pub const MISSION_FORMAT_VERSION: u16 = 1;
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
 /// Everything about a site and an episode that does not change while it
 /// runs. The simulator builds it from a scenario; a vehicle holds it.
@@ -24,4 +64,342 @@ pub struct Mission {
     pub carry_capacity: u32,
     /// Steps to load or unload a salvage.
     pub load_steps: u16,
+}
+
+/// Why a mission file was rejected (or could not be written).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MissionError {
+    /// Too short to hold a mission and its CRC.
+    Truncated,
+    /// The CRC does not match: the file is corrupt.
+    BadChecksum,
+    /// Not a mission file.
+    BadMagic,
+    /// A format version this runtime does not read.
+    UnsupportedFormat {
+        /// The version in the file.
+        found: u16,
+    },
+    /// A field does not decode, or bytes are left over.
+    Malformed,
+    /// More items than this runtime holds.
+    TooMany {
+        /// Which list.
+        what: &'static str,
+        /// How many the file has.
+        count: usize,
+    },
+    /// An incident parameter out of its range.
+    BadIncident(&'static str),
+    /// A node severity that is not a finite number at least 0.
+    BadSeverity {
+        /// The node.
+        node: NodeId,
+    },
+    /// An assignment on a node that does not exist, or released after its
+    /// deadline.
+    BadAssignment {
+        /// Its index in the sequence.
+        index: usize,
+    },
+    /// The site does not hold together.
+    World(WorldError),
+    /// The output buffer is too small.
+    BufferTooSmall,
+}
+
+impl core::fmt::Display for MissionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Truncated => write!(f, "mission file truncated"),
+            Self::BadChecksum => write!(f, "mission file corrupt (CRC mismatch)"),
+            Self::BadMagic => write!(f, "not a mission file"),
+            Self::UnsupportedFormat { found } => write!(
+                f,
+                "mission file format {found}, this runtime reads {MISSION_FORMAT_VERSION}"
+            ),
+            Self::Malformed => write!(f, "mission file does not decode"),
+            Self::TooMany { what, count } => {
+                write!(
+                    f,
+                    "mission file has {count} {what}, more than this runtime holds"
+                )
+            }
+            Self::BadIncident(why) => write!(f, "mission incident parameters: {why}"),
+            Self::BadSeverity { node } => write!(f, "node {} has a bad severity", node.0),
+            Self::BadAssignment { index } => write!(
+                f,
+                "assignment {index} is on an unknown node or released after its deadline"
+            ),
+            Self::World(e) => write!(f, "mission site: {e}"),
+            Self::BufferTooSmall => write!(f, "buffer too small for the mission file"),
+        }
+    }
+}
+
+impl core::error::Error for MissionError {}
+
+impl From<WorldError> for MissionError {
+    fn from(e: WorldError) -> Self {
+        Self::World(e)
+    }
+}
+
+/// Appends postcard values to a buffer.
+struct Writer<'a> {
+    out: &'a mut [u8],
+    at: usize,
+}
+
+impl Writer<'_> {
+    fn put<T: serde::Serialize>(&mut self, value: &T) -> Result<(), MissionError> {
+        let room = self
+            .out
+            .get_mut(self.at..)
+            .ok_or(MissionError::BufferTooSmall)?;
+        let n = postcard::to_slice(value, room)
+            .map_err(|_| MissionError::BufferTooSmall)?
+            .len();
+        self.at += n;
+        Ok(())
+    }
+}
+
+/// Takes postcard values off the front of a byte slice.
+struct Reader<'a> {
+    rest: &'a [u8],
+}
+
+impl Reader<'_> {
+    fn take<T: serde::de::DeserializeOwned>(&mut self) -> Result<T, MissionError> {
+        let (value, rest) =
+            postcard::take_from_bytes::<T>(self.rest).map_err(|_| MissionError::Malformed)?;
+        self.rest = rest;
+        Ok(value)
+    }
+
+    fn count(&mut self, what: &'static str, capacity: usize) -> Result<usize, MissionError> {
+        let count = usize::from(self.take::<u16>()?);
+        if count > capacity {
+            return Err(MissionError::TooMany { what, count });
+        }
+        Ok(count)
+    }
+}
+
+impl Mission {
+    /// Writes the mission file into `out`; returns its length.
+    pub fn to_bytes(&self, out: &mut [u8]) -> Result<usize, MissionError> {
+        let site = &self.site;
+        let mut w = Writer { out, at: 0 };
+        w.put(&(MISSION_MAGIC, MISSION_FORMAT_VERSION))?;
+        w.put(&(
+            site.width,
+            site.height,
+            self.steps,
+            self.service_steps,
+            self.carry_capacity,
+            self.load_steps,
+        ))?;
+        let i = &self.incident;
+        w.put(&(
+            i.initial_severity,
+            i.growth,
+            i.tau,
+            i.spread_rate,
+            i.rescue_rate,
+            i.extinguish_below,
+        ))?;
+        w.put(&(site.categories.len() as u8))?;
+        for c in &site.categories {
+            w.put(&c.flammability)?;
+        }
+        w.put(&(site.nodes.len() as u16))?;
+        for n in &site.nodes {
+            w.put(&(
+                n.cell.x, n.cell.y, n.area, n.category, n.assets, n.severity, n.state,
+            ))?;
+        }
+        let lanes = site.operation.edge_count();
+        w.put(&(lanes as u16))?;
+        let written = lanes_in_order(site, |lane| w.put(&(lane.a.0, lane.b.0, lane.length)))?;
+        if written != lanes {
+            return Err(MissionError::Malformed);
+        }
+        w.put(&(site.spread.edge_count() as u16))?;
+        for from in site.node_ids() {
+            for (to, coupling) in site.spread.out_edges(from) {
+                w.put(&(from.0, to.0, *coupling))?;
+            }
+        }
+        w.put(&(self.assignments.len() as u16))?;
+        for a in &self.assignments {
+            w.put(&(a.node.0, a.release, a.deadline, a.value))?;
+        }
+        let end = w.at;
+        let crc = CRC.checksum(w.out.get(..end).ok_or(MissionError::BufferTooSmall)?);
+        w.out
+            .get_mut(end..end + 4)
+            .ok_or(MissionError::BufferTooSmall)?
+            .copy_from_slice(&crc.to_le_bytes());
+        Ok(end + 4)
+    }
+
+    /// Reads and checks a mission file.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, MissionError> {
+        let split = bytes.len().checked_sub(4).ok_or(MissionError::Truncated)?;
+        let (body, crc) = bytes.split_at(split);
+        if body.is_empty() {
+            return Err(MissionError::Truncated);
+        }
+        let carried = u32::from_le_bytes(crc.try_into().map_err(|_| MissionError::Truncated)?);
+        if CRC.checksum(body) != carried {
+            return Err(MissionError::BadChecksum);
+        }
+        let mut r = Reader { rest: body };
+        let (magic, format) = r.take::<(u32, u16)>()?;
+        if magic != MISSION_MAGIC {
+            return Err(MissionError::BadMagic);
+        }
+        if format != MISSION_FORMAT_VERSION {
+            return Err(MissionError::UnsupportedFormat { found: format });
+        }
+        let (width, height, steps, service_steps, carry_capacity, load_steps) =
+            r.take::<(u16, u16, u16, u16, u32, u16)>()?;
+        let (initial_severity, growth, tau, spread_rate, rescue_rate, extinguish_below) =
+            r.take::<(f32, f32, f32, f32, f32, f32)>()?;
+        let incident = IncidentParams {
+            initial_severity,
+            growth,
+            tau,
+            spread_rate,
+            rescue_rate,
+            extinguish_below,
+        };
+        incident.validate().map_err(MissionError::BadIncident)?;
+        let count = usize::from(r.take::<u8>()?);
+        if count > MAX_CATEGORIES {
+            return Err(MissionError::TooMany {
+                what: "categories",
+                count,
+            });
+        }
+        let mut categories: Vec<AssetCategory, MAX_CATEGORIES> = Vec::new();
+        for _ in 0..count {
+            let flammability = r.take::<f32>()?;
+            let _ = categories.push(AssetCategory { flammability });
+        }
+        let count = r.count("nodes", MAX_NODES)?;
+        let mut nodes: Vec<Node, MAX_NODES> = Vec::new();
+        for index in 0..count {
+            let (x, y, area, category, assets, severity, state) =
+                r.take::<(u8, u8, u8, u8, u32, f32, NodeState)>()?;
+            if !(severity.is_finite() && severity >= 0.0) {
+                return Err(MissionError::BadSeverity {
+                    node: NodeId(index as u16),
+                });
+            }
+            let _ = nodes.push(Node {
+                cell: Cell::new(x, y),
+                area,
+                category,
+                assets,
+                severity,
+                state,
+            });
+        }
+        let count = r.count("lanes", MAX_OPERATION_EDGES)?;
+        let mut lanes: Vec<OperationEdge, MAX_OPERATION_EDGES> = Vec::new();
+        for _ in 0..count {
+            let (a, b, length) = r.take::<(u16, u16, u16)>()?;
+            let _ = lanes.push(OperationEdge {
+                a: NodeId(a),
+                b: NodeId(b),
+                length,
+            });
+        }
+        let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
+        let mut spread: Vec<SpreadEdge, MAX_SPREAD_EDGES> = Vec::new();
+        for _ in 0..count {
+            let (from, to, coupling) = r.take::<(u16, u16, f32)>()?;
+            let _ = spread.push(SpreadEdge {
+                from: NodeId(from),
+                to: NodeId(to),
+                coupling,
+            });
+        }
+        let site = Site::new(width, height, &nodes, &categories, &lanes, &spread)?;
+        let count = r.count("assignments", MAX_ASSIGNMENTS)?;
+        let mut assignments: Vec<Assignment, MAX_ASSIGNMENTS> = Vec::new();
+        for index in 0..count {
+            let (node, release, deadline, value) = r.take::<(u16, u16, u16, u32)>()?;
+            if usize::from(node) >= site.node_count() || release > deadline {
+                return Err(MissionError::BadAssignment { index });
+            }
+            let _ = assignments.push(Assignment {
+                node: NodeId(node),
+                release,
+                deadline,
+                value,
+            });
+        }
+        if !r.rest.is_empty() {
+            return Err(MissionError::Malformed);
+        }
+        Ok(Self {
+            site,
+            assignments,
+            incident,
+            steps,
+            service_steps,
+            carry_capacity,
+            load_steps,
+        })
+    }
+}
+
+/// Calls `emit` with every lane of G once, in an order from which
+/// [`crate::world::OperationGraph::new`] rebuilds each node's neighbour list
+/// in its present order: a lane goes out when it is next in the lists of
+/// both its ends. Returns how many lanes went out.
+fn lanes_in_order(
+    site: &Site,
+    mut emit: impl FnMut(OperationEdge) -> Result<(), MissionError>,
+) -> Result<usize, MissionError> {
+    let n = site.node_count();
+    let mut cursor = [0u16; MAX_NODES];
+    let mut written = 0usize;
+    loop {
+        let mut progress = false;
+        for a in site.node_ids() {
+            loop {
+                let next = |node: NodeId, cursor: &[u16; MAX_NODES]| {
+                    let at = usize::from(cursor.get(node.index()).copied().unwrap_or(0));
+                    site.operation.neighbours(node).get(at).copied()
+                };
+                let Some((b, length)) = next(a, &cursor) else {
+                    break;
+                };
+                // The same lane must be next at the other end too.
+                if next(b, &cursor) != Some((a, length)) {
+                    break;
+                }
+                emit(OperationEdge { a, b, length })?;
+                written += 1;
+                for end in [a, b] {
+                    if let Some(c) = cursor.get_mut(end.index()) {
+                        *c = c.saturating_add(1);
+                    }
+                }
+                progress = true;
+            }
+        }
+        let done = site.node_ids().all(|v| {
+            usize::from(cursor.get(v.index()).copied().unwrap_or(0))
+                >= site.operation.neighbours(v).len()
+        });
+        if done || !progress || n == 0 {
+            return Ok(written);
+        }
+    }
 }

@@ -14,6 +14,7 @@ pub mod paper;
 pub mod paths;
 pub mod policy;
 pub mod prediction;
+pub mod record;
 pub mod render;
 pub mod report;
 pub mod run;

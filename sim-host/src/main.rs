@@ -67,6 +67,19 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Record one episode driven by the on-board runtime: the mission file
+    /// and every frame each vehicle received and sent, for replay on a
+    /// controller.
+    Record {
+        #[command(flatten)]
+        team: Team,
+        /// Episode seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Directory to write mission.bin, v<i>.in and v<i>.out into.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Score the runtime's incident predictions (precision, recall, AUC)
     /// against what really ignites, beside the analytic P_j.
     Predictions {
@@ -75,6 +88,10 @@ enum Command {
         /// Half-open seed range A..B.
         #[arg(long, default_value = "0..10", value_parser = parse_seeds)]
         seeds: Range<u64>,
+        /// A predictor weight file (gru.bin) to score instead of the
+        /// embedded one.
+        #[arg(long)]
+        weights: Option<PathBuf>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -275,10 +292,41 @@ fn execute(command: Command) -> Result<(), Failure> {
             println!("wrote {} ({})", out.display(), values.join(", "));
             Ok(())
         }
-        Command::Predictions { team, seeds, json } => {
+        Command::Record { team, seed, out } => {
             let (scenario, agents, incidents) = team.resolve()?;
-            let weights = runtime::weights::GruWeights::embedded()
-                .map_err(|e| Failure(1, format!("the embedded predictor weights: {e}")))?;
+            let recorded = sim_host::record::record(&scenario, agents, incidents, seed)
+                .map_err(|e| Failure(1, e))?;
+            recorded.write(&out).map_err(|e| Failure(1, e))?;
+            let frames: usize = recorded
+                .vehicles
+                .iter()
+                .map(|v| v.inputs.iter().filter(|b| **b == 0).count())
+                .sum();
+            println!(
+                "recorded {} seed {seed}: {agents} vehicles, {frames} input frames, mission {} bytes, in {}",
+                scenario.name,
+                recorded.mission.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Predictions {
+            team,
+            seeds,
+            weights,
+            json,
+        } => {
+            let (scenario, agents, incidents) = team.resolve()?;
+            let weights = match weights {
+                None => runtime::weights::GruWeights::embedded()
+                    .map_err(|e| Failure(1, format!("the embedded predictor weights: {e}")))?,
+                Some(path) => {
+                    let bytes = std::fs::read(&path)
+                        .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
+                    runtime::weights::GruWeights::from_bytes(&bytes)
+                        .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?
+                }
+            };
             let threshold = weights.threshold;
             let progress = Progress::new(seeds.end - seeds.start, "predicting", true);
             let parts: Vec<_> = seeds

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use runtime::decision::{Cost, Options, Runtime};
-use runtime::frame::{FrameKind, Header, MAX_FRAME, Receiver, encode};
+use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode, encode_cobs};
 use runtime::message::{
     AssignmentSet, NodeReport, NodeSet, Position, TeammateReport, VehicleInput, VehicleOutput,
 };
@@ -23,6 +23,17 @@ struct Vehicle {
     inbox: Receiver,
     outbox: Receiver,
     last: Option<VehicleOutput>,
+    recording: Recording,
+}
+
+/// The frames one vehicle received and sent, each COBS-encoded and ending
+/// in 0x00, in step order: exactly the byte streams of its serial link.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Recording {
+    /// Input frames (simulator to vehicle).
+    pub inputs: Vec<u8>,
+    /// Output frames (vehicle to simulator).
+    pub outputs: Vec<u8>,
 }
 
 /// Drives every vehicle through the runtime (P-MADDPG-style, with
@@ -34,6 +45,7 @@ pub struct RuntimePolicy {
     vehicles: Vec<Vehicle>,
     mission: Option<Arc<Mission>>,
     frame_errors: u64,
+    record: bool,
 }
 
 impl RuntimePolicy {
@@ -45,7 +57,24 @@ impl RuntimePolicy {
             vehicles: Vec::new(),
             mission: None,
             frame_errors: 0,
+            record: false,
         }
+    }
+
+    /// Keeps every frame each vehicle receives and sends ([`Self::recording`]).
+    pub fn recorded(mut self) -> Self {
+        self.record = true;
+        self
+    }
+
+    /// Vehicle `v`'s frames so far (empty unless [`Self::recorded`]).
+    pub fn recording(&self, v: usize) -> Option<&Recording> {
+        self.vehicles.get(v).map(|vehicle| &vehicle.recording)
+    }
+
+    /// The mission the vehicles hold, once the episode has started.
+    pub fn mission(&self) -> Option<&Mission> {
+        self.mission.as_deref()
     }
 
     /// The runtime with its embedded default weights.
@@ -88,6 +117,7 @@ impl RuntimePolicy {
                     inbox: Receiver::new(FrameKind::Input, v as u8),
                     outbox: Receiver::new(FrameKind::Output, v as u8),
                     last: None,
+                    recording: Recording::default(),
                 }
             })
             .collect();
@@ -203,6 +233,26 @@ pub fn vehicle_input(
     }
 }
 
+/// Appends `message` as a COBS frame to a recorded stream.
+fn append_cobs<T: serde::Serialize>(
+    kind: FrameKind,
+    vehicle: usize,
+    seq: u32,
+    message: &T,
+    stream: &mut Vec<u8>,
+) {
+    let header = Header {
+        kind,
+        vehicle: vehicle as u8,
+        seq,
+    };
+    let mut scratch = vec![0u8; MAX_FRAME];
+    let mut out = vec![0u8; MAX_ENCODED];
+    if let Ok(n) = encode_cobs(header, message, &mut scratch, &mut out) {
+        stream.extend_from_slice(&out[..n]);
+    }
+}
+
 /// Sends `message` through a frame (encode, then check and decode with
 /// `receiver`), as it would cross a link; `None` if either side fails.
 fn through_frames<T: serde::Serialize + serde::de::DeserializeOwned>(
@@ -258,7 +308,25 @@ impl Policy for RuntimePolicy {
                 self.frame_errors += 1;
                 continue;
             };
+            if self.record {
+                append_cobs(
+                    FrameKind::Input,
+                    v,
+                    seq,
+                    &input,
+                    &mut vehicle.recording.inputs,
+                );
+            }
             let output = vehicle.runtime.step(&received);
+            if self.record {
+                append_cobs(
+                    FrameKind::Output,
+                    v,
+                    seq,
+                    &output,
+                    &mut vehicle.recording.outputs,
+                );
+            }
             let Some(output) = through_frames(
                 FrameKind::Output,
                 v,

@@ -1,0 +1,136 @@
+//! The mission file carries a site to a vehicle exactly: the decoded mission
+//! has the same nodes, neighbour lists (in order), spread edges and
+//! assignments, a runtime holding it answers a recorded episode with the
+//! same bytes, and damaged files get typed errors.
+
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs};
+use runtime::message::VehicleInput;
+use runtime::mission::{Mission, MissionError};
+use runtime::weights::GruWeights;
+use sim_host::builtin::resolve;
+use sim_host::record::record;
+
+fn recorded(site: &str, seed: u64) -> sim_host::record::Recorded {
+    let scenario = resolve(site).unwrap();
+    let (agents, incidents) = scenario.default_team;
+    record(&scenario, agents, incidents, seed).unwrap()
+}
+
+#[test]
+fn a_mission_file_rebuilds_the_same_mission() {
+    for site in ["storage", "factory", "airport"] {
+        let scenario = resolve(site).unwrap();
+        let rec = recorded(site, 1);
+        let mission = Mission::from_bytes(&rec.mission).unwrap();
+        let original = &scenario.site;
+        assert_eq!(mission.site.nodes, original.nodes, "{site}");
+        for id in original.node_ids() {
+            assert_eq!(
+                mission.site.operation.neighbours(id),
+                original.operation.neighbours(id),
+                "{site}: neighbours of {id:?}"
+            );
+            assert_eq!(
+                mission.site.spread.out_edges(id),
+                original.spread.out_edges(id),
+                "{site}: spread edges of {id:?}"
+            );
+        }
+        assert_eq!(mission.incident, scenario.incident);
+        assert_eq!(mission.steps, scenario.steps);
+        assert!(!mission.assignments.is_empty());
+        let mut again = vec![0u8; rec.mission.len() + 16];
+        let n = mission.to_bytes(&mut again).unwrap();
+        assert_eq!(&again[..n], &rec.mission[..], "{site}: re-encoding differs");
+    }
+}
+
+/// Replays vehicle `v`'s recorded inputs through a runtime holding the
+/// decoded mission; returns its COBS output stream.
+fn replay(rec: &sim_host::record::Recorded, v: usize) -> Vec<u8> {
+    let mission = Mission::from_bytes(&rec.mission).unwrap();
+    let options = Options {
+        vehicle: v as u8,
+        use_prediction: true,
+        budget: Cost::worst_case().total(),
+    };
+    let mut rt = Runtime::new(&mission, GruWeights::embedded().unwrap(), options);
+    let mut inbox = Receiver::new(FrameKind::Input, v as u8);
+    let mut scratch = vec![0u8; MAX_FRAME];
+    let mut out = vec![0u8; MAX_ENCODED];
+    let mut stream = Vec::new();
+    for frame in rec.vehicles[v].inputs.split_inclusive(|b| *b == 0) {
+        let (input, _) = inbox
+            .receive_cobs::<VehicleInput>(frame, &mut scratch)
+            .unwrap();
+        let output = rt.step(&input);
+        let header = Header {
+            kind: FrameKind::Output,
+            vehicle: v as u8,
+            seq: u32::from(input.t),
+        };
+        let n = encode_cobs(header, &output, &mut scratch, &mut out).unwrap();
+        stream.extend_from_slice(&out[..n]);
+    }
+    stream
+}
+
+#[test]
+fn a_runtime_holding_the_decoded_mission_answers_with_the_recorded_bytes() {
+    for site in ["factory", "airport"] {
+        let rec = recorded(site, 2);
+        for v in 0..rec.vehicles.len() {
+            assert!(!rec.vehicles[v].inputs.is_empty());
+            assert!(
+                replay(&rec, v) == rec.vehicles[v].outputs,
+                "{site}: vehicle {v} answered differently"
+            );
+        }
+    }
+}
+
+#[test]
+fn damaged_mission_files_get_typed_errors() {
+    let rec = recorded("airport", 0);
+    let good = &rec.mission;
+    assert!(matches!(
+        Mission::from_bytes(&[]),
+        Err(MissionError::Truncated)
+    ));
+    assert!(matches!(
+        Mission::from_bytes(&good[..good.len() - 1]),
+        Err(MissionError::BadChecksum)
+    ));
+    let mut flipped = good.clone();
+    flipped[20] ^= 0x10;
+    assert!(matches!(
+        Mission::from_bytes(&flipped),
+        Err(MissionError::BadChecksum)
+    ));
+    // Every truncation and every single-byte change is rejected or decodes; none panics.
+    for cut in 0..good.len() {
+        assert!(Mission::from_bytes(&good[..cut]).is_err());
+    }
+    // With the CRC made right again, every single-byte change reaches the
+    // field checks: each is rejected with a typed error or decodes; none panics.
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
+    let body = good.len() - 4;
+    let mut rejected = 0;
+    for at in 0..body {
+        for delta in [1u8, 0x80] {
+            let mut bad = good.clone();
+            bad[at] = bad[at].wrapping_add(delta);
+            let sum = crc.checksum(&bad[..body]);
+            bad[body..].copy_from_slice(&sum.to_le_bytes());
+            rejected += usize::from(Mission::from_bytes(&bad).is_err());
+        }
+    }
+    assert!(rejected > 0);
+    let mut buffer = vec![0u8; 8];
+    let mission = Mission::from_bytes(good).unwrap();
+    assert_eq!(
+        mission.to_bytes(&mut buffer),
+        Err(MissionError::BufferTooSmall)
+    );
+}
