@@ -444,6 +444,7 @@ pub fn run_train_predictor(
     held_out: u64,
     epochs: usize,
     learning_rate: f64,
+    nodes_per_step: usize,
     seed: u64,
     targets: crate::predictor::Targets,
     out: &Path,
@@ -481,14 +482,18 @@ pub fn run_train_predictor(
         training.len(),
         held.len()
     );
-    let (model, curve) = predictor::train(
-        &training,
-        targets,
+    let schedule = predictor::Schedule {
         epochs,
         learning_rate,
+        nodes_per_step,
         seed,
-        &|epoch, loss| eprintln!("epoch {epoch}: loss {loss:.5}"),
-    );
+    };
+    let (model, curve) = predictor::train(&training, targets, schedule, None, &|epoch, loss| {
+        eprintln!(
+            "epoch {epoch}: loss {loss:.5} ({:.0} s)",
+            started.elapsed().as_secs_f64()
+        )
+    });
     let float = model.to_float();
     let note =
         format!("trained on rollouts (trainer train-predictor, {epochs} epochs, {targets:?})");
@@ -505,8 +510,6 @@ pub fn run_train_predictor(
         crate::imitate::THRESHOLD,
         crate::imitate::ASSETS_SCALE,
     );
-    let [float_samples, int8, analytic] = predictor::evaluate(&float, &weights, &held);
-    let threshold = weights.threshold;
     println!(
         "loss by epoch: {}",
         curve
@@ -515,25 +518,36 @@ pub fn run_train_predictor(
             .collect::<Vec<_>>()
             .join(" ")
     );
-    println!(
-        "held-out ({} episodes, {} samples, {} ignitions), threshold {threshold}:",
-        held.len(),
-        float_samples.len(),
-        float_samples.positives()
-    );
-    for (name, s) in [
-        ("GRU float", &float_samples),
-        ("GRU int8 (runtime)", &int8),
-        ("P_j from the team's view", &analytic),
-    ] {
-        let score = s.score(threshold);
+    let threshold = weights.threshold;
+    let embedded = runtime::weights::GruWeights::embedded()
+        .map_err(|e| format!("the embedded predictor weights: {e}"))?;
+    let mut worst_drop = f64::NEG_INFINITY;
+    for (scenario, held) in scenarios.iter().zip(held.chunks(held_out.max(1) as usize)) {
+        let [float_samples, int8, analytic] = predictor::evaluate(&float, &weights, held);
+        let before = predictor::int8_samples(&embedded, held);
         println!(
-            "  {name:<26} precision {:.3} recall {:.3} AUC {:.4}",
-            score.precision, score.recall, score.auc
+            "{}: held-out {} episodes, {} samples, {} ignitions, threshold {threshold}",
+            scenario.name,
+            held.len(),
+            float_samples.len(),
+            float_samples.positives()
         );
+        for (name, s) in [
+            ("GRU float", &float_samples),
+            ("GRU int8 (runtime)", &int8),
+            ("embedded GRU (before)", &before),
+            ("P_j from the team's view", &analytic),
+        ] {
+            let score = s.score(threshold);
+            println!(
+                "  {name:<26} precision {:.3} recall {:.3} AUC {:.4}",
+                score.precision, score.recall, score.auc
+            );
+        }
+        let drop = float_samples.score(threshold).auc - int8.score(threshold).auc;
+        worst_drop = worst_drop.max(drop);
     }
-    let drop = float_samples.score(threshold).auc - int8.score(threshold).auc;
-    println!("quantization AUC drop {drop:.4} (at most 0.01 expected)");
+    println!("largest quantization AUC drop {worst_drop:.4} (at most 0.01 expected)");
     let mut buffer = vec![0u8; 4096];
     let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
     let path = out.join("gru.bin");

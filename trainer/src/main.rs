@@ -36,6 +36,9 @@ enum Command {
         /// Adam learning rate.
         #[arg(long, default_value_t = 0.02)]
         learning_rate: f64,
+        /// Nodes per Adam step (each episode is cut into blocks of nodes).
+        #[arg(long, default_value_t = 16)]
+        nodes_per_step: usize,
         /// Seed of the initialization.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -271,6 +274,7 @@ fn main() -> ExitCode {
             held_out,
             epochs,
             learning_rate,
+            nodes_per_step,
             seed,
             targets,
             out,
@@ -279,6 +283,7 @@ fn main() -> ExitCode {
             held_out,
             epochs,
             learning_rate,
+            nodes_per_step,
             seed,
             if targets == "ignitions" {
                 trainer::predictor::Targets::Ignitions

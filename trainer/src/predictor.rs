@@ -190,6 +190,26 @@ impl GruModel {
             .reshape([n, t])
     }
 
+    /// The model holding `float`'s weights (the inverse of [`Self::to_float`]).
+    pub fn from_float(float: &FloatGru, device: &Device) -> Self {
+        let w: Vec<f32> = (0..FEATURES)
+            .flat_map(|i| (0..GRU_GATES).map(move |g| (i, g)))
+            .map(|(i, g)| float.input_weights[g][i])
+            .collect();
+        let u: Vec<f32> = (0..H)
+            .flat_map(|i| (0..GRU_GATES).map(move |g| (i, g)))
+            .map(|(i, g)| float.recurrent_weights[g][i])
+            .collect();
+        Self {
+            w: Param::from_tensor(tensor(w, [FEATURES, GRU_GATES], device)),
+            u: Param::from_tensor(tensor(u, [H, GRU_GATES], device)),
+            b_i: Param::from_tensor(tensor(float.input_bias.to_vec(), [GRU_GATES], device)),
+            b_h: Param::from_tensor(tensor(float.recurrent_bias.to_vec(), [GRU_GATES], device)),
+            c: Param::from_tensor(tensor(float.head.to_vec(), [H, 1], device)),
+            b_c: Param::from_tensor(tensor(vec![float.head_bias], [1], device)),
+        }
+    }
+
     /// The weights in the runtime's layout.
     pub fn to_float(&self) -> FloatGru {
         let w = values(self.w.val());
@@ -232,47 +252,144 @@ pub enum Targets {
     Probabilities,
 }
 
-fn batch(s: &Sequence, targets: Targets, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+/// The rows `nodes` of `s` as tensors: inputs `[n, T, 4]`, targets and mask
+/// `[n, T]`.
+fn batch(
+    s: &Sequence,
+    nodes: std::ops::Range<usize>,
+    targets: Targets,
+    device: &Device,
+) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
+    let (a, b) = (nodes.start * s.steps, nodes.end * s.steps);
     let y = match targets {
-        Targets::Ignitions => s.labels.clone(),
-        Targets::Probabilities => s.truth.clone(),
+        Targets::Ignitions => &s.labels,
+        Targets::Probabilities => &s.truth,
     };
+    let n = nodes.len();
     (
-        tensor(s.features.clone(), [s.nodes, s.steps, FEATURES], device),
-        tensor(y, [s.nodes, s.steps], device),
-        tensor(s.mask.clone(), [s.nodes, s.steps], device),
+        tensor(
+            s.features[a * FEATURES..b * FEATURES].to_vec(),
+            [n, s.steps, FEATURES],
+            device,
+        ),
+        tensor(y[a..b].to_vec(), [n, s.steps], device),
+        tensor(s.mask[a..b].to_vec(), [n, s.steps], device),
     )
 }
 
-/// Trains for `epochs` passes over the sequences (one sequence per Adam
-/// step); returns the model and the mean loss of each epoch.
+/// How [`train`] runs.
+#[derive(Clone, Copy, Debug)]
+pub struct Schedule {
+    /// Passes over the training sequences.
+    pub epochs: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Nodes per Adam step: each sequence is cut into blocks of this many
+    /// nodes (whole episodes each, so back-propagation still runs from step 0).
+    pub nodes_per_step: usize,
+    /// Seed of the initialization and of the order of the blocks.
+    pub seed: u64,
+}
+
+/// The mean target over the counted samples: the head bias starts at its
+/// logit, so the first steps are not spent learning the base rate.
+fn base_rate(sequences: &[Sequence], targets: Targets) -> f32 {
+    let (mut sum, mut count) = (0.0f64, 0.0f64);
+    for s in sequences {
+        let y = match targets {
+            Targets::Ignitions => &s.labels,
+            Targets::Probabilities => &s.truth,
+        };
+        for (y, m) in y.iter().zip(s.mask.iter()) {
+            sum += f64::from(y * m);
+            count += f64::from(*m);
+        }
+    }
+    (sum / count.max(1.0)).clamp(1e-4, 0.5) as f32
+}
+
+/// Trains on blocks of nodes in a seeded random order; returns the model and
+/// the mean loss of each epoch. `progress` gets the epoch and its loss.
 pub fn train(
     sequences: &[Sequence],
     targets: Targets,
-    epochs: usize,
-    learning_rate: f64,
-    seed: u64,
+    schedule: Schedule,
+    start: Option<&FloatGru>,
     progress: &dyn Fn(usize, f32),
 ) -> (GruModel, Vec<f32>) {
     let device = Device::flex().autodiff();
-    device.seed(seed);
-    let mut model = GruModel::new(&device, seed);
+    device.seed(schedule.seed);
+    let mut model = match start {
+        Some(float) => GruModel::from_float(float, &device),
+        None => {
+            let p = base_rate(sequences, targets);
+            let mut model = GruModel::new(&device, schedule.seed);
+            model.b_c = Param::from_tensor(tensor(vec![(p / (1.0 - p)).ln()], [1], &device));
+            model
+        }
+    };
+    let mut blocks: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
+    let width = schedule.nodes_per_step.max(1);
+    for (k, s) in sequences.iter().enumerate() {
+        let mut a = 0;
+        while a < s.nodes {
+            let b = (a + width).min(s.nodes);
+            blocks.push((k, a..b));
+            a = b;
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(schedule.seed ^ 0x5eed);
     let mut optimizer = AdamConfig::new().init();
     let mut curve = Vec::new();
-    for epoch in 0..epochs {
-        let mut total = 0.0f32;
-        for s in sequences {
-            let (x, y, m) = batch(s, targets, &device);
-            let l = loss(model.forward(x), y, m);
-            total += l.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(l.backward(), &model);
-            model = optimizer.step(learning_rate, model, grads);
+    for epoch in 0..schedule.epochs {
+        for i in (1..blocks.len()).rev() {
+            let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+            blocks.swap(i, j);
         }
-        let mean = total / sequences.len().max(1) as f32;
+        let (mut total, mut weight) = (0.0f64, 0.0f64);
+        for (k, nodes) in &blocks {
+            let Some(s) = sequences.get(*k) else { continue };
+            let (x, y, m) = batch(s, nodes.clone(), targets, &device);
+            let counted = f64::from(m.clone().sum().into_scalar::<f32>());
+            if counted == 0.0 {
+                continue;
+            }
+            let l = loss(model.forward(x), y, m);
+            total += f64::from(l.clone().into_scalar::<f32>()) * counted;
+            weight += counted;
+            let grads = GradientsParams::from_grads(l.backward(), &model);
+            model = optimizer.step(schedule.learning_rate, model, grads);
+        }
+        let mean = (total / weight.max(1.0)) as f32;
         progress(epoch, mean);
         curve.push(mean);
     }
     (model, curve)
+}
+
+/// The samples of the runtime's int8 predictor with `weights` on held-out
+/// sequences (for instance the embedded weights, to compare a new fit with).
+pub fn int8_samples(weights: &runtime::weights::GruWeights, sequences: &[Sequence]) -> Samples {
+    let mut out = Samples::default();
+    for s in sequences {
+        let mut predictor = Predictor::new(weights.clone());
+        let mut rows = vec![[0.0f32; FEATURES]; s.nodes];
+        let mut p = vec![0.0f32; s.nodes];
+        for t in 0..s.steps {
+            for (i, row) in rows.iter_mut().enumerate() {
+                let at = (i * s.steps + t) * FEATURES;
+                row.copy_from_slice(&s.features[at..at + FEATURES]);
+            }
+            predictor.step(&rows, &mut p);
+            for (i, p) in p.iter().enumerate() {
+                let at = i * s.steps + t;
+                if s.mask[at] > 0.0 {
+                    out.push(*p, s.labels[at] > 0.5);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The samples of three predictors on held-out sequences: the float model,

@@ -8,7 +8,7 @@ use runtime::features::FEATURES;
 use runtime::weights::GRU_HIDDEN;
 use sim_host::builtin::resolve;
 use trainer::predictor::{
-    GruModel, HELD_OUT_SEEDS, TRAINING_SEEDS, Targets, evaluate, rollout, train,
+    GruModel, HELD_OUT_SEEDS, Schedule, TRAINING_SEEDS, Targets, evaluate, rollout, train,
 };
 
 /// `float` quantized as the trainer writes it (threshold 0.1, assets scale
@@ -35,7 +35,13 @@ fn the_predictor_loss_goes_down() {
     let training: Vec<_> = (0..3)
         .map(|e| rollout(&scenario, 4, 8, TRAINING_SEEDS + e))
         .collect();
-    let (model, curve) = train(&training, Targets::Ignitions, 4, 0.02, 1, &|_, _| {});
+    let schedule = Schedule {
+        epochs: 4,
+        learning_rate: 0.02,
+        nodes_per_step: 16,
+        seed: 1,
+    };
+    let (model, curve) = train(&training, Targets::Ignitions, schedule, None, &|_, _| {});
     assert!(
         curve.last() < curve.first(),
         "loss did not go down: {curve:?}"
