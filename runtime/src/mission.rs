@@ -245,8 +245,55 @@ impl Mission {
         Ok(end + 4)
     }
 
+    /// A mission with no site and no assignments: the state to decode a
+    /// mission file into, in place ([`Mission::decode_into`]).
+    pub const EMPTY: Self = Self {
+        site: Site::EMPTY,
+        assignments: Vec::new(),
+        incident: IncidentParams {
+            initial_severity: 0.0,
+            growth: 0.0,
+            tau: 0.0,
+            spread_rate: 0.0,
+            rescue_rate: 0.0,
+            extinguish_below: 0.0,
+        },
+        steps: 0,
+        service_steps: 0,
+        carry_capacity: 0,
+        load_steps: 0,
+    };
+
     /// Reads and checks a mission file.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, MissionError> {
+        let mut mission = Self::EMPTY;
+        mission.decode_into(bytes)?;
+        Ok(mission)
+    }
+
+    /// Reads and checks a mission file into `self`, in place: no copy of
+    /// the site or of its edge lists is made, so a controller can decode
+    /// into static memory with a small stack. On an error `self` is left
+    /// [`Mission::EMPTY`].
+    pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
+        let result = self.decode(bytes);
+        if result.is_err() {
+            self.clear();
+        }
+        result
+    }
+
+    fn clear(&mut self) {
+        self.site.nodes.clear();
+        self.site.categories.clear();
+        self.site.operation = crate::world::OperationGraph::EMPTY;
+        self.site.spread = crate::world::SpreadGraph::EMPTY;
+        self.assignments.clear();
+        self.steps = 0;
+    }
+
+    fn decode(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
+        self.clear();
         let split = bytes.len().checked_sub(4).ok_or(MissionError::Truncated)?;
         let (body, crc) = bytes.split_at(split);
         if body.is_empty() {
@@ -277,6 +324,9 @@ impl Mission {
             extinguish_below,
         };
         incident.validate().map_err(MissionError::BadIncident)?;
+        let site = &mut self.site;
+        site.width = width;
+        site.height = height;
         let count = usize::from(r.take::<u8>()?);
         if count > MAX_CATEGORIES {
             return Err(MissionError::TooMany {
@@ -284,13 +334,11 @@ impl Mission {
                 count,
             });
         }
-        let mut categories: Vec<AssetCategory, MAX_CATEGORIES> = Vec::new();
         for _ in 0..count {
             let flammability = r.take::<f32>()?;
-            let _ = categories.push(AssetCategory { flammability });
+            let _ = site.categories.push(AssetCategory { flammability });
         }
         let count = r.count("nodes", MAX_NODES)?;
-        let mut nodes: Vec<Node, MAX_NODES> = Vec::new();
         for index in 0..count {
             let (x, y, area, category, assets, severity, state) =
                 r.take::<(u8, u8, u8, u8, u32, f32, NodeState)>()?;
@@ -299,7 +347,7 @@ impl Mission {
                     node: NodeId(index as u16),
                 });
             }
-            let _ = nodes.push(Node {
+            let _ = site.nodes.push(Node {
                 cell: Cell::new(x, y),
                 area,
                 category,
@@ -308,35 +356,41 @@ impl Mission {
                 state,
             });
         }
+        site.check()?;
+        let nodes = site.nodes.len();
+        // The edge lists are read straight from the file (once to check that
+        // they decode, then by the graph builders), never copied.
         let count = r.count("lanes", MAX_OPERATION_EDGES)?;
-        let mut lanes: Vec<OperationEdge, MAX_OPERATION_EDGES> = Vec::new();
+        let lanes = r.rest;
         for _ in 0..count {
-            let (a, b, length) = r.take::<(u16, u16, u16)>()?;
-            let _ = lanes.push(OperationEdge {
+            r.take::<(u16, u16, u16)>()?;
+        }
+        site.operation.rebuild(nodes, || {
+            Items::<(u16, u16, u16)>::new(lanes, count).map(|(a, b, length)| OperationEdge {
                 a: NodeId(a),
                 b: NodeId(b),
                 length,
-            });
-        }
+            })
+        })?;
         let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
-        let mut spread: Vec<SpreadEdge, MAX_SPREAD_EDGES> = Vec::new();
+        let edges = r.rest;
         for _ in 0..count {
-            let (from, to, coupling) = r.take::<(u16, u16, f32)>()?;
-            let _ = spread.push(SpreadEdge {
+            r.take::<(u16, u16, f32)>()?;
+        }
+        site.spread.rebuild(nodes, || {
+            Items::<(u16, u16, f32)>::new(edges, count).map(|(from, to, coupling)| SpreadEdge {
                 from: NodeId(from),
                 to: NodeId(to),
                 coupling,
-            });
-        }
-        let site = Site::new(width, height, &nodes, &categories, &lanes, &spread)?;
+            })
+        })?;
         let count = r.count("assignments", MAX_ASSIGNMENTS)?;
-        let mut assignments: Vec<Assignment, MAX_ASSIGNMENTS> = Vec::new();
         for index in 0..count {
             let (node, release, deadline, value) = r.take::<(u16, u16, u16, u32)>()?;
-            if usize::from(node) >= site.node_count() || release > deadline {
+            if usize::from(node) >= nodes || release > deadline {
                 return Err(MissionError::BadAssignment { index });
             }
-            let _ = assignments.push(Assignment {
+            let _ = self.assignments.push(Assignment {
                 node: NodeId(node),
                 release,
                 deadline,
@@ -346,15 +400,41 @@ impl Mission {
         if !r.rest.is_empty() {
             return Err(MissionError::Malformed);
         }
-        Ok(Self {
-            site,
-            assignments,
-            incident,
-            steps,
-            service_steps,
-            carry_capacity,
-            load_steps,
-        })
+        self.incident = incident;
+        self.steps = steps;
+        self.service_steps = service_steps;
+        self.carry_capacity = carry_capacity;
+        self.load_steps = load_steps;
+        Ok(())
+    }
+}
+
+/// `count` postcard values of type `T` read off the front of `bytes` (which
+/// were checked to decode before).
+struct Items<'a, T> {
+    rest: &'a [u8],
+    left: usize,
+    item: core::marker::PhantomData<T>,
+}
+
+impl<'a, T> Items<'a, T> {
+    fn new(rest: &'a [u8], count: usize) -> Self {
+        Self {
+            rest,
+            left: count,
+            item: core::marker::PhantomData,
+        }
+    }
+}
+
+impl<T: serde::de::DeserializeOwned> Iterator for Items<'_, T> {
+    type Item = T;
+
+    fn next(&mut self) -> Option<T> {
+        self.left = self.left.checked_sub(1)?;
+        let (value, rest) = postcard::take_from_bytes::<T>(self.rest).ok()?;
+        self.rest = rest;
+        Some(value)
     }
 }
 

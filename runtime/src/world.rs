@@ -250,56 +250,60 @@ struct Adjacency<E: Copy, const CAP: usize> {
 }
 
 impl<E: Copy, const CAP: usize> Adjacency<E, CAP> {
-    /// Builds the adjacency of `node_count` nodes from `(source, entry)` pairs
-    /// produced twice by `pairs` (once to count, once to fill).
-    fn build<I>(node_count: usize, pairs: impl Fn() -> I) -> Result<Self, WorldError>
+    /// No nodes, no entries.
+    const EMPTY: Self = Self {
+        offsets: [0; MAX_NODES + 1],
+        entries: Vec::new(),
+    };
+
+    /// Rebuilds the adjacency in place for `node_count` nodes from
+    /// `(source, entry)` pairs produced twice by `pairs` (once to count, once
+    /// to fill). On an error it is left empty.
+    fn rebuild<I>(&mut self, node_count: usize, pairs: impl Fn() -> I) -> Result<(), WorldError>
     where
         I: Iterator<Item = (NodeId, E)>,
     {
-        let mut offsets = [0u16; MAX_NODES + 1];
+        self.offsets = [0u16; MAX_NODES + 1];
+        self.entries.clear();
         let mut count = 0usize;
         for (source, _) in pairs() {
             if source.index() >= node_count {
+                self.offsets = [0u16; MAX_NODES + 1];
                 return Err(WorldError::UnknownNode { node: source });
             }
             count += 1;
-            if let Some(slot) = offsets.get_mut(source.index() + 1) {
+            if let Some(slot) = self.offsets.get_mut(source.index() + 1) {
                 *slot = slot.saturating_add(1);
             }
         }
         if count > CAP {
+            self.offsets = [0u16; MAX_NODES + 1];
             return Err(WorldError::TooManyEdges {
                 count,
                 capacity: CAP,
             });
         }
-        for i in 1..offsets.len() {
-            let previous = offsets.get(i - 1).copied().unwrap_or(0);
-            if let Some(slot) = offsets.get_mut(i) {
+        for i in 1..self.offsets.len() {
+            let previous = self.offsets.get(i - 1).copied().unwrap_or(0);
+            if let Some(slot) = self.offsets.get_mut(i) {
                 *slot = slot.saturating_add(previous);
             }
         }
         // Fill in source order, keeping the caller's order within a source:
         // size the list with copies of the first entry, then overwrite in place.
-        let mut entries: Vec<E, CAP> = Vec::new();
         if let Some((_, first)) = pairs().next() {
-            entries
-                .resize(count, first)
-                .map_err(|_| WorldError::TooManyEdges {
-                    count,
-                    capacity: CAP,
-                })?;
+            let _ = self.entries.resize(count, first);
         }
-        let mut cursor = offsets;
+        let mut cursor = self.offsets;
         for (source, entry) in pairs() {
             if let Some(position) = cursor.get_mut(source.index()) {
-                if let Some(slot) = entries.get_mut(usize::from(*position)) {
+                if let Some(slot) = self.entries.get_mut(usize::from(*position)) {
                     *slot = entry;
                 }
                 *position = position.saturating_add(1);
             }
         }
-        Ok(Self { offsets, entries })
+        Ok(())
     }
 
     fn of(&self, node: NodeId) -> &[E] {
@@ -319,18 +323,39 @@ pub struct OperationGraph {
 }
 
 impl OperationGraph {
+    /// G with no nodes and no lanes.
+    pub const EMPTY: Self = Self {
+        adjacency: Adjacency::EMPTY,
+        edge_count: 0,
+    };
+
     /// Builds G over `node_count` nodes from undirected lanes.
     pub fn new(node_count: usize, edges: &[OperationEdge]) -> Result<Self, WorldError> {
+        let mut graph = Self::EMPTY;
+        graph.rebuild(node_count, || edges.iter().copied())?;
+        Ok(graph)
+    }
+
+    /// Rebuilds G in place from the lanes `edges` yields (it is called more
+    /// than once and must yield the same lanes each time); on an error G is
+    /// left empty.
+    pub fn rebuild<I>(&mut self, node_count: usize, edges: impl Fn() -> I) -> Result<(), WorldError>
+    where
+        I: Iterator<Item = OperationEdge>,
+    {
+        *self = Self::EMPTY;
         if node_count > MAX_NODES {
             return Err(WorldError::TooManyNodes { count: node_count });
         }
-        if edges.len() > MAX_OPERATION_EDGES {
-            return Err(WorldError::TooManyEdges {
-                count: edges.len(),
-                capacity: MAX_OPERATION_EDGES,
-            });
-        }
-        for edge in edges {
+        let mut count = 0usize;
+        for edge in edges() {
+            count += 1;
+            if count > MAX_OPERATION_EDGES {
+                return Err(WorldError::TooManyEdges {
+                    count,
+                    capacity: MAX_OPERATION_EDGES,
+                });
+            }
             for end in [edge.a, edge.b] {
                 if end.index() >= node_count {
                     return Err(WorldError::UnknownNode { node: end });
@@ -346,15 +371,11 @@ impl OperationGraph {
                 });
             }
         }
-        let adjacency = Adjacency::build(node_count, || {
-            edges
-                .iter()
-                .flat_map(|e| [(e.a, (e.b, e.length)), (e.b, (e.a, e.length))])
+        self.adjacency.rebuild(node_count, || {
+            edges().flat_map(|e| [(e.a, (e.b, e.length)), (e.b, (e.a, e.length))])
         })?;
-        Ok(Self {
-            adjacency,
-            edge_count: edges.len(),
-        })
+        self.edge_count = count;
+        Ok(())
     }
 
     /// The lanes leaving `node`: `(neighbour, length)`; empty for a bad id.
@@ -383,18 +404,37 @@ pub struct SpreadGraph {
 }
 
 impl SpreadGraph {
+    /// G' with no nodes and no edges.
+    pub const EMPTY: Self = Self {
+        adjacency: Adjacency::EMPTY,
+    };
+
     /// Builds G' over `node_count` nodes from directed edges.
     pub fn new(node_count: usize, edges: &[SpreadEdge]) -> Result<Self, WorldError> {
+        let mut graph = Self::EMPTY;
+        graph.rebuild(node_count, || edges.iter().copied())?;
+        Ok(graph)
+    }
+
+    /// Rebuilds G' in place from the edges `edges` yields (called more than
+    /// once, the same edges each time); on an error G' is left empty.
+    pub fn rebuild<I>(&mut self, node_count: usize, edges: impl Fn() -> I) -> Result<(), WorldError>
+    where
+        I: Iterator<Item = SpreadEdge>,
+    {
+        *self = Self::EMPTY;
         if node_count > MAX_NODES {
             return Err(WorldError::TooManyNodes { count: node_count });
         }
-        if edges.len() > MAX_SPREAD_EDGES {
-            return Err(WorldError::TooManyEdges {
-                count: edges.len(),
-                capacity: MAX_SPREAD_EDGES,
-            });
-        }
-        for edge in edges {
+        let mut count = 0usize;
+        for edge in edges() {
+            count += 1;
+            if count > MAX_SPREAD_EDGES {
+                return Err(WorldError::TooManyEdges {
+                    count,
+                    capacity: MAX_SPREAD_EDGES,
+                });
+            }
             for end in [edge.from, edge.to] {
                 if end.index() >= node_count {
                     return Err(WorldError::UnknownNode { node: end });
@@ -411,10 +451,8 @@ impl SpreadGraph {
                 });
             }
         }
-        let adjacency = Adjacency::build(node_count, || {
-            edges.iter().map(|e| (e.from, (e.to, e.coupling)))
-        })?;
-        Ok(Self { adjacency })
+        self.adjacency
+            .rebuild(node_count, || edges().map(|e| (e.from, (e.to, e.coupling))))
     }
 
     /// Edges leaving `node`: `(target, coupling)`; empty for a bad id.
@@ -446,6 +484,17 @@ pub struct Site {
 }
 
 impl Site {
+    /// A site with no nodes, to be filled in place ([`Site::check`],
+    /// [`OperationGraph::rebuild`], [`SpreadGraph::rebuild`]).
+    pub const EMPTY: Self = Self {
+        width: 0,
+        height: 0,
+        nodes: Vec::new(),
+        categories: Vec::new(),
+        operation: OperationGraph::EMPTY,
+        spread: SpreadGraph::EMPTY,
+    };
+
     /// Checks the parts against each other and assembles a site.
     pub fn new(
         width: u16,
@@ -455,28 +504,41 @@ impl Site {
         operation: &[OperationEdge],
         spread: &[SpreadEdge],
     ) -> Result<Self, WorldError> {
-        let nodes_vec: Vec<Node, MAX_NODES> =
+        let mut site = Self::EMPTY;
+        site.width = width;
+        site.height = height;
+        site.nodes =
             Vec::from_slice(nodes).map_err(|_| WorldError::TooManyNodes { count: nodes.len() })?;
-        let categories_vec: Vec<AssetCategory, MAX_CATEGORIES> = Vec::from_slice(categories)
-            .map_err(|_| WorldError::TooManyCategories {
+        site.categories =
+            Vec::from_slice(categories).map_err(|_| WorldError::TooManyCategories {
                 count: categories.len(),
             })?;
-        for (index, category) in categories.iter().enumerate() {
+        site.check()?;
+        site.operation = OperationGraph::new(nodes.len(), operation)?;
+        site.spread = SpreadGraph::new(nodes.len(), spread)?;
+        Ok(site)
+    }
+
+    /// Checks the nodes against the categories: flammabilities in [0, 1],
+    /// every category known, no two nodes on one cell.
+    pub fn check(&self) -> Result<(), WorldError> {
+        for (index, category) in self.categories.iter().enumerate() {
             if !(0.0..=1.0).contains(&category.flammability) {
                 return Err(WorldError::BadFlammability {
                     category: index as u8,
                 });
             }
         }
-        for (index, node) in nodes.iter().enumerate() {
+        for (index, node) in self.nodes.iter().enumerate() {
             let id = NodeId(index as u16);
-            if usize::from(node.category) >= categories.len() {
+            if usize::from(node.category) >= self.categories.len() {
                 return Err(WorldError::UnknownCategory {
                     node: id,
                     category: node.category,
                 });
             }
-            if let Some(first) = nodes
+            if let Some(first) = self
+                .nodes
                 .iter()
                 .take(index)
                 .position(|other| other.cell == node.cell)
@@ -487,14 +549,7 @@ impl Site {
                 });
             }
         }
-        Ok(Self {
-            width,
-            height,
-            operation: OperationGraph::new(nodes.len(), operation)?,
-            spread: SpreadGraph::new(nodes.len(), spread)?,
-            nodes: nodes_vec,
-            categories: categories_vec,
-        })
+        Ok(())
     }
 
     /// Number of nodes.
