@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
-# Trains MADDPG and P-MADDPG on each site's default team (warm-started from
-# the imitation actor), then compares them with the baselines on all nine
-# configurations over held-out seeds 0..50. Writes the run directories under
-# models/ and the tables to models/results.md. About 17 minutes on 2 cores.
+# Trains the GRU predictor (into runtime/models/gru.bin), then MADDPG and
+# P-MADDPG on each site's default team (warm-started from the imitation
+# actor, P-MADDPG seeing the new predictor), embeds the storage P-MADDPG
+# actor as the runtime's default, and compares them with the baselines on
+# all nine configurations over held-out seeds 0..50. Writes the run
+# directories under models/ and the tables to models/results.md. About 30
+# minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
+cargo build --release -p trainer
+./target/release/trainer train-predictor --episodes 4 --epochs 24 --out runtime/models
+# The runtime embeds gru.bin: rebuild so that training sees the new predictor.
 cargo build --release -p trainer
 for site in storage factory airport; do
   for algo in maddpg p-maddpg; do
@@ -18,6 +24,8 @@ for site in storage factory airport; do
     rm -rf "$out" && mv "$out.partial-run" "$out"
   done
 done
+cp models/storage-p-maddpg/actor.tflite runtime/models/actor.tflite
+cargo build --release -p trainer
 {
   for site in storage factory airport; do
     ./target/release/trainer eval --scenario "$site" --maddpg "models/$site-maddpg" \
