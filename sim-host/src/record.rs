@@ -71,3 +71,70 @@ impl Recorded {
         Ok(())
     }
 }
+
+/// `frames` input frames for vehicle `vehicle` in the worst case the
+/// runtime is sized for: every node of `mission` on incident (V^f holds them
+/// all, so the candidate list is full), the nearest [`MAX_PERCEIVED`] nodes
+/// perceived, no assignment finished. Position and teammates come from the
+/// first frame of `inputs` (a recorded stream); the steps follow on from it.
+/// For cost measurements.
+///
+/// [`MAX_PERCEIVED`]: runtime::message::MAX_PERCEIVED
+pub fn worst_case(
+    mission: &runtime::mission::Mission,
+    inputs: &[u8],
+    vehicle: usize,
+    frames: u16,
+) -> Result<Vec<u8>, String> {
+    use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs};
+    use runtime::message::{AssignmentSet, MAX_PERCEIVED, NodeReport, VehicleInput};
+    use runtime::world::{NodeId, NodeState};
+
+    let first = inputs
+        .split_inclusive(|b| *b == 0)
+        .next()
+        .ok_or("no recorded input frame")?;
+    let mut scratch = vec![0u8; MAX_FRAME];
+    let (template, _) = Receiver::new(FrameKind::Input, vehicle as u8)
+        .receive_cobs::<VehicleInput>(first, &mut scratch)
+        .map_err(|e| format!("the first recorded frame: {e}"))?;
+    let site = &mission.site;
+    let here = site
+        .node(template.position.at)
+        .ok_or("the recorded position is off the site")?
+        .cell;
+    let mut nearest: Vec<usize> = (0..site.node_count()).collect();
+    nearest.sort_by_key(|&i| (site.nodes[i].cell.manhattan(here), i));
+    let mut stream = Vec::new();
+    let mut out = vec![0u8; MAX_ENCODED];
+    for k in 0..frames {
+        let t = template.t.saturating_add(k);
+        let report = |i: usize| NodeReport {
+            node: NodeId(i as u16),
+            state: NodeState::Incident,
+            // Severities differ from node to node and step to step, below tau.
+            severity: mission.incident.tau
+                * (0.2 + 0.6 * ((i * 7 + usize::from(k)) % 13) as f32 / 13.0),
+            assets: site.nodes[i].assets,
+            seen_at: t,
+        };
+        let mut input = template.clone();
+        input.t = t;
+        input.finished = AssignmentSet::default();
+        input.incidents = (0..site.node_count()).map(report).collect();
+        input.perceived = nearest
+            .iter()
+            .take(MAX_PERCEIVED)
+            .map(|&i| report(i))
+            .collect();
+        let header = Header {
+            kind: FrameKind::Input,
+            vehicle: vehicle as u8,
+            seq: u32::from(t),
+        };
+        let n = encode_cobs(header, &input, &mut scratch, &mut out)
+            .map_err(|e| format!("worst-case frame: {e}"))?;
+        stream.extend_from_slice(&out[..n]);
+    }
+    Ok(stream)
+}

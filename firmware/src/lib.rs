@@ -1,0 +1,310 @@
+//! The vehicle controller: the decision runtime behind embedded-hal 1.0
+//! traits, one step per input frame, with a deadline.
+//!
+//! The board gives four things, each behind a trait, so the same
+//! [`Controller`] runs on a Cortex-M4F, under QEMU and in host tests:
+//!
+//! * the serial link to the simulator or fleet manager: frames in and out,
+//!   COBS-encoded, as `docs/PROTOCOL.md` writes them
+//!   ([`embedded_hal_nb::serial::Read`] and [`embedded_hal_nb::serial::Write`]);
+//! * a monotonic tick counter for the deadline and the cost of a decision
+//!   ([`Clock`]);
+//! * a delay between polls of an idle link ([`embedded_hal::delay::DelayNs`]);
+//! * the status line, high while the vehicle is on a safe decision
+//!   ([`embedded_hal::digital::OutputPin`]).
+//!
+//! One step ([`Controller::step`]): read bytes until a frame ends (0x00) or
+//! the step's deadline passes. A good frame is decided by the runtime and
+//! answered; a damaged, repeated or foreign frame is counted and skipped,
+//! and reading goes on. No good frame by the deadline gives the runtime's
+//! safe output ([`runtime::decision::Runtime::missing`]: stop, no move). The
+//! status line is set high whenever the answer is not the policy's own
+//! (missing, stale or invalid input, over budget) and low otherwise.
+//!
+//! Nothing here allocates; the controller's buffers are fixed arrays.
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic
+    )
+)]
+
+use core::borrow::Borrow;
+
+use embedded_hal::delay::DelayNs;
+use embedded_hal::digital::OutputPin;
+use embedded_hal_nb::serial;
+use runtime::decision::{Options, Runtime};
+use runtime::frame::{
+    FrameError, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs,
+};
+use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+
+/// A free-running tick counter (wrapping at `u32::MAX`): the deadline and the
+/// cost of each decision are measured in its ticks.
+pub trait Clock {
+    /// Ticks now.
+    fn now(&mut self) -> u32;
+}
+
+/// How a controller runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Settings {
+    /// Ticks from the start of a step to its deadline.
+    pub step_ticks: u32,
+    /// Microseconds to wait between polls of an idle link.
+    pub poll_us: u32,
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Step {
+    /// A frame was decided and answered.
+    Decided {
+        /// The step the input was for.
+        t: u16,
+        /// Why the runtime took this decision.
+        reason: DecisionReason,
+        /// Ticks the decision took (from a checked input to the output).
+        ticks: u32,
+    },
+    /// No good frame by the deadline: the safe output was sent.
+    Missed {
+        /// The step the safe output is for.
+        t: u16,
+    },
+}
+
+/// Why a controller stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The link reported an error (or, for a finite link, ended).
+    Link(serial::ErrorKind),
+    /// The status pin could not be driven.
+    StatusPin,
+    /// An output frame could not be encoded (cannot happen for outputs the
+    /// runtime makes; reported rather than hidden).
+    Encode(FrameError),
+}
+
+/// Counts over a controller's life.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Steps decided from a good frame.
+    pub decided: u32,
+    /// Of those, decided by the policy (not a safe rule).
+    pub by_policy: u32,
+    /// Steps with no good frame by the deadline.
+    pub missed: u32,
+    /// Frames that failed their checks (CRC, kind, vehicle, sequence,
+    /// decoding) or overflowed the receive buffer.
+    pub bad_frames: u32,
+    /// Frames the sequence numbers say were lost on the link.
+    pub lost_frames: u32,
+}
+
+/// The frame buffers of a controller, kept apart from it so that a board
+/// can place them in static memory with a constant initializer.
+pub struct Buffers {
+    received: [u8; MAX_ENCODED],
+    scratch: [u8; MAX_FRAME],
+    sent: [u8; MAX_ENCODED],
+}
+
+impl Buffers {
+    /// Zeroed buffers.
+    pub const fn new() -> Self {
+        Self {
+            received: [0; MAX_ENCODED],
+            scratch: [0; MAX_FRAME],
+            sent: [0; MAX_ENCODED],
+        }
+    }
+}
+
+impl Default for Buffers {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The runtime on a board: link `L`, status pin `P`, clock `C`, delay `D`,
+/// frame buffers borrowed for `'b`.
+pub struct Controller<'b, M: Borrow<Mission>, L, P, C, D> {
+    runtime: Runtime<M>,
+    inbox: Receiver,
+    link: L,
+    status: P,
+    clock: C,
+    delay: D,
+    settings: Settings,
+    buffers: &'b mut Buffers,
+    length: usize,
+    overflowed: bool,
+    counters: Counters,
+}
+
+impl<'b, M, L, P, C, D> Controller<'b, M, L, P, C, D>
+where
+    M: Borrow<Mission>,
+    L: serial::Read<u8> + serial::Write<u8>,
+    P: OutputPin,
+    C: Clock,
+    D: DelayNs,
+{
+    /// A controller for the vehicle of `options` holding `mission`.
+    pub fn new(
+        mission: M,
+        weights: GruWeights,
+        options: Options,
+        settings: Settings,
+        board: (L, P, C, D),
+        buffers: &'b mut Buffers,
+    ) -> Self {
+        let (link, status, clock, delay) = board;
+        Self {
+            runtime: Runtime::new(mission, weights, options),
+            inbox: Receiver::new(FrameKind::Input, options.vehicle),
+            link,
+            status,
+            clock,
+            delay,
+            settings,
+            buffers,
+            length: 0,
+            overflowed: false,
+            counters: Counters::default(),
+        }
+    }
+
+    /// The counts so far.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The board parts back (to check mocks, or to reuse the link).
+    pub fn release(self) -> (L, P, C, D) {
+        (self.link, self.status, self.clock, self.delay)
+    }
+
+    /// One step: wait for a frame until the deadline, decide, answer.
+    pub fn step(&mut self) -> Result<Step, Fault> {
+        let start = self.clock.now();
+        loop {
+            match self.link.read() {
+                Ok(0) => {
+                    if let Some(input) = self.take_frame() {
+                        return self.decide(&input);
+                    }
+                }
+                Ok(byte) => self.push(byte),
+                Err(nb::Error::WouldBlock) => {
+                    if self.clock.now().wrapping_sub(start) >= self.settings.step_ticks {
+                        return self.miss();
+                    }
+                    self.delay.delay_us(self.settings.poll_us);
+                }
+                Err(nb::Error::Other(e)) => {
+                    return Err(Fault::Link(serial::Error::kind(&e)));
+                }
+            }
+        }
+    }
+
+    fn push(&mut self, byte: u8) {
+        match self.buffers.received.get_mut(self.length) {
+            Some(slot) => {
+                *slot = byte;
+                self.length += 1;
+            }
+            None => self.overflowed = true,
+        }
+    }
+
+    /// The frame in the receive buffer, if it passes every check.
+    fn take_frame(&mut self) -> Option<VehicleInput> {
+        let length = core::mem::take(&mut self.length);
+        if core::mem::take(&mut self.overflowed) {
+            self.counters.bad_frames += 1;
+            return None;
+        }
+        if length == 0 {
+            return None;
+        }
+        let Buffers {
+            received, scratch, ..
+        } = &mut *self.buffers;
+        let encoded = received.get(..length)?;
+        match self.inbox.receive_cobs::<VehicleInput>(encoded, scratch) {
+            Ok((input, lost)) => {
+                self.counters.lost_frames = self.counters.lost_frames.saturating_add(lost);
+                Some(input)
+            }
+            Err(_) => {
+                self.counters.bad_frames += 1;
+                None
+            }
+        }
+    }
+
+    fn decide(&mut self, input: &VehicleInput) -> Result<Step, Fault> {
+        let before = self.clock.now();
+        let output = self.runtime.step(input);
+        let ticks = self.clock.now().wrapping_sub(before);
+        self.counters.decided += 1;
+        let by_policy = matches!(
+            output.reason,
+            DecisionReason::Policy | DecisionReason::Delivering
+        );
+        if by_policy {
+            self.counters.by_policy += 1;
+        }
+        self.set_status(!by_policy)?;
+        self.send(&output)?;
+        Ok(Step::Decided {
+            t: input.t,
+            reason: output.reason,
+            ticks,
+        })
+    }
+
+    fn miss(&mut self) -> Result<Step, Fault> {
+        let t = self.runtime.last_step().map_or(0, |t| t.saturating_add(1));
+        self.counters.missed += 1;
+        self.set_status(true)?;
+        let output = self.runtime.missing(t);
+        self.send(&output)?;
+        Ok(Step::Missed { t })
+    }
+
+    fn set_status(&mut self, raised: bool) -> Result<(), Fault> {
+        let result = if raised {
+            self.status.set_high()
+        } else {
+            self.status.set_low()
+        };
+        result.map_err(|_| Fault::StatusPin)
+    }
+
+    fn send(&mut self, output: &VehicleOutput) -> Result<(), Fault> {
+        let header = Header {
+            kind: FrameKind::Output,
+            vehicle: self.runtime.options().vehicle,
+            seq: u32::from(output.t),
+        };
+        let Buffers { scratch, sent, .. } = &mut *self.buffers;
+        let n = encode_cobs(header, output, scratch, sent).map_err(Fault::Encode)?;
+        for byte in sent.iter().take(n) {
+            nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
+        }
+        nb::block!(self.link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))
+    }
+}

@@ -1,0 +1,399 @@
+//! The board under QEMU (`-machine mps2-an386 -cpu cortex-m4`): the link is
+//! a pair of host files over semihosting, the clock is SysTick, the status
+//! line is LED 0 of the FPGA I/O block.
+//!
+//! Command line (semihosting arguments, after the program name):
+//! `MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID`. At the end of the
+//! input it prints the counts, the ticks per decision and the stack's
+//! high-water mark, and exits with success; any fault exits with failure.
+
+use core::cell::Cell;
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m_rt::{ExceptionFrame, entry, exception};
+use cortex_m_semihosting::{debug, hprintln, nr, syscall};
+use embedded_hal_nb::serial;
+use firmware::{Buffers, Clock, Controller, Settings, Step};
+use runtime::decision::{Cost, Options};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+
+/// SysTick ticks per microsecond: QEMU clocks the mps2 SysTick at 25 MHz.
+const TICKS_PER_US: u32 = 25;
+/// The step deadline: 100 ms.
+const STEP_TICKS: u32 = 100_000 * TICKS_PER_US;
+/// Largest mission file the boot buffer holds.
+const MAX_MISSION_FILE: usize = 16 * 1024;
+/// Semihosting file chunk.
+const CHUNK: usize = 512;
+
+fn fail(message: &str) -> ! {
+    hprintln!("firmware: {}", message);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+#[exception]
+unsafe fn HardFault(frame: &ExceptionFrame) -> ! {
+    hprintln!("firmware: hard fault at pc {:#010x}", frame.pc());
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("firmware: panic: {}", info);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}
+
+/// A host file opened over semihosting.
+struct HostFile(usize);
+
+impl HostFile {
+    fn open(name: &[u8], mode: usize) -> Option<Self> {
+        let mut path = [0u8; 128];
+        let head = path.get_mut(..name.len())?;
+        head.copy_from_slice(name);
+        // SAFETY: SYS_OPEN reads a NUL-terminated path of the given length.
+        let fd = unsafe { syscall!(OPEN, path.as_ptr(), mode, name.len()) } as isize;
+        (fd >= 0).then_some(Self(fd as usize))
+    }
+
+    /// Reads up to `buf.len()` bytes; returns how many were read.
+    fn read(&self, buf: &mut [u8]) -> usize {
+        // SAFETY: SYS_READ writes at most `buf.len()` bytes into `buf`.
+        let left = unsafe { syscall!(READ, self.0, buf.as_mut_ptr(), buf.len()) };
+        buf.len().saturating_sub(left)
+    }
+
+    fn write(&self, buf: &[u8]) -> bool {
+        // SAFETY: SYS_WRITE reads `buf.len()` bytes from `buf`.
+        unsafe { syscall!(WRITE, self.0, buf.as_ptr(), buf.len()) == 0 }
+    }
+}
+
+/// Why the semihosting link stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkError {
+    /// The input file has ended.
+    Closed,
+    /// The output file could not be written.
+    Write,
+}
+
+impl serial::Error for LinkError {
+    fn kind(&self) -> serial::ErrorKind {
+        serial::ErrorKind::Other
+    }
+}
+
+/// Input frames from one host file, output frames to another.
+struct FileLink {
+    input: HostFile,
+    output: HostFile,
+    read: [u8; CHUNK],
+    at: usize,
+    filled: usize,
+    closed: bool,
+    written: [u8; CHUNK],
+    pending: usize,
+}
+
+impl serial::ErrorType for FileLink {
+    type Error = LinkError;
+}
+
+impl serial::Read<u8> for FileLink {
+    fn read(&mut self) -> nb::Result<u8, LinkError> {
+        if self.at == self.filled {
+            if self.closed {
+                return Err(nb::Error::Other(LinkError::Closed));
+            }
+            self.filled = self.input.read(&mut self.read);
+            self.at = 0;
+            if self.filled == 0 {
+                self.closed = true;
+                return Err(nb::Error::Other(LinkError::Closed));
+            }
+        }
+        let byte = self.read.get(self.at).copied().unwrap_or(0);
+        self.at += 1;
+        Ok(byte)
+    }
+}
+
+impl serial::Write<u8> for FileLink {
+    fn write(&mut self, word: u8) -> nb::Result<(), LinkError> {
+        if self.pending == CHUNK {
+            serial::Write::flush(self)?;
+        }
+        if let Some(slot) = self.written.get_mut(self.pending) {
+            *slot = word;
+            self.pending += 1;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> nb::Result<(), LinkError> {
+        let chunk = self.written.get(..self.pending).unwrap_or(&[]);
+        if !self.output.write(chunk) {
+            return Err(nb::Error::Other(LinkError::Write));
+        }
+        self.pending = 0;
+        Ok(())
+    }
+}
+
+/// SysTick as a 32-bit tick counter (25 MHz; the 24-bit hardware counter's
+/// wraps are counted, so it must be read at least every 0.67 s).
+struct SysTickClock {
+    last: Cell<u32>,
+    high: Cell<u32>,
+}
+
+impl Clock for SysTickClock {
+    fn now(&mut self) -> u32 {
+        let elapsed = 0x00FF_FFFF - cortex_m::peripheral::SYST::get_current();
+        if elapsed < self.last.get() {
+            self.high.set(self.high.get().wrapping_add(1 << 24));
+        }
+        self.last.set(elapsed);
+        self.high.get().wrapping_add(elapsed)
+    }
+}
+
+/// Busy-waits on SysTick.
+struct SpinDelay(SysTickClock);
+
+impl embedded_hal::delay::DelayNs for SpinDelay {
+    fn delay_ns(&mut self, ns: u32) {
+        let ticks = (ns / 1000).saturating_mul(TICKS_PER_US).max(1);
+        let start = self.0.now();
+        while self.0.now().wrapping_sub(start) < ticks {}
+    }
+}
+
+/// LED 0 of the mps2 FPGA I/O block (`0x4002_8000`).
+struct Led0;
+
+impl embedded_hal::digital::ErrorType for Led0 {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for Led0 {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        // SAFETY: the FPGAIO LED register is a plain read-write register.
+        unsafe { core::ptr::write_volatile(0x4002_8000 as *mut u32, 0) };
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        // SAFETY: as above.
+        unsafe { core::ptr::write_volatile(0x4002_8000 as *mut u32, 1) };
+        Ok(())
+    }
+}
+
+/// The words of the semihosting command line.
+fn command_line(buf: &mut [u8; 256]) -> usize {
+    let mut block = [buf.as_mut_ptr() as usize, buf.len()];
+    // SAFETY: SYS_GET_CMDLINE writes at most `buf.len()` bytes and the length back into `block`.
+    let status =
+        unsafe { cortex_m_semihosting::syscall1(nr::GET_CMDLINE, block.as_mut_ptr() as usize) };
+    if status != 0 {
+        return 0;
+    }
+    // SAFETY: the host wrote the length into the block.
+    unsafe { core::ptr::read_volatile(&block[1]) }.min(buf.len())
+}
+
+/// Bytes of stack used so far: the painted words the stack has overwritten.
+fn stack_high_water() -> usize {
+    unsafe extern "C" {
+        static _stack_start: u32;
+        static _stack_end: u32;
+    }
+    let (low, high) = (&raw const _stack_end, &raw const _stack_start);
+    let mut p = low;
+    // SAFETY: every word between the two linker symbols is RAM of the stack.
+    while p < high && unsafe { p.read_volatile() } == cortex_m_rt::STACK_PAINT_VALUE {
+        p = unsafe { p.add(1) };
+    }
+    high as usize - p as usize
+}
+
+/// Paints the free stack below the current frame again, so that
+/// [`stack_high_water`] afterwards measures what the steps use, apart from
+/// the boot.
+#[inline(never)]
+fn repaint_free_stack() {
+    unsafe extern "C" {
+        static _stack_end: u32;
+    }
+    let low = &raw const _stack_end as *mut u32;
+    let top = (cortex_m::register::msp::read() as usize).saturating_sub(256) as *mut u32;
+    let mut p = low;
+    while p < top {
+        // SAFETY: words below the live frames (with a 256-byte margin) are unused stack.
+        unsafe {
+            p.write_volatile(cortex_m_rt::STACK_PAINT_VALUE);
+            p = p.add(1);
+        }
+    }
+}
+
+/// The board as the controller sees it.
+type Board = Controller<'static, &'static Mission, FileLink, Led0, SysTickClock, SpinDelay>;
+
+/// The mission, decoded in place at boot.
+static mut MISSION: Mission = Mission::EMPTY;
+/// The controller's frame buffers.
+static mut BUFFERS: Buffers = Buffers::new();
+
+/// Reads the command line and the mission, and sets up the controller in
+/// static memory (a function of its own, so that its large temporaries do
+/// not stay on the stack while the steps run).
+#[inline(never)]
+fn boot() -> &'static mut Board {
+    let Some(mut core) = cortex_m::Peripherals::take() else {
+        fail("peripherals taken twice")
+    };
+    core.SYST.set_clock_source(SystClkSource::Core);
+    core.SYST.set_reload(0x00FF_FFFF);
+    core.SYST.clear_current();
+    core.SYST.enable_counter();
+
+    let mut line = [0u8; 256];
+    let n = command_line(&mut line);
+    let mut words = line
+        .get(..n)
+        .unwrap_or(&[])
+        .split(|b| *b == b' ')
+        .filter(|w| !w.is_empty());
+    let _program = words.next();
+    let (Some(mission_path), Some(input_path), Some(output_path), Some(vehicle)) =
+        (words.next(), words.next(), words.next(), words.next())
+    else {
+        fail("usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID (semihosting arguments)")
+    };
+    let vehicle = core::str::from_utf8(vehicle)
+        .ok()
+        .and_then(|v| v.parse::<u8>().ok())
+        .unwrap_or_else(|| fail("the vehicle id is not a number 0..255"));
+
+    let Some(file) = HostFile::open(mission_path, nr::open::R_BINARY) else {
+        fail("cannot open the mission file")
+    };
+    let Some(mission_bytes) =
+        cortex_m::singleton!(: [u8; MAX_MISSION_FILE] = [0; MAX_MISSION_FILE])
+    else {
+        fail("boot buffer taken twice")
+    };
+    let length = file.read(mission_bytes);
+    if length == MAX_MISSION_FILE {
+        fail("the mission file is larger than the boot buffer");
+    }
+    let slot = &raw mut MISSION;
+    // SAFETY: `boot` runs once, before anything else refers to MISSION.
+    let mission: &'static mut Mission = unsafe { &mut *slot };
+    if let Err(e) = mission.decode_into(mission_bytes.get(..length).unwrap_or(&[])) {
+        hprintln!("firmware: mission file: {}", e);
+        fail("bad mission file")
+    }
+    let mission: &'static Mission = mission;
+    let weights = GruWeights::embedded().unwrap_or_else(|_| fail("bad embedded predictor weights"));
+    let (Some(input), Some(output)) = (
+        HostFile::open(input_path, nr::open::R_BINARY),
+        HostFile::open(output_path, nr::open::W_TRUNC_BINARY),
+    ) else {
+        fail("cannot open the frame files")
+    };
+    let link = FileLink {
+        input,
+        output,
+        read: [0; CHUNK],
+        at: 0,
+        filled: 0,
+        closed: false,
+        written: [0; CHUNK],
+        pending: 0,
+    };
+    let clock = || SysTickClock {
+        last: Cell::new(0),
+        high: Cell::new(0),
+    };
+    let options = Options {
+        vehicle,
+        use_prediction: true,
+        budget: Cost::worst_case().total(),
+    };
+    let settings = Settings {
+        step_ticks: STEP_TICKS,
+        poll_us: 10,
+    };
+    let buffers = &raw mut BUFFERS;
+    let Some(controller) = cortex_m::singleton!(: Board = Controller::new(
+        mission,
+        weights,
+        options,
+        settings,
+        (link, Led0, clock(), SpinDelay(clock())),
+        // SAFETY: `boot` runs once; nothing else refers to BUFFERS.
+        unsafe { &mut *buffers },
+    )) else {
+        fail("controller taken twice")
+    };
+    controller
+}
+
+#[entry]
+fn main() -> ! {
+    let controller = boot();
+    let boot_stack = stack_high_water();
+    repaint_free_stack();
+    let (mut count, mut total, mut least, mut most) = (0u32, 0u64, u32::MAX, 0u32);
+    loop {
+        match controller.step() {
+            Ok(Step::Decided { ticks, .. }) => {
+                count += 1;
+                total += u64::from(ticks);
+                least = least.min(ticks);
+                most = most.max(ticks);
+            }
+            Ok(Step::Missed { .. }) => {}
+            Err(_) => break,
+        }
+    }
+    let c = controller.counters();
+    hprintln!(
+        "decided {} policy {} missed {} bad-frames {} lost-frames {}",
+        c.decided,
+        c.by_policy,
+        c.missed,
+        c.bad_frames,
+        c.lost_frames
+    );
+    if count > 0 {
+        hprintln!(
+            "ticks-per-decision min {} mean {} max {}",
+            least,
+            total / u64::from(count),
+            most
+        );
+    }
+    hprintln!(
+        "stack-high-water boot {} steps {}",
+        boot_stack,
+        stack_high_water()
+    );
+    debug::exit(debug::EXIT_SUCCESS);
+    loop {
+        cortex_m::asm::bkpt();
+    }
+}

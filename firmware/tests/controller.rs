@@ -1,0 +1,195 @@
+//! The controller against mocked embedded-hal parts: a good frame is decided
+//! and answered with the host runtime's bytes and the status line low; a
+//! silent link gives the safe output at the deadline with the line high; a
+//! damaged or oversized frame is counted and skipped; a link error stops it.
+
+use std::cell::Cell;
+
+use embedded_hal_mock::eh1::delay::NoopDelay;
+use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinDoes};
+use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
+use embedded_hal_nb::serial::ErrorKind;
+use firmware::{Buffers, Clock, Controller, Counters, Fault, Settings, Step};
+use runtime::decision::{Cost, Options, Runtime};
+use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, encode_cobs};
+use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+use sim_host::builtin::resolve;
+use sim_host::record::record;
+
+/// A clock that moves on 1,000 ticks each time it is read.
+struct Ticking(Cell<u32>);
+
+impl Clock for Ticking {
+    fn now(&mut self) -> u32 {
+        let now = self.0.get();
+        self.0.set(now.wrapping_add(1_000));
+        now
+    }
+}
+
+const SETTINGS: Settings = Settings {
+    step_ticks: 5_000,
+    poll_us: 50,
+};
+
+fn options() -> Options {
+    Options {
+        vehicle: 0,
+        use_prediction: true,
+        budget: Cost::worst_case().total(),
+    }
+}
+
+/// The airport's mission and vehicle 0's first two recorded input frames.
+fn airport() -> (Mission, Vec<Vec<u8>>) {
+    let scenario = resolve("airport").unwrap();
+    let (agents, incidents) = scenario.default_team;
+    let recorded = record(&scenario, agents, incidents, 5).unwrap();
+    let frames = recorded.vehicles[0]
+        .inputs
+        .split_inclusive(|b| *b == 0)
+        .take(2)
+        .map(<[u8]>::to_vec)
+        .collect();
+    (Mission::from_bytes(&recorded.mission).unwrap(), frames)
+}
+
+fn cobs(output: &VehicleOutput) -> Vec<u8> {
+    let header = Header {
+        kind: FrameKind::Output,
+        vehicle: 0,
+        seq: u32::from(output.t),
+    };
+    let (mut scratch, mut out) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_ENCODED]);
+    let n = encode_cobs(header, output, &mut scratch, &mut out).unwrap();
+    out.truncate(n);
+    out
+}
+
+/// What the host runtime answers to `frames`, in order.
+fn host_answers(mission: &Mission, frames: &[Vec<u8>]) -> Vec<Vec<u8>> {
+    let mut rt = Runtime::new(mission, GruWeights::embedded().unwrap(), options());
+    let mut scratch = vec![0u8; MAX_FRAME];
+    frames
+        .iter()
+        .map(|f| {
+            let (_, input) = runtime::frame::decode_cobs::<VehicleInput>(f, &mut scratch).unwrap();
+            cobs(&rt.step(&input))
+        })
+        .collect()
+}
+
+fn controller<'b>(
+    mission: &'b Mission,
+    link: &[LinkDoes<u8>],
+    pin: &[PinDoes],
+    buffers: &'b mut Buffers,
+) -> Controller<'b, &'b Mission, Serial<u8>, Pin, Ticking, NoopDelay> {
+    Controller::new(
+        mission,
+        GruWeights::embedded().unwrap(),
+        options(),
+        SETTINGS,
+        (
+            Serial::new(link),
+            Pin::new(pin),
+            Ticking(Cell::new(0)),
+            NoopDelay::new(),
+        ),
+        buffers,
+    )
+}
+
+fn finish(c: Controller<'_, &Mission, Serial<u8>, Pin, Ticking, NoopDelay>) -> Counters {
+    let counters = c.counters();
+    let (mut link, mut pin, _, _) = c.release();
+    link.done();
+    pin.done();
+    counters
+}
+
+#[test]
+fn a_good_frame_is_answered_with_the_host_runtimes_bytes_and_the_line_low() {
+    let (mission, frames) = airport();
+    let answers = host_answers(&mission, &frames);
+    let link = [
+        LinkDoes::read_many(&frames[0]),
+        LinkDoes::write_many(&answers[0]),
+        LinkDoes::flush(),
+        LinkDoes::read_many(&frames[1]),
+        LinkDoes::write_many(&answers[1]),
+        LinkDoes::flush(),
+    ];
+    let pin = [PinDoes::set(State::Low), PinDoes::set(State::Low)];
+    let mut buffers = Buffers::new();
+    let mut c = controller(&mission, &link, &pin, &mut buffers);
+    for t in 0..2 {
+        match c.step().unwrap() {
+            Step::Decided { t: at, reason, .. } => {
+                assert_eq!(at, t);
+                assert_eq!(reason, DecisionReason::Policy);
+            }
+            other => panic!("step {t}: {other:?}"),
+        }
+    }
+    let counters = finish(c);
+    assert_eq!(
+        (counters.decided, counters.missed, counters.bad_frames),
+        (2, 0, 0)
+    );
+}
+
+#[test]
+fn a_silent_link_gets_the_safe_output_at_the_deadline_and_the_line_high() {
+    let (mission, _) = airport();
+    let rt = Runtime::new(&mission, GruWeights::embedded().unwrap(), options());
+    let safe = cobs(&rt.missing(0));
+    // The clock reads 0 at the start and 1,000 more at each poll: the fifth
+    // empty poll reaches the 5,000-tick deadline.
+    let mut link: Vec<LinkDoes<u8>> = (0..5)
+        .map(|_| LinkDoes::read_error(nb::Error::WouldBlock))
+        .collect();
+    link.push(LinkDoes::write_many(&safe));
+    link.push(LinkDoes::flush());
+    let pin = [PinDoes::set(State::High)];
+    let mut buffers = Buffers::new();
+    let mut c = controller(&mission, &link, &pin, &mut buffers);
+    assert_eq!(c.step().unwrap(), Step::Missed { t: 0 });
+    let counters = finish(c);
+    assert_eq!((counters.decided, counters.missed), (0, 1));
+}
+
+#[test]
+fn damaged_and_oversized_frames_are_counted_and_skipped() {
+    let (mission, frames) = airport();
+    let answers = host_answers(&mission, &frames[..1]);
+    let mut damaged = frames[0].clone();
+    damaged[10] ^= 0x01;
+    let oversized = vec![0x55u8; MAX_ENCODED + 10];
+    let link = [
+        LinkDoes::read_many(&damaged),
+        LinkDoes::read_many(&oversized),
+        LinkDoes::read(0),
+        LinkDoes::read_many(&frames[0]),
+        LinkDoes::write_many(&answers[0]),
+        LinkDoes::flush(),
+    ];
+    let pin = [PinDoes::set(State::Low)];
+    let mut buffers = Buffers::new();
+    let mut c = controller(&mission, &link, &pin, &mut buffers);
+    assert!(matches!(c.step().unwrap(), Step::Decided { t: 0, .. }));
+    let counters = finish(c);
+    assert_eq!((counters.decided, counters.bad_frames), (1, 2));
+}
+
+#[test]
+fn a_link_error_stops_the_controller_with_a_fault() {
+    let (mission, _) = airport();
+    let link = [LinkDoes::read_error(nb::Error::Other(ErrorKind::Overrun))];
+    let mut buffers = Buffers::new();
+    let mut c = controller(&mission, &link, &[], &mut buffers);
+    assert_eq!(c.step(), Err(Fault::Link(ErrorKind::Overrun)));
+    finish(c);
+}

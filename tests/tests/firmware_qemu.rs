@@ -1,0 +1,278 @@
+//! The firmware on an emulated Cortex-M4 (QEMU mps2-an386, `-icount
+//! shift=5`): it answers recorded episodes of all three sites with the same
+//! bytes as the host runtime, a worst-case decision stays within the cost
+//! budget, and flash and RAM stay within theirs.
+//!
+//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (the
+//! README's test command installs both); the firmware is built by the test.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use runtime::mission::Mission;
+use sim_host::builtin::resolve;
+use sim_host::record::{Recorded, record, worst_case};
+
+/// SysTick ticks (25 MHz in QEMU's mps2) a decision may take in the worst
+/// case at 224 nodes. Under `-icount shift=5` an instruction takes 32 ns
+/// of virtual time and a tick 40 ns, so this is 1.25 times as many
+/// instructions; the counts are the same on every run.
+const DECISION_BUDGET_TICKS: u32 = 2_000_000;
+/// Flash: vector table, code, constants and initialized data.
+const FLASH_BUDGET: u64 = 96 * 1024;
+/// RAM: static data plus the stack's high-water mark (boot or steps).
+const RAM_BUDGET: u64 = 144 * 1024;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the tests crate sits in the workspace")
+        .to_path_buf()
+}
+
+/// Builds the firmware once (release, Cortex-M4F) and returns its ELF.
+fn firmware() -> &'static Path {
+    static ELF: OnceLock<PathBuf> = OnceLock::new();
+    ELF.get_or_init(|| {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let status = Command::new(cargo)
+            .args([
+                "build",
+                "--release",
+                "-p",
+                "firmware",
+                "--target",
+                "thumbv7em-none-eabihf",
+            ])
+            .current_dir(workspace())
+            .status()
+            .expect("cargo runs");
+        assert!(
+            status.success(),
+            "the firmware does not build for thumbv7em-none-eabihf"
+        );
+        let target = std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| workspace().join("target"));
+        target.join("thumbv7em-none-eabihf/release/firmware")
+    })
+}
+
+/// What one firmware run printed.
+#[derive(Debug, Default)]
+struct Run {
+    decided: u32,
+    by_policy: u32,
+    bad_frames: u32,
+    max_ticks: u32,
+    mean_ticks: u32,
+    boot_stack: u64,
+    step_stack: u64,
+}
+
+/// Runs the firmware in QEMU on `mission` and `inputs` for `vehicle`;
+/// returns its report and the output frames. Fails the test on a non-zero
+/// exit, or after two minutes (the QEMU process is killed).
+fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
+    let input = dir.join(format!("v{vehicle}.in"));
+    let output = dir.join(format!("v{vehicle}.firmware.out"));
+    std::fs::write(&input, inputs).unwrap();
+    let mut config = String::from("enable=on,target=native,arg=firmware");
+    for arg in [
+        dir.join("mission.bin").display().to_string(),
+        input.display().to_string(),
+        output.display().to_string(),
+        vehicle.to_string(),
+    ] {
+        assert!(!arg.contains(','), "QEMU's option syntax cannot take {arg}");
+        config.push_str(",arg=");
+        config.push_str(&arg);
+    }
+    let mut child = Command::new("qemu-system-arm")
+        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+        .args([
+            "-semihosting-config",
+            &config,
+            "-icount",
+            "shift=5",
+            "-kernel",
+        ])
+        .arg(firmware())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("qemu-system-arm is installed (apt-get install qemu-system-arm)");
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the firmware did not finish within two minutes");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(status.success(), "the firmware failed: {text}");
+    let mut report = Run::default();
+    for line in text.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let number = |key: &str| {
+            words
+                .iter()
+                .position(|w| *w == key)
+                .and_then(|i| words.get(i + 1))
+                .and_then(|v| v.parse::<u64>().ok())
+        };
+        match words.first() {
+            Some(&"decided") => {
+                report.decided = number("decided").unwrap() as u32;
+                report.by_policy = number("policy").unwrap() as u32;
+                report.bad_frames = number("bad-frames").unwrap() as u32;
+            }
+            Some(&"ticks-per-decision") => {
+                report.mean_ticks = number("mean").unwrap() as u32;
+                report.max_ticks = number("max").unwrap() as u32;
+            }
+            Some(&"stack-high-water") => {
+                report.boot_stack = number("boot").unwrap();
+                report.step_stack = number("steps").unwrap();
+            }
+            _ => {}
+        }
+    }
+    (report, std::fs::read(&output).unwrap())
+}
+
+fn recorded(site: &str, seed: u64) -> (Recorded, PathBuf) {
+    let scenario = resolve(site).unwrap();
+    let (agents, incidents) = scenario.default_team;
+    let recorded = record(&scenario, agents, incidents, seed).unwrap();
+    let dir = std::env::temp_dir().join(format!(
+        "edei-firmware-{}-{site}-{seed}",
+        std::process::id()
+    ));
+    recorded.write(&dir).unwrap();
+    (recorded, dir)
+}
+
+#[test]
+fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes() {
+    for site in ["storage", "factory", "airport"] {
+        let (recorded, dir) = recorded(site, 0);
+        for (v, vehicle) in recorded.vehicles.iter().enumerate() {
+            let frames = vehicle.inputs.iter().filter(|b| **b == 0).count() as u32;
+            let (report, outputs) = run(&dir, v, &vehicle.inputs);
+            assert_eq!(report.decided, frames, "{site} vehicle {v}: {report:?}");
+            assert_eq!(report.bad_frames, 0);
+            assert!(
+                outputs == vehicle.outputs,
+                "{site} vehicle {v}: the firmware's output frames differ from the host's"
+            );
+            eprintln!(
+                "{site} vehicle {v}: {frames} decisions identical, ticks per decision mean {} max {}",
+                report.mean_ticks, report.max_ticks
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
+    let (recorded, dir) = recorded("storage", 1);
+    let mission = Mission::from_bytes(&recorded.mission).unwrap();
+    assert_eq!(mission.site.node_count(), 224);
+    let inputs = worst_case(&mission, &recorded.vehicles[0].inputs, 0, 6).unwrap();
+    let (report, _) = run(&dir, 0, &inputs);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(report.decided, 6, "{report:?}");
+    assert_eq!(
+        report.by_policy, 6,
+        "the worst case must be decided by the policy: {report:?}"
+    );
+    eprintln!(
+        "worst case at 224 nodes: {} ticks per decision at most, {} on average (budget {DECISION_BUDGET_TICKS})",
+        report.max_ticks, report.mean_ticks
+    );
+    assert!(
+        report.max_ticks <= DECISION_BUDGET_TICKS,
+        "a worst-case decision took {} ticks, over the budget of {DECISION_BUDGET_TICKS}",
+        report.max_ticks
+    );
+}
+
+/// `(name, address, size, type, flags)` of every section of an ELF32 file.
+fn sections(elf: &[u8]) -> Vec<(String, u32, u64, u32, u32)> {
+    let u16_at = |at: usize| u16::from_le_bytes([elf[at], elf[at + 1]]) as usize;
+    let u32_at = |at: usize| u32::from_le_bytes(elf[at..at + 4].try_into().unwrap());
+    assert_eq!(&elf[..5], b"\x7fELF\x01", "not an ELF32 file");
+    let (offset, size, count, names) = (
+        u32_at(0x20) as usize,
+        u16_at(0x2E),
+        u16_at(0x30),
+        u16_at(0x32),
+    );
+    let header = |i: usize| offset + i * size;
+    let strings = u32_at(header(names) + 0x10) as usize;
+    (0..count)
+        .map(|i| {
+            let h = header(i);
+            let name_at = strings + u32_at(h) as usize;
+            let end = elf[name_at..].iter().position(|b| *b == 0).unwrap();
+            let name = String::from_utf8_lossy(&elf[name_at..name_at + end]).to_string();
+            (
+                name,
+                u32_at(h + 0x0C),
+                u64::from(u32_at(h + 0x14)),
+                u32_at(h + 4),
+                u32_at(h + 8),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn flash_and_ram_stay_within_their_budgets() {
+    let elf = std::fs::read(firmware()).unwrap();
+    let (mut flash, mut ram) = (0u64, 0u64);
+    for (name, address, size, kind, flags) in sections(&elf) {
+        const ALLOC: u32 = 2;
+        const NOBITS: u32 = 8;
+        if flags & ALLOC == 0 || size == 0 {
+            continue;
+        }
+        if address >= 0x2000_0000 {
+            ram += size;
+            if kind != NOBITS {
+                flash += size; // initial values of .data live in flash
+            }
+        } else {
+            flash += size;
+        }
+        eprintln!("{name:<16} {address:#010x} {size:>8}");
+    }
+    let (recorded, dir) = recorded("storage", 2);
+    let (report, _) = run(&dir, 1, &recorded.vehicles[1].inputs);
+    let _ = std::fs::remove_dir_all(&dir);
+    let stack = report.boot_stack.max(report.step_stack);
+    eprintln!(
+        "flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {RAM_BUDGET})",
+        report.boot_stack,
+        report.step_stack,
+        ram + stack
+    );
+    assert!(flash <= FLASH_BUDGET, "flash {flash} over {FLASH_BUDGET}");
+    assert!(stack > 0, "no stack measurement: {report:?}");
+    assert!(
+        ram + stack <= RAM_BUDGET,
+        "RAM {} over {RAM_BUDGET}",
+        ram + stack
+    );
+}
