@@ -75,41 +75,43 @@ pub fn node_features(
     }
 }
 
-/// Largest Manhattan distance between two cells of a grid.
-const MAX_DISTANCE: usize = 2 * 255;
+/// Entries of the table of reciprocal distances: a power of two above the
+/// largest Manhattan distance on a grid (2 x 255), so that a masked index is
+/// always in range.
+const RECIPROCALS: usize = 512;
 
-/// The nodes on incident, in id order, with their cells and severities.
+/// One node on incident: its id, cell and severity.
+#[derive(Clone, Copy, Default)]
+struct Source {
+    id: u16,
+    x: u8,
+    y: u8,
+    severity: f32,
+}
+
+/// The nodes on incident, in id order.
 struct Sources {
-    id: [u16; MAX_NODES],
-    x: [u8; MAX_NODES],
-    y: [u8; MAX_NODES],
-    severity: [f32; MAX_NODES],
+    sources: [Source; MAX_NODES],
     len: usize,
 }
 
 impl Sources {
     fn of(nodes: &[Node]) -> Self {
         let mut s = Self {
-            id: [0; MAX_NODES],
-            x: [0; MAX_NODES],
-            y: [0; MAX_NODES],
-            severity: [0.0; MAX_NODES],
+            sources: [Source::default(); MAX_NODES],
             len: 0,
         };
         for (j, node) in nodes.iter().enumerate().take(MAX_NODES) {
             if node.state != NodeState::Incident {
                 continue;
             }
-            if let (Some(id), Some(x), Some(y), Some(f)) = (
-                s.id.get_mut(s.len),
-                s.x.get_mut(s.len),
-                s.y.get_mut(s.len),
-                s.severity.get_mut(s.len),
-            ) {
-                *id = j as u16;
-                *x = node.cell.x;
-                *y = node.cell.y;
-                *f = node.severity;
+            if let Some(slot) = s.sources.get_mut(s.len) {
+                *slot = Source {
+                    id: j as u16,
+                    x: node.cell.x,
+                    y: node.cell.y,
+                    severity: node.severity,
+                };
                 s.len += 1;
             }
         }
@@ -118,40 +120,38 @@ impl Sources {
 
     /// sum_j f_j / d(cell, j) over the sources other than `own`, in a fixed
     /// order: four partial sums by source index mod 4, added pairwise.
-    fn exposure(
-        &self,
-        cell: crate::world::Cell,
-        own: u16,
-        reciprocal: &[f32; MAX_DISTANCE + 1],
-    ) -> f32 {
+    fn exposure(&self, cell: crate::world::Cell, own: u16, reciprocal: &[f32; RECIPROCALS]) -> f32 {
+        let term = |s: &Source| {
+            if s.id == own {
+                return 0.0;
+            }
+            let d = usize::from(cell.x.abs_diff(s.x)) + usize::from(cell.y.abs_diff(s.y));
+            s.severity
+                * reciprocal
+                    .get(d & (RECIPROCALS - 1))
+                    .copied()
+                    .unwrap_or(0.0)
+        };
         let mut acc = [0.0f32; 4];
-        let len = self.len.min(MAX_NODES);
-        for k in 0..len {
-            let (Some(id), Some(x), Some(y), Some(f)) = (
-                self.id.get(k),
-                self.x.get(k),
-                self.y.get(k),
-                self.severity.get(k),
-            ) else {
-                continue;
-            };
-            if *id == own {
-                continue;
+        let sources = self.sources.get(..self.len).unwrap_or(&[]);
+        let mut chunks = sources.chunks_exact(4);
+        for chunk in &mut chunks {
+            for (a, s) in acc.iter_mut().zip(chunk) {
+                *a += term(s);
             }
-            let d = usize::from(cell.x.abs_diff(*x)) + usize::from(cell.y.abs_diff(*y));
-            let r = reciprocal.get(d.max(1)).copied().unwrap_or(0.0);
-            if let Some(a) = acc.get_mut(k % 4) {
-                *a += f * r;
-            }
+        }
+        for (a, s) in acc.iter_mut().zip(chunks.remainder()) {
+            *a += term(s);
         }
         let [a, b, c, d] = acc;
         (a + b) + (c + d)
     }
 }
 
-/// 1 / d for every distance d (entry 0 unused).
-fn reciprocals() -> [f32; MAX_DISTANCE + 1] {
-    let mut r = [0.0f32; MAX_DISTANCE + 1];
+/// 1 / d for every distance d; entry 0 is 1 (a distance is taken as at
+/// least 1).
+fn reciprocals() -> [f32; RECIPROCALS] {
+    let mut r = [1.0f32; RECIPROCALS];
     for (d, v) in r.iter_mut().enumerate().skip(1) {
         *v = 1.0 / d as f32;
     }

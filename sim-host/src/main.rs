@@ -79,6 +79,11 @@ enum Command {
         /// Directory to write mission.bin, v<i>.in and v<i>.out into.
         #[arg(long)]
         out: PathBuf,
+        /// Also write v<i>.worst: this many worst-case input frames per
+        /// vehicle (every node on incident, a full candidate list), for
+        /// cost measurements.
+        #[arg(long)]
+        worst_case: Option<u16>,
     },
     /// Score the runtime's incident predictions (precision, recall, AUC)
     /// against what really ignites, beside the analytic P_j.
@@ -292,11 +297,27 @@ fn execute(command: Command) -> Result<(), Failure> {
             println!("wrote {} ({})", out.display(), values.join(", "));
             Ok(())
         }
-        Command::Record { team, seed, out } => {
+        Command::Record {
+            team,
+            seed,
+            out,
+            worst_case,
+        } => {
             let (scenario, agents, incidents) = team.resolve()?;
             let recorded = sim_host::record::record(&scenario, agents, incidents, seed)
                 .map_err(|e| Failure(1, e))?;
             recorded.write(&out).map_err(|e| Failure(1, e))?;
+            if let Some(frames) = worst_case {
+                let mission = runtime::mission::Mission::from_bytes(&recorded.mission)
+                    .map_err(|e| Failure(1, e.to_string()))?;
+                for (v, vehicle) in recorded.vehicles.iter().enumerate() {
+                    let stream = sim_host::record::worst_case(&mission, &vehicle.inputs, v, frames)
+                        .map_err(|e| Failure(1, e))?;
+                    let path = out.join(format!("v{v}.worst"));
+                    std::fs::write(&path, stream)
+                        .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;
+                }
+            }
             let frames: usize = recorded
                 .vehicles
                 .iter()
