@@ -355,6 +355,14 @@ fn boot() -> &'static mut Board {
 #[entry]
 fn main() -> ! {
     let controller = boot();
+    // Calibration: `delay(n)` runs 2 (n + 1) instructions (`subs`, `bne`).
+    let mut clock = SysTickClock {
+        last: Cell::new(0),
+        high: Cell::new(0),
+    };
+    let before = clock.now();
+    cortex_m::asm::delay(499_999);
+    let per_million = clock.now().wrapping_sub(before);
     let boot_stack = stack_high_water();
     repaint_free_stack();
     let (mut count, mut total, mut least, mut most) = (0u32, 0u64, u32::MAX, 0u32);
@@ -387,6 +395,7 @@ fn main() -> ! {
             most
         );
     }
+    hprintln!("ticks-per-million-instructions {}", per_million);
     hprintln!(
         "stack-high-water boot {} steps {}",
         boot_stack,

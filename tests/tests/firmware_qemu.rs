@@ -15,11 +15,11 @@ use runtime::mission::Mission;
 use sim_host::builtin::resolve;
 use sim_host::record::{Recorded, record, worst_case};
 
-/// SysTick ticks (25 MHz in QEMU's mps2) a decision may take in the worst
-/// case at 224 nodes. Under `-icount shift=5` an instruction takes 32 ns
-/// of virtual time and a tick 40 ns, so this is 1.25 times as many
-/// instructions; the counts are the same on every run.
-const DECISION_BUDGET_TICKS: u32 = 2_000_000;
+/// Instructions a decision may take in the worst case at 224 nodes (every
+/// node on incident, a full candidate list). Measured as SysTick ticks under
+/// `-icount shift=5` and converted with the firmware's own calibration loop
+/// (0.8 ticks per instruction); the counts are the same on every run.
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_300_000;
 /// Flash: vector table, code, constants and initialized data.
 const FLASH_BUDGET: u64 = 96 * 1024;
 /// RAM: static data plus the stack's high-water mark (boot or steps).
@@ -68,6 +68,7 @@ struct Run {
     bad_frames: u32,
     max_ticks: u32,
     mean_ticks: u32,
+    ticks_per_million: u64,
     boot_stack: u64,
     step_stack: u64,
 }
@@ -140,6 +141,9 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
                 report.mean_ticks = number("mean").unwrap() as u32;
                 report.max_ticks = number("max").unwrap() as u32;
             }
+            Some(&"ticks-per-million-instructions") => {
+                report.ticks_per_million = number("ticks-per-million-instructions").unwrap();
+            }
             Some(&"stack-high-water") => {
                 report.boot_stack = number("boot").unwrap();
                 report.step_stack = number("steps").unwrap();
@@ -148,6 +152,14 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
         }
     }
     (report, std::fs::read(&output).unwrap())
+}
+
+impl Run {
+    /// Instructions for `ticks`, by the firmware's calibration.
+    fn instructions(&self, ticks: u32) -> u64 {
+        assert!(self.ticks_per_million > 0, "no calibration line: {self:?}");
+        u64::from(ticks) * 1_000_000 / self.ticks_per_million
+    }
 }
 
 fn recorded(site: &str, seed: u64) -> (Recorded, PathBuf) {
@@ -176,8 +188,9 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
                 "{site} vehicle {v}: the firmware's output frames differ from the host's"
             );
             eprintln!(
-                "{site} vehicle {v}: {frames} decisions identical, ticks per decision mean {} max {}",
-                report.mean_ticks, report.max_ticks
+                "{site} vehicle {v}: {frames} decisions identical; instructions per decision mean {} max {}",
+                report.instructions(report.mean_ticks),
+                report.instructions(report.max_ticks)
             );
         }
         let _ = std::fs::remove_dir_all(&dir);
@@ -197,14 +210,14 @@ fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
         report.by_policy, 6,
         "the worst case must be decided by the policy: {report:?}"
     );
+    let worst = report.instructions(report.max_ticks);
     eprintln!(
-        "worst case at 224 nodes: {} ticks per decision at most, {} on average (budget {DECISION_BUDGET_TICKS})",
-        report.max_ticks, report.mean_ticks
+        "worst case at 224 nodes: {worst} instructions per decision at most ({} ticks; budget {DECISION_BUDGET_INSTRUCTIONS})",
+        report.max_ticks
     );
     assert!(
-        report.max_ticks <= DECISION_BUDGET_TICKS,
-        "a worst-case decision took {} ticks, over the budget of {DECISION_BUDGET_TICKS}",
-        report.max_ticks
+        worst <= DECISION_BUDGET_INSTRUCTIONS,
+        "a worst-case decision took {worst} instructions, over the budget of {DECISION_BUDGET_INSTRUCTIONS}"
     );
 }
 
