@@ -111,22 +111,36 @@ pub struct Counters {
     pub lost_frames: u32,
 }
 
+/// Bytes of a controller's frame buffers: a received frame, a raw frame
+/// and a sent frame.
+pub const BUFFER_BYTES: usize = 2 * MAX_ENCODED + MAX_FRAME;
+
 /// The frame buffers of a controller, kept apart from it so that a board
-/// can place them in static memory with a constant initializer.
+/// can place them in static memory with a constant initializer, and use the
+/// same memory at boot for the mission file ([`Buffers::boot_space`]).
 pub struct Buffers {
-    received: [u8; MAX_ENCODED],
-    scratch: [u8; MAX_FRAME],
-    sent: [u8; MAX_ENCODED],
+    bytes: [u8; BUFFER_BYTES],
 }
 
 impl Buffers {
     /// Zeroed buffers.
     pub const fn new() -> Self {
         Self {
-            received: [0; MAX_ENCODED],
-            scratch: [0; MAX_FRAME],
-            sent: [0; MAX_ENCODED],
+            bytes: [0; BUFFER_BYTES],
         }
+    }
+
+    /// All the bytes, for a board to read its mission file into before the
+    /// controller takes the buffers (the mission is decoded out of them).
+    pub fn boot_space(&mut self) -> &mut [u8; BUFFER_BYTES] {
+        &mut self.bytes
+    }
+
+    /// The received-frame, raw-frame and sent-frame parts.
+    fn parts(&mut self) -> (&mut [u8], &mut [u8], &mut [u8]) {
+        let (received, rest) = self.bytes.split_at_mut(MAX_ENCODED);
+        let (scratch, sent) = rest.split_at_mut(MAX_FRAME);
+        (received, scratch, sent)
     }
 }
 
@@ -220,7 +234,7 @@ where
     }
 
     fn push(&mut self, byte: u8) {
-        match self.buffers.received.get_mut(self.length) {
+        match self.buffers.parts().0.get_mut(self.length) {
             Some(slot) => {
                 *slot = byte;
                 self.length += 1;
@@ -239,9 +253,7 @@ where
         if length == 0 {
             return None;
         }
-        let Buffers {
-            received, scratch, ..
-        } = &mut *self.buffers;
+        let (received, scratch, _) = self.buffers.parts();
         let encoded = received.get(..length)?;
         match self.inbox.receive_cobs::<VehicleInput>(encoded, scratch) {
             Ok((input, lost)) => {
@@ -300,7 +312,7 @@ where
             vehicle: self.runtime.options().vehicle,
             seq: u32::from(output.t),
         };
-        let Buffers { scratch, sent, .. } = &mut *self.buffers;
+        let (_, scratch, sent) = self.buffers.parts();
         let n = encode_cobs(header, output, scratch, sent).map_err(Fault::Encode)?;
         for byte in sent.iter().take(n) {
             nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;

@@ -22,8 +22,6 @@ use runtime::weights::GruWeights;
 const TICKS_PER_US: u32 = 25;
 /// The step deadline: 100 ms.
 const STEP_TICKS: u32 = 100_000 * TICKS_PER_US;
-/// Largest mission file the boot buffer holds.
-const MAX_MISSION_FILE: usize = 16 * 1024;
 /// Semihosting file chunk.
 const CHUNK: usize = 512;
 
@@ -290,19 +288,20 @@ fn boot() -> &'static mut Board {
     let Some(file) = HostFile::open(mission_path, nr::open::R_BINARY) else {
         fail("cannot open the mission file")
     };
-    let Some(mission_bytes) =
-        cortex_m::singleton!(: [u8; MAX_MISSION_FILE] = [0; MAX_MISSION_FILE])
-    else {
-        fail("boot buffer taken twice")
-    };
-    let length = file.read(mission_bytes);
-    if length == MAX_MISSION_FILE {
-        fail("the mission file is larger than the boot buffer");
+    let buffers = &raw mut BUFFERS;
+    // SAFETY: `boot` runs once; nothing else refers to BUFFERS. The mission
+    // file is read into the frame buffers and decoded out of them before
+    // the controller takes them.
+    let boot_space = unsafe { (*buffers).boot_space() };
+    let length = file.read(boot_space);
+    if length == boot_space.len() {
+        fail("the mission file is larger than the frame buffers it is read into");
     }
+    let mission_bytes = boot_space.get(..length).unwrap_or(&[]);
     let slot = &raw mut MISSION;
     // SAFETY: `boot` runs once, before anything else refers to MISSION.
     let mission: &'static mut Mission = unsafe { &mut *slot };
-    if let Err(e) = mission.decode_into(mission_bytes.get(..length).unwrap_or(&[])) {
+    if let Err(e) = mission.decode_into(mission_bytes) {
         hprintln!("firmware: mission file: {}", e);
         fail("bad mission file")
     }
@@ -337,7 +336,6 @@ fn boot() -> &'static mut Board {
         step_ticks: STEP_TICKS,
         poll_us: 10,
     };
-    let buffers = &raw mut BUFFERS;
     let Some(controller) = cortex_m::singleton!(: Board = Controller::new(
         mission,
         weights,
