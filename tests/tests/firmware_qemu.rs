@@ -73,10 +73,10 @@ struct Run {
     step_stack: u64,
 }
 
-/// Runs the firmware in QEMU on `mission` and `inputs` for `vehicle`;
-/// returns its report and the output frames. Fails the test on a non-zero
-/// exit, or after two minutes (the QEMU process is killed).
-fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
+/// Runs the firmware in QEMU on `dir`'s mission and `inputs` for
+/// `vehicle`; returns whether it exited with success and what it printed.
+/// Fails the test after two minutes (the QEMU process is killed).
+fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
     let input = dir.join(format!("v{vehicle}.in"));
     let output = dir.join(format!("v{vehicle}.firmware.out"));
     std::fs::write(&input, inputs).unwrap();
@@ -120,7 +120,14 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
     let out = child.wait_with_output().unwrap();
     let text =
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    assert!(status.success(), "the firmware failed: {text}");
+    (status.success(), text)
+}
+
+/// Runs the firmware as [`qemu`] does and returns its report and output
+/// frames; fails the test on a non-zero exit.
+fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
+    let (success, text) = qemu(dir, vehicle, inputs);
+    assert!(success, "the firmware failed: {text}");
     let mut report = Run::default();
     for line in text.lines() {
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -151,6 +158,7 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
             _ => {}
         }
     }
+    let output = dir.join(format!("v{vehicle}.firmware.out"));
     (report, std::fs::read(&output).unwrap())
 }
 
@@ -288,4 +296,16 @@ fn flash_and_ram_stay_within_their_budgets() {
         "RAM {} over {RAM_BUDGET}",
         ram + stack
     );
+}
+
+#[test]
+fn a_damaged_mission_file_stops_the_firmware_with_a_failure_exit() {
+    let (recorded, dir) = recorded("airport", 3);
+    let mut damaged = recorded.mission.clone();
+    damaged[12] ^= 0x40;
+    std::fs::write(dir.join("mission.bin"), &damaged).unwrap();
+    let (success, text) = qemu(&dir, 0, &recorded.vehicles[0].inputs);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!success, "the firmware accepted a damaged mission: {text}");
+    assert!(text.contains("mission file corrupt"), "{text}");
 }
