@@ -9,6 +9,7 @@
 pub mod builtin;
 pub mod calibrate;
 pub mod episode;
+pub mod hil;
 pub mod metrics;
 pub mod paper;
 pub mod paths;

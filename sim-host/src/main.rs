@@ -85,6 +85,41 @@ enum Command {
         #[arg(long)]
         worst_case: Option<u16>,
     },
+    /// Run one episode with each vehicle's runtime in its own process, over
+    /// iceoryx2 shared memory, in lockstep (hardware in the loop).
+    Hil {
+        #[command(flatten)]
+        team: Team,
+        /// Episode seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Run id in every service name (default: from the process id and the clock).
+        #[arg(long)]
+        run: Option<String>,
+        /// Wait for vehicles started elsewhere (`sim-host vehicle --run RUN
+        /// --id I`) instead of starting them; needs --run.
+        #[arg(long, requires = "run")]
+        attach: bool,
+        /// Milliseconds to wait for each vehicle's answer each step.
+        #[arg(long, default_value_t = 200)]
+        deadline_ms: u64,
+        /// Seconds to wait for every vehicle to connect.
+        #[arg(long, default_value_t = 30)]
+        connect_s: u64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One vehicle of a hardware-in-the-loop run: the firmware's controller
+    /// on the run's shared-memory link, until the simulator is gone.
+    Vehicle {
+        /// The run id the simulator uses.
+        #[arg(long)]
+        run: String,
+        /// The vehicle id, 0..agents.
+        #[arg(long)]
+        id: u8,
+    },
     /// Score the runtime's incident predictions (precision, recall, AUC)
     /// against what really ignites, beside the analytic P_j.
     Predictions {
@@ -197,6 +232,91 @@ fn main() -> ExitCode {
     }
 }
 
+/// `sim-host hil`: one episode over shared memory, then the same table or
+/// JSON as `run`, with each vehicle's faults and round trips.
+fn hil(
+    team: Team,
+    seed: u64,
+    run: Option<String>,
+    attach: bool,
+    deadline_ms: u64,
+    connect_s: u64,
+    json: bool,
+) -> Result<(), Failure> {
+    use sim_host::hil::{HilPolicy, HilSettings};
+    let (scenario, agents, incidents) = team.resolve()?;
+    let run = run.unwrap_or_else(|| {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
+        format!("{}-{nanos}", std::process::id())
+    });
+    let spawn = if attach {
+        None
+    } else {
+        Some(std::env::current_exe().map_err(|e| Failure(1, e.to_string()))?)
+    };
+    let settings = HilSettings {
+        run: run.clone(),
+        deadline: std::time::Duration::from_millis(deadline_ms),
+        spawn,
+        connect_timeout: std::time::Duration::from_secs(connect_s),
+    };
+    let mut policy = HilPolicy::new(settings);
+    let (metrics, _) =
+        sim_host::run::run_episode(&scenario, agents, incidents, &mut policy, seed, false);
+    if let Some(e) = policy.error() {
+        return Err(Failure(1, format!("hardware in the loop: {e}")));
+    }
+    let summaries = [Summary::of(
+        &scenario.name,
+        scenario.metrics,
+        agents,
+        incidents,
+        "runtime",
+        &[metrics],
+    )];
+    let stats = policy.stats().to_vec();
+    policy.shut_down();
+    let vehicles: Vec<serde_json::Value> = stats
+        .iter()
+        .enumerate()
+        .map(|(v, s)| {
+            serde_json::json!({"vehicle": v, "answered": s.answered, "missed": s.missed, "late": s.late,
+                "bad_frames": s.bad_frames, "round_trip_us": {"median": s.quantile(0.5), "p99": s.quantile(0.99)}})
+        })
+        .collect();
+    if json {
+        let mut value: serde_json::Value =
+            serde_json::from_str(&report::json(&summaries)).unwrap_or_default();
+        if let Some(first) = value.get_mut(0).and_then(|v| v.as_object_mut()) {
+            first.insert(
+                "hil".to_string(),
+                serde_json::json!({"run": run, "deadline_ms": deadline_ms, "vehicles": vehicles}),
+            );
+        }
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&value).unwrap_or_default()
+        );
+    } else {
+        print!("{}", report::table(&summaries));
+        println!("seed {seed}, run {run}, deadline {deadline_ms} ms; vehicles over shared memory:");
+        for (v, s) in stats.iter().enumerate() {
+            println!(
+                "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
+                s.answered,
+                s.missed,
+                s.late,
+                s.bad_frames,
+                s.quantile(0.5),
+                s.quantile(0.99)
+            );
+        }
+    }
+    Ok(())
+}
+
 fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Run {
@@ -295,6 +415,23 @@ fn execute(command: Command) -> Result<(), Failure> {
                 .map(|(n, v)| format!("{n}={v:.4}"))
                 .collect();
             println!("wrote {} ({})", out.display(), values.join(", "));
+            Ok(())
+        }
+        Command::Hil {
+            team,
+            seed,
+            run,
+            attach,
+            deadline_ms,
+            connect_s,
+            json,
+        } => hil(team, seed, run, attach, deadline_ms, connect_s, json),
+        Command::Vehicle { run, id } => {
+            let report = sim_host::hil::vehicle::run(&run, id).map_err(|e| Failure(1, e))?;
+            eprintln!(
+                "vehicle {id}: decided {}, missed {}, bad frames {}",
+                report.decided, report.missed, report.bad_frames
+            );
             Ok(())
         }
         Command::Record {

@@ -1,0 +1,290 @@
+//! The simulator's side of a hardware-in-the-loop run: [`HilPolicy`] is a
+//! [`Policy`] whose vehicles are other processes. Each step it sends every
+//! vehicle its input frame and waits for the answer until the deadline, in
+//! vehicle id order (as in process: a vehicle sees the decisions of lower
+//! ids of the same step).
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, decode_cobs, encode_cobs};
+use runtime::message::{DecisionReason, VehicleOutput};
+use runtime::world::Action;
+
+use super::transport::{self, Error, Link, MISSION_BYTES, MissionPacket, PACKET_BYTES, Service};
+use crate::episode::Observation;
+use crate::policy::Policy;
+use crate::policy::onboard::{mission, vehicle_input};
+
+/// How a run meets its vehicles.
+#[derive(Clone, Debug)]
+pub struct HilSettings {
+    /// The run id in every service name (`edei/<run>/...`).
+    pub run: String,
+    /// How long the simulator waits for each vehicle's answer each step.
+    pub deadline: Duration,
+    /// Start the vehicle processes (`None`: they are started by someone
+    /// else, with `sim-host vehicle --run RUN --id I`).
+    pub spawn: Option<std::path::PathBuf>,
+    /// How long to wait for every vehicle to connect.
+    pub connect_timeout: Duration,
+}
+
+/// Per vehicle: answers, faults and round-trip times.
+#[derive(Clone, Debug, Default)]
+pub struct VehicleStats {
+    /// Steps answered in time.
+    pub answered: u64,
+    /// Steps with no answer by the deadline (the vehicle stops that step).
+    pub missed: u64,
+    /// Answers that came after their deadline (dropped).
+    pub late: u64,
+    /// Frames from the vehicle that failed their checks.
+    pub bad_frames: u64,
+    /// Round trips of the answered steps, in microseconds.
+    pub round_trips_us: Vec<f64>,
+}
+
+impl VehicleStats {
+    /// The `q` quantile of the round trips (0 when there are none).
+    pub fn quantile(&self, q: f64) -> f64 {
+        let mut v = self.round_trips_us.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    }
+}
+
+/// The simulator's vehicles as processes.
+pub struct HilPolicy {
+    settings: HilSettings,
+    node: Option<Node<Service>>,
+    links: Vec<Link>,
+    mission: Option<Publisher<Service, MissionPacket, ()>>,
+    children: Vec<Child>,
+    last: Vec<Option<VehicleOutput>>,
+    stats: Vec<VehicleStats>,
+    error: Option<Error>,
+}
+
+impl HilPolicy {
+    /// A policy for one run.
+    pub fn new(settings: HilSettings) -> Self {
+        Self {
+            settings,
+            node: None,
+            links: Vec::new(),
+            mission: None,
+            children: Vec::new(),
+            last: Vec::new(),
+            stats: Vec::new(),
+            error: None,
+        }
+    }
+
+    /// Per-vehicle counts so far.
+    pub fn stats(&self) -> &[VehicleStats] {
+        &self.stats
+    }
+
+    /// The first error of the transport, if any (the run then had no vehicles).
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// The spawned vehicle processes (for tests that kill one).
+    pub fn children(&mut self) -> &mut [Child] {
+        &mut self.children
+    }
+
+    fn start(&mut self, observation: &Observation<'_>) -> Result<(), Error> {
+        let agents = observation.agents();
+        let cleaned = transport::clean_dead_nodes();
+        if cleaned > 0 {
+            log::info!("cleaned {cleaned} dead iceoryx2 nodes of earlier runs");
+        }
+        let node = transport::node("edei-simulator")?;
+        let run = self.settings.run.clone();
+        let file = {
+            let m = mission(observation.scenario, observation.assignments);
+            let mut bytes = vec![0u8; MISSION_BYTES];
+            let n = m.to_bytes(&mut bytes).map_err(|e| e.to_string())?;
+            bytes.truncate(n);
+            bytes
+        };
+        let missions =
+            transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
+        let publisher = missions
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| format!("mission publisher: {e:?}"))?;
+        let mut sample = publisher
+            .loan_uninit()
+            .map_err(|e| format!("mission loan: {e:?}"))?;
+        // SAFETY: the payload is zeroed, then filled, before `assume_init`.
+        let sample = unsafe {
+            let p = sample.payload_mut().as_mut_ptr();
+            core::ptr::write_bytes(p, 0, 1);
+            let packet = &mut *p;
+            packet.len = file.len() as u32;
+            packet.bytes[..file.len()].copy_from_slice(&file);
+            sample.assume_init()
+        };
+        sample.send().map_err(|e| format!("mission send: {e:?}"))?;
+        self.links = (0..agents)
+            .map(|v| Link::simulator(&node, &run, v))
+            .collect::<Result<_, _>>()?;
+        if let Some(exe) = &self.settings.spawn {
+            for v in 0..agents {
+                let child = Command::new(exe)
+                    .args(["vehicle", "--run", &run, "--id", &v.to_string()])
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null())
+                    .spawn()
+                    .map_err(|e| format!("starting vehicle {v}: {e}"))?;
+                self.children.push(child);
+            }
+        }
+        let started = Instant::now();
+        // The mission reaches a subscriber when the publisher updates its
+        // connections: keep doing so until every vehicle is there.
+        while !self.links.iter().all(Link::connected) {
+            let _ = publisher.update_connections();
+            if started.elapsed() > self.settings.connect_timeout {
+                let missing: Vec<usize> = (0..agents)
+                    .filter(|v| !self.links[*v].connected())
+                    .collect();
+                return Err(format!(
+                    "vehicles {missing:?} did not connect within {:?}",
+                    self.settings.connect_timeout
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.node = Some(node);
+        self.mission = Some(publisher);
+        self.last = vec![None; agents];
+        self.stats = vec![VehicleStats::default(); agents];
+        Ok(())
+    }
+
+    /// Sends vehicle `v` its frame and waits for its answer to step `t`.
+    fn exchange(&mut self, v: usize, t: u16, frame: &[u8]) -> Option<VehicleOutput> {
+        let (link, stats) = (&self.links[v], &mut self.stats[v]);
+        let mut buffer = vec![0u8; PACKET_BYTES];
+        let mut scratch = vec![0u8; MAX_FRAME];
+        // Whatever is waiting is from an earlier step: drop it.
+        while let Ok(Some(n)) = link.receive(&mut buffer) {
+            if let Ok((_, out)) = decode_cobs::<VehicleOutput>(&buffer[..n], &mut scratch)
+                && out.reason != DecisionReason::MissingInput
+            {
+                stats.late += 1;
+            }
+        }
+        let sent = Instant::now();
+        if link.send(frame).is_err() {
+            stats.missed += 1;
+            return None;
+        }
+        let deadline = sent + self.settings.deadline;
+        loop {
+            while let Ok(Some(n)) = link.receive(&mut buffer) {
+                match decode_cobs::<VehicleOutput>(&buffer[..n], &mut scratch) {
+                    Ok((header, out))
+                        if header.kind == FrameKind::Output
+                            && usize::from(header.vehicle) == v
+                            && out.t == t
+                            && out.reason != DecisionReason::MissingInput =>
+                    {
+                        stats.answered += 1;
+                        stats
+                            .round_trips_us
+                            .push(sent.elapsed().as_secs_f64() * 1e6);
+                        return Some(out);
+                    }
+                    Ok((_, out)) if out.reason == DecisionReason::MissingInput => {}
+                    Ok(_) => stats.late += 1,
+                    Err(_) => stats.bad_frames += 1,
+                }
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                stats.missed += 1;
+                return None;
+            }
+            let _ = link.wait(deadline - now);
+        }
+    }
+
+    /// Stops and reaps the spawned vehicles.
+    pub fn shut_down(&mut self) {
+        self.links.clear();
+        self.mission = None;
+        self.node = None;
+        for child in &mut self.children {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        self.children.clear();
+    }
+}
+
+impl Drop for HilPolicy {
+    fn drop(&mut self) {
+        self.shut_down();
+    }
+}
+
+impl Policy for HilPolicy {
+    fn name(&self) -> &'static str {
+        "runtime"
+    }
+
+    fn reset(&mut self, _seed: u64) {
+        self.shut_down();
+    }
+
+    fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
+        if self.links.len() != observation.agents()
+            && self.error.is_none()
+            && let Err(e) = self.start(observation)
+        {
+            self.error = Some(e);
+        }
+        if self.error.is_some() {
+            return;
+        }
+        // A vehicle that restarted gets the mission from the history.
+        if let Some(publisher) = &self.mission {
+            let _ = publisher.update_connections();
+        }
+        let last = self.last.clone();
+        let mut out = vec![0u8; MAX_ENCODED];
+        let mut scratch = vec![0u8; MAX_FRAME];
+        for v in 0..actions.len() {
+            let input = vehicle_input(observation, v, &last, actions);
+            let header = Header {
+                kind: FrameKind::Input,
+                vehicle: v as u8,
+                seq: u32::from(observation.t),
+            };
+            let Ok(n) = encode_cobs(header, &input, &mut scratch, &mut out) else {
+                continue;
+            };
+            let frame = out[..n].to_vec();
+            match self.exchange(v, observation.t, &frame) {
+                Some(output) => {
+                    actions[v] = output.decision;
+                    self.last[v] = Some(output);
+                }
+                // The documented safe state of a silent vehicle: it stops.
+                None => actions[v] = None,
+            }
+        }
+    }
+}

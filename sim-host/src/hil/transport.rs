@@ -1,0 +1,275 @@
+//! The shared-memory transport of one run: per vehicle a publish-subscribe
+//! service each way and an event service each way for wake-ups, plus one
+//! mission service that keeps its last sample for late joiners.
+//!
+//! ```text
+//! edei/<run>/mission      simulator -> vehicles   MissionPacket, history 1
+//! edei/<run>/v<i>/in      simulator -> vehicle i  Packet (one COBS input frame)
+//! edei/<run>/v<i>/out     vehicle i -> simulator  Packet (one COBS output frame)
+//! edei/<run>/v<i>/wake_in, edei/<run>/v<i>/wake_out   events: "a packet is waiting"
+//! ```
+//!
+//! Both ends build every service with the same settings ([`pubsub`],
+//! [`events`]); iceoryx2 refuses to open a service with other settings or
+//! another payload type (`type_name`).
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use runtime::frame::MAX_ENCODED;
+
+/// The iceoryx2 service flavour: shared memory between processes (the
+/// thread-safe one, as a policy may move between threads).
+pub type Service = ipc_threadsafe::Service;
+
+/// Bytes a [`Packet`] holds: one COBS-encoded frame.
+pub const PACKET_BYTES: usize = MAX_ENCODED;
+/// Bytes a [`MissionPacket`] holds: a mission file of the largest site.
+pub const MISSION_BYTES: usize = 48 * 1024;
+
+/// One frame on the wire. The type name changes whenever the layout does.
+#[repr(C)]
+#[derive(ZeroCopySend)]
+#[type_name("edei::hil::Packet::v1")]
+pub struct Packet {
+    /// Bytes used.
+    pub len: u32,
+    /// The COBS-encoded frame, ending in 0x00.
+    pub bytes: [u8; PACKET_BYTES],
+}
+
+/// The mission file, once per run.
+#[repr(C)]
+#[derive(ZeroCopySend)]
+#[type_name("edei::hil::MissionPacket::v1")]
+pub struct MissionPacket {
+    /// Bytes used.
+    pub len: u32,
+    /// The mission file (`runtime::mission`).
+    pub bytes: [u8; MISSION_BYTES],
+}
+
+impl core::fmt::Debug for Packet {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "Packet({} bytes)", self.len)
+    }
+}
+
+impl core::fmt::Debug for MissionPacket {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "MissionPacket({} bytes)", self.len)
+    }
+}
+
+/// Any failure of the transport, as text (iceoryx2's errors are many types).
+pub type Error = String;
+
+fn err(what: &str) -> impl Fn(&dyn core::fmt::Debug) -> Error + '_ {
+    move |e| format!("{what}: {e:?}")
+}
+
+/// A process's iceoryx2 node, without iceoryx2's own signal handlers.
+pub fn node(name: &str) -> Result<Node<Service>, Error> {
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(|e| err("node name")(&e))?)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Service>()
+        .map_err(|e| err("iceoryx2 node")(&e))
+}
+
+/// Removes what dead processes of earlier runs left in shared memory;
+/// returns how many dead nodes were cleaned.
+pub fn clean_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// The names of vehicle `v`'s services in run `run`: in, out, wake_in, wake_out.
+pub fn names(run: &str, v: usize) -> [String; 4] {
+    ["in", "out", "wake_in", "wake_out"].map(|s| format!("edei/{run}/v{v}/{s}"))
+}
+
+/// Opens or creates a publish-subscribe service of `T` with the run's
+/// settings: two ports of each side (room for a restarted process before
+/// the dead one is cleaned), no history, a small buffer.
+pub fn pubsub<T: ZeroCopySend + core::fmt::Debug + 'static>(
+    node: &Node<Service>,
+    name: &str,
+    history: usize,
+) -> Result<publish_subscribe::PortFactory<Service, T, ()>, Error> {
+    let builder = node
+        .service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
+        .publish_subscribe::<T>()
+        .max_publishers(2)
+        .max_subscribers(if history > 0 { 16 } else { 2 })
+        .max_nodes(if history > 0 { 20 } else { 4 })
+        .history_size(history)
+        .subscriber_max_buffer_size(4)
+        .subscriber_max_borrowed_samples(2)
+        .enable_safe_overflow(true);
+    builder.open_or_create().map_err(|e| err(name)(&e))
+}
+
+/// Opens or creates an event service with the run's settings.
+pub fn events(node: &Node<Service>, name: &str) -> Result<event::PortFactory<Service>, Error> {
+    node.service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(2)
+        .max_nodes(4)
+        .open_or_create()
+        .map_err(|e| err(name)(&e))
+}
+
+/// A vehicle's four services: in, out, wake_in, wake_out.
+type Services = (
+    publish_subscribe::PortFactory<Service, Packet, ()>,
+    publish_subscribe::PortFactory<Service, Packet, ()>,
+    event::PortFactory<Service>,
+    event::PortFactory<Service>,
+);
+
+/// One end of a vehicle's link: it sends on one service and receives on the
+/// other, with wake-ups both ways.
+pub struct Link {
+    services: Services,
+    publisher: Publisher<Service, Packet, ()>,
+    subscriber: Subscriber<Service, Packet, ()>,
+    notifier: Notifier<Service>,
+    listener: Listener<Service>,
+    simulator_side: bool,
+}
+
+impl Link {
+    /// The simulator's end (sends on `in`, receives on `out`).
+    pub fn simulator(node: &Node<Service>, run: &str, v: usize) -> Result<Self, Error> {
+        Self::open(node, run, v, true)
+    }
+
+    /// The vehicle's end (receives on `in`, sends on `out`).
+    pub fn vehicle(node: &Node<Service>, run: &str, v: usize) -> Result<Self, Error> {
+        Self::open(node, run, v, false)
+    }
+
+    fn open(
+        node: &Node<Service>,
+        run: &str,
+        v: usize,
+        simulator_side: bool,
+    ) -> Result<Self, Error> {
+        let [input, output, wake_in, wake_out] = names(run, v);
+        let input = pubsub::<Packet>(node, &input, 0)?;
+        let output = pubsub::<Packet>(node, &output, 0)?;
+        let wake_in = events(node, &wake_in)?;
+        let wake_out = events(node, &wake_out)?;
+        let (send, receive, notify, listen) = if simulator_side {
+            (&input, &output, &wake_in, &wake_out)
+        } else {
+            (&output, &input, &wake_out, &wake_in)
+        };
+        let publisher = send
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| err("publisher")(&e))?;
+        let subscriber = receive
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(|e| err("subscriber")(&e))?;
+        let notifier = notify
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("notifier")(&e))?;
+        let listener = listen
+            .listener_builder()
+            .create()
+            .map_err(|e| err("listener")(&e))?;
+        Ok(Self {
+            services: (input, output, wake_in, wake_out),
+            publisher,
+            subscriber,
+            notifier,
+            listener,
+            simulator_side,
+        })
+    }
+
+    /// Whether the other end has all its ports open (so nothing sent is lost).
+    pub fn connected(&self) -> bool {
+        let (input, output, wake_in, wake_out) = &self.services;
+        if self.simulator_side {
+            input.dynamic_config().number_of_subscribers() >= 1
+                && output.dynamic_config().number_of_publishers() >= 1
+                && wake_in.dynamic_config().number_of_listeners() >= 1
+                && wake_out.dynamic_config().number_of_notifiers() >= 1
+        } else {
+            input.dynamic_config().number_of_publishers() >= 1
+        }
+    }
+
+    /// Cleans the dead processes registered on this link's services.
+    pub fn clean_dead(&self) {
+        let (input, output, wake_in, wake_out) = &self.services;
+        let _ = input.try_cleanup_dead_nodes();
+        let _ = output.try_cleanup_dead_nodes();
+        let _ = wake_in.try_cleanup_dead_nodes();
+        let _ = wake_out.try_cleanup_dead_nodes();
+    }
+
+    /// Sends one frame and wakes the other end.
+    pub fn send(&self, frame: &[u8]) -> Result<(), Error> {
+        if frame.len() > PACKET_BYTES {
+            return Err(format!(
+                "a frame of {} bytes does not fit a packet",
+                frame.len()
+            ));
+        }
+        let mut sample = self.publisher.loan_uninit().map_err(|e| err("loan")(&e))?;
+        // SAFETY: the payload is written whole (zeroed, then filled) before
+        // `assume_init`.
+        let sample = unsafe {
+            let p = sample.payload_mut().as_mut_ptr();
+            core::ptr::write_bytes(p, 0, 1);
+            let packet = &mut *p;
+            packet.len = frame.len() as u32;
+            packet.bytes[..frame.len()].copy_from_slice(frame);
+            sample.assume_init()
+        };
+        sample.send().map_err(|e| err("send")(&e))?;
+        self.notifier.notify().map_err(|e| err("notify")(&e))?;
+        Ok(())
+    }
+
+    /// The next frame waiting, copied into `out`; its length.
+    pub fn receive(&self, out: &mut [u8]) -> Result<Option<usize>, Error> {
+        let Some(sample) = self.subscriber.receive().map_err(|e| err("receive")(&e))? else {
+            return Ok(None);
+        };
+        let packet = sample.payload();
+        let n = (packet.len as usize).min(PACKET_BYTES).min(out.len());
+        out[..n].copy_from_slice(&packet.bytes[..n]);
+        Ok(Some(n))
+    }
+
+    /// Waits for a wake-up, at most `timeout`; consumes every wake-up waiting.
+    pub fn wait(&self, timeout: Duration) -> Result<(), Error> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(|e| err("wait")(&e))
+    }
+}

@@ -1,0 +1,202 @@
+//! A vehicle process: the firmware's controller (`firmware::Controller`,
+//! the same code as on the Cortex-M4F) with its link on shared memory.
+//!
+//! It waits for the run's mission (kept by the mission service for late
+//! joiners, so a restarted vehicle gets it too), then answers frames until
+//! the simulator is gone.
+
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use embedded_hal_nb::serial;
+use firmware::{Buffers, Clock, Controller, Settings, Step};
+use runtime::decision::{Cost, Options};
+use runtime::mission::Mission;
+use runtime::weights::GruWeights;
+
+use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES};
+
+/// How long a vehicle waits for its run's mission.
+pub const MISSION_WAIT: Duration = Duration::from_secs(30);
+/// The vehicle's own deadline for an input: after it, it sends the safe
+/// output and checks that the simulator is still there.
+pub const VEHICLE_DEADLINE: Duration = Duration::from_secs(1);
+
+/// The link as a byte stream for the controller.
+struct Serial {
+    link: Rc<Link>,
+    received: Box<[u8; PACKET_BYTES]>,
+    at: usize,
+    len: usize,
+    sent: Vec<u8>,
+    closed: bool,
+}
+
+/// Why the link stopped.
+#[derive(Debug)]
+struct Closed;
+
+impl serial::Error for Closed {
+    fn kind(&self) -> serial::ErrorKind {
+        serial::ErrorKind::Other
+    }
+}
+
+impl serial::ErrorType for Serial {
+    type Error = Closed;
+}
+
+impl serial::Read<u8> for Serial {
+    fn read(&mut self) -> nb::Result<u8, Closed> {
+        if self.closed {
+            return Err(nb::Error::Other(Closed));
+        }
+        if self.at == self.len {
+            match self.link.receive(&mut self.received[..]) {
+                Ok(Some(n)) => {
+                    self.at = 0;
+                    self.len = n;
+                }
+                Ok(None) => return Err(nb::Error::WouldBlock),
+                Err(_) => return Err(nb::Error::Other(Closed)),
+            }
+        }
+        let byte = self.received.get(self.at).copied().unwrap_or(0);
+        self.at += 1;
+        Ok(byte)
+    }
+}
+
+impl serial::Write<u8> for Serial {
+    fn write(&mut self, word: u8) -> nb::Result<(), Closed> {
+        self.sent.push(word);
+        Ok(())
+    }
+
+    fn flush(&mut self) -> nb::Result<(), Closed> {
+        if self.sent.is_empty() {
+            return Ok(());
+        }
+        let result = self.link.send(&self.sent);
+        self.sent.clear();
+        result.map_err(|_| nb::Error::Other(Closed))
+    }
+}
+
+/// Waits between polls on the link's wake-up event, so a frame is read as
+/// soon as it is announced.
+struct WakeUp(Rc<Link>);
+
+impl embedded_hal::delay::DelayNs for WakeUp {
+    fn delay_ns(&mut self, ns: u32) {
+        let _ = self.0.wait(Duration::from_nanos(u64::from(ns)));
+    }
+}
+
+/// Microseconds since the vehicle started.
+struct Micros(Instant);
+
+impl Clock for Micros {
+    fn now(&mut self) -> u32 {
+        self.0.elapsed().as_micros() as u32
+    }
+}
+
+/// A host process has no status line to drive.
+struct NoLine;
+
+impl embedded_hal::digital::ErrorType for NoLine {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for NoLine {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+/// Counts of a vehicle process's life.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct VehicleReport {
+    /// Frames decided.
+    pub decided: u32,
+    /// Steps with no input by the vehicle's own deadline.
+    pub missed: u32,
+    /// Frames that failed their checks.
+    pub bad_frames: u32,
+}
+
+/// Runs vehicle `id` of run `run` until the simulator is gone.
+pub fn run(run: &str, id: u8) -> Result<VehicleReport, Error> {
+    let node = transport::node(&format!("edei-vehicle-{id}"))?;
+    let missions = transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
+    let subscriber = missions
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("mission subscriber: {e:?}"))?;
+    let started = Instant::now();
+    let mission = loop {
+        if let Some(sample) = subscriber
+            .receive()
+            .map_err(|e| format!("mission: {e:?}"))?
+        {
+            let packet = sample.payload();
+            let n = (packet.len as usize).min(packet.bytes.len());
+            break Mission::from_bytes(&packet.bytes[..n])
+                .map_err(|e| format!("the run's mission file: {e}"))?;
+        }
+        if started.elapsed() > MISSION_WAIT {
+            return Err(format!("no mission for run {run} within {MISSION_WAIT:?}"));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let link = Rc::new(Link::vehicle(&node, run, usize::from(id))?);
+    let weights =
+        GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))?;
+    let options = Options {
+        vehicle: id,
+        use_prediction: true,
+        budget: Cost::worst_case().total(),
+    };
+    let settings = Settings {
+        step_ticks: VEHICLE_DEADLINE.as_micros() as u32,
+        poll_us: 5_000,
+    };
+    let serial = Serial {
+        link: Rc::clone(&link),
+        received: Box::new([0; PACKET_BYTES]),
+        at: 0,
+        len: 0,
+        sent: Vec::new(),
+        closed: false,
+    };
+    let board = (
+        serial,
+        NoLine,
+        Micros(Instant::now()),
+        WakeUp(Rc::clone(&link)),
+    );
+    let mut buffers = Box::new(Buffers::new());
+    let mut controller = Controller::new(&mission, weights, options, settings, board, &mut buffers);
+    loop {
+        match controller.step() {
+            Ok(Step::Decided { .. }) => {}
+            Ok(Step::Missed { .. }) => {
+                link.clean_dead();
+                if !link.connected() {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    let c = controller.counters();
+    Ok(VehicleReport {
+        decided: c.decided,
+        missed: c.missed,
+        bad_frames: c.bad_frames,
+    })
+}

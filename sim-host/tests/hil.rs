@@ -1,0 +1,216 @@
+//! Hardware in the loop with real processes: the same episode gives the same
+//! metrics over shared memory as in process; a vehicle killed mid-episode is
+//! caught at its deadline, the run goes on and the restarted vehicle rejoins;
+//! a killed simulator leaves nothing that blocks the next run. Every run id
+//! is unique to its test, every wait has a deadline, every process is reaped.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use sim_host::builtin::resolve;
+use sim_host::episode::Episode;
+use sim_host::hil::{HilPolicy, HilSettings};
+use sim_host::policy::Policy;
+
+fn exe() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_sim-host"))
+}
+
+fn run_id(test: &str) -> String {
+    format!("test-{}-{test}", std::process::id())
+}
+
+/// Runs `sim-host ARGS` to the end (at most two minutes) and returns its stdout.
+fn sim_host(args: &[&str]) -> String {
+    let mut child = Command::new(exe())
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = wait_for(&mut child, Duration::from_secs(120));
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        status,
+        "sim-host {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Waits for `child` at most `limit` (then kills it); whether it succeeded.
+fn wait_for(child: &mut Child, limit: Duration) -> bool {
+    let started = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status.success();
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("a process did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn metrics(json: &str) -> Value {
+    let value: Value = serde_json::from_str(json).unwrap();
+    value[0]["metrics"].clone()
+}
+
+#[test]
+fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
+    for (site, seed) in [("airport", "0"), ("factory", "1")] {
+        let run = run_id(&format!("same-{site}"));
+        let hil = sim_host(&[
+            "hil",
+            "--scenario",
+            site,
+            "--seed",
+            seed,
+            "--run",
+            &run,
+            "--json",
+        ]);
+        let seeds = format!("{seed}..{}", seed.parse::<u64>().unwrap() + 1);
+        let local = sim_host(&[
+            "run",
+            "--scenario",
+            site,
+            "--policy",
+            "runtime",
+            "--seeds",
+            &seeds,
+            "--json",
+        ]);
+        assert_eq!(metrics(&hil), metrics(&local), "{site} seed {seed}");
+        let value: Value = serde_json::from_str(&hil).unwrap();
+        for vehicle in value[0]["hil"]["vehicles"].as_array().unwrap() {
+            assert_eq!(vehicle["missed"], 0, "{vehicle}");
+            assert!(vehicle["answered"].as_u64().unwrap() > 0);
+        }
+    }
+}
+
+fn vehicle(run: &str, id: usize) -> Child {
+    Command::new(exe())
+        .args(["vehicle", "--run", run, "--id", &id.to_string()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn a_killed_vehicle_is_caught_at_its_deadline_and_a_restarted_one_rejoins() {
+    let scenario = resolve("factory").unwrap();
+    let (agents, incidents) = scenario.default_team;
+    let run = run_id("kill");
+    let mut policy = HilPolicy::new(HilSettings {
+        run: run.clone(),
+        deadline: Duration::from_millis(50),
+        spawn: Some(exe()),
+        connect_timeout: Duration::from_secs(30),
+    });
+    policy.reset(4);
+    let mut episode = Episode::new(&scenario, agents, incidents, 4, false);
+    let (kill_at, restart_at) = (100u16, 110u16);
+    let mut restarted: Option<Child> = None;
+    let mut answered_before_restart = 0;
+    while !episode.is_done() {
+        let t = episode.t();
+        if t == kill_at {
+            let child = &mut policy.children()[1];
+            child.kill().unwrap();
+            child.wait().unwrap();
+        }
+        if t == restart_at {
+            answered_before_restart = policy.stats()[1].answered;
+            restarted = Some(vehicle(&run, 1));
+        }
+        episode.step(&mut policy);
+    }
+    assert!(policy.error().is_none(), "{:?}", policy.error());
+    let stats = policy.stats().to_vec();
+    policy.shut_down();
+    if let Some(mut child) = restarted {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    eprintln!(
+        "vehicle 1 after a kill at step {kill_at} and a restart at {restart_at}: {:?}",
+        (stats[1].answered, stats[1].missed, stats[1].late)
+    );
+    let steps = u64::from(scenario.steps);
+    // Vehicle 1 answered every step before the kill, none while dead, and
+    // answered again after its restart.
+    assert_eq!(answered_before_restart, u64::from(kill_at), "{stats:?}");
+    assert!(
+        stats[1].missed >= u64::from(restart_at - kill_at),
+        "{stats:?}"
+    );
+    assert!(
+        stats[1].answered > answered_before_restart,
+        "it never rejoined: {stats:?}"
+    );
+    assert!(
+        stats[1].missed <= u64::from(restart_at - kill_at) + 20,
+        "it took too long to rejoin: {stats:?}"
+    );
+    assert_eq!(stats[1].answered + stats[1].missed, steps);
+    for v in [0, 2] {
+        assert_eq!(stats[v].missed, 0, "vehicle {v}: {:?}", stats[v]);
+        assert_eq!(stats[v].answered, steps);
+    }
+}
+
+#[test]
+fn a_killed_simulator_leaves_nothing_that_blocks_the_next_run() {
+    let run = run_id("restart");
+    // A simulator waiting for vehicles that never come has its node, the
+    // mission and every vehicle service open; kill it there.
+    let mut waiting = Command::new(exe())
+        .args([
+            "hil",
+            "--scenario",
+            "airport",
+            "--run",
+            &run,
+            "--attach",
+            "--connect-s",
+            "60",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    waiting.kill().unwrap();
+    waiting.wait().unwrap();
+    // The next run with the same id starts, meets its vehicles and finishes.
+    let hil = sim_host(&[
+        "hil",
+        "--scenario",
+        "airport",
+        "--seed",
+        "2",
+        "--run",
+        &run,
+        "--json",
+    ]);
+    let local = sim_host(&[
+        "run",
+        "--scenario",
+        "airport",
+        "--policy",
+        "runtime",
+        "--seeds",
+        "2..3",
+        "--json",
+    ]);
+    assert_eq!(metrics(&hil), metrics(&local));
+}
