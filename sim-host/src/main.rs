@@ -277,6 +277,8 @@ fn hil(
         &[metrics],
     )];
     let stats = policy.stats().to_vec();
+    let (steps, stepping) = policy.stepping();
+    let steps_per_second = steps as f64 / stepping.as_secs_f64().max(1e-9);
     policy.shut_down();
     let vehicles: Vec<serde_json::Value> = stats
         .iter()
@@ -292,7 +294,8 @@ fn hil(
         if let Some(first) = value.get_mut(0).and_then(|v| v.as_object_mut()) {
             first.insert(
                 "hil".to_string(),
-                serde_json::json!({"run": run, "deadline_ms": deadline_ms, "vehicles": vehicles}),
+                serde_json::json!({"run": run, "deadline_ms": deadline_ms, "steps": steps,
+                    "steps_per_second": steps_per_second, "vehicles": vehicles}),
             );
         }
         println!(
@@ -301,7 +304,9 @@ fn hil(
         );
     } else {
         print!("{}", report::table(&summaries));
-        println!("seed {seed}, run {run}, deadline {deadline_ms} ms; vehicles over shared memory:");
+        println!(
+            "seed {seed}, run {run}, deadline {deadline_ms} ms; {steps} lockstep steps at {steps_per_second:.0} steps/s; vehicles over shared memory:"
+        );
         for (v, s) in stats.iter().enumerate() {
             println!(
                 "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",

@@ -69,6 +69,8 @@ pub struct HilPolicy {
     last: Vec<Option<VehicleOutput>>,
     stats: Vec<VehicleStats>,
     error: Option<Error>,
+    steps: u64,
+    stepping: Duration,
 }
 
 impl HilPolicy {
@@ -83,7 +85,14 @@ impl HilPolicy {
             last: Vec::new(),
             stats: Vec::new(),
             error: None,
+            steps: 0,
+            stepping: Duration::ZERO,
         }
+    }
+
+    /// Lockstep steps run and the time they took (start-up excluded).
+    pub fn stepping(&self) -> (u64, Duration) {
+        (self.steps, self.stepping)
     }
 
     /// Per-vehicle counts so far.
@@ -263,6 +272,7 @@ impl Policy for HilPolicy {
         if let Some(publisher) = &self.mission {
             let _ = publisher.update_connections();
         }
+        let step_started = Instant::now();
         let last = self.last.clone();
         let mut out = vec![0u8; MAX_ENCODED];
         let mut scratch = vec![0u8; MAX_FRAME];
@@ -286,5 +296,7 @@ impl Policy for HilPolicy {
                 None => actions[v] = None,
             }
         }
+        self.steps += 1;
+        self.stepping += step_started.elapsed();
     }
 }
