@@ -6,6 +6,9 @@
 //! `MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID`. At the end of the
 //! input it prints the counts, the ticks per decision and the stack's
 //! high-water mark, and exits with success; any fault exits with failure.
+//! With `uart` as INPUT_FRAMES the frames go over UART0 instead (QEMU's
+//! `-serial`), for a live peer such as `sim-host hil --serial`; it then runs
+//! until QEMU is stopped.
 
 use core::cell::Cell;
 
@@ -149,6 +152,83 @@ impl serial::Write<u8> for FileLink {
     }
 }
 
+/// UART0 of the mps2 (CMSDK APB UART at `0x4000_4000`), polled.
+struct Uart0;
+
+impl Uart0 {
+    const BASE: usize = 0x4000_4000;
+    const DATA: *mut u32 = Self::BASE as *mut u32;
+    const STATE: *mut u32 = (Self::BASE + 0x04) as *mut u32;
+    const CTRL: *mut u32 = (Self::BASE + 0x08) as *mut u32;
+    const BAUDDIV: *mut u32 = (Self::BASE + 0x10) as *mut u32;
+
+    /// Enables transmit and receive.
+    fn new() -> Self {
+        // SAFETY: plain read-write registers of the UART.
+        unsafe {
+            core::ptr::write_volatile(Self::BAUDDIV, 16);
+            core::ptr::write_volatile(Self::CTRL, 0b11);
+        }
+        Self
+    }
+
+    fn state() -> u32 {
+        // SAFETY: as above.
+        unsafe { core::ptr::read_volatile(Self::STATE) }
+    }
+}
+
+/// The frame link: host files over semihosting (replay), or UART0 (a live
+/// peer, such as `sim-host hil --serial`).
+// One link per controller, in static memory: no point boxing the larger one.
+#[allow(clippy::large_enum_variant)]
+enum Link {
+    Files(FileLink),
+    Uart(Uart0),
+}
+
+impl serial::ErrorType for Link {
+    type Error = LinkError;
+}
+
+impl serial::Read<u8> for Link {
+    fn read(&mut self) -> nb::Result<u8, LinkError> {
+        match self {
+            Link::Files(files) => serial::Read::read(files),
+            Link::Uart(_) => {
+                if Uart0::state() & 0b10 == 0 {
+                    return Err(nb::Error::WouldBlock);
+                }
+                // SAFETY: reading DATA takes the received byte.
+                Ok(unsafe { core::ptr::read_volatile(Uart0::DATA) } as u8)
+            }
+        }
+    }
+}
+
+impl serial::Write<u8> for Link {
+    fn write(&mut self, word: u8) -> nb::Result<(), LinkError> {
+        match self {
+            Link::Files(files) => serial::Write::write(files, word),
+            Link::Uart(_) => {
+                if Uart0::state() & 0b01 != 0 {
+                    return Err(nb::Error::WouldBlock);
+                }
+                // SAFETY: writing DATA sends the byte.
+                unsafe { core::ptr::write_volatile(Uart0::DATA, u32::from(word)) };
+                Ok(())
+            }
+        }
+    }
+
+    fn flush(&mut self) -> nb::Result<(), LinkError> {
+        match self {
+            Link::Files(files) => serial::Write::flush(files),
+            Link::Uart(_) => Ok(()),
+        }
+    }
+}
+
 /// SysTick as a 32-bit tick counter (25 MHz; the 24-bit hardware counter's
 /// wraps are counted, so it must be read at least every 0.67 s).
 struct SysTickClock {
@@ -247,7 +327,7 @@ fn repaint_free_stack() {
 }
 
 /// The board as the controller sees it.
-type Board = Controller<'static, &'static Mission, FileLink, Led0, SysTickClock, SpinDelay>;
+type Board = Controller<'static, &'static Mission, Link, Led0, SysTickClock, SpinDelay>;
 
 /// The mission, decoded in place at boot.
 static mut MISSION: Mission = Mission::EMPTY;
@@ -307,21 +387,25 @@ fn boot() -> &'static mut Board {
     }
     let mission: &'static Mission = mission;
     let weights = GruWeights::embedded().unwrap_or_else(|_| fail("bad embedded predictor weights"));
-    let (Some(input), Some(output)) = (
-        HostFile::open(input_path, nr::open::R_BINARY),
-        HostFile::open(output_path, nr::open::W_TRUNC_BINARY),
-    ) else {
-        fail("cannot open the frame files")
-    };
-    let link = FileLink {
-        input,
-        output,
-        read: [0; CHUNK],
-        at: 0,
-        filled: 0,
-        closed: false,
-        written: [0; CHUNK],
-        pending: 0,
+    let link = if input_path == b"uart" {
+        Link::Uart(Uart0::new())
+    } else {
+        let (Some(input), Some(output)) = (
+            HostFile::open(input_path, nr::open::R_BINARY),
+            HostFile::open(output_path, nr::open::W_TRUNC_BINARY),
+        ) else {
+            fail("cannot open the frame files")
+        };
+        Link::Files(FileLink {
+            input,
+            output,
+            read: [0; CHUNK],
+            at: 0,
+            filled: 0,
+            closed: false,
+            written: [0; CHUNK],
+            pending: 0,
+        })
     };
     let clock = || SysTickClock {
         last: Cell::new(0),

@@ -93,19 +93,8 @@ enum Command {
         /// Episode seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Run id in every service name (default: from the process id and the clock).
-        #[arg(long)]
-        run: Option<String>,
-        /// Wait for vehicles started elsewhere (`sim-host vehicle --run RUN
-        /// --id I`) instead of starting them; needs --run.
-        #[arg(long, requires = "run")]
-        attach: bool,
-        /// Milliseconds to wait for each vehicle's answer each step.
-        #[arg(long, default_value_t = 200)]
-        deadline_ms: u64,
-        /// Seconds to wait for every vehicle to connect.
-        #[arg(long, default_value_t = 30)]
-        connect_s: u64,
+        #[command(flatten)]
+        link: HilArgs,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -160,6 +149,29 @@ enum Command {
 }
 
 /// The site and the team to run on it.
+/// How `sim-host hil` meets its vehicles.
+#[derive(Args)]
+struct HilArgs {
+    /// Run id in every service name (default: from the process id and the clock).
+    #[arg(long)]
+    run: Option<String>,
+    /// Wait for vehicles started elsewhere (`sim-host vehicle --run RUN
+    /// --id I`) instead of starting them; needs --run.
+    #[arg(long, requires = "run")]
+    attach: bool,
+    /// Milliseconds to wait for each vehicle's answer each step.
+    #[arg(long, default_value_t = 200)]
+    deadline_ms: u64,
+    /// Seconds to wait for every vehicle to connect.
+    #[arg(long, default_value_t = 30)]
+    connect_s: u64,
+    /// Reach the vehicles over byte streams instead (the serial bridge):
+    /// one HOST:PORT per vehicle, comma separated, such as QEMU's
+    /// `-serial tcp:HOST:PORT,server=on,wait=off`.
+    #[arg(long, value_delimiter = ',')]
+    serial: Vec<String>,
+}
+
 #[derive(Args)]
 struct Team {
     /// A built-in site (storage, factory, airport) or a scenario file.
@@ -234,15 +246,15 @@ fn main() -> ExitCode {
 
 /// `sim-host hil`: one episode over shared memory, then the same table or
 /// JSON as `run`, with each vehicle's faults and round trips.
-fn hil(
-    team: Team,
-    seed: u64,
-    run: Option<String>,
-    attach: bool,
-    deadline_ms: u64,
-    connect_s: u64,
-    json: bool,
-) -> Result<(), Failure> {
+fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> {
+    let HilArgs {
+        run,
+        attach,
+        deadline_ms,
+        connect_s,
+        serial,
+    } = link;
+    let attach = attach || !serial.is_empty();
     use sim_host::hil::{HilPolicy, HilSettings};
     let (scenario, agents, incidents) = team.resolve()?;
     let run = run.unwrap_or_else(|| {
@@ -256,11 +268,13 @@ fn hil(
     } else {
         Some(std::env::current_exe().map_err(|e| Failure(1, e.to_string()))?)
     };
+    let over_serial = !serial.is_empty();
     let settings = HilSettings {
         run: run.clone(),
         deadline: std::time::Duration::from_millis(deadline_ms),
         spawn,
         connect_timeout: std::time::Duration::from_secs(connect_s),
+        serial,
     };
     let mut policy = HilPolicy::new(settings);
     let (metrics, _) =
@@ -305,7 +319,12 @@ fn hil(
     } else {
         print!("{}", report::table(&summaries));
         println!(
-            "seed {seed}, run {run}, deadline {deadline_ms} ms; {steps} lockstep steps at {steps_per_second:.0} steps/s; vehicles over shared memory:"
+            "seed {seed}, run {run}, deadline {deadline_ms} ms; {steps} lockstep steps at {steps_per_second:.0} steps/s; vehicles over {}:",
+            if over_serial {
+                "serial links"
+            } else {
+                "shared memory"
+            }
         );
         for (v, s) in stats.iter().enumerate() {
             println!(
@@ -425,12 +444,9 @@ fn execute(command: Command) -> Result<(), Failure> {
         Command::Hil {
             team,
             seed,
-            run,
-            attach,
-            deadline_ms,
-            connect_s,
+            link,
             json,
-        } => hil(team, seed, run, attach, deadline_ms, connect_s, json),
+        } => hil(team, seed, link, json),
         Command::Vehicle { run, id } => {
             let report = sim_host::hil::vehicle::run(&run, id).map_err(|e| Failure(1, e))?;
             eprintln!(

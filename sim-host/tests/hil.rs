@@ -115,6 +115,7 @@ fn a_killed_vehicle_is_caught_at_its_deadline_and_a_restarted_one_rejoins() {
         deadline: Duration::from_millis(50),
         spawn: Some(exe()),
         connect_timeout: Duration::from_secs(30),
+        serial: Vec::new(),
     });
     policy.reset(4);
     let mut episode = Episode::new(&scenario, agents, incidents, 4, false);

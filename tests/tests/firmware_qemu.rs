@@ -309,3 +309,64 @@ fn a_damaged_mission_file_stops_the_firmware_with_a_failure_exit() {
     assert!(!success, "the firmware accepted a damaged mission: {text}");
     assert!(text.contains("mission file corrupt"), "{text}");
 }
+
+#[test]
+fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
+    use sim_host::hil::{HilPolicy, HilSettings};
+    use sim_host::policy::RuntimePolicy;
+    use sim_host::run::run_episode;
+
+    let scenario = resolve("airport").unwrap();
+    let (agents, incidents, seed) = (1, 2, 0);
+    let recorded = record(&scenario, agents, incidents, seed).unwrap();
+    let dir = std::env::temp_dir().join(format!("edei-firmware-{}-uart", std::process::id()));
+    recorded.write(&dir).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let address = format!("127.0.0.1:{port}");
+    let mission = dir.join("mission.bin").display().to_string();
+    assert!(!mission.contains(','));
+    let mut qemu = Command::new("qemu-system-arm")
+        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+        .arg("-semihosting-config")
+        .arg(format!(
+            "enable=on,target=native,arg=firmware,arg={mission},arg=uart,arg=none,arg=0"
+        ))
+        .arg("-serial")
+        .arg(format!("tcp:{address},server=on,wait=off"))
+        .args(["-icount", "shift=5", "-kernel"])
+        .arg(firmware())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("qemu-system-arm is installed");
+    let mut policy = HilPolicy::new(HilSettings {
+        run: String::new(),
+        deadline: Duration::from_secs(5),
+        spawn: None,
+        connect_timeout: Duration::from_secs(30),
+        serial: vec![address],
+    });
+    let (over_uart, _) = run_episode(&scenario, agents, incidents, &mut policy, seed, false);
+    let error = policy.error().map(str::to_string);
+    let stats = policy.stats().to_vec();
+    policy.shut_down();
+    let _ = qemu.kill();
+    let _ = qemu.wait();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(error, None);
+    let mut local = RuntimePolicy::embedded(true).unwrap();
+    let (in_process, _) = run_episode(&scenario, agents, incidents, &mut local, seed, false);
+    eprintln!(
+        "over QEMU's UART: {} steps answered, {} missed; round trip median {:.1} ms",
+        stats[0].answered,
+        stats[0].missed,
+        stats[0].quantile(0.5) / 1000.0
+    );
+    assert_eq!(stats[0].missed, 0, "{:?}", stats[0]);
+    assert_eq!(over_uart, in_process);
+}

@@ -14,6 +14,7 @@ use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, decode_cobs, enc
 use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::world::Action;
 
+use super::serial::SerialLink;
 use super::transport::{self, Error, Link, MISSION_BYTES, MissionPacket, PACKET_BYTES, Service};
 use crate::episode::Observation;
 use crate::policy::Policy;
@@ -31,6 +32,39 @@ pub struct HilSettings {
     pub spawn: Option<std::path::PathBuf>,
     /// How long to wait for every vehicle to connect.
     pub connect_timeout: Duration,
+    /// Reach the vehicles over byte streams at these `HOST:PORT`
+    /// addresses, one per vehicle, instead of shared memory (the serial
+    /// bridge: each vehicle holds the mission already).
+    pub serial: Vec<String>,
+}
+
+/// A vehicle's link: shared memory or a byte stream.
+enum VehicleLink {
+    Shared(Box<Link>),
+    Serial(SerialLink),
+}
+
+impl VehicleLink {
+    fn send(&mut self, frame: &[u8]) -> Result<(), Error> {
+        match self {
+            Self::Shared(link) => link.send(frame),
+            Self::Serial(link) => link.send(frame),
+        }
+    }
+
+    fn receive(&mut self, out: &mut [u8]) -> Result<Option<usize>, Error> {
+        match self {
+            Self::Shared(link) => link.receive(out),
+            Self::Serial(link) => link.receive(out),
+        }
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), Error> {
+        match self {
+            Self::Shared(link) => link.wait(timeout),
+            Self::Serial(link) => link.wait(timeout),
+        }
+    }
 }
 
 /// Per vehicle: answers, faults and round-trip times.
@@ -63,7 +97,7 @@ impl VehicleStats {
 pub struct HilPolicy {
     settings: HilSettings,
     node: Option<Node<Service>>,
-    links: Vec<Link>,
+    links: Vec<VehicleLink>,
     mission: Option<Publisher<Service, MissionPacket, ()>>,
     children: Vec<Child>,
     last: Vec<Option<VehicleOutput>>,
@@ -112,6 +146,25 @@ impl HilPolicy {
 
     fn start(&mut self, observation: &Observation<'_>) -> Result<(), Error> {
         let agents = observation.agents();
+        if !self.settings.serial.is_empty() {
+            if self.settings.serial.len() != agents {
+                return Err(format!(
+                    "{} serial links for {agents} vehicles",
+                    self.settings.serial.len()
+                ));
+            }
+            self.links = self
+                .settings
+                .serial
+                .iter()
+                .map(|a| {
+                    SerialLink::connect(a, self.settings.connect_timeout).map(VehicleLink::Serial)
+                })
+                .collect::<Result<_, _>>()?;
+            self.last = vec![None; agents];
+            self.stats = vec![VehicleStats::default(); agents];
+            return Ok(());
+        }
         let cleaned = transport::clean_dead_nodes();
         if cleaned > 0 {
             log::info!("cleaned {cleaned} dead iceoryx2 nodes of earlier runs");
@@ -145,7 +198,7 @@ impl HilPolicy {
             sample.assume_init()
         };
         sample.send().map_err(|e| format!("mission send: {e:?}"))?;
-        self.links = (0..agents)
+        let links: Vec<Link> = (0..agents)
             .map(|v| Link::simulator(&node, &run, v))
             .collect::<Result<_, _>>()?;
         if let Some(exe) = &self.settings.spawn {
@@ -162,12 +215,10 @@ impl HilPolicy {
         let started = Instant::now();
         // The mission reaches a subscriber when the publisher updates its
         // connections: keep doing so until every vehicle is there.
-        while !self.links.iter().all(Link::connected) {
+        while !links.iter().all(Link::connected) {
             let _ = publisher.update_connections();
             if started.elapsed() > self.settings.connect_timeout {
-                let missing: Vec<usize> = (0..agents)
-                    .filter(|v| !self.links[*v].connected())
-                    .collect();
+                let missing: Vec<usize> = (0..agents).filter(|v| !links[*v].connected()).collect();
                 return Err(format!(
                     "vehicles {missing:?} did not connect within {:?}",
                     self.settings.connect_timeout
@@ -175,6 +226,10 @@ impl HilPolicy {
             }
             std::thread::sleep(Duration::from_millis(1));
         }
+        self.links = links
+            .into_iter()
+            .map(|l| VehicleLink::Shared(Box::new(l)))
+            .collect();
         self.node = Some(node);
         self.mission = Some(publisher);
         self.last = vec![None; agents];
@@ -184,7 +239,7 @@ impl HilPolicy {
 
     /// Sends vehicle `v` its frame and waits for its answer to step `t`.
     fn exchange(&mut self, v: usize, t: u16, frame: &[u8]) -> Option<VehicleOutput> {
-        let (link, stats) = (&self.links[v], &mut self.stats[v]);
+        let (link, stats) = (&mut self.links[v], &mut self.stats[v]);
         let mut buffer = vec![0u8; PACKET_BYTES];
         let mut scratch = vec![0u8; MAX_FRAME];
         // Whatever is waiting is from an earlier step: drop it.

@@ -3,10 +3,12 @@
 //! vehicle per step (see `docs/HIL.md`).
 //!
 //! * [`transport`]: the services of a run and their payloads;
+//! * [`serial`]: the same frames over a byte stream (the serial bridge);
 //! * [`host`]: the simulator's side, a [`crate::policy::Policy`];
 //! * [`vehicle`]: a vehicle process (the firmware's controller on the link).
 
 pub mod host;
+pub mod serial;
 pub mod transport;
 pub mod vehicle;
 
