@@ -108,6 +108,10 @@ enum Command {
         /// The vehicle id, 0..agents.
         #[arg(long)]
         id: u8,
+        /// Hold every answer back this many milliseconds (a fault to
+        /// inject: a slow vehicle).
+        #[arg(long, default_value_t = 0)]
+        delay_ms: u64,
     },
     /// Score the runtime's incident predictions (precision, recall, AUC)
     /// against what really ignites, beside the analytic P_j.
@@ -447,8 +451,9 @@ fn execute(command: Command) -> Result<(), Failure> {
             link,
             json,
         } => hil(team, seed, link, json),
-        Command::Vehicle { run, id } => {
-            let report = sim_host::hil::vehicle::run(&run, id).map_err(|e| Failure(1, e))?;
+        Command::Vehicle { run, id, delay_ms } => {
+            let delay = std::time::Duration::from_millis(delay_ms);
+            let report = sim_host::hil::vehicle::run(&run, id, delay).map_err(|e| Failure(1, e))?;
             eprintln!(
                 "vehicle {id}: decided {}, missed {}, bad frames {}",
                 report.decided, report.missed, report.bad_frames

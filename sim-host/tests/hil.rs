@@ -215,3 +215,49 @@ fn a_killed_simulator_leaves_nothing_that_blocks_the_next_run() {
     ]);
     assert_eq!(metrics(&hil), metrics(&local));
 }
+
+#[test]
+fn a_late_vehicle_gets_the_safe_state_for_each_late_step_and_is_counted() {
+    let scenario = resolve("airport").unwrap();
+    let run = run_id("late");
+    let mut policy = HilPolicy::new(HilSettings {
+        run: run.clone(),
+        deadline: Duration::from_millis(10),
+        spawn: None,
+        connect_timeout: Duration::from_secs(30),
+        serial: Vec::new(),
+    });
+    let mut vehicles: Vec<Child> = (0..2)
+        .map(|v| {
+            let mut command = Command::new(exe());
+            command.args(["vehicle", "--run", &run, "--id", &v.to_string()]);
+            if v == 1 {
+                command.args(["--delay-ms", "25"]);
+            }
+            command
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let _ = sim_host::run::run_episode(&scenario, 2, 4, &mut policy, 6, false);
+    let error = policy.error().map(str::to_string);
+    let stats = policy.stats().to_vec();
+    policy.shut_down();
+    for child in &mut vehicles {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    assert_eq!(error, None);
+    let steps = u64::from(scenario.steps);
+    assert_eq!(stats[0].answered, steps, "{:?}", stats[0]);
+    assert_eq!(stats[1].answered, 0, "{:?}", stats[1]);
+    assert_eq!(stats[1].missed, steps);
+    assert!(
+        stats[1].late > steps / 2,
+        "late answers not counted: {:?}",
+        stats[1]
+    );
+}

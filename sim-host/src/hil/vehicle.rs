@@ -25,6 +25,7 @@ pub const VEHICLE_DEADLINE: Duration = Duration::from_secs(1);
 /// The link as a byte stream for the controller.
 struct Serial {
     link: Rc<Link>,
+    delay: Duration,
     received: Box<[u8; PACKET_BYTES]>,
     at: usize,
     len: usize,
@@ -76,6 +77,9 @@ impl serial::Write<u8> for Serial {
     fn flush(&mut self) -> nb::Result<(), Closed> {
         if self.sent.is_empty() {
             return Ok(());
+        }
+        if !self.delay.is_zero() {
+            std::thread::sleep(self.delay);
         }
         let result = self.link.send(&self.sent);
         self.sent.clear();
@@ -129,8 +133,9 @@ pub struct VehicleReport {
     pub bad_frames: u32,
 }
 
-/// Runs vehicle `id` of run `run` until the simulator is gone.
-pub fn run(run: &str, id: u8) -> Result<VehicleReport, Error> {
+/// Runs vehicle `id` of run `run` until the simulator is gone. `delay`
+/// holds every answer back that long (a fault to inject: a slow vehicle).
+pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
     let node = transport::node(&format!("edei-vehicle-{id}"))?;
     let missions = transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
     let subscriber = missions
@@ -167,6 +172,7 @@ pub fn run(run: &str, id: u8) -> Result<VehicleReport, Error> {
     };
     let serial = Serial {
         link: Rc::clone(&link),
+        delay,
         received: Box::new([0; PACKET_BYTES]),
         at: 0,
         len: 0,
