@@ -2,9 +2,9 @@
 
 use std::io::{Read, Write};
 use std::process::ExitCode;
-use std::time::Instant;
 
-use firmware::{Clock, Controller, Settings};
+use firmware::host::{Micros, NoStatusLine};
+use firmware::{Controller, Settings};
 use runtime::decision::{Cost, Options};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -46,31 +46,6 @@ impl embedded_hal_nb::serial::Write<u8> for Stdio {
 
     fn flush(&mut self) -> nb::Result<(), Closed> {
         self.output.flush().map_err(|_| nb::Error::Other(Closed))
-    }
-}
-
-/// Microseconds since start.
-struct Micros(Instant);
-
-impl Clock for Micros {
-    fn now(&mut self) -> u32 {
-        self.0.elapsed().as_micros() as u32
-    }
-}
-
-/// The status line of a host process: nothing to drive.
-struct NoPin;
-
-impl embedded_hal::digital::ErrorType for NoPin {
-    type Error = core::convert::Infallible;
-}
-
-impl embedded_hal::digital::OutputPin for NoPin {
-    fn set_low(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Self::Error> {
-        Ok(())
     }
 }
 
@@ -124,7 +99,7 @@ pub fn main() -> ExitCode {
         step_ticks: u32::MAX,
         poll_us: 10,
     };
-    let board = (link, NoPin, Micros(Instant::now()), Sleep);
+    let board = (link, NoStatusLine, Micros::new(), Sleep);
     let mut buffers = Box::new(firmware::Buffers::new());
     let mut controller = Controller::new(&mission, weights, options, settings, board, &mut buffers);
     // Until standard input ends.

@@ -35,6 +35,9 @@
     )
 )]
 
+#[cfg(not(target_os = "none"))]
+extern crate std;
+
 use core::borrow::Borrow;
 
 use embedded_hal::delay::DelayNs;
@@ -318,5 +321,48 @@ where
             nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
         }
         nb::block!(self.link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))
+    }
+}
+
+/// Board parts for a controller that runs as a host process (the
+/// firmware's host build, a hardware-in-the-loop vehicle).
+#[cfg(not(target_os = "none"))]
+pub mod host {
+    /// Microseconds since it was made, as the controller's clock.
+    pub struct Micros(std::time::Instant);
+
+    impl Micros {
+        /// A clock starting at 0 now.
+        pub fn new() -> Self {
+            Self(std::time::Instant::now())
+        }
+    }
+
+    impl Default for Micros {
+        fn default() -> Self {
+            Self::new()
+        }
+    }
+
+    impl crate::Clock for Micros {
+        fn now(&mut self) -> u32 {
+            self.0.elapsed().as_micros() as u32
+        }
+    }
+
+    /// The status line of a process: there is none to drive.
+    pub struct NoStatusLine;
+
+    impl embedded_hal::digital::ErrorType for NoStatusLine {
+        type Error = core::convert::Infallible;
+    }
+
+    impl embedded_hal::digital::OutputPin for NoStatusLine {
+        fn set_low(&mut self) -> Result<(), Self::Error> {
+            Ok(())
+        }
+        fn set_high(&mut self) -> Result<(), Self::Error> {
+            Ok(())
+        }
     }
 }

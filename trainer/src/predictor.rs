@@ -55,6 +55,16 @@ pub struct Sequence {
     pub truth: Vec<f32>,
 }
 
+impl Sequence {
+    /// Every node's feature row at step `t`, into `rows`.
+    pub fn rows_at(&self, t: usize, rows: &mut [[f32; FEATURES]]) {
+        for (i, row) in rows.iter_mut().enumerate().take(self.nodes) {
+            let at = (i * self.steps + t) * FEATURES;
+            row.copy_from_slice(&self.features[at..at + FEATURES]);
+        }
+    }
+}
+
 /// Records one episode of the assignment baseline.
 pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) -> Sequence {
     let n = scenario.site.node_count();
@@ -376,10 +386,7 @@ pub fn int8_samples(weights: &runtime::weights::GruWeights, sequences: &[Sequenc
         let mut rows = vec![[0.0f32; FEATURES]; s.nodes];
         let mut p = vec![0.0f32; s.nodes];
         for t in 0..s.steps {
-            for (i, row) in rows.iter_mut().enumerate() {
-                let at = (i * s.steps + t) * FEATURES;
-                row.copy_from_slice(&s.features[at..at + FEATURES]);
-            }
+            s.rows_at(t, &mut rows);
             predictor.step(&rows, &mut p);
             for (i, p) in p.iter().enumerate() {
                 let at = i * s.steps + t;
@@ -400,29 +407,23 @@ pub fn evaluate(
     quantized: &runtime::weights::GruWeights,
     sequences: &[Sequence],
 ) -> [Samples; 3] {
-    let mut out = [Samples::default(), Samples::default(), Samples::default()];
+    let int8 = int8_samples(quantized, sequences);
+    let (mut float, mut analytic) = (Samples::default(), Samples::default());
     for s in sequences {
-        let mut predictor = Predictor::new(quantized.clone());
         let mut hidden = vec![[0.0f32; H]; s.nodes];
         let mut rows = vec![[0.0f32; FEATURES]; s.nodes];
-        let mut p = vec![0.0f32; s.nodes];
         for t in 0..s.steps {
-            for (i, row) in rows.iter_mut().enumerate() {
-                let at = (i * s.steps + t) * FEATURES;
-                row.copy_from_slice(&s.features[at..at + FEATURES]);
-            }
-            predictor.step(&rows, &mut p);
-            for i in 0..s.nodes {
-                let float = model.step(&rows[i], &mut hidden[i]);
+            s.rows_at(t, &mut rows);
+            for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {
+                let p = model.step(row, h);
                 let at = i * s.steps + t;
                 if s.mask[at] > 0.0 {
                     let y = s.labels[at] > 0.5;
-                    out[0].push(float, y);
-                    out[1].push(p[i], y);
-                    out[2].push(s.analytic[at], y);
+                    float.push(p, y);
+                    analytic.push(s.analytic[at], y);
                 }
             }
         }
     }
-    out
+    [float, int8, analytic]
 }

@@ -9,7 +9,8 @@ use std::rc::Rc;
 use std::time::{Duration, Instant};
 
 use embedded_hal_nb::serial;
-use firmware::{Buffers, Clock, Controller, Settings, Step};
+use firmware::host::{Micros, NoStatusLine};
+use firmware::{Buffers, Controller, Settings, Step};
 use runtime::decision::{Cost, Options};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -97,31 +98,6 @@ impl embedded_hal::delay::DelayNs for WakeUp {
     }
 }
 
-/// Microseconds since the vehicle started.
-struct Micros(Instant);
-
-impl Clock for Micros {
-    fn now(&mut self) -> u32 {
-        self.0.elapsed().as_micros() as u32
-    }
-}
-
-/// A host process has no status line to drive.
-struct NoLine;
-
-impl embedded_hal::digital::ErrorType for NoLine {
-    type Error = core::convert::Infallible;
-}
-
-impl embedded_hal::digital::OutputPin for NoLine {
-    fn set_low(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-}
-
 /// Counts of a vehicle process's life.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct VehicleReport {
@@ -181,8 +157,8 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
     };
     let board = (
         serial,
-        NoLine,
-        Micros(Instant::now()),
+        NoStatusLine,
+        Micros::new(),
         WakeUp(Rc::clone(&link)),
     );
     let mut buffers = Box::new(Buffers::new());
