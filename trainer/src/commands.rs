@@ -438,14 +438,10 @@ pub fn run_eval(
 /// `trainer train-predictor`: trains the GRU on rollouts of every site and
 /// configuration, scores it on held-out seeds beside the analytic P_j and
 /// writes `gru.bin` into `out`; `commit` goes into its header.
-#[allow(clippy::too_many_arguments)]
 pub fn run_train_predictor(
     episodes: u64,
     held_out: u64,
-    epochs: usize,
-    learning_rate: f64,
-    nodes_per_step: usize,
-    seed: u64,
+    schedule: crate::predictor::Schedule,
     targets: crate::predictor::Targets,
     out: &Path,
     commit: &str,
@@ -482,13 +478,8 @@ pub fn run_train_predictor(
         training.len(),
         held.len()
     );
-    let schedule = predictor::Schedule {
-        epochs,
-        learning_rate,
-        nodes_per_step,
-        seed,
-    };
-    let (model, curve) = predictor::train(&training, targets, schedule, None, &|epoch, loss| {
+    let predictor::Schedule { epochs, seed, .. } = schedule;
+    let (model, curve) = predictor::train(&training, targets, schedule, &|epoch, loss| {
         eprintln!(
             "epoch {epoch}: loss {loss:.5} ({:.0} s)",
             started.elapsed().as_secs_f64()

@@ -278,27 +278,27 @@ fn main() -> ExitCode {
             seed,
             targets,
             out,
-        } => match commands::run_train_predictor(
-            episodes,
-            held_out,
-            epochs,
-            learning_rate,
-            nodes_per_step,
-            seed,
-            if targets == "ignitions" {
+        } => {
+            let schedule = trainer::predictor::Schedule {
+                epochs,
+                learning_rate,
+                nodes_per_step,
+                seed,
+            };
+            let targets = if targets == "ignitions" {
                 trainer::predictor::Targets::Ignitions
             } else {
                 trainer::predictor::Targets::Probabilities
-            },
-            &out,
-            &commit(),
-        ) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::FAILURE
-            }
-        },
+            };
+            finish(commands::run_train_predictor(
+                episodes,
+                held_out,
+                schedule,
+                targets,
+                &out,
+                &commit(),
+            ))
+        }
         Command::Imitate {
             episodes,
             seed,

@@ -56,6 +56,14 @@ pub struct Sequence {
 }
 
 impl Sequence {
+    /// The values fitted to: `[nodes][steps]`.
+    fn targets(&self, targets: Targets) -> &[f32] {
+        match targets {
+            Targets::Ignitions => &self.labels,
+            Targets::Probabilities => &self.truth,
+        }
+    }
+
     /// Every node's feature row at step `t`, into `rows`.
     pub fn rows_at(&self, t: usize, rows: &mut [[f32; FEATURES]]) {
         for (i, row) in rows.iter_mut().enumerate().take(self.nodes) {
@@ -200,26 +208,6 @@ impl GruModel {
             .reshape([n, t])
     }
 
-    /// The model holding `float`'s weights (the inverse of [`Self::to_float`]).
-    pub fn from_float(float: &FloatGru, device: &Device) -> Self {
-        let w: Vec<f32> = (0..FEATURES)
-            .flat_map(|i| (0..GRU_GATES).map(move |g| (i, g)))
-            .map(|(i, g)| float.input_weights[g][i])
-            .collect();
-        let u: Vec<f32> = (0..H)
-            .flat_map(|i| (0..GRU_GATES).map(move |g| (i, g)))
-            .map(|(i, g)| float.recurrent_weights[g][i])
-            .collect();
-        Self {
-            w: Param::from_tensor(tensor(w, [FEATURES, GRU_GATES], device)),
-            u: Param::from_tensor(tensor(u, [H, GRU_GATES], device)),
-            b_i: Param::from_tensor(tensor(float.input_bias.to_vec(), [GRU_GATES], device)),
-            b_h: Param::from_tensor(tensor(float.recurrent_bias.to_vec(), [GRU_GATES], device)),
-            c: Param::from_tensor(tensor(float.head.to_vec(), [H, 1], device)),
-            b_c: Param::from_tensor(tensor(vec![float.head_bias], [1], device)),
-        }
-    }
-
     /// The weights in the runtime's layout.
     pub fn to_float(&self) -> FloatGru {
         let w = values(self.w.val());
@@ -271,10 +259,7 @@ fn batch(
     device: &Device,
 ) -> (Tensor<3>, Tensor<2>, Tensor<2>) {
     let (a, b) = (nodes.start * s.steps, nodes.end * s.steps);
-    let y = match targets {
-        Targets::Ignitions => &s.labels,
-        Targets::Probabilities => &s.truth,
-    };
+    let y = s.targets(targets);
     let n = nodes.len();
     (
         tensor(
@@ -306,11 +291,7 @@ pub struct Schedule {
 fn base_rate(sequences: &[Sequence], targets: Targets) -> f32 {
     let (mut sum, mut count) = (0.0f64, 0.0f64);
     for s in sequences {
-        let y = match targets {
-            Targets::Ignitions => &s.labels,
-            Targets::Probabilities => &s.truth,
-        };
-        for (y, m) in y.iter().zip(s.mask.iter()) {
+        for (y, m) in s.targets(targets).iter().zip(s.mask.iter()) {
             sum += f64::from(y * m);
             count += f64::from(*m);
         }
@@ -324,30 +305,23 @@ pub fn train(
     sequences: &[Sequence],
     targets: Targets,
     schedule: Schedule,
-    start: Option<&FloatGru>,
     progress: &dyn Fn(usize, f32),
 ) -> (GruModel, Vec<f32>) {
     let device = Device::flex().autodiff();
     device.seed(schedule.seed);
-    let mut model = match start {
-        Some(float) => GruModel::from_float(float, &device),
-        None => {
-            let p = base_rate(sequences, targets);
-            let mut model = GruModel::new(&device, schedule.seed);
-            model.b_c = Param::from_tensor(tensor(vec![(p / (1.0 - p)).ln()], [1], &device));
-            model
-        }
-    };
-    let mut blocks: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
+    let mut model = GruModel::new(&device, schedule.seed);
+    let p = base_rate(sequences, targets);
+    model.b_c = Param::from_tensor(tensor(vec![(p / (1.0 - p)).ln()], [1], &device));
     let width = schedule.nodes_per_step.max(1);
-    for (k, s) in sequences.iter().enumerate() {
-        let mut a = 0;
-        while a < s.nodes {
-            let b = (a + width).min(s.nodes);
-            blocks.push((k, a..b));
-            a = b;
-        }
-    }
+    let mut blocks: Vec<(usize, std::ops::Range<usize>)> = sequences
+        .iter()
+        .enumerate()
+        .flat_map(|(k, s)| {
+            (0..s.nodes)
+                .step_by(width)
+                .map(move |a| (k, a..(a + width).min(s.nodes)))
+        })
+        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(schedule.seed ^ 0x5eed);
     let mut optimizer = AdamConfig::new().init();
     let mut curve = Vec::new();

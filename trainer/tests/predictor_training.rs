@@ -41,7 +41,7 @@ fn the_predictor_loss_goes_down() {
         nodes_per_step: 16,
         seed: 1,
     };
-    let (model, curve) = train(&training, Targets::Ignitions, schedule, None, &|_, _| {});
+    let (model, curve) = train(&training, Targets::Ignitions, schedule, &|_, _| {});
     assert!(
         curve.last() < curve.first(),
         "loss did not go down: {curve:?}"
