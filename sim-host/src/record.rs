@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use crate::policy::RuntimePolicy;
-use crate::policy::onboard::Recording;
+use crate::policy::onboard::{Recording, append_frame, mission_file};
 use crate::run::run_episode;
 use crate::scenario::Scenario;
 
@@ -40,18 +40,11 @@ pub fn record(
     let mission = policy
         .mission()
         .ok_or("the episode ended before the vehicles got their mission")?;
-    let mut buffer = vec![0u8; 64 * 1024];
-    let n = mission
-        .to_bytes(&mut buffer)
-        .map_err(|e| format!("mission file: {e}"))?;
-    buffer.truncate(n);
+    let mission = mission_file(mission)?;
     let vehicles = (0..agents)
         .map(|v| policy.recording(v).cloned().unwrap_or_default())
         .collect();
-    Ok(Recorded {
-        mission: buffer,
-        vehicles,
-    })
+    Ok(Recorded { mission, vehicles })
 }
 
 impl Recorded {
@@ -86,7 +79,7 @@ pub fn worst_case(
     vehicle: usize,
     frames: u16,
 ) -> Result<Vec<u8>, String> {
-    use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs};
+    use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
     use runtime::message::{AssignmentSet, MAX_PERCEIVED, NodeReport, VehicleInput};
     use runtime::world::{NodeId, NodeState};
 
@@ -106,7 +99,6 @@ pub fn worst_case(
     let mut nearest: Vec<usize> = (0..site.node_count()).collect();
     nearest.sort_by_key(|&i| (site.nodes[i].cell.manhattan(here), i));
     let mut stream = Vec::new();
-    let mut out = vec![0u8; MAX_ENCODED];
     for k in 0..frames {
         let t = template.t.saturating_add(k);
         let report = |i: usize| NodeReport {
@@ -127,14 +119,8 @@ pub fn worst_case(
             .take(MAX_PERCEIVED)
             .map(|&i| report(i))
             .collect();
-        let header = Header {
-            kind: FrameKind::Input,
-            vehicle: vehicle as u8,
-            seq: u32::from(t),
-        };
-        let n = encode_cobs(header, &input, &mut scratch, &mut out)
+        append_frame(FrameKind::Input, vehicle, u32::from(t), &input, &mut stream)
             .map_err(|e| format!("worst-case frame: {e}"))?;
-        stream.extend_from_slice(&out[..n]);
     }
     Ok(stream)
 }

@@ -15,10 +15,10 @@ use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::world::Action;
 
 use super::serial::SerialLink;
-use super::transport::{self, Error, Link, MISSION_BYTES, MissionPacket, PACKET_BYTES, Service};
+use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Service};
 use crate::episode::Observation;
 use crate::policy::Policy;
-use crate::policy::onboard::{mission, vehicle_input};
+use crate::policy::onboard::{mission, mission_file, vehicle_input};
 
 /// How a run meets its vehicles.
 #[derive(Clone, Debug)]
@@ -105,6 +105,10 @@ pub struct HilPolicy {
     error: Option<Error>,
     steps: u64,
     stepping: Duration,
+    /// Frame buffers, made once: a frame received, a raw frame, a frame to send.
+    received: Vec<u8>,
+    raw: Vec<u8>,
+    sent: Vec<u8>,
 }
 
 impl HilPolicy {
@@ -121,6 +125,9 @@ impl HilPolicy {
             error: None,
             steps: 0,
             stepping: Duration::ZERO,
+            received: vec![0; PACKET_BYTES],
+            raw: vec![0; MAX_FRAME],
+            sent: vec![0; MAX_ENCODED],
         }
     }
 
@@ -171,13 +178,7 @@ impl HilPolicy {
         }
         let node = transport::node("edei-simulator")?;
         let run = self.settings.run.clone();
-        let file = {
-            let m = mission(observation.scenario, observation.assignments);
-            let mut bytes = vec![0u8; MISSION_BYTES];
-            let n = m.to_bytes(&mut bytes).map_err(|e| e.to_string())?;
-            bytes.truncate(n);
-            bytes
-        };
+        let file = mission_file(&mission(observation.scenario, observation.assignments))?;
         let missions =
             transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
         let publisher = missions
@@ -185,19 +186,7 @@ impl HilPolicy {
             .max_loaned_samples(1)
             .create()
             .map_err(|e| format!("mission publisher: {e:?}"))?;
-        let mut sample = publisher
-            .loan_uninit()
-            .map_err(|e| format!("mission loan: {e:?}"))?;
-        // SAFETY: the payload is zeroed, then filled, before `assume_init`.
-        let sample = unsafe {
-            let p = sample.payload_mut().as_mut_ptr();
-            core::ptr::write_bytes(p, 0, 1);
-            let packet = &mut *p;
-            packet.len = file.len() as u32;
-            packet.bytes[..file.len()].copy_from_slice(&file);
-            sample.assume_init()
-        };
-        sample.send().map_err(|e| format!("mission send: {e:?}"))?;
+        transport::publish(&publisher, &file)?;
         let links: Vec<Link> = (0..agents)
             .map(|v| Link::simulator(&node, &run, v))
             .collect::<Result<_, _>>()?;
@@ -237,14 +226,15 @@ impl HilPolicy {
         Ok(())
     }
 
-    /// Sends vehicle `v` its frame and waits for its answer to step `t`.
-    fn exchange(&mut self, v: usize, t: u16, frame: &[u8]) -> Option<VehicleOutput> {
+    /// Sends vehicle `v` the first `length` bytes of the send buffer (its
+    /// input frame) and waits for its answer to step `t`.
+    fn exchange(&mut self, v: usize, t: u16, length: usize) -> Option<VehicleOutput> {
         let (link, stats) = (&mut self.links[v], &mut self.stats[v]);
-        let mut buffer = vec![0u8; PACKET_BYTES];
-        let mut scratch = vec![0u8; MAX_FRAME];
+        let (buffer, scratch) = (&mut self.received, &mut self.raw);
+        let frame = &self.sent[..length];
         // Whatever is waiting is from an earlier step: drop it.
-        while let Ok(Some(n)) = link.receive(&mut buffer) {
-            if let Ok((_, out)) = decode_cobs::<VehicleOutput>(&buffer[..n], &mut scratch)
+        while let Ok(Some(n)) = link.receive(buffer) {
+            if let Ok((_, out)) = decode_cobs::<VehicleOutput>(&buffer[..n], scratch)
                 && out.reason != DecisionReason::MissingInput
             {
                 stats.late += 1;
@@ -257,8 +247,8 @@ impl HilPolicy {
         }
         let deadline = sent + self.settings.deadline;
         loop {
-            while let Ok(Some(n)) = link.receive(&mut buffer) {
-                match decode_cobs::<VehicleOutput>(&buffer[..n], &mut scratch) {
+            while let Ok(Some(n)) = link.receive(buffer) {
+                match decode_cobs::<VehicleOutput>(&buffer[..n], scratch) {
                     Ok((header, out))
                         if header.kind == FrameKind::Output
                             && usize::from(header.vehicle) == v
@@ -329,8 +319,6 @@ impl Policy for HilPolicy {
         }
         let step_started = Instant::now();
         let last = self.last.clone();
-        let mut out = vec![0u8; MAX_ENCODED];
-        let mut scratch = vec![0u8; MAX_FRAME];
         for v in 0..actions.len() {
             let input = vehicle_input(observation, v, &last, actions);
             let header = Header {
@@ -338,11 +326,10 @@ impl Policy for HilPolicy {
                 vehicle: v as u8,
                 seq: u32::from(observation.t),
             };
-            let Ok(n) = encode_cobs(header, &input, &mut scratch, &mut out) else {
+            let Ok(n) = encode_cobs(header, &input, &mut self.raw, &mut self.sent) else {
                 continue;
             };
-            let frame = out[..n].to_vec();
-            match self.exchange(v, observation.t, &frame) {
+            match self.exchange(v, observation.t, n) {
                 Some(output) => {
                     actions[v] = output.decision;
                     self.last[v] = Some(output);

@@ -54,16 +54,65 @@ pub struct MissionPacket {
     pub bytes: [u8; MISSION_BYTES],
 }
 
-impl core::fmt::Debug for Packet {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "Packet({} bytes)", self.len)
-    }
+/// A payload that carries one run of bytes (a frame, a mission file).
+pub trait Payload: ZeroCopySend + core::fmt::Debug + 'static {
+    /// The bytes it carries.
+    fn used(&self) -> &[u8];
+    /// Carries `bytes` (as many as fit; the caller checks the length).
+    fn fill(&mut self, bytes: &[u8]);
+    /// How many bytes it can carry.
+    const CAPACITY: usize;
 }
 
-impl core::fmt::Debug for MissionPacket {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "MissionPacket({} bytes)", self.len)
+macro_rules! bytes_payload {
+    ($name:ident, $capacity:expr) => {
+        impl Payload for $name {
+            const CAPACITY: usize = $capacity;
+
+            fn used(&self) -> &[u8] {
+                &self.bytes[..(self.len as usize).min($capacity)]
+            }
+
+            fn fill(&mut self, bytes: &[u8]) {
+                let n = bytes.len().min($capacity);
+                self.len = n as u32;
+                self.bytes[..n].copy_from_slice(&bytes[..n]);
+            }
+        }
+
+        impl core::fmt::Debug for $name {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                write!(f, "{}({} bytes)", stringify!($name), self.len)
+            }
+        }
+    };
+}
+
+bytes_payload!(Packet, PACKET_BYTES);
+bytes_payload!(MissionPacket, MISSION_BYTES);
+
+/// Sends `bytes` as one sample of `publisher`.
+pub fn publish<T: Payload>(
+    publisher: &Publisher<Service, T, ()>,
+    bytes: &[u8],
+) -> Result<(), Error> {
+    if bytes.len() > T::CAPACITY {
+        return Err(format!(
+            "{} bytes do not fit a sample of {}",
+            bytes.len(),
+            T::CAPACITY
+        ));
     }
+    let mut sample = publisher.loan_uninit().map_err(|e| err("loan")(&e))?;
+    // SAFETY: the payload is zeroed whole, then filled, before `assume_init`.
+    let sample = unsafe {
+        let p = sample.payload_mut().as_mut_ptr();
+        core::ptr::write_bytes(p, 0, 1);
+        (*p).fill(bytes);
+        sample.assume_init()
+    };
+    sample.send().map_err(|e| err("send")(&e))?;
+    Ok(())
 }
 
 /// Any failure of the transport, as text (iceoryx2's errors are many types).
@@ -105,7 +154,7 @@ pub fn names(run: &str, v: usize) -> [String; 4] {
 /// Opens or creates a publish-subscribe service of `T` with the run's
 /// settings: two ports of each side (room for a restarted process before
 /// the dead one is cleaned), no history, a small buffer.
-pub fn pubsub<T: ZeroCopySend + core::fmt::Debug + 'static>(
+pub fn pubsub<T: Payload>(
     node: &Node<Service>,
     name: &str,
     history: usize,
@@ -232,24 +281,7 @@ impl Link {
 
     /// Sends one frame and wakes the other end.
     pub fn send(&self, frame: &[u8]) -> Result<(), Error> {
-        if frame.len() > PACKET_BYTES {
-            return Err(format!(
-                "a frame of {} bytes does not fit a packet",
-                frame.len()
-            ));
-        }
-        let mut sample = self.publisher.loan_uninit().map_err(|e| err("loan")(&e))?;
-        // SAFETY: the payload is written whole (zeroed, then filled) before
-        // `assume_init`.
-        let sample = unsafe {
-            let p = sample.payload_mut().as_mut_ptr();
-            core::ptr::write_bytes(p, 0, 1);
-            let packet = &mut *p;
-            packet.len = frame.len() as u32;
-            packet.bytes[..frame.len()].copy_from_slice(frame);
-            sample.assume_init()
-        };
-        sample.send().map_err(|e| err("send")(&e))?;
+        publish(&self.publisher, frame)?;
         self.notifier.notify().map_err(|e| err("notify")(&e))?;
         Ok(())
     }
@@ -259,9 +291,9 @@ impl Link {
         let Some(sample) = self.subscriber.receive().map_err(|e| err("receive")(&e))? else {
             return Ok(None);
         };
-        let packet = sample.payload();
-        let n = (packet.len as usize).min(PACKET_BYTES).min(out.len());
-        out[..n].copy_from_slice(&packet.bytes[..n]);
+        let frame = sample.payload().used();
+        let n = frame.len().min(out.len());
+        out[..n].copy_from_slice(&frame[..n]);
         Ok(Some(n))
     }
 

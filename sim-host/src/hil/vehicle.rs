@@ -15,7 +15,7 @@ use runtime::decision::{Cost, Options};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
-use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES};
+use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Payload};
 
 /// How long a vehicle waits for its run's mission.
 pub const MISSION_WAIT: Duration = Duration::from_secs(30);
@@ -124,9 +124,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
             .receive()
             .map_err(|e| format!("mission: {e:?}"))?
         {
-            let packet = sample.payload();
-            let n = (packet.len as usize).min(packet.bytes.len());
-            break Mission::from_bytes(&packet.bytes[..n])
+            break Mission::from_bytes(sample.payload().used())
                 .map_err(|e| format!("the run's mission file: {e}"))?;
         }
         if started.elapsed() > MISSION_WAIT {

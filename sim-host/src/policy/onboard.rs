@@ -161,6 +161,16 @@ pub fn mission(scenario: &Scenario, assignments: &[runtime::world::Assignment]) 
     }
 }
 
+/// `mission` as a mission file (`runtime::mission`), as a vehicle is sent it.
+pub fn mission_file(mission: &Mission) -> Result<Vec<u8>, String> {
+    let mut bytes = vec![0u8; 64 * 1024];
+    let n = mission
+        .to_bytes(&mut bytes)
+        .map_err(|e| format!("mission file: {e}"))?;
+    bytes.truncate(n);
+    Ok(bytes)
+}
+
 /// Vehicle `v`'s inputs for this step, from the team's shared view and the
 /// teammates' broadcasts: vehicles decide in id order, so a teammate of
 /// lower id has already sent this step's decision (`decided[u]`); the others
@@ -233,14 +243,14 @@ pub fn vehicle_input(
     }
 }
 
-/// Appends `message` as a COBS frame to a recorded stream.
-fn append_cobs<T: serde::Serialize>(
+/// Appends `message` as a COBS frame (ending in 0x00) to a byte stream.
+pub fn append_frame<T: serde::Serialize>(
     kind: FrameKind,
     vehicle: usize,
     seq: u32,
     message: &T,
     stream: &mut Vec<u8>,
-) {
+) -> Result<(), runtime::frame::FrameError> {
     let header = Header {
         kind,
         vehicle: vehicle as u8,
@@ -248,9 +258,9 @@ fn append_cobs<T: serde::Serialize>(
     };
     let mut scratch = vec![0u8; MAX_FRAME];
     let mut out = vec![0u8; MAX_ENCODED];
-    if let Ok(n) = encode_cobs(header, message, &mut scratch, &mut out) {
-        stream.extend_from_slice(&out[..n]);
-    }
+    let n = encode_cobs(header, message, &mut scratch, &mut out)?;
+    stream.extend_from_slice(&out[..n]);
+    Ok(())
 }
 
 /// Sends `message` through a frame (encode, then check and decode with
@@ -309,7 +319,7 @@ impl Policy for RuntimePolicy {
                 continue;
             };
             if self.record {
-                append_cobs(
+                let _ = append_frame(
                     FrameKind::Input,
                     v,
                     seq,
@@ -319,7 +329,7 @@ impl Policy for RuntimePolicy {
             }
             let output = vehicle.runtime.step(&received);
             if self.record {
-                append_cobs(
+                let _ = append_frame(
                     FrameKind::Output,
                     v,
                     seq,
