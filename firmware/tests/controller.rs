@@ -11,11 +11,12 @@ use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
 use embedded_hal_nb::serial::ErrorKind;
 use firmware::{Buffers, Clock, Controller, Counters, Fault, Settings, Step};
 use runtime::decision::{Cost, Options, Runtime};
-use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, encode_cobs};
+use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
 use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
+use sim_host::policy::onboard::append_frame;
 use sim_host::record::record;
 
 /// A clock that moves on 1,000 ticks each time it is read.
@@ -57,14 +58,8 @@ fn airport() -> (Mission, Vec<Vec<u8>>) {
 }
 
 fn cobs(output: &VehicleOutput) -> Vec<u8> {
-    let header = Header {
-        kind: FrameKind::Output,
-        vehicle: 0,
-        seq: u32::from(output.t),
-    };
-    let (mut scratch, mut out) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_ENCODED]);
-    let n = encode_cobs(header, output, &mut scratch, &mut out).unwrap();
-    out.truncate(n);
+    let mut out = Vec::new();
+    append_frame(FrameKind::Output, 0, u32::from(output.t), output, &mut out).unwrap();
     out
 }
 

@@ -170,7 +170,7 @@ struct Reader<'a> {
     rest: &'a [u8],
 }
 
-impl Reader<'_> {
+impl<'a> Reader<'a> {
     fn take<T: serde::de::DeserializeOwned>(&mut self) -> Result<T, MissionError> {
         let (value, rest) =
             postcard::take_from_bytes::<T>(self.rest).map_err(|_| MissionError::Malformed)?;
@@ -184,6 +184,20 @@ impl Reader<'_> {
             return Err(MissionError::TooMany { what, count });
         }
         Ok(count)
+    }
+
+    /// Checks that `count` values of `T` decode, skips them, and returns
+    /// them to read again (the graph builders read edge lists twice, and
+    /// this way they are never copied).
+    fn items<T: serde::de::DeserializeOwned>(
+        &mut self,
+        count: usize,
+    ) -> Result<Items<'a, T>, MissionError> {
+        let items = Items::new(self.rest, count);
+        for _ in 0..count {
+            self.take::<T>()?;
+        }
+        Ok(items)
     }
 }
 
@@ -283,13 +297,21 @@ impl Mission {
         result
     }
 
+    /// Back to [`Mission::EMPTY`], field by field (no 36 KB temporary).
     fn clear(&mut self) {
-        self.site.nodes.clear();
-        self.site.categories.clear();
-        self.site.operation = crate::world::OperationGraph::EMPTY;
-        self.site.spread = crate::world::SpreadGraph::EMPTY;
+        let site = &mut self.site;
+        site.width = 0;
+        site.height = 0;
+        site.nodes.clear();
+        site.categories.clear();
+        site.operation = crate::world::OperationGraph::EMPTY;
+        site.spread = crate::world::SpreadGraph::EMPTY;
         self.assignments.clear();
+        self.incident = Self::EMPTY.incident;
         self.steps = 0;
+        self.service_steps = 0;
+        self.carry_capacity = 0;
+        self.load_steps = 0;
     }
 
     fn decode(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
@@ -358,27 +380,19 @@ impl Mission {
         }
         site.check()?;
         let nodes = site.nodes.len();
-        // The edge lists are read straight from the file (once to check that
-        // they decode, then by the graph builders), never copied.
         let count = r.count("lanes", MAX_OPERATION_EDGES)?;
-        let lanes = r.rest;
-        for _ in 0..count {
-            r.take::<(u16, u16, u16)>()?;
-        }
+        let lanes = r.items::<(u16, u16, u16)>(count)?;
         site.operation.rebuild(nodes, || {
-            Items::<(u16, u16, u16)>::new(lanes, count).map(|(a, b, length)| OperationEdge {
+            lanes.clone().map(|(a, b, length)| OperationEdge {
                 a: NodeId(a),
                 b: NodeId(b),
                 length,
             })
         })?;
         let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
-        let edges = r.rest;
-        for _ in 0..count {
-            r.take::<(u16, u16, f32)>()?;
-        }
+        let edges = r.items::<(u16, u16, f32)>(count)?;
         site.spread.rebuild(nodes, || {
-            Items::<(u16, u16, f32)>::new(edges, count).map(|(from, to, coupling)| SpreadEdge {
+            edges.clone().map(|(from, to, coupling)| SpreadEdge {
                 from: NodeId(from),
                 to: NodeId(to),
                 coupling,
@@ -411,6 +425,7 @@ impl Mission {
 
 /// `count` postcard values of type `T` read off the front of `bytes` (which
 /// were checked to decode before).
+#[derive(Clone)]
 struct Items<'a, T> {
     rest: &'a [u8],
     left: usize,

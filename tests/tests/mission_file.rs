@@ -4,11 +4,12 @@
 //! same bytes, and damaged files get typed errors.
 
 use runtime::decision::{Cost, Options, Runtime};
-use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs};
+use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
 use runtime::message::VehicleInput;
 use runtime::mission::{Mission, MissionError};
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
+use sim_host::policy::onboard::append_frame;
 use sim_host::record::record;
 
 fn recorded(site: &str, seed: u64) -> sim_host::record::Recorded {
@@ -58,20 +59,20 @@ fn replay(rec: &sim_host::record::Recorded, v: usize) -> Vec<u8> {
     let mut rt = Runtime::new(&mission, GruWeights::embedded().unwrap(), options);
     let mut inbox = Receiver::new(FrameKind::Input, v as u8);
     let mut scratch = vec![0u8; MAX_FRAME];
-    let mut out = vec![0u8; MAX_ENCODED];
     let mut stream = Vec::new();
     for frame in rec.vehicles[v].inputs.split_inclusive(|b| *b == 0) {
         let (input, _) = inbox
             .receive_cobs::<VehicleInput>(frame, &mut scratch)
             .unwrap();
         let output = rt.step(&input);
-        let header = Header {
-            kind: FrameKind::Output,
-            vehicle: v as u8,
-            seq: u32::from(input.t),
-        };
-        let n = encode_cobs(header, &output, &mut scratch, &mut out).unwrap();
-        stream.extend_from_slice(&out[..n]);
+        append_frame(
+            FrameKind::Output,
+            v,
+            u32::from(input.t),
+            &output,
+            &mut stream,
+        )
+        .unwrap();
     }
     stream
 }
