@@ -10,8 +10,6 @@
 //! `-serial`), for a live peer such as `sim-host hil --serial`; it then runs
 //! until QEMU is stopped.
 
-use core::cell::Cell;
-
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln, nr, syscall};
@@ -232,18 +230,24 @@ impl serial::Write<u8> for Link {
 /// SysTick as a 32-bit tick counter (25 MHz; the 24-bit hardware counter's
 /// wraps are counted, so it must be read at least every 0.67 s).
 struct SysTickClock {
-    last: Cell<u32>,
-    high: Cell<u32>,
+    last: u32,
+    high: u32,
+}
+
+impl SysTickClock {
+    const fn new() -> Self {
+        Self { last: 0, high: 0 }
+    }
 }
 
 impl Clock for SysTickClock {
     fn now(&mut self) -> u32 {
         let elapsed = 0x00FF_FFFF - cortex_m::peripheral::SYST::get_current();
-        if elapsed < self.last.get() {
-            self.high.set(self.high.get().wrapping_add(1 << 24));
+        if elapsed < self.last {
+            self.high = self.high.wrapping_add(1 << 24);
         }
-        self.last.set(elapsed);
-        self.high.get().wrapping_add(elapsed)
+        self.last = elapsed;
+        self.high.wrapping_add(elapsed)
     }
 }
 
@@ -407,10 +411,6 @@ fn boot() -> &'static mut Board {
             pending: 0,
         })
     };
-    let clock = || SysTickClock {
-        last: Cell::new(0),
-        high: Cell::new(0),
-    };
     let options = Options {
         vehicle,
         use_prediction: true,
@@ -425,7 +425,7 @@ fn boot() -> &'static mut Board {
         weights,
         options,
         settings,
-        (link, Led0, clock(), SpinDelay(clock())),
+        (link, Led0, SysTickClock::new(), SpinDelay(SysTickClock::new())),
         // SAFETY: `boot` runs once; nothing else refers to BUFFERS.
         unsafe { &mut *buffers },
     )) else {
@@ -438,10 +438,7 @@ fn boot() -> &'static mut Board {
 fn main() -> ! {
     let controller = boot();
     // Calibration: `delay(n)` runs 2 (n + 1) instructions (`subs`, `bne`).
-    let mut clock = SysTickClock {
-        last: Cell::new(0),
-        high: Cell::new(0),
-    };
+    let mut clock = SysTickClock::new();
     let before = clock.now();
     cortex_m::asm::delay(499_999);
     let per_million = clock.now().wrapping_sub(before);
