@@ -2,7 +2,9 @@
 //! actor scores for each.
 //!
 //! The paper's action directs a vehicle to a valid node: a pending primary
-//! assignment (serve) or an incident node (rescue, or salvage of its assets).
+//! assignment (serve) or an incident node (rescue, or salvage of its assets),
+//! and, with a prediction, a node of T_{t+1} that is still normal (guard: be
+//! there before the incident arrives, Sec. V-B).
 //! One set of actor weights serves every site because the actor scores each
 //! candidate from its own features with shared weights; at most
 //! [`MAX_CANDIDATES`] candidates are scored, the nearest ones.
@@ -19,7 +21,7 @@
 //! | 7 | value: the assignment's (serve) or the node's pending assignments' (rescue, salvage), min(1, v / assets_scale) |
 //! | 8 | predicted probability of an incident at the node at t+1 (0 without prediction) |
 //! | 9 | predicted spread: min(1, sum over G' out-neighbours of p_j w_j / assets_scale) (0 without prediction) |
-//! | 10 | 1 if a teammate's predicted set T_{t+1} holds the node (0 without prediction) |
+//! | 10 | kind: guard (one-hot with 0, 1, 2) |
 //! | 11 | teammates heading for the node, / 2, clamped to 1 |
 //! | 12 | 1 if it is the vehicle's current decision |
 //! | 13 | share of the episode left, (t_max - t) / t_max |
@@ -63,8 +65,9 @@ pub struct Context<'a> {
     pub routes: &'a Routes,
     /// Predicted probability per node (ignored without prediction).
     pub predicted: &'a [f32],
-    /// Union of the teammates' predicted sets.
-    pub team_predicted: &'a NodeSet,
+    /// T_{t+1}: the union of this vehicle's and its teammates' predicted
+    /// sets (guard candidates come from it when prediction is used).
+    pub predicted_set: &'a NodeSet,
     /// This vehicle's id.
     pub vehicle: u8,
     /// Teammates' next decisions, indexed by vehicle id (own slot `None`).
@@ -103,13 +106,8 @@ impl Context<'_> {
         let Some(node) = self.node(action.target) else {
             return false;
         };
-        match action.kind {
-            ActionKind::Serve => {
-                node.state != NodeState::Scrapped && self.open_assignment(action.target).is_some()
-            }
-            ActionKind::Rescue => node.state == NodeState::Incident,
-            ActionKind::Salvage => node.state != NodeState::Scrapped && node.assets > 0,
-        }
+        let open = action.kind == ActionKind::Serve && self.open_assignment(action.target).is_some();
+        action.kind.allows(node, open)
     }
 
     /// Per node: the earliest open assignment (deadline, value) and the
@@ -177,10 +175,13 @@ impl Context<'_> {
             }
             ActionKind::Salvage => {
                 let lasts = f32::from(params.steps_to_destruction(node.severity));
-                (lasts - d, pending as f32, f32::from(2 * mission.load_steps))
+                let work = 2.0 * f32::from(mission.load_steps);
+                (lasts - d, pending as f32, work)
             }
+            // A guard has no deadline: the sooner it is there the better.
+            ActionKind::Guard => (-d, pending as f32, 0.0),
         };
-        let (p, spread, team) = if self.use_prediction {
+        let (p, spread) = if self.use_prediction {
             let p = self
                 .predicted
                 .get(action.target.index())
@@ -196,17 +197,9 @@ impl Context<'_> {
                     self.predicted.get(to.index()).copied().unwrap_or(0.0) * w / scale
                 })
                 .sum();
-            (
-                p,
-                spread.min(1.0),
-                if self.team_predicted.contains(action.target) {
-                    1.0
-                } else {
-                    0.0
-                },
-            )
+            (p, spread.min(1.0))
         } else {
-            (0.0, 0.0, 0.0)
+            (0.0, 0.0)
         };
         let heading = self
             .teammates
@@ -227,7 +220,7 @@ impl Context<'_> {
             (value / scale).min(1.0),
             p,
             spread,
-            team,
+            kind(ActionKind::Guard),
             (heading as f32 / 2.0).min(1.0),
             if self.current == Some(action) {
                 1.0
@@ -241,11 +234,12 @@ impl Context<'_> {
     }
 
     /// The valid candidates, nearest first (ties: serve, rescue, salvage,
-    /// then node id), at most [`MAX_CANDIDATES`]. An assignment a teammate of
-    /// lower id heads for is left out (vehicles decide in id order, so two
-    /// never keep swapping one task); incidents stay (n vehicles rescue in
-    /// CT / n). Salvage is offered where one vehicle could not put the
-    /// incident out before the node is destroyed.
+    /// guard, then node id), at most [`MAX_CANDIDATES`]. An assignment or a
+    /// guard a teammate of lower id heads for is left out (vehicles decide in
+    /// id order, so two never keep swapping one task); incidents stay (n
+    /// vehicles rescue in CT / n). Salvage is offered where one vehicle could
+    /// not put the incident out before the node is destroyed. Guard is
+    /// offered only with prediction, at the normal nodes of T_{t+1}.
     ///
     /// Cost: one pass over the nodes, one over the assignments per node with
     /// an open assignment, and an insertion into a list of at most
@@ -310,6 +304,14 @@ impl Context<'_> {
             let has_open = tables.open.get(i).copied().flatten().is_some();
             if node.state != NodeState::Scrapped && has_open && !taken(&serve) {
                 offer(serve, distance);
+            }
+            let guard = Action {
+                target: id,
+                kind: ActionKind::Guard,
+            };
+            let predicted = self.use_prediction && self.predicted_set.contains(id);
+            if predicted && node.state == NodeState::Normal && !taken(&guard) {
+                offer(guard, distance);
             }
         }
         let mut out = Vec::new();

@@ -260,10 +260,10 @@ impl<M: Borrow<Mission>> Runtime<M> {
             input.position.travelled,
         );
         let team = teammates(input, self.options.vehicle);
-        let team_predicted = input
+        let predicted_set = input
             .teammates
             .iter()
-            .fold(NodeSet::default(), |acc, m| acc.union(&m.predicted));
+            .fold(predicted, |acc, m| acc.union(&m.predicted));
         let context = Context {
             mission: self.mission(),
             view: self.view.get(..n).unwrap_or(&[]),
@@ -271,7 +271,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             t: input.t,
             routes: &routes,
             predicted: self.predicted.get(..n).unwrap_or(&[]),
-            team_predicted: &team_predicted,
+            predicted_set: &predicted_set,
             vehicle: self.options.vehicle,
             teammates: &team,
             current: input.position.current,
@@ -408,7 +408,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             t: input.t,
             routes: &routes,
             predicted: &[],
-            team_predicted: &NodeSet::default(),
+            predicted_set: &NodeSet::default(),
             vehicle: self.options.vehicle,
             teammates: &team,
             current: p.current,

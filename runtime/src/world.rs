@@ -618,6 +618,31 @@ pub enum ActionKind {
     Rescue,
     /// Carry the node's assets to a safe node (U_I, salvage, Def. 5).
     Salvage,
+    /// Go to a node that is predicted to catch fire (in T_{t+1}) and still
+    /// normal, and stay there: an ignition at a guarded node is put out in
+    /// the step it starts (the paper's pre-emptive action, Sec. V-B).
+    Guard,
+}
+
+impl ActionKind {
+    /// Whether the kind is incident work (U_I): rescue, salvage or guard.
+    pub const fn is_incident_work(self) -> bool {
+        !matches!(self, Self::Serve)
+    }
+
+    /// Whether an action of this kind may target `node` as the team sees it
+    /// (the valid nodes of Sec. V-C, one rule for the simulator and the
+    /// runtime): serve needs an open assignment there (`open`) and a node
+    /// that is not scrapped; rescue a node on incident; salvage a node with
+    /// assets that is not scrapped; guard a normal node.
+    pub fn allows(self, node: &Node, open: bool) -> bool {
+        match self {
+            Self::Serve => node.state != NodeState::Scrapped && open,
+            Self::Rescue => node.state == NodeState::Incident,
+            Self::Salvage => node.state != NodeState::Scrapped && node.assets > 0,
+            Self::Guard => node.state == NodeState::Normal,
+        }
+    }
 }
 
 /// A decision: which node to go to and what to do there.

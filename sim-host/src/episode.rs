@@ -18,6 +18,7 @@ use runtime::world::{
     VehicleState,
 };
 
+use crate::draws::IgnitionDraws;
 use crate::scenario::Scenario;
 
 /// What happened, for traces and for the determinism tests.
@@ -35,6 +36,13 @@ pub enum EventKind {
         node: u16,
         /// The vehicle.
         vehicle: u8,
+    },
+    /// An ignition at a guarded node was put out in the step it started.
+    Caught {
+        /// The node.
+        node: u16,
+        /// Vehicles guarding it.
+        guards: u8,
     },
     /// A rescue brought an incident below m.
     Extinguished {
@@ -200,21 +208,16 @@ impl Observation<'_> {
         p
     }
 
-    /// Whether `action` is valid for a vehicle now (the paper's valid nodes:
-    /// a pending assignment, or an incident node; salvage of a node with
-    /// assets that is on incident or exposed to one).
+    /// Whether `action` is valid for a vehicle now (the paper's valid nodes,
+    /// [`ActionKind::allows`]: a pending assignment, an incident node,
+    /// salvage of a node with assets, guard of a normal node).
     pub fn is_valid(&self, action: &Action) -> bool {
         let Some(node) = self.view.get(action.target.index()) else {
             return false;
         };
-        match action.kind {
-            ActionKind::Serve => {
-                node.state != NodeState::Scrapped
-                    && self.open().any(|(_, a)| a.node == action.target)
-            }
-            ActionKind::Rescue => node.state == NodeState::Incident,
-            ActionKind::Salvage => node.state != NodeState::Scrapped && node.assets > 0,
-        }
+        let open = action.kind == ActionKind::Serve
+            && self.open().any(|(_, a)| a.node == action.target);
+        action.kind.allows(node, open)
     }
 }
 
@@ -231,21 +234,26 @@ pub struct Episode<'s> {
     nodes: Vec<Node>,
     view: Vec<Node>,
     last_seen: Vec<u16>,
+    seen_now: Vec<u16>,
     assignments: Vec<Assignment>,
     status: Vec<AssignmentStatus>,
     vehicles: Vec<VehicleState>,
     cargo: Vec<Option<Cargo>>,
-    rng: ChaCha8Rng,
+    draws: IgnitionDraws,
     tally: Tally,
     trace: Option<Vec<Event>>,
     ignition: Vec<f32>,
+    drawn: Vec<f32>,
     rescuers: Vec<u16>,
+    guards: Vec<u8>,
     mean_value: f64,
 }
 
 impl<'s> Episode<'s> {
     /// A new episode with `agents` vehicles and `incidents` initial incidents,
-    /// all randomness drawn from `seed` (the same seed gives the same episode).
+    /// all randomness drawn from `seed` (the same seed gives the same episode;
+    /// the initial incidents and the ignition draws u(seed, t, node) do not
+    /// depend on the policy, [`crate::draws`]).
     /// With `record` set, every event is kept in a trace.
     pub fn new(
         scenario: &'s Scenario,
@@ -293,11 +301,12 @@ impl<'s> Episode<'s> {
             nodes,
             view,
             last_seen: vec![u16::MAX; n],
+            seen_now: vec![0; n],
             assignments,
             status,
             cargo: vec![None; agents],
             vehicles,
-            rng,
+            draws: IgnitionDraws::new(seed),
             tally: Tally {
                 completed_by: vec![0; agents],
                 value_by: vec![0; agents],
@@ -306,7 +315,9 @@ impl<'s> Episode<'s> {
             },
             trace,
             ignition: vec![0.0; n],
+            drawn: vec![0.0; n],
             rescuers: vec![0; n],
+            guards: vec![0; n],
             mean_value,
         }
     }
@@ -352,6 +363,13 @@ impl<'s> Episode<'s> {
         self.trace.as_deref()
     }
 
+    /// The ignition draw u(seed, t, node) of every node in the last step run
+    /// (all 0 before the first step): a node ignited when it was normal and
+    /// its draw fell below its P_j.
+    pub fn last_draws(&self) -> &[f32] {
+        &self.drawn
+    }
+
     /// Mean value of an assignment of the sequence (the reward's unit w-bar).
     pub fn mean_value(&self) -> f64 {
         self.mean_value
@@ -368,11 +386,10 @@ impl<'s> Episode<'s> {
     /// Phase 1: vehicles perceive, and the shared view is updated. Call before
     /// [`Episode::observation`]; [`Episode::step`] does both.
     pub fn perceive(&mut self) {
-        let radius = self.scenario.perception_radius;
         for (v, vehicle) in self.vehicles.iter().enumerate() {
             let here = vehicle.cell(&self.scenario.site);
             for (i, node) in self.nodes.iter().enumerate() {
-                if here.manhattan(node.cell) > radius {
+                if !self.scenario.perceives(here, node) {
                     continue;
                 }
                 let known = &mut self.view[i];
@@ -409,11 +426,27 @@ impl<'s> Episode<'s> {
         }
     }
 
+    /// The true state as an observation, for a full-information reference
+    /// only ([`crate::policy::Policy::full_information`]): every node as it
+    /// is, seen now. Never given to a team-view policy.
+    pub fn full_information(&self) -> Observation<'_> {
+        Observation {
+            view: &self.nodes,
+            last_seen: &self.seen_now,
+            ..self.observation()
+        }
+    }
+
     /// Runs one step with the decisions of `policy`.
     pub fn step(&mut self, policy: &mut dyn crate::policy::Policy) {
         self.perceive();
         let mut actions: Vec<Option<Action>> = self.vehicles.iter().map(|v| v.action).collect();
-        policy.decide(&self.observation(), &mut actions);
+        if policy.full_information() {
+            self.seen_now.iter_mut().for_each(|s| *s = self.t);
+            policy.decide(&self.full_information(), &mut actions);
+        } else {
+            policy.decide(&self.observation(), &mut actions);
+        }
         self.apply(&actions);
     }
 
@@ -423,6 +456,7 @@ impl<'s> Episode<'s> {
     pub fn apply(&mut self, actions: &[Option<Action>]) {
         self.set_actions(actions);
         self.rescuers.iter_mut().for_each(|r| *r = 0);
+        self.guards.iter_mut().for_each(|g| *g = 0);
         for v in 0..self.vehicles.len() {
             self.move_or_work(v);
         }
@@ -502,6 +536,14 @@ impl<'s> Episode<'s> {
                 }
             }
             ActionKind::Salvage => self.salvage(v, action.target),
+            ActionKind::Guard => {
+                if self.nodes[action.target.index()].state == NodeState::Normal {
+                    self.guards[action.target.index()] += 1;
+                    self.tally.switched[v] = true;
+                } else {
+                    self.vehicles[v].action = None;
+                }
+            }
         }
     }
 
@@ -675,17 +717,24 @@ impl<'s> Episode<'s> {
             }
         }
         // Spread: each normal node ignites with its superposed probability P_j,
-        // drawn in node order so the same seed gives the same episode.
+        // against its draw u(seed, t, j); at a guarded node it is put out at once.
+        self.draws.fill(self.t, &mut self.drawn);
         for j in 0..self.nodes.len() {
             let p = self.ignition[j];
-            if p <= 0.0 || self.nodes[j].state != NodeState::Normal {
+            if p <= 0.0 || self.nodes[j].state != NodeState::Normal || self.drawn[j] >= p {
                 continue;
             }
-            if uniform_unit(&mut self.rng) < p {
-                self.nodes[j].state = NodeState::Incident;
-                self.nodes[j].severity = params.initial_severity;
-                self.event(EventKind::Ignited { node: j as u16 });
+            if self.guards[j] > 0 {
+                let guards = self.guards[j];
+                self.event(EventKind::Caught {
+                    node: j as u16,
+                    guards,
+                });
+                continue;
             }
+            self.nodes[j].state = NodeState::Incident;
+            self.nodes[j].severity = params.initial_severity;
+            self.event(EventKind::Ignited { node: j as u16 });
         }
     }
 
@@ -743,7 +792,3 @@ fn uniform_below(rng: &mut ChaCha8Rng, n: usize) -> usize {
     }
 }
 
-/// A uniform `f32` in `[0, 1)` from the top 24 bits of one draw.
-fn uniform_unit(rng: &mut ChaCha8Rng) -> f32 {
-    (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-}

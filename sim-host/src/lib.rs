@@ -8,6 +8,7 @@
 
 pub mod builtin;
 pub mod calibrate;
+pub mod draws;
 pub mod episode;
 pub mod hil;
 pub mod metrics;

@@ -39,6 +39,10 @@ enum Command {
         /// Half-open seed range A..B (seeds A to B-1).
         #[arg(long, default_value = "0..50", value_parser = parse_seeds)]
         seeds: Range<u64>,
+        /// Also give, per metric, each policy's mean paired difference
+        /// against this one on the same seeds, with its 95% CI.
+        #[arg(long)]
+        paired_with: Option<String>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -237,6 +241,7 @@ fn main() -> ExitCode {
         },
         policy: Vec::new(),
         seeds: 0..50,
+        paired_with: Some("assignment".to_string()),
         json: false,
     });
     match execute(command) {
@@ -345,55 +350,89 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
     Ok(())
 }
 
+/// `sim-host run`: every policy on every seed, the table (or JSON), and the
+/// paired differences against `paired_with` when given.
+fn run(
+    team: Team,
+    policies: Vec<String>,
+    seeds: Range<u64>,
+    paired_with: Option<String>,
+    json: bool,
+) -> Result<(), Failure> {
+    let (scenario, agents, incidents) = team.resolve()?;
+    let mut policies: Vec<String> = if policies.is_empty() {
+        policy::host_policies()
+            .into_iter()
+            .map(str::to_string)
+            .collect()
+    } else {
+        policies
+    };
+    if let Some(reference) = &paired_with
+        && !policies.contains(reference)
+    {
+        policies.push(reference.clone());
+    }
+    for name in &policies {
+        policy::by_name(name).map_err(bad_input)?;
+    }
+    let total = (seeds.end - seeds.start).saturating_mul(policies.len() as u64);
+    let progress = Progress::new(total, "running", true);
+    let mut runs = Vec::new();
+    for name in &policies {
+        progress.label(name);
+        let episodes = run_seeds(&scenario, agents, incidents, name, seeds.clone(), &progress)
+            .map_err(bad_input)?;
+        runs.push((name.clone(), episodes));
+    }
+    progress.finish();
+    let reference = paired_with.and_then(|r| runs.iter().find(|(n, _)| *n == r).cloned());
+    let summaries: Vec<Summary> = runs
+        .iter()
+        .map(|(name, episodes)| {
+            let mut s = Summary::of(
+                &scenario.name,
+                scenario.metrics,
+                agents,
+                incidents,
+                name,
+                episodes,
+            );
+            if let Some((against, reference)) = &reference {
+                s.pair_with(episodes, against, reference);
+            }
+            s
+        })
+        .collect();
+    if json {
+        println!("{}", report::json(&summaries));
+        return Ok(());
+    }
+    print!("{}", report::table(&summaries));
+    println!("seeds {}..{}", seeds.start, seeds.end);
+    let paired = report::paired_lines(&summaries);
+    if !paired.is_empty() {
+        println!("paired differences on the same seeds (mean [95% CI]):");
+        print!("{paired}");
+    }
+    let runtime_used = policies
+        .iter()
+        .any(|p| policy::entry(p).is_some_and(|e| e.kind == policy::PolicyKind::Runtime));
+    if runtime_used {
+        println!("{}", policy::onboard::provenance_line());
+    }
+    Ok(())
+}
+
 fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Run {
             team,
-            policy: policies,
+            policy,
             seeds,
+            paired_with,
             json,
-        } => {
-            let (scenario, agents, incidents) = team.resolve()?;
-            let policies: Vec<String> = if policies.is_empty() {
-                policy::POLICY_NAMES.iter().map(|s| s.to_string()).collect()
-            } else {
-                policies
-            };
-            for name in &policies {
-                policy::by_name(name).map_err(bad_input)?;
-            }
-            let total = (seeds.end - seeds.start) * policies.len() as u64;
-            let progress = Progress::new(total, "running", true);
-            let mut summaries = Vec::new();
-            for name in &policies {
-                progress.label(name);
-                let episodes =
-                    run_seeds(&scenario, agents, incidents, name, seeds.clone(), &progress)
-                        .map_err(bad_input)?;
-                summaries.push(Summary::of(
-                    &scenario.name,
-                    scenario.metrics,
-                    agents,
-                    incidents,
-                    name,
-                    &episodes,
-                ));
-            }
-            progress.finish();
-            if json {
-                println!("{}", report::json(&summaries));
-            } else {
-                print!("{}", report::table(&summaries));
-                println!("seeds {}..{}", seeds.start, seeds.end);
-                if policies
-                    .iter()
-                    .any(|p| policy::RUNTIME_POLICY_NAMES.contains(&p.as_str()))
-                {
-                    println!("{}", policy::onboard::provenance_line());
-                }
-            }
-            Ok(())
-        }
+        } => run(team, policy, seeds, paired_with, json),
         Command::Scenarios => {
             for (name, text) in builtin::BUILTIN {
                 let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))

@@ -41,7 +41,12 @@ pub struct EpisodeMetrics {
     pub assets_lost: u64,
     /// Decisions the simulator rejected as invalid.
     pub rejected_actions: u32,
+    /// The episode's summed reward parts W_succ, W_is, W_r ([`REWARD_PARTS`]).
+    pub reward_parts: [f64; 3],
 }
+
+/// Names of the reward's parts, in `reward_parts` order (Eq. reward).
+pub const REWARD_PARTS: [&str; 3] = ["W_succ", "W_is", "W_r"];
 
 impl EpisodeMetrics {
     /// Metrics of a finished (or stopped) episode.
@@ -90,6 +95,7 @@ impl EpisodeMetrics {
             assignments: assignments.len() as u32,
             assets_lost: tally.assets_lost,
             rejected_actions: tally.rejected_actions,
+            reward_parts: tally.reward_parts,
         }
     }
 
@@ -153,6 +159,24 @@ pub struct Summary {
     /// Each metric's estimate, in [`metric_names`] order.
     #[serde(serialize_with = "serialize_metrics")]
     pub metrics: Vec<(&'static str, Estimate)>,
+    /// The reward's parts W_succ, W_is, W_r.
+    #[serde(serialize_with = "serialize_metrics")]
+    pub reward_parts: Vec<(&'static str, Estimate)>,
+    /// The paired difference against another policy on the same seeds,
+    /// when asked for ([`Summary::pair_with`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub paired: Option<Paired>,
+}
+
+/// Per metric, the mean paired difference (this policy minus `against`,
+/// seed by seed) and its 95% CI.
+#[derive(Clone, Debug, Serialize)]
+pub struct Paired {
+    /// The policy compared against.
+    pub against: String,
+    /// Each metric's paired difference.
+    #[serde(serialize_with = "serialize_metrics")]
+    pub metrics: Vec<(&'static str, Estimate)>,
 }
 
 fn serialize_metrics<S: serde::Serializer>(
@@ -184,6 +208,14 @@ impl Summary {
                 (*name, Estimate::of(&samples))
             })
             .collect();
+        let reward_parts = REWARD_PARTS
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let samples: Vec<f64> = episodes.iter().map(|e| e.reward_parts[i]).collect();
+                (*name, Estimate::of(&samples))
+            })
+            .collect();
         Self {
             scenario: scenario.to_string(),
             agents,
@@ -191,7 +223,38 @@ impl Summary {
             policy: policy.to_string(),
             episodes: episodes.len(),
             metrics,
+            reward_parts,
+            paired: None,
         }
+    }
+
+    /// Adds the paired difference of `episodes` against `reference`, run on
+    /// the same seeds (episodes are matched by seed; a seed missing from
+    /// either side is left out).
+    pub fn pair_with(
+        &mut self,
+        episodes: &[EpisodeMetrics],
+        against: &str,
+        reference: &[EpisodeMetrics],
+    ) {
+        let metrics = self
+            .metrics
+            .iter()
+            .map(|(name, _)| {
+                let diffs: Vec<f64> = episodes
+                    .iter()
+                    .filter_map(|e| {
+                        let r = reference.iter().find(|r| r.seed == e.seed)?;
+                        Some(e.get(name)? - r.get(name)?)
+                    })
+                    .collect();
+                (*name, Estimate::of(&diffs))
+            })
+            .collect();
+        self.paired = Some(Paired {
+            against: against.to_string(),
+            metrics,
+        });
     }
 
     /// The estimate of metric `name`.

@@ -2,7 +2,7 @@
 //! nodes coloured by state, the spread edges of burning nodes, pending
 //! assignments and the vehicles' paths since the previous frame.
 
-use runtime::world::{AssignmentStatus, Cell, NodeState};
+use runtime::world::{ActionKind, AssignmentStatus, Cell, NodeState};
 use svg::Document;
 use svg::node::element::{Circle, Group, Line, Polyline, Rectangle, Text, Title};
 
@@ -17,6 +17,8 @@ struct Frame {
     states: Vec<(NodeState, f32)>,
     pending: Vec<bool>,
     vehicles: Vec<Cell>,
+    /// Per vehicle: whether it is guarding (at the normal node it guards).
+    guarding: Vec<bool>,
 }
 
 /// Vehicle colours (up to eight vehicles).
@@ -79,6 +81,15 @@ fn snapshot(episode: &Episode<'_>) -> Frame {
             .collect(),
         pending,
         vehicles: episode.vehicle_cells(),
+        guarding: episode
+            .vehicles()
+            .iter()
+            .map(|v| {
+                v.heading.is_none()
+                    && v.action
+                        .is_some_and(|a| a.kind == ActionKind::Guard && a.target == v.at)
+            })
+            .collect(),
     }
 }
 
@@ -283,6 +294,20 @@ fn draw(
                     .set("stroke-width", 1)
                     .add(Title::new(format!("vehicle {v}"))),
             );
+            if frame.guarding[v] {
+                // A guarding vehicle: a ring around its square.
+                g = g.add(
+                    Circle::new()
+                        .set("cx", x)
+                        .set("cy", y)
+                        .set("r", cell_px * 0.75)
+                        .set("fill", "none")
+                        .set("stroke", colour)
+                        .set("stroke-width", 2)
+                        .set("stroke-dasharray", "3,2")
+                        .add(Title::new(format!("vehicle {v} guarding"))),
+                );
+            }
         }
         let burning = frame
             .states
@@ -335,7 +360,7 @@ fn draw(
     }
     legend = legend.add(
         Text::new(
-            "squares: vehicles, coloured lines: their paths since the previous frame; red lines: spread edges of burning nodes",
+            "squares: vehicles (dashed ring: guarding a predicted node), coloured lines: their paths since the previous frame; red lines: spread edges of burning nodes",
         )
         .set("x", gap)
         .set("y", ly + 20.0),

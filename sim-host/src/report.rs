@@ -29,7 +29,7 @@ fn rows(summaries: &[Summary]) -> Option<Vec<Vec<String>>> {
     header.extend(names.iter().map(|n| n.to_string()));
     rows.push(header);
     for s in summaries {
-        let mut row = vec![s.policy.clone(), s.episodes.to_string()];
+        let mut row = vec![crate::policy::label(&s.policy), s.episodes.to_string()];
         row.extend(s.metrics.iter().map(|(n, e)| cell(n, e.mean, e.ci95)));
         rows.push(row);
     }
@@ -82,6 +82,40 @@ pub fn table(summaries: &[Summary]) -> String {
                 "-".repeat(widths.iter().sum::<usize>() + 2 * (widths.len() - 1))
             );
         }
+    }
+    out
+}
+
+/// The paired differences of the summaries that have them, one line each:
+/// `policy - reference: metric +mean [low, high], ...` (95% CI).
+pub fn paired_lines(summaries: &[Summary]) -> String {
+    let mut out = String::new();
+    for s in summaries {
+        let Some(paired) = &s.paired else { continue };
+        if paired.against == s.policy {
+            continue;
+        }
+        let cells: Vec<String> = paired
+            .metrics
+            .iter()
+            .map(|(name, e)| {
+                let scale = if is_rate(name) { 100.0 } else { 1.0 };
+                let unit = if is_rate(name) { " pp" } else { "" };
+                format!(
+                    "{name} {:+.1}{unit} [{:+.1}, {:+.1}]",
+                    e.mean * scale,
+                    (e.mean - e.ci95) * scale,
+                    (e.mean + e.ci95) * scale
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            out,
+            "{} - {}: {}",
+            s.policy,
+            paired.against,
+            cells.join(", ")
+        );
     }
     out
 }

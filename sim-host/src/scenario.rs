@@ -10,8 +10,8 @@ use std::path::Path;
 
 use runtime::spread::IncidentParams;
 use runtime::world::{
-    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_GRID_SIDE, Node, NodeId, OperationEdge,
-    Site, SpreadEdge,
+    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_GRID_SIDE, Node, NodeId, NodeState,
+    OperationEdge, Site, SpreadEdge,
 };
 use serde::Deserialize;
 use toml::Spanned;
@@ -103,6 +103,10 @@ pub struct Scenario {
     pub steps: u16,
     /// A vehicle perceives every node within this Manhattan radius (cells).
     pub perception_radius: u16,
+    /// Detection of incidents from further away as they grow (smoke): an
+    /// incident of severity f is seen from `perception_radius + smoke_radius
+    /// * f / tau` cells. 0 sees incidents only within the perception radius.
+    pub smoke_radius: f32,
     /// The primary assignment sequence rule.
     pub assignments: AssignmentPlan,
     /// Steps of work at a node to finish a primary assignment (Delta t).
@@ -167,6 +171,20 @@ impl Scenario {
     fn task_value(&self, node: NodeId) -> u32 {
         self.site.node(node).map_or(0, |n| n.assets)
     }
+
+    /// Whether a vehicle on cell `here` perceives `node` (its true state):
+    /// every node within the perception radius, and an incident also from
+    /// as far as its smoke is seen (`docs/MODEL.md`, Perception).
+    pub fn perceives(&self, here: Cell, node: &Node) -> bool {
+        let d = here.manhattan(node.cell);
+        if d <= self.perception_radius {
+            return true;
+        }
+        node.state == NodeState::Incident
+            && f32::from(d)
+                <= f32::from(self.perception_radius)
+                    + self.smoke_radius * node.severity / self.incident.tau
+    }
 }
 
 /// A problem with a scenario file, located in it.
@@ -209,6 +227,8 @@ struct ScenarioFile {
     grid: GridSpec,
     steps: Spanned<u16>,
     perception_radius: u16,
+    #[serde(default)]
+    smoke_radius: Option<Spanned<f32>>,
     metrics: MetricsSpec,
     defaults: TeamSpec,
     #[serde(rename = "category")]
@@ -963,6 +983,19 @@ impl Builder<'_> {
             (None, _) => 1,
         };
 
+        let smoke_radius = match &raw.smoke_radius {
+            None => 0.0,
+            Some(r) if r.get_ref().is_finite() && (0.0..=1000.0).contains(r.get_ref()) => {
+                *r.get_ref()
+            }
+            Some(r) => {
+                return Err(self.error(
+                    Some(r.span()),
+                    "smoke_radius",
+                    "must be a number in [0, 1000] (cells at severity tau)",
+                ));
+            }
+        };
         let defaults = (raw.defaults.agents, raw.defaults.incidents);
         let scenario = Scenario {
             name: raw.name,
@@ -973,6 +1006,7 @@ impl Builder<'_> {
             paths,
             steps: *raw.steps.get_ref(),
             perception_radius: raw.perception_radius,
+            smoke_radius,
             assignments,
             service_steps,
             start_nodes,

@@ -2,7 +2,7 @@
 
 use sim_host::builtin::resolve;
 use sim_host::metrics::Summary;
-use sim_host::policy::{POLICY_NAMES, by_name};
+use sim_host::policy::{by_name, host_policies};
 use sim_host::report;
 use sim_host::run::{Progress, run_episode, run_seeds};
 
@@ -11,7 +11,7 @@ fn same_seed_same_trace_and_metrics() {
     for site in ["storage", "factory", "airport"] {
         let scenario = resolve(site).unwrap();
         let (agents, incidents) = scenario.default_team;
-        for name in POLICY_NAMES {
+        for name in host_policies() {
             let run = |seed| {
                 let mut policy = by_name(name).unwrap();
                 run_episode(&scenario, agents, incidents, policy.as_mut(), seed, true)
@@ -40,8 +40,8 @@ fn same_seed_same_trace_and_metrics() {
 fn same_seeds_same_json() {
     let scenario = resolve("factory").unwrap();
     let json = || {
-        let summaries: Vec<Summary> = POLICY_NAMES
-            .iter()
+        let summaries: Vec<Summary> = host_policies()
+            .into_iter()
             .map(|name| {
                 let episodes = run_seeds(&scenario, 3, 6, name, 0..8, &Progress::silent()).unwrap();
                 Summary::of(&scenario.name, scenario.metrics, 3, 6, name, &episodes)
@@ -52,5 +52,5 @@ fn same_seeds_same_json() {
     let first = json();
     assert_eq!(first, json());
     let parsed: serde_json::Value = serde_json::from_str(&first).unwrap();
-    assert_eq!(parsed.as_array().map(Vec::len), Some(3));
+    assert_eq!(parsed.as_array().map(Vec::len), Some(host_policies().len()));
 }

@@ -6,7 +6,7 @@ use runtime::spread::ignition_probabilities;
 use runtime::world::{AssignmentStatus, NodeState};
 use sim_host::builtin::resolve;
 use sim_host::metrics::EpisodeMetrics;
-use sim_host::policy::{POLICY_NAMES, by_name};
+use sim_host::policy::{by_name, host_policies};
 use sim_host::{Episode, EventKind, Scenario};
 
 const SITES: [&str; 3] = ["storage", "factory", "airport"];
@@ -61,6 +61,23 @@ fn check_episode(
             match event.kind {
                 EventKind::Ignited { node } => {
                     assert!(!scrapped[usize::from(node)], "scrapped node {node} ignited")
+                }
+                // A caught ignition is at a normal node a vehicle guards.
+                EventKind::Caught { node, guards } => {
+                    let id = runtime::world::NodeId(node);
+                    let guarding = episode
+                        .vehicles()
+                        .iter()
+                        .filter(|v| {
+                            v.at == id
+                                && v.heading.is_none()
+                                && v.action.is_some_and(|a| {
+                                    a.target == id && a.kind == runtime::world::ActionKind::Guard
+                                })
+                        })
+                        .count();
+                    assert!(guards >= 1 && guarding >= 1, "node {node} caught unguarded");
+                    assert_eq!(episode.nodes()[usize::from(node)].state, NodeState::Normal);
                 }
                 EventKind::Completed { assignment, .. } => {
                     let node = assignments[usize::from(assignment)].node;
@@ -142,17 +159,17 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
-    fn invariants_hold(site in 0usize..3, policy in 0usize..3, team in 1usize..=4, seed in any::<u64>()) {
+    fn invariants_hold(site in 0usize..3, policy in prop::sample::select(host_policies()), team in 1usize..=4, seed in any::<u64>()) {
         let scenario = &scenarios()[site];
         // Storage episodes are long: a prefix of them keeps the test quick.
         let limit = if site == 0 { 300 } else { u16::MAX };
-        check_episode(scenario, POLICY_NAMES[policy], team, 2 * team, seed, limit);
+        check_episode(scenario, policy, team, 2 * team, seed, limit);
     }
 }
 
 #[test]
 fn a_full_storage_episode_keeps_the_invariants() {
-    for policy in POLICY_NAMES {
+    for policy in host_policies() {
         check_episode(&scenarios()[0], policy, 4, 8, 7, u16::MAX);
     }
 }

@@ -373,7 +373,7 @@ pub fn run_eval(
                 metrics,
             )
         };
-        for name in sim_host::policy::POLICY_NAMES {
+        for name in sim_host::policy::host_policies() {
             let metrics = run_seeds(
                 scenario,
                 agents,

@@ -186,7 +186,7 @@ fn choice_samples(
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
                 let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
-                let mut teacher = AssignmentPolicy;
+                let mut teacher = AssignmentPolicy::plain();
                 let mut episode = Episode::new(scenario, agents, incidents, seed, false);
                 let plan = Arc::new(mission(scenario, episode.assignments().0));
                 let mut shadows: Vec<_> = (0..agents)

@@ -86,7 +86,7 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
         analytic: vec![0.0; n * t_max],
         truth: vec![0.0; n * t_max],
     };
-    let mut teacher = AssignmentPolicy;
+    let mut teacher = AssignmentPolicy::plain();
     let mut episode = Episode::new(scenario, agents, incidents, seed, false);
     let mut rows = vec![[0.0f32; FEATURES]; n];
     let mut from_view = vec![0.0f32; n];

@@ -1,5 +1,7 @@
 //! The conflict-free assignment baseline: every step, an optimal matching of
-//! vehicles to valid nodes (Kuhn-Munkres, from the `pathfinding` crate).
+//! vehicles to valid nodes (Kuhn-Munkres, from the `pathfinding` crate); with
+//! guard columns from the analytic prediction (`assignment-guard`); and the
+//! same planner on the true state (`oracle`, a full-information reference).
 
 use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
@@ -12,7 +14,7 @@ use crate::episode::Observation;
 /// matched to targets so that the summed weight is largest, one vehicle per
 /// target (two per incident, as n vehicles finish in CT/n). A target's weight
 /// for a vehicle is the value it secures, in units of the mean assignment
-/// value, minus the steps it costs:
+/// value, per step it costs:
 ///
 /// * serve: the assignment's value, more when the node burns or is exposed
 ///   (P_j from the team's view) or its deadline is close; only if the vehicle
@@ -21,11 +23,18 @@ use crate::episode::Observation;
 ///   the incident is expected to spread to (sum over G' of g_ij w_j); only if
 ///   the vehicle can arrive before the node is destroyed;
 /// * salvage: a carry-load of assets from a node that would be lost before
-///   the team could put its incident out, or from an exposed node.
+///   one vehicle could put its incident out.
 ///
-/// A vehicle may also stay idle (weight 0).
-#[derive(Clone, Debug, Default)]
-pub struct AssignmentPolicy;
+/// With guard (`assignment-guard`, `oracle`) it also plans the pre-emptive
+/// actions on the nodes P_j predicts: guard (the stake of the node times its
+/// chance to ignite within [`HORIZON`] steps, for the steps spent there) and
+/// pre-emptive salvage of a node likely to ignite. A vehicle may also stay
+/// idle (weight 0).
+#[derive(Clone, Debug)]
+pub struct AssignmentPolicy {
+    guard: bool,
+    full_information: bool,
+}
 
 /// Weight units per mean assignment value.
 const VALUE: f64 = 1000.0;
@@ -33,219 +42,354 @@ const VALUE: f64 = 1000.0;
 const SLACK: f64 = 10.0;
 /// Factor on the weight of a vehicle's current target, against dithering.
 const KEEP: f64 = 1.3;
-/// Steps of spread looked ahead when valuing a rescue.
+/// Steps of spread looked ahead when valuing a rescue or a guard.
 const HORIZON: u16 = 30;
 /// Share of the assets an incident is expected to spread to that a rescue
 /// is credited with.
 const SPREAD_SHARE: f64 = 0.5;
+/// Least chance of ignition within [`HORIZON`] steps for a guard column.
+const GUARD_RISK: f64 = 0.05;
+/// Chance of ignition within [`HORIZON`] steps above which the assets of a
+/// normal node are worth carrying away pre-emptively.
+const SALVAGE_RISK: f64 = 0.5;
+/// Guard columns per vehicle planned (the most valuable ones).
+const GUARDS_PER_VEHICLE: usize = 3;
+
+impl AssignmentPolicy {
+    /// The plain planner (`assignment`): no pre-emptive action.
+    pub fn plain() -> Self {
+        Self {
+            guard: false,
+            full_information: false,
+        }
+    }
+
+    /// With guard and pre-emptive salvage on the team's analytic P_j
+    /// (`assignment-guard`).
+    pub fn guarding() -> Self {
+        Self {
+            guard: true,
+            full_information: false,
+        }
+    }
+
+    /// The full-information reference (`oracle`): `assignment-guard` given
+    /// the true state (every incident, its true severity, the true P_j).
+    pub fn oracle() -> Self {
+        Self {
+            guard: true,
+            full_information: true,
+        }
+    }
+}
+
+/// One target column of the matching.
+struct Column {
+    action: Action,
+    /// Value secured, in assets (or assignment value).
+    value: f64,
+    /// Steps of work at the target.
+    work: f64,
+    /// Last step the work is of use (serve: finish by; others: arrive before).
+    deadline: Option<u16>,
+}
+
+/// What every column is computed from, once per step.
+struct Plan<'o, 'a> {
+    observation: &'o Observation<'a>,
+    actions: &'o [Option<Action>],
+    free: Vec<usize>,
+    p: Vec<f32>,
+    mean_value: f64,
+}
 
 impl Policy for AssignmentPolicy {
     fn name(&self) -> &'static str {
-        "assignment"
+        match (self.guard, self.full_information) {
+            (_, true) => "oracle",
+            (true, false) => "assignment-guard",
+            (false, false) => "assignment",
+        }
+    }
+
+    fn full_information(&self) -> bool {
+        self.full_information
     }
 
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
-        let scenario = observation.scenario;
-        let params = &scenario.incident;
-        let site = &scenario.site;
-        // Vehicles busy at their target keep working; the rest are planned.
-        let free: Vec<usize> = (0..actions.len())
-            .filter(|&v| {
-                let vehicle = &observation.vehicles[v];
-                let working = actions[v].is_some_and(|a| {
-                    a.target == vehicle.at && vehicle.heading.is_none() && observation.is_valid(&a)
-                });
-                vehicle.load == 0 && !working
-            })
-            .collect();
+        let free = free_vehicles(observation, actions);
         if free.is_empty() {
             return;
         }
-        let p = observation.ignition_probabilities();
         let mean_value = observation
             .assignments
             .iter()
             .map(|a| f64::from(a.value))
             .sum::<f64>()
             / observation.assignments.len().max(1) as f64;
-        let mean_value = mean_value.max(1.0);
-        let pending_value = |node: NodeId| -> f64 {
-            observation
-                .pending()
-                .filter(|(_, a)| a.node == node)
-                .map(|(_, a)| f64::from(a.value))
-                .sum()
+        let plan = Plan {
+            observation,
+            actions,
+            free,
+            p: observation.ignition_probabilities(),
+            mean_value: mean_value.max(1.0),
         };
-        let busy_rescuers = |node: NodeId| {
-            (0..actions.len())
-                .filter(|v| !free.contains(v))
-                .filter(|&v| {
-                    actions[v]
-                        == Some(Action {
-                            target: node,
-                            kind: ActionKind::Rescue,
-                        })
-                })
-                .count()
-        };
-
-        // Columns: (action, per-vehicle weight function inputs).
-        struct Column {
-            action: Action,
-            value: f64,
-            work: f64,
-            deadline: Option<u16>,
+        let mut columns = plan.incident_and_serve_columns();
+        if self.guard {
+            columns.extend(plan.pre_emptive_columns());
         }
-        let mut columns: Vec<Column> = Vec::new();
-        for c in candidates(observation) {
-            let node = c.action.target;
-            let view = &observation.view[node.index()];
+        let chosen = plan.matching(&columns);
+        for (v, action) in chosen {
+            actions[v] = action;
+        }
+    }
+}
+
+/// Vehicles to plan: all but those at work at their target (serving,
+/// rescuing, loading) and those carrying a load. A guard is planned again
+/// every step (it never finishes), with the bonus of a current target.
+fn free_vehicles(observation: &Observation<'_>, actions: &[Option<Action>]) -> Vec<usize> {
+    (0..actions.len())
+        .filter(|&v| {
+            let vehicle = &observation.vehicles[v];
+            let working = actions[v].is_some_and(|a| {
+                a.kind != ActionKind::Guard
+                    && a.target == vehicle.at
+                    && vehicle.heading.is_none()
+                    && observation.is_valid(&a)
+            });
+            vehicle.load == 0 && !working
+        })
+        .collect()
+}
+
+impl Plan<'_, '_> {
+    fn pending_value(&self, node: NodeId) -> f64 {
+        self.observation
+            .pending()
+            .filter(|(_, a)| a.node == node)
+            .map(|(_, a)| f64::from(a.value))
+            .sum()
+    }
+
+    /// Vehicles not being planned that already rescue `node`.
+    fn busy_rescuers(&self, node: NodeId) -> usize {
+        let rescue = Some(Action {
+            target: node,
+            kind: ActionKind::Rescue,
+        });
+        (0..self.actions.len())
+            .filter(|v| !self.free.contains(v) && self.actions[*v] == rescue)
+            .count()
+    }
+
+    fn salvage_work(&self) -> f64 {
+        2.0 * f64::from(self.observation.scenario.load_steps) + 6.0
+    }
+
+    /// Serve, rescue and salvage columns of the valid candidates.
+    fn incident_and_serve_columns(&self) -> Vec<Column> {
+        let mut columns = Vec::new();
+        for c in candidates(self.observation) {
             match c.action.kind {
-                ActionKind::Serve => {
-                    let exposure = 1.0
-                        + f64::from(p[node.index()])
-                        + if view.state == NodeState::Incident {
-                            0.5
-                        } else {
-                            0.0
-                        };
-                    let value = observation
-                        .open()
-                        .filter(|(_, a)| a.node == node && a.deadline == c.deadline)
-                        .map(|(_, a)| f64::from(a.value))
-                        .next()
-                        .unwrap_or(0.0);
-                    columns.push(Column {
-                        action: c.action,
-                        value: value * exposure,
-                        work: f64::from(scenario.service_steps),
-                        deadline: Some(c.deadline),
-                    });
-                }
-                ActionKind::Rescue => {
-                    let lasts = params.steps_to_destruction(view.severity);
-                    // Assets of the normal G' neighbours expected to catch fire
-                    // before this one burns out, counted at half (they can be
-                    // rescued in turn).
-                    let spread: f64 = site
-                        .spread
-                        .out_edges(node)
-                        .iter()
-                        .filter(|(to, _)| observation.view[to.index()].state == NodeState::Normal)
-                        .map(|&(to, coupling)| {
-                            let g = params.spread_probability(
-                                view.severity,
-                                coupling,
-                                site.flammability(to),
-                            );
-                            let caught =
-                                1.0 - (1.0 - f64::from(g)).powf(f64::from(lasts.min(HORIZON)));
-                            SPREAD_SHARE * caught * f64::from(observation.view[to.index()].assets)
-                        })
-                        .sum();
-                    // Assets are only lost if the node is destroyed before the
-                    // episode ends; spread damage likewise needs time to land.
-                    let left = f64::from(scenario.steps.saturating_sub(observation.t));
-                    let direct = if f64::from(lasts) < left {
-                        f64::from(view.assets) + pending_value(node)
-                    } else {
-                        0.0
-                    };
-                    let stake = direct + spread * (left / f64::from(scenario.steps));
-                    let helpers = busy_rescuers(node);
-                    let work = f64::from(params.steps_to_extinguish(view.severity, 1));
-                    let deadline = Some(observation.t.saturating_add(lasts));
-                    for slot in helpers..2 {
-                        let share = if slot == 0 { 1.0 } else { 0.5 };
-                        columns.push(Column {
-                            action: c.action,
-                            value: stake * share,
-                            work: work / (slot as f64 + 1.0),
-                            deadline,
-                        });
-                    }
-                    // Salvage when one vehicle could not put it out in time.
-                    if view.assets > 0 && f64::from(lasts) < work {
-                        let amount = f64::from(view.assets.min(scenario.carry_capacity));
-                        let action = Action {
-                            target: node,
-                            kind: ActionKind::Salvage,
-                        };
-                        columns.push(Column {
-                            action,
-                            value: amount,
-                            work: f64::from(2 * scenario.load_steps) + 6.0,
-                            deadline,
-                        });
-                    }
-                }
-                ActionKind::Salvage => {}
+                ActionKind::Serve => columns.push(self.serve_column(c.action, c.deadline)),
+                ActionKind::Rescue => self.rescue_columns(c.action, &mut columns),
+                ActionKind::Salvage | ActionKind::Guard => {}
             }
         }
-        // Pre-emptive salvage from exposed normal nodes.
-        for (i, node) in observation.view.iter().enumerate() {
-            let risk = f64::from(p[i]);
-            if node.state == NodeState::Normal && risk > 2.0 && node.assets > 0 {
-                let amount = f64::from(node.assets.min(scenario.carry_capacity));
-                let action = Action {
-                    target: NodeId(i as u16),
+        columns
+    }
+
+    fn serve_column(&self, action: Action, deadline: u16) -> Column {
+        let observation = self.observation;
+        let node = action.target;
+        let burning = observation.view[node.index()].state == NodeState::Incident;
+        let exposure =
+            1.0 + f64::from(self.p[node.index()]) + if burning { 0.5 } else { 0.0 };
+        let value = observation
+            .open()
+            .find(|(_, a)| a.node == node && a.deadline == deadline)
+            .map_or(0.0, |(_, a)| f64::from(a.value));
+        Column {
+            action,
+            value: value * exposure,
+            work: f64::from(observation.scenario.service_steps),
+            deadline: Some(deadline),
+        }
+    }
+
+    /// Rescue columns (one per rescuer slot still open, two at most) and a
+    /// salvage column when one vehicle could not put the incident out in
+    /// time.
+    fn rescue_columns(&self, action: Action, columns: &mut Vec<Column>) {
+        let observation = self.observation;
+        let scenario = observation.scenario;
+        let params = &scenario.incident;
+        let node = action.target;
+        let view = &observation.view[node.index()];
+        let lasts = params.steps_to_destruction(view.severity);
+        // Assets are only lost if the node is destroyed before the episode
+        // ends; spread damage likewise needs time to land.
+        let left = f64::from(scenario.steps.saturating_sub(observation.t));
+        let direct = if f64::from(lasts) < left {
+            f64::from(view.assets) + self.pending_value(node)
+        } else {
+            0.0
+        };
+        let stake = direct + self.spread_stake(node, lasts) * (left / f64::from(scenario.steps));
+        let work = f64::from(params.steps_to_extinguish(view.severity, 1));
+        let deadline = Some(observation.t.saturating_add(lasts));
+        for slot in self.busy_rescuers(node)..2 {
+            let share = if slot == 0 { 1.0 } else { 0.5 };
+            columns.push(Column {
+                action,
+                value: stake * share,
+                work: work / (slot as f64 + 1.0),
+                deadline,
+            });
+        }
+        if view.assets > 0 && f64::from(lasts) < work {
+            columns.push(Column {
+                action: Action {
+                    target: node,
                     kind: ActionKind::Salvage,
-                };
+                },
+                value: f64::from(view.assets.min(scenario.carry_capacity)),
+                work: self.salvage_work(),
+                deadline,
+            });
+        }
+    }
+
+    /// Assets of the normal G' neighbours of `node` expected to catch fire
+    /// before it burns out, counted at [`SPREAD_SHARE`] (they can be rescued
+    /// in turn).
+    fn spread_stake(&self, node: NodeId, lasts: u16) -> f64 {
+        let observation = self.observation;
+        let site = &observation.scenario.site;
+        let params = &observation.scenario.incident;
+        let severity = observation.view[node.index()].severity;
+        site.spread
+            .out_edges(node)
+            .iter()
+            .filter(|(to, _)| observation.view[to.index()].state == NodeState::Normal)
+            .map(|&(to, coupling)| {
+                let g = params.spread_probability(severity, coupling, site.flammability(to));
+                let caught = 1.0 - (1.0 - f64::from(g)).powf(f64::from(lasts.min(HORIZON)));
+                SPREAD_SHARE * caught * f64::from(observation.view[to.index()].assets)
+            })
+            .sum()
+    }
+
+    /// Guard and pre-emptive salvage columns at the normal nodes P_j
+    /// predicts: the most valuable [`GUARDS_PER_VEHICLE`] per planned
+    /// vehicle whose chance to ignite within [`HORIZON`] steps is at least
+    /// [`GUARD_RISK`].
+    fn pre_emptive_columns(&self) -> Vec<Column> {
+        let observation = self.observation;
+        let scenario = observation.scenario;
+        let horizon = HORIZON.min(scenario.steps.saturating_sub(observation.t));
+        let mut guards: Vec<(f64, Column)> = Vec::new();
+        let mut columns = Vec::new();
+        for (i, node) in observation.view.iter().enumerate() {
+            if node.state != NodeState::Normal || self.p[i] <= 0.0 {
+                continue;
+            }
+            let target = NodeId(i as u16);
+            let risk = 1.0 - (1.0 - f64::from(self.p[i])).powf(f64::from(horizon));
+            if risk < GUARD_RISK {
+                continue;
+            }
+            let stake = f64::from(node.assets) + self.pending_value(target);
+            let guard = Column {
+                action: Action {
+                    target,
+                    kind: ActionKind::Guard,
+                },
+                value: risk * stake,
+                work: f64::from(horizon),
+                deadline: None,
+            };
+            guards.push((guard.value, guard));
+            if risk > SALVAGE_RISK && node.assets > 0 {
                 columns.push(Column {
-                    action,
-                    value: amount * risk,
-                    work: f64::from(2 * scenario.load_steps) + 6.0,
+                    action: Action {
+                        target,
+                        kind: ActionKind::Salvage,
+                    },
+                    value: risk * f64::from(node.assets.min(scenario.carry_capacity)),
+                    work: self.salvage_work(),
                     deadline: None,
                 });
             }
         }
+        guards.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let keep = GUARDS_PER_VEHICLE * self.free.len();
+        columns.extend(guards.into_iter().take(keep).map(|(_, c)| c));
+        columns
+    }
 
-        let rows = free.len();
-        let width = columns.len() + rows; // one idle column per vehicle
-        let mut weights = Vec::with_capacity(rows * width);
-        for &v in &free {
-            let vehicle = &observation.vehicles[v];
-            for column in &columns {
-                let d = observation.distance(vehicle, column.action.target);
-                let finish = f64::from(observation.t) + f64::from(d) + column.work;
-                let feasible = match (column.action.kind, column.deadline) {
-                    (ActionKind::Serve, Some(deadline)) => finish <= f64::from(deadline),
-                    (_, Some(deadline)) => observation.t.saturating_add(d) < deadline,
-                    (_, None) => true,
-                };
-                let weight = if feasible && d != u16::MAX {
-                    // Value secured per step spent; an assignment is worth up
-                    // to twice as much as its slack runs out.
-                    let urgency = match (column.action.kind, column.deadline) {
-                        (ActionKind::Serve, Some(deadline)) => {
-                            1.0 + 1.0 / (1.0 + (f64::from(deadline) - finish).max(0.0) / SLACK)
-                        }
-                        _ => 1.0,
-                    };
-                    let rate = VALUE * urgency * column.value
-                        / mean_value
-                        / (f64::from(d) + column.work + 1.0);
-                    let keep = if actions[v] == Some(column.action) {
-                        KEEP
-                    } else {
-                        1.0
-                    };
-                    (rate * keep).round() as i64
-                } else {
-                    -1_000_000_000
-                };
-                weights.push(weight);
+    /// Vehicle `v`'s weight for `column` (None when infeasible).
+    fn weight(&self, v: usize, column: &Column) -> Option<i64> {
+        let observation = self.observation;
+        let vehicle = &observation.vehicles[v];
+        let d = observation.distance(vehicle, column.action.target);
+        if d == u16::MAX {
+            return None;
+        }
+        let finish = f64::from(observation.t) + f64::from(d) + column.work;
+        let feasible = match (column.action.kind, column.deadline) {
+            (ActionKind::Serve, Some(deadline)) => finish <= f64::from(deadline),
+            (_, Some(deadline)) => observation.t.saturating_add(d) < deadline,
+            (_, None) => true,
+        };
+        if !feasible {
+            return None;
+        }
+        // Value secured per step spent; an assignment is worth up to twice
+        // as much as its slack runs out.
+        let urgency = match (column.action.kind, column.deadline) {
+            (ActionKind::Serve, Some(deadline)) => {
+                1.0 + 1.0 / (1.0 + (f64::from(deadline) - finish).max(0.0) / SLACK)
             }
+            _ => 1.0,
+        };
+        let rate =
+            VALUE * urgency * column.value / self.mean_value / (f64::from(d) + column.work + 1.0);
+        let keep = if self.actions[v] == Some(column.action) {
+            KEEP
+        } else {
+            1.0
+        };
+        Some((rate * keep).round() as i64)
+    }
+
+    /// The best matching of the free vehicles to `columns` (one idle
+    /// column per vehicle): each free vehicle's new decision.
+    fn matching(&self, columns: &[Column]) -> Vec<(usize, Option<Action>)> {
+        let rows = self.free.len();
+        let width = columns.len() + rows;
+        let mut weights = Vec::with_capacity(rows * width);
+        for &v in &self.free {
+            weights.extend(
+                columns
+                    .iter()
+                    .map(|c| self.weight(v, c).unwrap_or(-1_000_000_000)),
+            );
             weights.extend(std::iter::repeat_n(0i64, rows));
         }
         let Ok(matrix) = Matrix::from_vec(rows, width, weights) else {
-            return;
+            return Vec::new();
         };
         let (_, chosen) = kuhn_munkres(&matrix);
-        for (row, &v) in free.iter().enumerate() {
-            let column = chosen.get(row).copied().unwrap_or(usize::MAX);
-            let weight = matrix.get((row, column)).copied().unwrap_or(0);
-            actions[v] = columns.get(column).filter(|_| weight > 0).map(|c| c.action);
-        }
+        self.free
+            .iter()
+            .enumerate()
+            .map(|(row, &v)| {
+                let column = chosen.get(row).copied().unwrap_or(usize::MAX);
+                let weight = matrix.get((row, column)).copied().unwrap_or(0);
+                (v, columns.get(column).filter(|_| weight > 0).map(|c| c.action))
+            })
+            .collect()
     }
 }

@@ -30,30 +30,126 @@ pub trait Policy: Send {
         let _ = seed;
     }
 
+    /// Whether the policy is a full-information reference: it is then given
+    /// the true state instead of the team's view. Such a policy is labelled
+    /// as such wherever it appears and never trains anything.
+    fn full_information(&self) -> bool {
+        false
+    }
+
     /// Sets the decisions for this step.
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]);
 }
 
-/// Every built-in baseline, in the order the comparison prints them.
-pub const POLICY_NAMES: &[&str] = &["greedy", "urgency", "assignment"];
+/// What a registered policy is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyKind {
+    /// A hand-written policy on the team's view.
+    Baseline,
+    /// A reference given the true state (labelled "full information").
+    FullInformation,
+    /// The on-vehicle runtime, each vehicle through its own frames.
+    Runtime,
+}
 
-/// The policies run by the on-vehicle runtime: with its predictor's output
-/// in the actor's features, and without.
-pub const RUNTIME_POLICY_NAMES: &[&str] = &["runtime", "runtime-nopred"];
+/// One registered policy.
+pub struct PolicyEntry {
+    /// Name on the command line and in tables.
+    pub name: &'static str,
+    /// What it is.
+    pub kind: PolicyKind,
+    /// One line of help.
+    pub help: &'static str,
+    make: fn() -> Result<Box<dyn Policy>, String>,
+}
+
+/// Every policy by name, in the order the comparison prints them: the one
+/// place a policy is added.
+pub const POLICIES: &[PolicyEntry] = &[
+    PolicyEntry {
+        name: "greedy",
+        kind: PolicyKind::Baseline,
+        help: "the paper's greedy rule: nearest valid node no teammate holds",
+        make: || Ok(Box::new(GreedyPolicy)),
+    },
+    PolicyEntry {
+        name: "urgency",
+        kind: PolicyKind::Baseline,
+        help: "the paper's W_is ranking of deadline, severity and distance",
+        make: || Ok(Box::new(UrgencyPolicy::default())),
+    },
+    PolicyEntry {
+        name: "assignment",
+        kind: PolicyKind::Baseline,
+        help: "Kuhn-Munkres matching of vehicles to serve, rescue and salvage",
+        make: || Ok(Box::new(AssignmentPolicy::plain())),
+    },
+    PolicyEntry {
+        name: "assignment-guard",
+        kind: PolicyKind::Baseline,
+        help: "assignment plus guard of nodes the team's analytic P_j predicts",
+        make: || Ok(Box::new(AssignmentPolicy::guarding())),
+    },
+    PolicyEntry {
+        name: "oracle",
+        kind: PolicyKind::FullInformation,
+        help: "FULL INFORMATION reference: assignment-guard on the true state",
+        make: || Ok(Box::new(AssignmentPolicy::oracle())),
+    },
+    PolicyEntry {
+        name: "runtime",
+        kind: PolicyKind::Runtime,
+        help: "the on-vehicle runtime with its predictor (P-MADDPG)",
+        make: || Ok(Box::new(RuntimePolicy::embedded(true)?)),
+    },
+    PolicyEntry {
+        name: "runtime-nopred",
+        kind: PolicyKind::Runtime,
+        help: "the on-vehicle runtime without prediction (MADDPG)",
+        make: || Ok(Box::new(RuntimePolicy::embedded(false)?)),
+    },
+];
+
+/// The names of the registered policies of one kind, in table order.
+pub fn names(kind: PolicyKind) -> impl Iterator<Item = &'static str> {
+    POLICIES
+        .iter()
+        .filter(move |e| e.kind == kind)
+        .map(|e| e.name)
+}
+
+/// The policies that run on the host without the runtime (the baselines
+/// and the full-information reference), in table order: what `sim-host run`
+/// runs by default.
+pub fn host_policies() -> Vec<&'static str> {
+    POLICIES
+        .iter()
+        .filter(|e| e.kind != PolicyKind::Runtime)
+        .map(|e| e.name)
+        .collect()
+}
+
+/// The registered policy called `name`.
+pub fn entry(name: &str) -> Option<&'static PolicyEntry> {
+    POLICIES.iter().find(|e| e.name == name)
+}
 
 /// A fresh policy by name.
 pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
-    match name {
-        "greedy" => Ok(Box::new(GreedyPolicy)),
-        "urgency" => Ok(Box::new(UrgencyPolicy::default())),
-        "assignment" => Ok(Box::new(AssignmentPolicy)),
-        "runtime" => Ok(Box::new(RuntimePolicy::embedded(true)?)),
-        "runtime-nopred" => Ok(Box::new(RuntimePolicy::embedded(false)?)),
-        other => Err(format!(
-            "unknown policy `{other}` (known: {}, {})",
-            POLICY_NAMES.join(", "),
-            RUNTIME_POLICY_NAMES.join(", ")
+    match entry(name) {
+        Some(e) => (e.make)(),
+        None => Err(format!(
+            "unknown policy `{name}` (known: {})",
+            POLICIES.iter().map(|e| e.name).collect::<Vec<_>>().join(", ")
         )),
+    }
+}
+
+/// The name as tables print it: a full-information reference is marked.
+pub fn label(name: &str) -> String {
+    match entry(name) {
+        Some(e) if e.kind == PolicyKind::FullInformation => format!("{name} (full information)"),
+        _ => name.to_string(),
     }
 }
 

@@ -193,7 +193,7 @@ pub fn vehicle_input(
     };
     let mut perceived = heapless::Vec::new();
     for (i, node) in observation.view.iter().enumerate() {
-        if here.manhattan(node.cell) <= observation.scenario.perception_radius {
+        if observation.scenario.perceives(here, node) {
             let _ = perceived.push(report(i));
         }
     }
