@@ -106,7 +106,8 @@ impl Context<'_> {
         let Some(node) = self.node(action.target) else {
             return false;
         };
-        let open = action.kind == ActionKind::Serve && self.open_assignment(action.target).is_some();
+        let open =
+            action.kind == ActionKind::Serve && self.open_assignment(action.target).is_some();
         action.kind.allows(node, open)
     }
 

@@ -52,7 +52,8 @@ fn action() -> impl Strategy<Value = Action> {
     let kind = prop_oneof![
         Just(ActionKind::Serve),
         Just(ActionKind::Rescue),
-        Just(ActionKind::Salvage)
+        Just(ActionKind::Salvage),
+        Just(ActionKind::Guard)
     ];
     (node_id(), kind).prop_map(|(target, kind)| Action { target, kind })
 }
@@ -873,4 +874,21 @@ fn write_fuzz_seed_corpus() {
     w.threshold = 0.25;
     w.head_bias = i32::MIN;
     write(t, "edited_gru", &weight_file(&w));
+}
+
+/// `docs/PROTOCOL.md`: an `Action` is its target (a u16 varint) then its
+/// kind's variant index; guard is variant 3.
+#[test]
+fn a_guard_action_has_the_documented_bytes() {
+    let guard = Action {
+        target: NodeId(300),
+        kind: ActionKind::Guard,
+    };
+    let mut buffer = [0u8; 8];
+    let bytes = postcard::to_slice(&guard, &mut buffer).unwrap();
+    assert_eq!(bytes, &[0xac, 0x02, 0x03]);
+    let back: Action = postcard::from_bytes(bytes).unwrap();
+    assert_eq!(back, guard);
+    // No fifth kind: index 4 does not decode.
+    assert!(postcard::from_bytes::<Action>(&[0xac, 0x02, 0x04]).is_err());
 }

@@ -215,8 +215,8 @@ impl Observation<'_> {
         let Some(node) = self.view.get(action.target.index()) else {
             return false;
         };
-        let open = action.kind == ActionKind::Serve
-            && self.open().any(|(_, a)| a.node == action.target);
+        let open =
+            action.kind == ActionKind::Serve && self.open().any(|(_, a)| a.node == action.target);
         action.kind.allows(node, open)
     }
 }
@@ -441,20 +441,28 @@ impl<'s> Episode<'s> {
     pub fn step(&mut self, policy: &mut dyn crate::policy::Policy) {
         self.perceive();
         let mut actions: Vec<Option<Action>> = self.vehicles.iter().map(|v| v.action).collect();
-        if policy.full_information() {
+        let truth = policy.full_information();
+        if truth {
             self.seen_now.iter_mut().for_each(|s| *s = self.t);
             policy.decide(&self.full_information(), &mut actions);
         } else {
             policy.decide(&self.observation(), &mut actions);
         }
-        self.apply(&actions);
+        self.advance(&actions, truth);
     }
 
     /// Phases 3-5 with the given decisions, one per vehicle. A decision that
     /// is not valid is rejected (the vehicle gets none); a vehicle carrying a
     /// salvage load keeps its delivery.
     pub fn apply(&mut self, actions: &[Option<Action>]) {
-        self.set_actions(actions);
+        self.advance(actions, false);
+    }
+
+    /// [`Episode::apply`], checking the decisions against the true state
+    /// instead of the team's view when `truth` is set (the decisions of a
+    /// full-information reference).
+    fn advance(&mut self, actions: &[Option<Action>], truth: bool) {
+        self.set_actions(actions, truth);
         self.rescuers.iter_mut().for_each(|r| *r = 0);
         self.guards.iter_mut().for_each(|g| *g = 0);
         for v in 0..self.vehicles.len() {
@@ -472,15 +480,22 @@ impl<'s> Episode<'s> {
         }
     }
 
-    fn set_actions(&mut self, actions: &[Option<Action>]) {
+    fn set_actions(&mut self, actions: &[Option<Action>], truth: bool) {
         for v in 0..self.vehicles.len() {
             let wanted = actions.get(v).copied().flatten();
             let current = self.vehicles[v].action;
             if self.vehicles[v].load > 0 || wanted == current {
                 continue;
             }
+            let valid = |a: &Action| {
+                if truth {
+                    self.full_information().is_valid(a)
+                } else {
+                    self.observation().is_valid(a)
+                }
+            };
             let accepted = match wanted {
-                Some(a) if self.observation().is_valid(&a) => Some(a),
+                Some(a) if valid(&a) => Some(a),
                 Some(a) => {
                     self.tally.rejected_actions += 1;
                     self.event(EventKind::Rejected {
@@ -791,4 +806,3 @@ fn uniform_below(rng: &mut ChaCha8Rng, n: usize) -> usize {
         }
     }
 }
-

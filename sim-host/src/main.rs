@@ -133,20 +133,31 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Search incident growth, spread rate and perception radius that bring greedy close to the paper's greedy figures.
+    /// Search incident and detection parameters on two targets: greedy near
+    /// the paper's greedy, and the full-information oracle at the paper's
+    /// best on the 4/8 configuration. Every list defaults to the site's value.
     Calibrate {
         /// A built-in site or a scenario file.
         #[arg(long)]
         scenario: String,
+        /// Initial severities f0 to try, comma separated.
+        #[arg(long, value_delimiter = ',')]
+        severity: Vec<f32>,
         /// Growth rates to try, comma separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(long, value_delimiter = ',')]
         growth: Vec<f32>,
         /// Spread rates to try, comma separated.
-        #[arg(long, value_delimiter = ',', required = true)]
+        #[arg(long, value_delimiter = ',')]
         spread: Vec<f32>,
-        /// Perception radii to try, comma separated (default: the site's).
+        /// Rescue rates to try, comma separated.
+        #[arg(long, value_delimiter = ',')]
+        rescue: Vec<f32>,
+        /// Perception radii to try, comma separated.
         #[arg(long, value_delimiter = ',')]
         radius: Vec<u16>,
+        /// Smoke radii (cells at severity tau) to try, comma separated.
+        #[arg(long, value_delimiter = ',')]
+        smoke: Vec<f32>,
         /// Calibration seeds (kept apart from the seeds of reported runs).
         #[arg(long, default_value = "1000000..1000024", value_parser = parse_seeds)]
         seeds: Range<u64>,
@@ -424,6 +435,95 @@ fn run(
     Ok(())
 }
 
+/// `sim-host calibrate`: the grid search, best points first.
+fn calibration(
+    scenario: &str,
+    grid: &calibrate::Grid,
+    seeds: Range<u64>,
+    top: usize,
+) -> Result<(), Failure> {
+    let scenario = builtin::resolve(scenario).map_err(bad_input)?;
+    for value in grid
+        .initial_severity
+        .iter()
+        .chain(&grid.growth)
+        .chain(&grid.spread_rate)
+        .chain(&grid.rescue_rate)
+        .chain(&grid.smoke)
+    {
+        if !value.is_finite() {
+            return Err(bad_input(format!("{value} is not a finite number")));
+        }
+    }
+    let points = grid.points(&scenario).len() as u64;
+    let total = points
+        .saturating_mul(calibrate::EPISODES_PER_SEED)
+        .saturating_mul(seeds.end - seeds.start);
+    let progress = Progress::new(total, "calibrating", true);
+    let points = calibrate::search(&scenario, grid, seeds.clone(), &progress);
+    progress.finish();
+    if points.is_empty() {
+        return Err(bad_input(
+            "no point of the grid is a valid incident model (see `sim-host validate`)",
+        ));
+    }
+    let percent = |s: &Summary| -> String {
+        s.metrics
+            .iter()
+            .filter(|(n, _)| *n != "reward")
+            .map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for point in points.iter().take(top) {
+        println!(
+            "{}: loss {:.5} = greedy {:.5} + oracle {:.5} (seeds {}..{})",
+            point.params.flags(),
+            point.loss(),
+            point.greedy_loss,
+            point.reference_loss,
+            seeds.start,
+            seeds.end
+        );
+        for s in &point.greedy {
+            let paper: Vec<String> = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
+                .unwrap_or(&[])
+                .iter()
+                .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+                .collect();
+            println!(
+                "  greedy ({}, {}): ours {} | paper greedy {}",
+                s.agents,
+                s.incidents,
+                percent(s),
+                if paper.is_empty() {
+                    "-".to_string()
+                } else {
+                    paper.join(", ")
+                }
+            );
+        }
+        let r = &point.reference;
+        let best: Vec<String> = sim_host::paper::best(&r.scenario)
+            .iter()
+            .flatten()
+            .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+            .collect();
+        println!(
+            "  oracle, full information ({}, {}): {} | paper best {}",
+            r.agents,
+            r.incidents,
+            percent(r),
+            if best.is_empty() {
+                "-".to_string()
+            } else {
+                best.join(", ")
+            }
+        );
+    }
+    Ok(())
+}
+
 fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Run {
@@ -619,63 +719,24 @@ fn execute(command: Command) -> Result<(), Failure> {
         }
         Command::Calibrate {
             scenario,
+            severity,
             growth,
             spread,
+            rescue,
             radius,
+            smoke,
             seeds,
             top,
         } => {
-            let scenario = builtin::resolve(&scenario).map_err(bad_input)?;
-            let radius = if radius.is_empty() {
-                vec![scenario.perception_radius]
-            } else {
-                radius
+            let grid = calibrate::Grid {
+                initial_severity: severity,
+                growth,
+                spread_rate: spread,
+                rescue_rate: rescue,
+                radius,
+                smoke,
             };
-            let total =
-                (growth.len() * spread.len() * radius.len() * 3) as u64 * (seeds.end - seeds.start);
-            let progress = Progress::new(total, "calibrating", true);
-            let points = calibrate::search(
-                &scenario,
-                &growth,
-                &spread,
-                &radius,
-                seeds.clone(),
-                &progress,
-            );
-            progress.finish();
-            for point in points.iter().take(top) {
-                println!(
-                    "growth {} spread_rate {} perception_radius {}: loss {:.5} (greedy, seeds {}..{})",
-                    point.growth,
-                    point.spread_rate,
-                    point.radius,
-                    point.loss,
-                    seeds.start,
-                    seeds.end
-                );
-                for s in &point.summaries {
-                    let ours: Vec<String> = s
-                        .metrics
-                        .iter()
-                        .filter(|(n, _)| *n != "reward")
-                        .map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0))
-                        .collect();
-                    let paper: Vec<String> =
-                        sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
-                            .unwrap_or(&[])
-                            .iter()
-                            .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
-                            .collect();
-                    println!(
-                        "  ({}, {}): ours {} | paper {}",
-                        s.agents,
-                        s.incidents,
-                        ours.join(", "),
-                        paper.join(", ")
-                    );
-                }
-            }
-            Ok(())
+            calibration(&scenario, &grid, seeds, top)
         }
     }
 }

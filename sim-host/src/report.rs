@@ -19,8 +19,9 @@ fn cell(name: &str, mean: f64, ci95: f64) -> String {
 }
 
 /// The cells of the comparison: a header, one row per policy (every metric
-/// as mean ± 95% CI half-width), and the paper's greedy figures when the
-/// paper has them. `None` without summaries.
+/// as mean ± 95% CI half-width), and the paper's greedy, MADDPG and
+/// P-MADDPG figures when the paper has them (its rewards are on its own
+/// scale, not ours). `None` without summaries.
 fn rows(summaries: &[Summary]) -> Option<Vec<Vec<String>>> {
     let first = summaries.first()?;
     let names: Vec<&str> = first.metrics.iter().map(|(n, _)| *n).collect();
@@ -33,11 +34,17 @@ fn rows(summaries: &[Summary]) -> Option<Vec<Vec<String>>> {
         row.extend(s.metrics.iter().map(|(n, e)| cell(n, e.mean, e.ci95)));
         rows.push(row);
     }
-    if let Some(values) = paper::greedy(&first.scenario, first.agents, first.incidents) {
-        let mut row = vec!["paper greedy".to_string(), "-".to_string()];
+    for (label, algorithm) in paper::ALGORITHMS {
+        let Some(values) =
+            paper::figures(algorithm, &first.scenario, first.agents, first.incidents)
+        else {
+            continue;
+        };
+        let mut row = vec![label.to_string(), "-".to_string()];
         for name in &names {
             row.push(match values.iter().find(|(n, _)| n == name) {
-                Some((_, v)) => format!("{:.1}%", v * 100.0),
+                Some((n, v)) if is_rate(n) => format!("{:.1}%", v * 100.0),
+                Some((_, v)) => format!("{v:.1}"),
                 None => "-".to_string(),
             });
         }

@@ -41,8 +41,12 @@ fn json_is_repeatable_and_has_the_documented_shape() {
     assert_eq!(first.stdout, sim_host(&args).stdout);
     let rows: serde_json::Value = serde_json::from_slice(&first.stdout).unwrap();
     let rows = rows.as_array().unwrap();
-    assert_eq!(rows.len(), 3);
+    assert_eq!(rows.len(), sim_host::policy::host_policies().len());
     for row in rows {
+        for part in ["W_succ", "W_is", "W_r"] {
+            let m = &row["reward_parts"][part];
+            assert!(m["mean"].is_number(), "{part} in {row}");
+        }
         assert_eq!(row["scenario"], "airport");
         assert_eq!(row["agents"], 2);
         assert_eq!(row["incidents"], 4);
@@ -232,4 +236,51 @@ fn predictions_are_scored_beside_the_analytic_spread() {
         assert!(row["samples"].as_u64().unwrap() > 0);
         assert_eq!(row["samples"], rows[0]["samples"]);
     }
+}
+
+#[test]
+fn paired_with_gives_each_policy_its_paired_difference() {
+    let out = sim_host(&[
+        "run",
+        "--scenario",
+        "factory",
+        "--policy",
+        "greedy,assignment",
+        "--paired-with",
+        "assignment",
+        "--seeds",
+        "0..6",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    let diff =
+        |row: &serde_json::Value| row["paired"]["metrics"]["rate_s"]["mean"].as_f64().unwrap();
+    assert_eq!(rows[0]["paired"]["against"], "assignment");
+    // Against itself the difference is exactly zero; greedy's is its own
+    // mean minus assignment's, seed by seed.
+    assert_eq!(diff(&rows[1]), 0.0);
+    let mean = |row: &serde_json::Value| row["metrics"]["rate_s"]["mean"].as_f64().unwrap();
+    assert!((diff(&rows[0]) - (mean(&rows[0]) - mean(&rows[1]))).abs() < 1e-12);
+    let table = sim_host(&[
+        "run",
+        "--scenario",
+        "factory",
+        "--policy",
+        "greedy",
+        "--paired-with",
+        "assignment",
+        "--seeds",
+        "0..4",
+    ]);
+    let text = String::from_utf8_lossy(&table.stdout);
+    assert!(text.contains("greedy - assignment: TP"), "{text}");
+    let bad = sim_host(&["run", "--paired-with", "nobody", "--seeds", "0..2"]);
+    assert_eq!(bad.status.code(), Some(2));
 }

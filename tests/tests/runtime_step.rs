@@ -147,3 +147,60 @@ fn the_runtime_drives_every_site_with_valid_decisions() {
         );
     }
 }
+
+/// Guard candidates exist only with a prediction: the same input, with a
+/// teammate's T_{t+1} naming normal nodes, gives guard rows to the runtime
+/// that uses its predictor (P-MADDPG) and none to the one that does not
+/// (MADDPG); the guard row is marked by its kind feature.
+#[test]
+fn guard_candidates_appear_only_with_a_prediction() {
+    let scenario = resolve("factory").unwrap();
+    let (plan, inputs) = inputs(&scenario, 30);
+    let mut input = inputs[29].clone();
+    let normal: Vec<NodeId> = (0..scenario.site.node_count() as u16)
+        .map(NodeId)
+        .filter(|n| {
+            !input
+                .incidents
+                .iter()
+                .any(|r| r.node == *n && r.state != runtime::world::NodeState::Normal)
+        })
+        .take(3)
+        .collect();
+    for node in &normal {
+        input.teammates[0].predicted.insert(*node);
+    }
+    let guards = |use_prediction: bool| {
+        let options = Options {
+            use_prediction,
+            ..options(Cost::worst_case().total())
+        };
+        let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
+        for earlier in &inputs[..29] {
+            rt.step(earlier);
+        }
+        let Ok(prepared) = rt.prepare(&input) else {
+            panic!("the input is valid")
+        };
+        let predicted = input
+            .teammates
+            .iter()
+            .fold(prepared.predicted, |acc, m| acc.union(&m.predicted));
+        prepared
+            .candidates
+            .iter()
+            .filter(|c| c.action.kind == ActionKind::Guard)
+            .map(|c| (predicted.contains(c.action.target), c.features[10]))
+            .collect::<Vec<_>>()
+    };
+    let with = guards(true);
+    assert!(!with.is_empty(), "no guard candidate with a prediction");
+    for (in_predicted_set, kind) in &with {
+        assert!(*in_predicted_set, "a guard outside T_{{t+1}}");
+        assert_eq!(*kind, 1.0);
+    }
+    assert!(
+        guards(false).is_empty(),
+        "guard candidates without prediction"
+    );
+}

@@ -204,8 +204,7 @@ impl Plan<'_, '_> {
         let observation = self.observation;
         let node = action.target;
         let burning = observation.view[node.index()].state == NodeState::Incident;
-        let exposure =
-            1.0 + f64::from(self.p[node.index()]) + if burning { 0.5 } else { 0.0 };
+        let exposure = 1.0 + f64::from(self.p[node.index()]) + if burning { 0.5 } else { 0.0 };
         let value = observation
             .open()
             .find(|(_, a)| a.node == node && a.deadline == deadline)
@@ -237,18 +236,27 @@ impl Plan<'_, '_> {
             0.0
         };
         let stake = direct + self.spread_stake(node, lasts) * (left / f64::from(scenario.steps));
-        let work = f64::from(params.steps_to_extinguish(view.severity, 1));
+        // Steps n rescuers need (the incident grows while fought, so it may
+        // outrun one vehicle or both).
+        let work = |n: u16| match params.steps_to_extinguish(view.severity, n) {
+            u16::MAX => None,
+            steps => Some(f64::from(steps)),
+        };
         let deadline = Some(observation.t.saturating_add(lasts));
         for slot in self.busy_rescuers(node)..2 {
             let share = if slot == 0 { 1.0 } else { 0.5 };
+            // A first rescuer that cannot put it out alone counts on a second.
+            let Some(steps) = work(slot as u16 + 1).or_else(|| work(2).map(|w| 2.0 * w)) else {
+                continue;
+            };
             columns.push(Column {
                 action,
                 value: stake * share,
-                work: work / (slot as f64 + 1.0),
+                work: steps,
                 deadline,
             });
         }
-        if view.assets > 0 && f64::from(lasts) < work {
+        if view.assets > 0 && work(1).is_none_or(|w| f64::from(lasts) < w) {
             columns.push(Column {
                 action: Action {
                     target: node,
@@ -281,22 +289,23 @@ impl Plan<'_, '_> {
             .sum()
     }
 
-    /// Guard and pre-emptive salvage columns at the normal nodes P_j
-    /// predicts: the most valuable [`GUARDS_PER_VEHICLE`] per planned
-    /// vehicle whose chance to ignite within [`HORIZON`] steps is at least
-    /// [`GUARD_RISK`].
+    /// Guard and pre-emptive salvage columns at the normal nodes the team's
+    /// analytic spread model predicts ([`Plan::exposure`]): the most valuable
+    /// [`GUARDS_PER_VEHICLE`] per planned vehicle whose chance to ignite
+    /// within [`HORIZON`] steps is at least [`GUARD_RISK`].
     fn pre_emptive_columns(&self) -> Vec<Column> {
         let observation = self.observation;
         let scenario = observation.scenario;
         let horizon = HORIZON.min(scenario.steps.saturating_sub(observation.t));
+        let exposure = self.exposure(horizon);
         let mut guards: Vec<(f64, Column)> = Vec::new();
         let mut columns = Vec::new();
         for (i, node) in observation.view.iter().enumerate() {
-            if node.state != NodeState::Normal || self.p[i] <= 0.0 {
+            if node.state != NodeState::Normal || exposure[i] <= 0.0 {
                 continue;
             }
             let target = NodeId(i as u16);
-            let risk = 1.0 - (1.0 - f64::from(self.p[i])).powf(f64::from(horizon));
+            let risk = 1.0 - (-exposure[i]).exp();
             if risk < GUARD_RISK {
                 continue;
             }
@@ -327,6 +336,46 @@ impl Plan<'_, '_> {
         let keep = GUARDS_PER_VEHICLE * self.free.len();
         columns.extend(guards.into_iter().take(keep).map(|(_, c)| c));
         columns
+    }
+
+    /// Per node, the spread hazard it is exposed to over the next `horizon`
+    /// steps: sum over known incidents i of -ln(1 - g_ij) times the steps i
+    /// is expected to burn on (until the vehicles rescuing it put it out,
+    /// or it is destroyed; at most `horizon`). An incident about to be put
+    /// out threatens little; one that outruns its rescuers threatens for
+    /// the whole horizon.
+    fn exposure(&self, horizon: u16) -> Vec<f64> {
+        let observation = self.observation;
+        let site = &observation.scenario.site;
+        let params = &observation.scenario.incident;
+        let mut exposure = vec![0.0f64; observation.view.len()];
+        for source in observation.known_incidents() {
+            // An incident not seen this step has grown since (unfought), and
+            // may be gone: the view's severity is extrapolated.
+            let seen = observation.last_seen[source.index()].min(observation.t);
+            let age = i32::from(observation.t - seen);
+            let severity =
+                observation.view[source.index()].severity * (1.0 + params.growth).powi(age);
+            if severity > params.tau {
+                continue;
+            }
+            let rescue = Some(Action {
+                target: source,
+                kind: ActionKind::Rescue,
+            });
+            let rescuers = self.actions.iter().filter(|a| **a == rescue).count() as u16;
+            let burns = params
+                .steps_to_extinguish(severity, rescuers)
+                .min(params.steps_to_destruction(severity))
+                .min(horizon);
+            for &(to, coupling) in site.spread.out_edges(source) {
+                let g = params.spread_probability(severity, coupling, site.flammability(to));
+                if let Some(e) = exposure.get_mut(to.index()) {
+                    *e += -(1.0 - f64::from(g)).max(1e-9).ln() * f64::from(burns);
+                }
+            }
+        }
+        exposure
     }
 
     /// Vehicle `v`'s weight for `column` (None when infeasible).
@@ -388,7 +437,10 @@ impl Plan<'_, '_> {
             .map(|(row, &v)| {
                 let column = chosen.get(row).copied().unwrap_or(usize::MAX);
                 let weight = matrix.get((row, column)).copied().unwrap_or(0);
-                (v, columns.get(column).filter(|_| weight > 0).map(|c| c.action))
+                (
+                    v,
+                    columns.get(column).filter(|_| weight > 0).map(|c| c.action),
+                )
             })
             .collect()
     }

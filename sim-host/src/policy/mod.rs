@@ -140,7 +140,11 @@ pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
         Some(e) => (e.make)(),
         None => Err(format!(
             "unknown policy `{name}` (known: {})",
-            POLICIES.iter().map(|e| e.name).collect::<Vec<_>>().join(", ")
+            POLICIES
+                .iter()
+                .map(|e| e.name)
+                .collect::<Vec<_>>()
+                .join(", ")
         )),
     }
 }

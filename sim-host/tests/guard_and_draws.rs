@@ -1,0 +1,113 @@
+//! The guard action and the paired ignition draws: an ignition at a guarded
+//! node is caught, and every policy run on one seed reads the same draws.
+
+use runtime::world::{Action, ActionKind, NodeId, NodeState};
+use sim_host::builtin::resolve;
+use sim_host::policy::by_name;
+use sim_host::{Episode, EventKind, Scenario};
+
+/// Storage with one initial incident at a G' in-neighbour of vehicle 0's
+/// start node, spreading so fast that the start node ignites at once.
+fn exposed_start() -> (Scenario, NodeId) {
+    let mut scenario = resolve("storage").unwrap();
+    let start = scenario.start_nodes[0];
+    let source = scenario
+        .site
+        .node_ids()
+        .find(|&i| {
+            scenario
+                .site
+                .spread
+                .out_edges(i)
+                .iter()
+                .any(|(to, _)| *to == start)
+        })
+        .expect("the start node has a spread in-neighbour");
+    scenario.incident_candidates = vec![source];
+    scenario.incident.spread_rate = 1.0e6;
+    (scenario, start)
+}
+
+fn first_step(scenario: &Scenario, action: Option<Action>) -> Vec<EventKind> {
+    let mut episode = Episode::new(scenario, 1, 1, 3, true);
+    episode.perceive();
+    episode.apply(&[action]);
+    episode.trace().unwrap().iter().map(|e| e.kind).collect()
+}
+
+#[test]
+fn an_ignition_at_a_guarded_node_is_caught() {
+    let (scenario, start) = exposed_start();
+    // Unguarded, the start node catches fire in the first step.
+    let events = first_step(&scenario, None);
+    assert!(
+        events.contains(&EventKind::Ignited { node: start.0 }),
+        "{events:?}"
+    );
+    // Guarded by the vehicle standing on it, the same ignition is caught.
+    let guard = Action {
+        target: start,
+        kind: ActionKind::Guard,
+    };
+    let events = first_step(&scenario, Some(guard));
+    assert!(
+        events.contains(&EventKind::Caught {
+            node: start.0,
+            guards: 1
+        }),
+        "{events:?}"
+    );
+    assert!(!events.contains(&EventKind::Ignited { node: start.0 }));
+    let mut episode = Episode::new(&scenario, 1, 1, 3, false);
+    episode.perceive();
+    episode.apply(&[Some(guard)]);
+    assert_eq!(episode.nodes()[start.index()].state, NodeState::Normal);
+    assert_eq!(episode.vehicles()[0].action, Some(guard), "the guard stays");
+}
+
+#[test]
+fn only_a_normal_node_can_be_guarded() {
+    let (scenario, _) = exposed_start();
+    let source = scenario.incident_candidates[0];
+    let episode = Episode::new(&scenario, 1, 1, 3, false);
+    let guard = |target| Action {
+        target,
+        kind: ActionKind::Guard,
+    };
+    // On the true state the source burns: no guard there, but at a normal node.
+    let truth = episode.full_information();
+    assert!(!truth.is_valid(&guard(source)));
+    assert!(truth.is_valid(&guard(scenario.start_nodes[0])));
+    assert!(!truth.is_valid(&guard(NodeId(9999))));
+}
+
+/// Every step's draws u(seed, t, node) of `policy` on `seed`.
+fn draws(policy: &str, seed: u64, steps: u16) -> Vec<Vec<f32>> {
+    let scenario = resolve("factory").unwrap();
+    let mut policy = by_name(policy).unwrap();
+    policy.reset(seed);
+    let mut episode = Episode::new(&scenario, 3, 6, seed, false);
+    let mut out = Vec::new();
+    while episode.t() < steps {
+        episode.step(policy.as_mut());
+        out.push(episode.last_draws().to_vec());
+    }
+    out
+}
+
+#[test]
+fn the_same_seed_gives_the_same_draws_to_every_policy() {
+    let greedy = draws("greedy", 21, 200);
+    let assignment = draws("assignment", 21, 200);
+    let oracle = draws("oracle", 21, 200);
+    assert_eq!(greedy, assignment);
+    assert_eq!(greedy, oracle);
+    assert_ne!(
+        greedy,
+        draws("greedy", 22, 200),
+        "the seed makes no difference"
+    );
+    // Steps differ from each other, and nodes within a step.
+    assert_ne!(greedy[0], greedy[1]);
+    assert!(greedy[0].windows(2).any(|w| w[0] != w[1]));
+}
