@@ -1,4 +1,5 @@
-//! Compiles the actor network in `models/actor.tflite` into the crate.
+//! Compiles the actor networks in `models/actor.tflite` (P-MADDPG) and
+//! `models/actor-maddpg.tflite` (MADDPG) into the crate.
 //!
 //! microflow's `#[microflow::model("...")]` reads the file relative to rustc's
 //! working directory and does not ask cargo to rebuild when the file changes,
@@ -12,26 +13,33 @@ use std::{env, fs};
 fn main() {
     let manifest =
         PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
-    let model = manifest.join("models").join("actor.tflite");
-    println!("cargo:rerun-if-changed={}", model.display());
     println!("cargo:rerun-if-changed=models/gru.bin");
-    let bytes = fs::read(&model).unwrap_or_default();
-    println!(
-        "cargo:rustc-env=EDEI_ACTOR_PROVENANCE={}",
-        provenance(&bytes)
-    );
-    let model = model.canonicalize().unwrap_or_else(|e| {
-        panic!(
-            "the actor model {} is missing ({e}); `trainer imitate` writes it",
-            model.display()
-        )
-    });
-    let path = model.to_str().expect("the model path is UTF-8");
-    let source = format!(
-        "/// The actor network compiled from `models/actor.tflite` by microflow.\n\
-         #[microflow::model({path:?})]\n\
-         pub struct ActorNetwork;\n"
-    );
+    let mut source = String::new();
+    for (file, network, variable) in [
+        ("actor.tflite", "ActorNetwork", "EDEI_ACTOR_PROVENANCE"),
+        (
+            "actor-maddpg.tflite",
+            "MaddpgNetwork",
+            "EDEI_MADDPG_ACTOR_PROVENANCE",
+        ),
+    ] {
+        let model = manifest.join("models").join(file);
+        println!("cargo:rerun-if-changed={}", model.display());
+        let bytes = fs::read(&model).unwrap_or_default();
+        println!("cargo:rustc-env={variable}={}", provenance(&bytes));
+        let model = model.canonicalize().unwrap_or_else(|e| {
+            panic!(
+                "the actor model {} is missing ({e}); `trainer imitate` or scripts/reproduce.sh writes it",
+                model.display()
+            )
+        });
+        let path = model.to_str().expect("the model path is UTF-8");
+        source.push_str(&format!(
+            "/// The actor network compiled from `models/{file}` by microflow.\n\
+             #[microflow::model({path:?})]\n\
+             pub struct {network};\n"
+        ));
+    }
     let out =
         PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("actor_model.rs");
     fs::write(out, source).expect("OUT_DIR is writable");

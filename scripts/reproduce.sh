@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# Trains the GRU predictor (into runtime/models/gru.bin), then MADDPG and
+# Fits the imitation warm start (models/imitation: the actor to the
+# assignment-guard baseline, a GRU to P_j), trains the GRU predictor (into
+# runtime/models/gru.bin), then MADDPG and
 # P-MADDPG on each site's default team (warm-started from the imitation
 # actor, P-MADDPG seeing the new predictor), embeds the storage P-MADDPG
-# actor as the runtime's default, and compares them with the baselines on
+# actor as the runtime's default (and the storage MADDPG actor beside it),
+# and compares them with the baselines on
 # all nine configurations over held-out seeds 0..50. Writes the run
 # directories under models/ and the tables to models/results.md. About 30
 # minutes on 2 cores.
@@ -10,6 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
 cargo build --release -p trainer
+./target/release/trainer imitate --out models/imitation
 ./target/release/trainer train-predictor --episodes 4 --epochs 24 --out runtime/models
 # The runtime embeds gru.bin: rebuild so that training sees the new predictor.
 cargo build --release -p trainer
@@ -25,6 +29,7 @@ for site in storage factory airport; do
   done
 done
 cp models/storage-p-maddpg/actor.tflite runtime/models/actor.tflite
+cp models/storage-maddpg/actor.tflite runtime/models/actor-maddpg.tflite
 cargo build --release -p trainer
 {
   for site in storage factory airport; do

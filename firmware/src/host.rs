@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use firmware::host::{Micros, NoStatusLine};
 use firmware::{Controller, Settings};
-use runtime::decision::{Cost, Options};
+use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
@@ -86,11 +86,7 @@ pub fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let options = Options {
-        vehicle,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    };
+    let options = Options::deployed(vehicle);
     let link = Stdio {
         input: std::io::stdin().lock().bytes(),
         output: std::io::BufWriter::new(std::io::stdout().lock()),

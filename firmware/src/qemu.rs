@@ -411,11 +411,7 @@ fn boot() -> &'static mut Board {
             pending: 0,
         })
     };
-    let options = Options {
-        vehicle,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    };
+    let options = Options::deployed(vehicle);
     let settings = Settings {
         step_ticks: STEP_TICKS,
         poll_us: 10,

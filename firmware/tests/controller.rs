@@ -10,7 +10,7 @@ use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinDoes
 use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
 use embedded_hal_nb::serial::ErrorKind;
 use firmware::{Buffers, Clock, Controller, Counters, Fault, Settings, Step};
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
 use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
 use runtime::mission::Mission;
@@ -36,11 +36,7 @@ const SETTINGS: Settings = Settings {
 };
 
 fn options() -> Options {
-    Options {
-        vehicle: 0,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    }
+    Options::deployed(0)
 }
 
 /// The airport's mission and vehicle 0's first two recorded input frames.

@@ -18,7 +18,7 @@ use core::borrow::Borrow;
 
 use heapless::Vec;
 
-use crate::actor::Actor;
+use crate::actor::{Actor, ActorModel};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
 use crate::features::{FEATURES, node_features};
 use crate::message::{
@@ -81,6 +81,21 @@ pub struct Options {
     pub use_prediction: bool,
     /// Most abstract operations a step may cost before the safe rule is used.
     pub budget: u32,
+    /// Which compiled actor scores the candidates.
+    pub actor: ActorModel,
+}
+
+impl Options {
+    /// The deployed configuration of vehicle `vehicle`: with prediction, the
+    /// P-MADDPG actor, and the worst-case budget (so no input exceeds it).
+    pub fn deployed(vehicle: u8) -> Self {
+        Self {
+            vehicle,
+            use_prediction: true,
+            budget: Cost::worst_case().total(),
+            actor: ActorModel::PMaddpg,
+        }
+    }
 }
 
 /// A step prepared up to the actor.
@@ -121,7 +136,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             mission,
             options,
             predictor: Predictor::new(weights),
-            actor: Actor::new(),
+            actor: Actor::new(options.actor),
             view,
             last_t: None,
             predicted: [0.0; MAX_NODES],

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Options, Runtime};
 use runtime::message::NodeReport;
 use runtime::weights::GruWeights;
 use runtime::world::{NodeId, NodeState};
@@ -26,11 +26,7 @@ fn decision(c: &mut Criterion) {
     let observation = episode.observation();
     let input = vehicle_input(&observation, 0, &[], &[]);
     let plan = Arc::new(mission(&scenario, observation.assignments));
-    let options = Options {
-        vehicle: 0,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    };
+    let options = Options::deployed(0);
     let runtime = Runtime::new(Arc::clone(&plan), weights, options);
 
     let mut group = c.benchmark_group("decision_224_nodes");

@@ -147,6 +147,9 @@ pub struct Observation<'a> {
     pub assignments: &'a [Assignment],
     /// omega(t): the status of every assignment.
     pub status: &'a [AssignmentStatus],
+    /// How many incidents the episode started with (the configuration is
+    /// known; where they are is not).
+    pub initial_incidents: usize,
 }
 
 impl Observation<'_> {
@@ -235,6 +238,7 @@ pub struct Episode<'s> {
     view: Vec<Node>,
     last_seen: Vec<u16>,
     seen_now: Vec<u16>,
+    initial_incidents: usize,
     assignments: Vec<Assignment>,
     status: Vec<AssignmentStatus>,
     vehicles: Vec<VehicleState>,
@@ -302,6 +306,7 @@ impl<'s> Episode<'s> {
             view,
             last_seen: vec![u16::MAX; n],
             seen_now: vec![0; n],
+            initial_incidents: k,
             assignments,
             status,
             cargo: vec![None; agents],
@@ -423,6 +428,7 @@ impl<'s> Episode<'s> {
             last_seen: &self.last_seen,
             assignments: &self.assignments,
             status: &self.status,
+            initial_incidents: self.initial_incidents,
         }
     }
 

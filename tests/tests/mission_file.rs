@@ -3,7 +3,7 @@
 //! assignments, a runtime holding it answers a recorded episode with the
 //! same bytes, and damaged files get typed errors.
 
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
 use runtime::message::VehicleInput;
 use runtime::mission::{Mission, MissionError};
@@ -51,11 +51,7 @@ fn a_mission_file_rebuilds_the_same_mission() {
 /// decoded mission; returns its COBS output stream.
 fn replay(rec: &sim_host::record::Recorded, v: usize) -> Vec<u8> {
     let mission = Mission::from_bytes(&rec.mission).unwrap();
-    let options = Options {
-        vehicle: v as u8,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    };
+    let options = Options::deployed(v as u8);
     let mut rt = Runtime::new(&mission, GruWeights::embedded().unwrap(), options);
     let mut inbox = Receiver::new(FrameKind::Input, v as u8);
     let mut scratch = vec![0u8; MAX_FRAME];

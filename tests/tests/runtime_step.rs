@@ -17,9 +17,8 @@ use sim_host::{Episode, Scenario};
 
 fn options(budget: u32) -> Options {
     Options {
-        vehicle: 0,
-        use_prediction: true,
         budget,
+        ..Options::deployed(0)
     }
 }
 

@@ -19,7 +19,7 @@ use std::sync::Arc;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::candidates::ACTOR_FEATURES;
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Options, Runtime};
 use runtime::features::FEATURES;
 use runtime::message::VehicleOutput;
 use runtime::predictor::FloatGru;
@@ -186,16 +186,12 @@ fn choice_samples(
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
                 let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
-                let mut teacher = AssignmentPolicy::plain();
+                let mut teacher = AssignmentPolicy::guarding();
                 let mut episode = Episode::new(scenario, agents, incidents, seed, false);
                 let plan = Arc::new(mission(scenario, episode.assignments().0));
                 let mut shadows: Vec<_> = (0..agents)
                     .map(|v| {
-                        let options = Options {
-                            vehicle: v as u8,
-                            use_prediction: true,
-                            budget: Cost::worst_case().total(),
-                        };
+                        let options = Options::deployed(v as u8);
                         Runtime::new(Arc::clone(&plan), weights.clone(), options)
                     })
                     .collect();

@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use runtime::candidates::ACTOR_FEATURES;
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Options, Runtime};
 use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -42,9 +42,8 @@ impl Team {
         let runtimes = (0..agents)
             .map(|v| {
                 let options = Options {
-                    vehicle: v as u8,
                     use_prediction,
-                    budget: Cost::worst_case().total(),
+                    ..Options::deployed(v as u8)
                 };
                 Runtime::new(Arc::clone(&plan), weights.clone(), options)
             })

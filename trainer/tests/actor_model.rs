@@ -4,26 +4,42 @@
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
-use runtime::actor::{ACTOR_MODEL, ACTOR_PROVENANCE, Actor};
+use runtime::actor::{
+    ACTOR_MODEL, ACTOR_PROVENANCE, Actor, ActorModel, MADDPG_ACTOR_MODEL, MADDPG_ACTOR_PROVENANCE,
+};
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 use trainer::marl::files::FloatActor;
 use trainer::tflite;
 
 #[test]
-fn the_embedded_model_is_described_and_shaped_for_the_runtime() {
-    let model = tflite::read(ACTOR_MODEL).unwrap();
+fn the_embedded_models_are_described_and_shaped_for_the_runtime() {
+    for (bytes, provenance) in [
+        (ACTOR_MODEL, ACTOR_PROVENANCE),
+        (MADDPG_ACTOR_MODEL, MADDPG_ACTOR_PROVENANCE),
+    ] {
+        embedded_model(bytes, provenance);
+    }
+}
+
+fn embedded_model(bytes: &[u8], provenance: &str) {
+    let model = tflite::read(bytes).unwrap();
     assert_eq!(model.batch, MAX_CANDIDATES);
     assert_eq!(model.layers[0].inputs, ACTOR_FEATURES);
     assert_eq!(model.layers.last().unwrap().outputs, 1);
-    let description = tflite::description(ACTOR_MODEL).unwrap();
+    let description = tflite::description(bytes).unwrap();
     assert!(description.starts_with("edei-actor kind="), "{description}");
-    assert_eq!(description, ACTOR_PROVENANCE);
+    assert_eq!(description, provenance);
 }
 
 #[test]
-fn the_compiled_actor_follows_its_file() {
-    let model = tflite::read(ACTOR_MODEL).unwrap();
-    let actor = Actor::new();
+fn the_compiled_actors_follow_their_files() {
+    compiled_follows(ACTOR_MODEL, ActorModel::PMaddpg);
+    compiled_follows(MADDPG_ACTOR_MODEL, ActorModel::Maddpg);
+}
+
+fn compiled_follows(bytes: &[u8], compiled: ActorModel) {
+    let model = tflite::read(bytes).unwrap();
+    let actor = Actor::new(compiled);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
     let (mut agree, mut total, mut worst) = (0, 0, 0.0f32);
@@ -123,7 +139,7 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
     let site = sim_host::builtin::resolve(&scenario).unwrap();
     let weights = runtime::weights::GruWeights::embedded().unwrap();
     let layers = float.dense();
-    let actor = Actor::new();
+    let actor = Actor::new(ActorModel::PMaddpg);
     let (mut agree, mut total) = (0usize, 0usize);
     for e in 0..2 {
         let env = trainer::marl::rollout::Env {

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use embedded_hal_nb::serial;
 use firmware::host::{Micros, NoStatusLine};
 use firmware::{Buffers, Controller, Settings, Step};
-use runtime::decision::{Cost, Options};
+use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
@@ -135,11 +135,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
     let link = Rc::new(Link::vehicle(&node, run, usize::from(id))?);
     let weights =
         GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))?;
-    let options = Options {
-        vehicle: id,
-        use_prediction: true,
-        budget: Cost::worst_case().total(),
-    };
+    let options = Options::deployed(id);
     let settings = Settings {
         step_ticks: VEHICLE_DEADLINE.as_micros() as u32,
         poll_us: 5_000,

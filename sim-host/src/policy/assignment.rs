@@ -7,6 +7,7 @@ use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
 use runtime::world::{Action, ActionKind, NodeId, NodeState};
 
+use super::belief::{Belief, estimated_severity};
 use super::{Policy, candidates};
 use crate::episode::Observation;
 
@@ -34,6 +35,7 @@ use crate::episode::Observation;
 pub struct AssignmentPolicy {
     guard: bool,
     full_information: bool,
+    belief: Belief,
 }
 
 /// Weight units per mean assignment value.
@@ -48,7 +50,7 @@ const HORIZON: u16 = 30;
 /// is credited with.
 const SPREAD_SHARE: f64 = 0.5;
 /// Least chance of ignition within [`HORIZON`] steps for a guard column.
-const GUARD_RISK: f64 = 0.05;
+const GUARD_RISK: f64 = 0.02;
 /// Chance of ignition within [`HORIZON`] steps above which the assets of a
 /// normal node are worth carrying away pre-emptively.
 const SALVAGE_RISK: f64 = 0.5;
@@ -61,6 +63,7 @@ impl AssignmentPolicy {
         Self {
             guard: false,
             full_information: false,
+            belief: Belief::default(),
         }
     }
 
@@ -70,6 +73,7 @@ impl AssignmentPolicy {
         Self {
             guard: true,
             full_information: false,
+            belief: Belief::default(),
         }
     }
 
@@ -79,6 +83,7 @@ impl AssignmentPolicy {
         Self {
             guard: true,
             full_information: true,
+            belief: Belief::default(),
         }
     }
 }
@@ -97,6 +102,7 @@ struct Column {
 /// What every column is computed from, once per step.
 struct Plan<'o, 'a> {
     observation: &'o Observation<'a>,
+    belief: &'o Belief,
     actions: &'o [Option<Action>],
     free: Vec<usize>,
     p: Vec<f32>,
@@ -116,7 +122,14 @@ impl Policy for AssignmentPolicy {
         self.full_information
     }
 
+    fn reset(&mut self, _seed: u64) {
+        self.belief = Belief::default();
+    }
+
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
+        if self.guard {
+            self.belief.update(observation);
+        }
         let free = free_vehicles(observation, actions);
         if free.is_empty() {
             return;
@@ -129,6 +142,7 @@ impl Policy for AssignmentPolicy {
             / observation.assignments.len().max(1) as f64;
         let plan = Plan {
             observation,
+            belief: &self.belief,
             actions,
             free,
             p: observation.ignition_probabilities(),
@@ -301,11 +315,15 @@ impl Plan<'_, '_> {
         let mut guards: Vec<(f64, Column)> = Vec::new();
         let mut columns = Vec::new();
         for (i, node) in observation.view.iter().enumerate() {
-            if node.state != NodeState::Normal || exposure[i] <= 0.0 {
+            if node.state != NodeState::Normal {
                 continue;
             }
             let target = NodeId(i as u16);
-            let risk = 1.0 - (-exposure[i]).exp();
+            // Burning unseen already (found on arrival), or catching fire
+            // within the horizon (caught by the guard).
+            let hidden = self.belief.hidden(i);
+            let future = (1.0 - hidden) * (1.0 - (-exposure[i]).exp());
+            let risk = hidden + future;
             if risk < GUARD_RISK {
                 continue;
             }
@@ -316,7 +334,7 @@ impl Plan<'_, '_> {
                     kind: ActionKind::Guard,
                 },
                 value: risk * stake,
-                work: f64::from(horizon),
+                work: f64::from(horizon) * future / risk,
                 deadline: None,
             };
             guards.push((guard.value, guard));
@@ -349,16 +367,20 @@ impl Plan<'_, '_> {
         let site = &observation.scenario.site;
         let params = &observation.scenario.incident;
         let mut exposure = vec![0.0f64; observation.view.len()];
+        let mut add = |from: usize, severity: f32, steps: f64| {
+            for &(to, coupling) in site.spread.out_edges(NodeId(from as u16)) {
+                let g = params.spread_probability(severity, coupling, site.flammability(to));
+                if let Some(e) = exposure.get_mut(to.index()) {
+                    *e += -(1.0 - f64::from(g)).max(1e-9).ln() * steps;
+                }
+            }
+        };
         for source in observation.known_incidents() {
             // An incident not seen this step has grown since (unfought), and
             // may be gone: the view's severity is extrapolated.
-            let seen = observation.last_seen[source.index()].min(observation.t);
-            let age = i32::from(observation.t - seen);
-            let severity =
-                observation.view[source.index()].severity * (1.0 + params.growth).powi(age);
-            if severity > params.tau {
+            let Some(severity) = estimated_severity(observation, source) else {
                 continue;
-            }
+            };
             let rescue = Some(Action {
                 target: source,
                 kind: ActionKind::Rescue,
@@ -368,11 +390,18 @@ impl Plan<'_, '_> {
                 .steps_to_extinguish(severity, rescuers)
                 .min(params.steps_to_destruction(severity))
                 .min(horizon);
-            for &(to, coupling) in site.spread.out_edges(source) {
-                let g = params.spread_probability(severity, coupling, site.flammability(to));
-                if let Some(e) = exposure.get_mut(to.index()) {
-                    *e += -(1.0 - f64::from(g)).max(1e-9).ln() * f64::from(burns);
-                }
+            add(source.index(), severity, f64::from(burns));
+        }
+        // Unseen incidents spread too, weighted by the chance they burn.
+        for i in 0..observation.view.len() {
+            let hidden = self.belief.hidden(i);
+            if hidden > 0.0 {
+                let burns = f64::from(
+                    params
+                        .steps_to_destruction(self.belief.hidden_severity(i))
+                        .min(horizon),
+                );
+                add(i, self.belief.hidden_severity(i), hidden * burns);
             }
         }
         exposure

@@ -2,6 +2,7 @@
 //! learned policies and the on-vehicle runtime.
 
 mod assignment;
+mod belief;
 mod greedy;
 pub mod onboard;
 mod urgency;
@@ -11,6 +12,7 @@ pub use greedy::GreedyPolicy;
 pub use onboard::RuntimePolicy;
 pub use urgency::UrgencyPolicy;
 
+use runtime::actor::ActorModel;
 use runtime::world::{Action, ActionKind, NodeId};
 
 use crate::episode::Observation;
@@ -97,15 +99,33 @@ pub const POLICIES: &[PolicyEntry] = &[
         make: || Ok(Box::new(AssignmentPolicy::oracle())),
     },
     PolicyEntry {
+        name: "maddpg",
+        kind: PolicyKind::Runtime,
+        help: "the shipped MADDPG actor through the runtime, without prediction",
+        make: || {
+            let policy = RuntimePolicy::embedded(false)?;
+            Ok(Box::new(policy.with_actor(ActorModel::Maddpg, "maddpg")))
+        },
+    },
+    PolicyEntry {
+        name: "p-maddpg",
+        kind: PolicyKind::Runtime,
+        help: "the shipped P-MADDPG actor through the runtime, with its predictor",
+        make: || {
+            let policy = RuntimePolicy::embedded(true)?;
+            Ok(Box::new(policy.with_actor(ActorModel::PMaddpg, "p-maddpg")))
+        },
+    },
+    PolicyEntry {
         name: "runtime",
         kind: PolicyKind::Runtime,
-        help: "the on-vehicle runtime with its predictor (P-MADDPG)",
+        help: "the runtime as deployed: its predictor and the deployed actor",
         make: || Ok(Box::new(RuntimePolicy::embedded(true)?)),
     },
     PolicyEntry {
         name: "runtime-nopred",
         kind: PolicyKind::Runtime,
-        help: "the on-vehicle runtime without prediction (MADDPG)",
+        help: "the deployed runtime without its predictor's output (ablation)",
         make: || Ok(Box::new(RuntimePolicy::embedded(false)?)),
     },
 ];

@@ -4,7 +4,8 @@
 
 use std::sync::Arc;
 
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::actor::ActorModel;
+use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode, encode_cobs};
 use runtime::message::{
     AssignmentSet, NodeReport, NodeSet, Position, TeammateReport, VehicleInput, VehicleOutput,
@@ -36,12 +37,14 @@ pub struct Recording {
     pub outputs: Vec<u8>,
 }
 
-/// Drives every vehicle through the runtime (P-MADDPG-style, with
-/// prediction; [`RuntimePolicy::without_prediction`] is the MADDPG-style
-/// variant).
+/// Drives every vehicle through the runtime: with prediction and the
+/// P-MADDPG actor by default; [`RuntimePolicy::with_actor`] picks the other
+/// compiled actor.
 pub struct RuntimePolicy {
+    name: &'static str,
     weights: GruWeights,
     use_prediction: bool,
+    actor: ActorModel,
     vehicles: Vec<Vehicle>,
     mission: Option<Arc<Mission>>,
     frame_errors: u64,
@@ -49,16 +52,32 @@ pub struct RuntimePolicy {
 }
 
 impl RuntimePolicy {
-    /// The runtime with the given predictor weights.
+    /// The runtime with the given predictor weights and the deployed
+    /// (P-MADDPG) actor, named `runtime` or, without prediction,
+    /// `runtime-nopred`.
     pub fn new(weights: GruWeights, use_prediction: bool) -> Self {
         Self {
+            name: if use_prediction {
+                "runtime"
+            } else {
+                "runtime-nopred"
+            },
             weights,
             use_prediction,
+            actor: ActorModel::PMaddpg,
             vehicles: Vec::new(),
             mission: None,
             frame_errors: 0,
             record: false,
         }
+    }
+
+    /// The same runtime scoring with compiled actor `actor`, reported as
+    /// `name`.
+    pub fn with_actor(mut self, actor: ActorModel, name: &'static str) -> Self {
+        self.actor = actor;
+        self.name = name;
+        self
     }
 
     /// Keeps every frame each vehicle receives and sends ([`Self::recording`]).
@@ -108,9 +127,9 @@ impl RuntimePolicy {
         self.vehicles = (0..observation.agents())
             .map(|v| {
                 let options = Options {
-                    vehicle: v as u8,
                     use_prediction: self.use_prediction,
-                    budget: Cost::worst_case().total(),
+                    actor: self.actor,
+                    ..Options::deployed(v as u8)
                 };
                 Vehicle {
                     runtime: Runtime::new(Arc::clone(&mission), self.weights.clone(), options),
@@ -139,8 +158,9 @@ pub fn provenance_line() -> String {
         Err(e) => format!("unreadable ({e})"),
     };
     format!(
-        "runtime weights: predictor {gru}; actor {}",
-        runtime::actor::ACTOR_PROVENANCE
+        "runtime weights: predictor {gru}; actor {}; MADDPG actor {}",
+        runtime::actor::ACTOR_PROVENANCE,
+        runtime::actor::MADDPG_ACTOR_PROVENANCE
     )
 }
 
@@ -284,11 +304,7 @@ fn through_frames<T: serde::Serialize + serde::de::DeserializeOwned>(
 
 impl Policy for RuntimePolicy {
     fn name(&self) -> &'static str {
-        if self.use_prediction {
-            "runtime"
-        } else {
-            "runtime-nopred"
-        }
+        self.name
     }
 
     fn reset(&mut self, _seed: u64) {
