@@ -242,6 +242,19 @@ fn bad_input(message: impl ToString) -> Failure {
     Failure(2, message.to_string())
 }
 
+/// The policies of the main job, in table order: the baselines, the
+/// full-information reference, and the shipped MADDPG and P-MADDPG actors
+/// running through the runtime.
+const MAIN_JOB_POLICIES: &[&str] = &[
+    "greedy",
+    "urgency",
+    "assignment",
+    "assignment-guard",
+    "oracle",
+    "maddpg",
+    "p-maddpg",
+];
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let command = cli.command.unwrap_or(Command::Run {
@@ -250,7 +263,7 @@ fn main() -> ExitCode {
             agents: Some(4),
             incidents: Some(8),
         },
-        policy: Vec::new(),
+        policy: MAIN_JOB_POLICIES.iter().map(|p| p.to_string()).collect(),
         seeds: 0..50,
         paired_with: Some("assignment".to_string()),
         json: false,
@@ -425,6 +438,7 @@ fn run(
     if !paired.is_empty() {
         println!("paired differences on the same seeds (mean [95% CI]):");
         print!("{paired}");
+        print!("{}", report::reading(&summaries));
     }
     let runtime_used = policies
         .iter()

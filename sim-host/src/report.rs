@@ -127,6 +127,53 @@ pub fn paired_lines(summaries: &[Summary]) -> String {
     out
 }
 
+/// Whether a larger value of metric `name` is better (rate_f: smaller).
+fn higher_is_better(name: &str) -> bool {
+    name != "rate_f"
+}
+
+/// One line on which team-view policy is best on each metric, with its
+/// paired difference against the reference (full-information policies are
+/// left out: they are references, not candidates).
+pub fn reading(summaries: &[Summary]) -> String {
+    let Some(first) = summaries.first() else {
+        return String::new();
+    };
+    let team_view: Vec<&Summary> = summaries
+        .iter()
+        .filter(|s| {
+            crate::policy::entry(&s.policy)
+                .is_none_or(|e| e.kind != crate::policy::PolicyKind::FullInformation)
+        })
+        .collect();
+    let cells: Vec<String> = first
+        .metrics
+        .iter()
+        .filter_map(|(name, _)| {
+            let mean = |s: &Summary| s.get(name).map_or(f64::NAN, |e| e.mean);
+            let best = team_view.iter().copied().max_by(|a, b| {
+                let order = mean(a).total_cmp(&mean(b));
+                if higher_is_better(name) { order } else { order.reverse() }
+            })?;
+            let paired = best.paired.as_ref()?;
+            let diff = paired.metrics.iter().find(|(n, _)| n == name)?.1;
+            let scale = if is_rate(name) { 100.0 } else { 1.0 };
+            Some(format!(
+                "{name}: {} ({:+.1} [{:+.1}, {:+.1}] vs {})",
+                best.policy,
+                diff.mean * scale,
+                (diff.mean - diff.ci95) * scale,
+                (diff.mean + diff.ci95) * scale,
+                paired.against
+            ))
+        })
+        .collect();
+    if cells.is_empty() {
+        return String::new();
+    }
+    format!("best team-view policy per metric: {}\n", cells.join("; "))
+}
+
 /// The JSON form: an array of objects with `scenario`, `agents`,
 /// `incidents`, `policy`, `episodes` and `metrics` (name -> {mean, ci95}).
 pub fn json(summaries: &[Summary]) -> String {

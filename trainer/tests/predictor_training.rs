@@ -81,7 +81,7 @@ fn exported_weights_compute_what_burn_computed() {
 /// The acceptance bound of the int8 predictor, on storage and the factory.
 /// (Under feature schema v1 it failed: F_xi quantized to 0 for nine in ten
 /// nodes and a fitted GRU lost 0.05 to 0.08 of AUC.) On the airport of the
-/// recalibrated world it does not hold: float 0.685, int8 0.660 (2 held-out
+/// recalibrated world it does not hold: float 0.729, int8 0.700 (2 held-out
 /// episodes); `docs/RUNTIME.md` records it as open.
 #[test]
 fn quantization_costs_a_fitted_predictor_at_most_0_01_of_auc() {
