@@ -155,6 +155,51 @@ pub struct Point {
     pub greedy: Vec<Summary>,
     /// The reference's results on the 4/8 configuration.
     pub reference: Summary,
+    /// How hard rescue is where incidents are found ([`Rescue`]).
+    pub rescue: Rescue,
+}
+
+/// The median severity at which greedy's team finds an incident (4/8
+/// configuration), and the steps one and two vehicles need to put such an
+/// incident out: rescue is not trivial when one vehicle takes several steps
+/// and two about half as many (CT_i / n).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescue {
+    /// Median severity at discovery.
+    pub found_at: f32,
+    /// Steps one vehicle needs from there.
+    pub one: u16,
+    /// Steps two vehicles need.
+    pub two: u16,
+}
+
+impl Rescue {
+    /// Measured on greedy episodes of `scenario` over `seeds`.
+    pub fn measure(scenario: &Scenario, seeds: Range<u64>, progress: &Progress) -> Self {
+        let (agents, incidents) = paper::REFERENCE_CONFIGURATION;
+        let mut found: Vec<f32> = Vec::new();
+        for seed in seeds {
+            let mut policy = crate::policy::GreedyPolicy;
+            let (_, trace) =
+                crate::run::run_episode(scenario, agents, incidents, &mut policy, seed, true);
+            progress.tick();
+            found.extend(trace.iter().flatten().filter_map(|e| match e.kind {
+                crate::EventKind::Discovered { severity, .. } => Some(severity),
+                _ => None,
+            }));
+        }
+        found.sort_by(f32::total_cmp);
+        let found_at = found
+            .get(found.len() / 2)
+            .copied()
+            .unwrap_or(scenario.incident.initial_severity);
+        let params = &scenario.incident;
+        Self {
+            found_at,
+            one: params.steps_to_extinguish(found_at, 1),
+            two: params.steps_to_extinguish(found_at, 2),
+        }
+    }
 }
 
 impl Point {
@@ -229,19 +274,21 @@ pub fn greedy_on_configurations(
 pub fn score(params: Params, scenario: &Scenario, seeds: Range<u64>, progress: &Progress) -> Point {
     let greedy = greedy_on_configurations(scenario, seeds.clone(), progress);
     let team = paper::REFERENCE_CONFIGURATION;
-    let reference = summary(scenario, team, REFERENCE, seeds, progress);
+    let reference = summary(scenario, team, REFERENCE, seeds.clone(), progress);
     Point {
         params,
         greedy_loss: loss(&greedy),
         reference_loss: reference_loss(&reference),
         greedy,
         reference,
+        rescue: Rescue::measure(scenario, seeds, progress),
     }
 }
 
 /// Episodes one point runs per seed (greedy on three configurations, the
-/// reference on one), for progress bars.
-pub const EPISODES_PER_SEED: u64 = 4;
+/// reference on one, greedy again for the rescue figures), for progress
+/// bars.
+pub const EPISODES_PER_SEED: u64 = 5;
 
 /// Runs the grid search; points come back best first. Points that are not
 /// a valid incident model are skipped.

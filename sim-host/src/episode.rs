@@ -36,6 +36,8 @@ pub enum EventKind {
         node: u16,
         /// The vehicle.
         vehicle: u8,
+        /// The incident's severity when it was found.
+        severity: f32,
     },
     /// An ignition at a guarded node was put out in the step it started.
     Caught {
@@ -408,6 +410,7 @@ impl<'s> Episode<'s> {
                             kind: EventKind::Discovered {
                                 node: i as u16,
                                 vehicle: v as u8,
+                                severity: node.severity,
                             },
                         });
                     }

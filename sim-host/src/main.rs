@@ -523,6 +523,11 @@ fn calibration(
             .flatten()
             .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
             .collect();
+        let rescue = point.rescue;
+        println!(
+            "  incidents found at severity {:.1} (median, greedy 4/8): one vehicle needs {} steps, two {}",
+            rescue.found_at, rescue.one, rescue.two
+        );
         println!(
             "  oracle, full information ({}, {}): {} | paper best {}",
             r.agents,
