@@ -153,7 +153,11 @@ pub fn reading(summaries: &[Summary]) -> String {
             let mean = |s: &Summary| s.get(name).map_or(f64::NAN, |e| e.mean);
             let best = team_view.iter().copied().max_by(|a, b| {
                 let order = mean(a).total_cmp(&mean(b));
-                if higher_is_better(name) { order } else { order.reverse() }
+                if higher_is_better(name) {
+                    order
+                } else {
+                    order.reverse()
+                }
             })?;
             let paired = best.paired.as_ref()?;
             let diff = paired.metrics.iter().find(|(n, _)| n == name)?.1;

@@ -111,3 +111,37 @@ fn the_same_seed_gives_the_same_draws_to_every_policy() {
     assert_ne!(greedy[0], greedy[1]);
     assert!(greedy[0].windows(2).any(|w| w[0] != w[1]));
 }
+
+/// Guard decisions come only from the policies that predict: on one airport
+/// episode greedy, urgency and plain assignment never guard (nor catch an
+/// ignition), assignment-guard does.
+#[test]
+fn only_predicting_policies_guard() {
+    let scenario = resolve("airport").unwrap();
+    let guards = |name: &str| {
+        let mut policy = by_name(name).unwrap();
+        policy.reset(4);
+        let mut episode = Episode::new(&scenario, 4, 8, 4, true);
+        let mut guard_steps = 0;
+        while !episode.is_done() {
+            episode.step(policy.as_mut());
+            guard_steps += episode
+                .vehicles()
+                .iter()
+                .filter(|v| v.action.is_some_and(|a| a.kind == ActionKind::Guard))
+                .count();
+        }
+        let caught = episode
+            .trace()
+            .unwrap()
+            .iter()
+            .filter(|e| matches!(e.kind, EventKind::Caught { .. }))
+            .count();
+        (guard_steps, caught)
+    };
+    for name in ["greedy", "urgency", "assignment"] {
+        assert_eq!(guards(name), (0, 0), "{name} guards");
+    }
+    let (steps, _) = guards("assignment-guard");
+    assert!(steps > 0, "assignment-guard never guards");
+}
