@@ -284,3 +284,32 @@ fn paired_with_gives_each_policy_its_paired_difference() {
     let bad = sim_host(&["run", "--paired-with", "nobody", "--seeds", "0..2"]);
     assert_eq!(bad.status.code(), Some(2));
 }
+
+#[test]
+fn calibrate_scores_both_targets_and_refuses_bad_numbers() {
+    let out = sim_host(&[
+        "calibrate",
+        "--scenario",
+        "airport",
+        "--growth",
+        "0.18,0.24",
+        "--seeds",
+        "1000000..1000002",
+        "--top",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(text.matches(": loss ").count(), 2, "{text}");
+    assert!(text.contains("= greedy "), "{text}");
+    assert!(text.contains("oracle, full information (4, 8)"), "{text}");
+    assert!(text.contains("paper best TE 9.2%, rate_f 49.4%"), "{text}");
+    assert!(text.contains("incidents found at severity"), "{text}");
+    let bad = sim_host(&["calibrate", "--scenario", "airport", "--growth", "nan"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("not a finite number"));
+}
