@@ -15,7 +15,7 @@ use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln, nr, syscall};
 use embedded_hal_nb::serial;
 use firmware::{Buffers, Clock, Controller, Settings, Step};
-use runtime::decision::{Cost, Options};
+use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
