@@ -449,6 +449,17 @@ fn run(
     Ok(())
 }
 
+/// The paper's figures as `metric 12.3%, ...`, or `-` when there are none.
+fn figures(list: &[(&str, f64)]) -> String {
+    if list.is_empty() {
+        return "-".to_string();
+    }
+    list.iter()
+        .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// `sim-host calibrate`: the grid search, best points first.
 fn calibration(
     scenario: &str,
@@ -500,29 +511,17 @@ fn calibration(
             seeds.end
         );
         for s in &point.greedy {
-            let paper: Vec<String> = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents)
-                .unwrap_or(&[])
-                .iter()
-                .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
-                .collect();
+            let paper = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents);
             println!(
                 "  greedy ({}, {}): ours {} | paper greedy {}",
                 s.agents,
                 s.incidents,
                 percent(s),
-                if paper.is_empty() {
-                    "-".to_string()
-                } else {
-                    paper.join(", ")
-                }
+                figures(paper.unwrap_or(&[]))
             );
         }
         let r = &point.reference;
-        let best: Vec<String> = sim_host::paper::best(&r.scenario)
-            .iter()
-            .flatten()
-            .map(|(n, v)| format!("{n} {:.1}%", v * 100.0))
-            .collect();
+        let best = sim_host::paper::best(&r.scenario);
         let rescue = point.rescue;
         println!(
             "  incidents found at severity {:.1} (median, greedy 4/8): one vehicle needs {} steps, two {}",
@@ -533,11 +532,7 @@ fn calibration(
             r.agents,
             r.incidents,
             percent(r),
-            if best.is_empty() {
-                "-".to_string()
-            } else {
-                best.join(", ")
-            }
+            figures(best.as_ref().map_or(&[][..], |b| &b[..]))
         );
     }
     Ok(())

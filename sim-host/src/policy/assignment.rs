@@ -7,7 +7,7 @@ use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
 use runtime::world::{Action, ActionKind, NodeId, NodeState};
 
-use super::belief::{Belief, estimated_severity};
+use super::belief::{Belief, add_hazard, estimated_severity};
 use super::{Policy, candidates};
 use crate::episode::Observation;
 
@@ -364,17 +364,8 @@ impl Plan<'_, '_> {
     /// the whole horizon.
     fn exposure(&self, horizon: u16) -> Vec<f64> {
         let observation = self.observation;
-        let site = &observation.scenario.site;
         let params = &observation.scenario.incident;
         let mut exposure = vec![0.0f64; observation.view.len()];
-        let mut add = |from: usize, severity: f32, steps: f64| {
-            for &(to, coupling) in site.spread.out_edges(NodeId(from as u16)) {
-                let g = params.spread_probability(severity, coupling, site.flammability(to));
-                if let Some(e) = exposure.get_mut(to.index()) {
-                    *e += -(1.0 - f64::from(g)).max(1e-9).ln() * steps;
-                }
-            }
-        };
         for source in observation.known_incidents() {
             // An incident not seen this step has grown since (unfought), and
             // may be gone: the view's severity is extrapolated.
@@ -390,7 +381,13 @@ impl Plan<'_, '_> {
                 .steps_to_extinguish(severity, rescuers)
                 .min(params.steps_to_destruction(severity))
                 .min(horizon);
-            add(source.index(), severity, f64::from(burns));
+            add_hazard(
+                observation,
+                source,
+                severity,
+                f64::from(burns),
+                &mut exposure,
+            );
         }
         // Unseen incidents spread too, weighted by the chance they burn.
         for i in 0..observation.view.len() {
@@ -401,7 +398,14 @@ impl Plan<'_, '_> {
                         .steps_to_destruction(self.belief.hidden_severity(i))
                         .min(horizon),
                 );
-                add(i, self.belief.hidden_severity(i), hidden * burns);
+                let severity = self.belief.hidden_severity(i);
+                add_hazard(
+                    observation,
+                    NodeId(i as u16),
+                    severity,
+                    hidden * burns,
+                    &mut exposure,
+                );
             }
         }
         exposure

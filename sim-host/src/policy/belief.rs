@@ -71,26 +71,23 @@ impl Belief {
 
     /// One step of unseen growth and spread.
     fn spread(&mut self, observation: &Observation<'_>) {
-        let scenario = observation.scenario;
-        let site = &scenario.site;
-        let params = &scenario.incident;
+        let params = &observation.scenario.incident;
         let mut hazard = vec![0.0f64; self.hidden.len()];
-        let mut add = |from: usize, severity: f32, weight: f64| {
-            for &(to, coupling) in site.spread.out_edges(NodeId(from as u16)) {
-                let g = params.spread_probability(severity, coupling, site.flammability(to));
-                if let Some(h) = hazard.get_mut(to.index()) {
-                    *h += weight * -(1.0 - f64::from(g)).max(1e-9).ln();
-                }
-            }
-        };
         for i in observation.known_incidents() {
             if let Some(severity) = estimated_severity(observation, i) {
-                add(i.index(), severity, 1.0);
+                add_hazard(observation, i, severity, 1.0, &mut hazard);
             }
         }
         for i in 0..self.hidden.len() {
             if self.hidden[i] > 0.0 {
-                add(i, self.severity[i] as f32, self.hidden[i]);
+                let source = NodeId(i as u16);
+                add_hazard(
+                    observation,
+                    source,
+                    self.severity[i] as f32,
+                    self.hidden[i],
+                    &mut hazard,
+                );
             }
         }
         let f0 = f64::from(params.initial_severity);
@@ -113,6 +110,25 @@ impl Belief {
                 self.severity[i] = (self.hidden[i] * self.severity[i] + caught * f0) / total;
                 self.hidden[i] = total.min(1.0);
             }
+        }
+    }
+}
+
+/// Adds `weight` times the spread hazard -ln(1 - g_ij) of a source at node
+/// `from` with `severity` to each of its G' out-neighbours j in `hazard`.
+pub(crate) fn add_hazard(
+    observation: &Observation<'_>,
+    from: NodeId,
+    severity: f32,
+    weight: f64,
+    hazard: &mut [f64],
+) {
+    let site = &observation.scenario.site;
+    let params = &observation.scenario.incident;
+    for &(to, coupling) in site.spread.out_edges(from) {
+        let g = params.spread_probability(severity, coupling, site.flammability(to));
+        if let Some(h) = hazard.get_mut(to.index()) {
+            *h += weight * -(1.0 - f64::from(g)).max(1e-9).ln();
         }
     }
 }
