@@ -232,7 +232,41 @@ fn parse_seeds(text: &str) -> Result<Range<u64>, String> {
             "empty range {a}..{b}: the end must be greater than the start"
         ));
     }
+    if b - a > MAX_SEEDS {
+        return Err(format!(
+            "{} seeds in {a}..{b}: at most {MAX_SEEDS} per run (split the range)",
+            b - a
+        ));
+    }
     Ok(a..b)
+}
+
+/// Most seeds one command runs: every episode's metrics are kept until the
+/// summary, so a range is bounded rather than allowed to exhaust memory.
+const MAX_SEEDS: u64 = 1_000_000;
+
+/// Writes to standard output; a closed pipe or a full disk is a failure
+/// (exit 1 with one line), not a panic.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        write_out(&format!($($arg)*))?
+    };
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        write_out(&format!("{}\n", format_args!($($arg)*)))?
+    };
+}
+
+fn write_out(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+        .map_err(|e| Failure(1, format!("cannot write the output: {e}")))
 }
 
 /// A failure and the exit code it gets: 2 for bad input, 1 otherwise.
@@ -345,13 +379,13 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
                     "steps_per_second": steps_per_second, "vehicles": vehicles}),
             );
         }
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&value).unwrap_or_default()
         );
     } else {
-        print!("{}", report::table(&summaries));
-        println!(
+        out!("{}", report::table(&summaries));
+        outln!(
             "seed {seed}, run {run}, deadline {deadline_ms} ms; {steps} lockstep steps at {steps_per_second:.0} steps/s; vehicles over {}:",
             if over_serial {
                 "serial links"
@@ -360,7 +394,7 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
             }
         );
         for (v, s) in stats.iter().enumerate() {
-            println!(
+            outln!(
                 "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
                 s.answered,
                 s.missed,
@@ -429,22 +463,22 @@ fn run(
         })
         .collect();
     if json {
-        println!("{}", report::json(&summaries));
+        outln!("{}", report::json(&summaries));
         return Ok(());
     }
-    print!("{}", report::table(&summaries));
-    println!("seeds {}..{}", seeds.start, seeds.end);
+    out!("{}", report::table(&summaries));
+    outln!("seeds {}..{}", seeds.start, seeds.end);
     let paired = report::paired_lines(&summaries);
     if !paired.is_empty() {
-        println!("paired differences on the same seeds (mean [95% CI]):");
-        print!("{paired}");
-        print!("{}", report::reading(&summaries));
+        outln!("paired differences on the same seeds (mean [95% CI]):");
+        out!("{paired}");
+        out!("{}", report::reading(&summaries));
     }
     let runtime_used = policies
         .iter()
         .any(|p| policy::entry(p).is_some_and(|e| e.kind == policy::PolicyKind::Runtime));
     if runtime_used {
-        println!("{}", policy::onboard::provenance_line());
+        outln!("{}", policy::onboard::provenance_line());
     }
     Ok(())
 }
@@ -501,7 +535,7 @@ fn calibration(
             .join(", ")
     };
     for point in points.iter().take(top) {
-        println!(
+        outln!(
             "{}: loss {:.5} = greedy {:.5} + oracle {:.5} (seeds {}..{})",
             point.params.flags(),
             point.loss(),
@@ -512,7 +546,7 @@ fn calibration(
         );
         for s in &point.greedy {
             let paper = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents);
-            println!(
+            outln!(
                 "  greedy ({}, {}): ours {} | paper greedy {}",
                 s.agents,
                 s.incidents,
@@ -523,11 +557,13 @@ fn calibration(
         let r = &point.reference;
         let best = sim_host::paper::best(&r.scenario);
         let rescue = point.rescue;
-        println!(
+        outln!(
             "  incidents found at severity {:.1} (median, greedy 4/8): one vehicle needs {} steps, two {}",
-            rescue.found_at, rescue.one, rescue.two
+            rescue.found_at,
+            rescue.one,
+            rescue.two
         );
-        println!(
+        outln!(
             "  oracle, full information ({}, {}): {} | paper best {}",
             r.agents,
             r.incidents,
@@ -551,7 +587,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             for (name, text) in builtin::BUILTIN {
                 let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))
                     .map_err(|e| Failure(1, e.to_string()))?;
-                println!(
+                outln!(
                     "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
                     s.site.height,
                     s.site.width,
@@ -566,7 +602,7 @@ fn execute(command: Command) -> Result<(), Failure> {
         }
         Command::Validate { file } => {
             let s = sim_host::scenario::load_file(&file).map_err(bad_input)?;
-            println!(
+            outln!(
                 "{}: ok ({} nodes, {} lanes, {} spread edges, {} assignments for {} vehicles)",
                 file.display(),
                 s.site.node_count(),
@@ -595,7 +631,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                 .iter()
                 .map(|(n, v)| format!("{n}={v:.4}"))
                 .collect();
-            println!("wrote {} ({})", out.display(), values.join(", "));
+            outln!("wrote {} ({})", out.display(), values.join(", "));
             Ok(())
         }
         Command::Hil {
@@ -639,7 +675,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                 .iter()
                 .map(|v| v.inputs.iter().filter(|b| **b == 0).count())
                 .sum();
-            println!(
+            outln!(
                 "recorded {} seed {seed}: {agents} vehicles, {frames} input frames, mission {} bytes, in {}",
                 scenario.name,
                 recorded.mission.len(),
@@ -703,22 +739,29 @@ fn execute(command: Command) -> Result<(), Failure> {
                             "threshold": threshold, "precision": score.precision, "recall": score.recall, "auc": score.auc})
                     })
                     .collect();
-                println!(
+                outln!(
                     "{}",
                     serde_json::to_string_pretty(&values).unwrap_or_default()
                 );
             } else {
-                println!(
+                outln!(
                     "{} with {agents} agents, {incidents} initial incidents, seeds {}..{}: predicted incident at t+1 (threshold {threshold})",
-                    scenario.name, seeds.start, seeds.end
+                    scenario.name,
+                    seeds.start,
+                    seeds.end
                 );
-                println!(
+                outln!(
                     "{:<26} {:>9} {:>9} {:>10} {:>8} {:>7}",
-                    "predictor", "samples", "ignited", "precision", "recall", "AUC"
+                    "predictor",
+                    "samples",
+                    "ignited",
+                    "precision",
+                    "recall",
+                    "AUC"
                 );
                 for (name, s) in rows {
                     let score = s.score(threshold);
-                    println!(
+                    outln!(
                         "{name:<26} {:>9} {:>9} {:>10.3} {:>8.3} {:>7.3}",
                         s.len(),
                         s.positives(),
@@ -727,7 +770,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                         score.auc
                     );
                 }
-                println!("{}", sim_host::policy::onboard::provenance_line());
+                outln!("{}", sim_host::policy::onboard::provenance_line());
             }
             Ok(())
         }

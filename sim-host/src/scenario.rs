@@ -30,6 +30,9 @@ pub enum MetricKind {
     Airport,
 }
 
+/// Largest magnitude of a reward weight.
+const MAX_REWARD_WEIGHT: f64 = 1e6;
+
 /// Weights of the three reward parts (see `docs/MODEL.md`, Reward).
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -524,6 +527,103 @@ impl Builder<'_> {
             })
     }
 
+    /// A name or text may not hold control characters (they would break
+    /// the tables, the SVG and the JSON readers downstream).
+    fn check_name(
+        &self,
+        text: &str,
+        span: Option<Range<usize>>,
+        field: &str,
+    ) -> Result<(), ScenarioError> {
+        match text.chars().find(|c| c.is_control()) {
+            Some(c) => Err(self.error(span, field, format!("holds the control character {:?}", c))),
+            None => Ok(()),
+        }
+    }
+
+    /// Limits checked before anything is built from them: names, reward
+    /// weights, the number of areas (an area index is a byte), the number
+    /// of nodes the lattices and node entries would make, and the site's
+    /// total assets (they must fit a u32 wherever salvage carries them).
+    fn check_sizes(&self, raw: &ScenarioFile) -> Result<(), ScenarioError> {
+        self.check_name(&raw.name, None, "name")?;
+        self.check_name(&raw.description, None, "description")?;
+        if let Some(w) = &raw.reward {
+            for (field, value) in [
+                ("reward.succ", w.succ),
+                ("reward.spread", w.spread),
+                ("reward.remaining", w.remaining),
+            ] {
+                if !(value.is_finite() && value.abs() <= MAX_REWARD_WEIGHT) {
+                    return Err(self.error(
+                        None,
+                        field,
+                        format!("must be a finite number in [-{MAX_REWARD_WEIGHT}, {MAX_REWARD_WEIGHT}], not {value}"),
+                    ));
+                }
+            }
+        }
+        if raw.areas.len() > usize::from(u8::MAX) + 1 {
+            return Err(self.error(
+                None,
+                "area",
+                format!(
+                    "{} areas, more than the 256 a site may have",
+                    raw.areas.len()
+                ),
+            ));
+        }
+        let lattice_nodes = raw.areas.iter().fold(0usize, |sum, a| {
+            let n = a.lattice.as_ref().map_or(0, |l| {
+                l.get_ref().xs.len().saturating_mul(l.get_ref().ys.len())
+            });
+            sum.saturating_add(n)
+        });
+        let count = lattice_nodes.saturating_add(raw.nodes.len());
+        if count > runtime::world::MAX_NODES {
+            return Err(self.error(
+                None,
+                "node",
+                format!(
+                    "the lattices and nodes make {count} nodes, more than the {} a site may have",
+                    runtime::world::MAX_NODES
+                ),
+            ));
+        }
+        let area_assets = |name: &str| {
+            raw.areas
+                .iter()
+                .find(|a| a.name.get_ref() == name)
+                .map_or(0, |a| u64::from(a.assets))
+        };
+        let total: u64 = raw
+            .areas
+            .iter()
+            .map(|a| {
+                let n = a
+                    .lattice
+                    .as_ref()
+                    .map_or(0, |l| l.get_ref().xs.len() * l.get_ref().ys.len());
+                u64::from(a.assets) * n as u64
+            })
+            .chain(raw.nodes.iter().map(|n| {
+                n.assets
+                    .map_or_else(|| area_assets(n.area.get_ref()), u64::from)
+            }))
+            .sum();
+        if total > u64::from(u32::MAX) {
+            return Err(self.error(
+                None,
+                "assets",
+                format!(
+                    "the site's assets add up to {total}, more than {}",
+                    u32::MAX
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn build(&self, raw: ScenarioFile) -> Result<Scenario, ScenarioError> {
         let width = *raw.grid.width.get_ref();
         let height = *raw.grid.height.get_ref();
@@ -542,6 +642,7 @@ impl Builder<'_> {
         if *raw.steps.get_ref() == 0 {
             return Err(self.error(Some(raw.steps.span()), "steps", "must be at least 1"));
         }
+        self.check_sizes(&raw)?;
 
         // Categories.
         let mut category_names: Vec<String> = Vec::new();
@@ -555,6 +656,11 @@ impl Builder<'_> {
                     "duplicate category name",
                 ));
             }
+            self.check_name(
+                c.name.get_ref(),
+                Some(c.name.span()),
+                &format!("{field}.name"),
+            )?;
             let flammability = *c.flammability.get_ref();
             if !(0.0..=1.0).contains(&flammability) {
                 return Err(self.error(
@@ -576,6 +682,11 @@ impl Builder<'_> {
         // Areas and nodes: lattice nodes first, area by area, then explicit nodes.
         let mut area_names: Vec<String> = Vec::new();
         for (i, a) in raw.areas.iter().enumerate() {
+            self.check_name(
+                a.name.get_ref(),
+                Some(a.name.span()),
+                &format!("area[{i}].name"),
+            )?;
             if area_names.contains(a.name.get_ref()) {
                 return Err(self.error(
                     Some(a.name.span()),

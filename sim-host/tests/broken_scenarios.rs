@@ -212,3 +212,70 @@ fn the_documented_example_is_valid() {
     assert_eq!(scenario.site.node_count(), 3);
     assert_eq!(scenario.assignment_sequence(1).len(), 4);
 }
+
+/// Issue: a lattice of 10,000 x 10,000 cells was built (10^8 nodes) before
+/// the node limit was checked; the limit now comes first.
+#[test]
+fn a_huge_lattice_is_refused_before_it_is_built() {
+    let xs: Vec<String> = (0..10_000).map(|x| x.to_string()).collect();
+    let lattice = format!(
+        "lattice = {{ xs = [{}], ys = [{}] }}",
+        xs.join(","),
+        xs.join(",")
+    );
+    let text = storage().replacen(
+        "lattice = { xs = [6, 8, 10, 12, 14, 16, 18, 20, 22, 24], ys = [1, 3, 4, 6, 8, 9, 11, 13, 15, 16, 18, 20, 21, 23] }",
+        &lattice,
+        1,
+    );
+    assert_ne!(text, storage());
+    let e = error_of(&text);
+    assert_eq!(e.field, "node", "{e}");
+    assert!(e.message.contains("make 100000"), "{e}");
+}
+
+/// Issue: assets near the u32 maximum overflowed when a salvage unloaded;
+/// a site's assets must now add up to at most u32::MAX.
+#[test]
+fn assets_that_could_overflow_are_refused() {
+    let text = storage().replacen("assets = 200", "assets = 4000000000", 1);
+    let e = error_of(&text);
+    assert_eq!(e.field, "assets", "{e}");
+    assert!(e.message.contains("more than 4294967295"), "{e}");
+}
+
+/// Issue: more than 256 areas were accepted and the byte area index wrapped.
+#[test]
+fn more_than_256_areas_are_refused() {
+    let mut text = storage().to_string();
+    for i in 0..253 {
+        text.push_str(&format!(
+            "\n[[area]]\nname = \"extra{i}\"\nassets = 1\ncategory = \"stock\"\n"
+        ));
+    }
+    let e = error_of(&text);
+    assert_eq!(e.field, "area", "{e}");
+    assert!(e.message.contains("257 areas"), "{e}");
+}
+
+/// Issue: reward weights were not checked (NaN, inf, 1e300 passed).
+#[test]
+fn reward_weights_must_be_finite_and_bounded() {
+    for bad in ["nan", "inf", "1e300"] {
+        let text = format!("{}\n[reward]\nsucc = {bad}\n", storage());
+        let e = error_of(&text);
+        assert_eq!(e.field, "reward.succ", "{bad}: {e}");
+    }
+    let fine = format!("{}\n[reward]\nsucc = 2.0\n", storage());
+    assert!(parse_str(&fine, "fine.toml").is_ok());
+}
+
+/// Issue: control characters in names passed and broke the SVG and tables.
+#[test]
+fn control_characters_in_names_are_refused() {
+    let e = error_of(&storage().replacen("name = \"stock\"", "name = \"st\\u001bock\"", 1));
+    assert_eq!(e.field, "category[1].name", "{e}");
+    assert!(e.message.contains("control character"), "{e}");
+    let e = error_of(&storage().replacen("name = \"storage\"\n", "name = \"sto\\nrage\"\n", 1));
+    assert_eq!(e.field, "name", "{e}");
+}

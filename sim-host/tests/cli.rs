@@ -313,3 +313,63 @@ fn calibrate_scores_both_targets_and_refuses_bad_numbers() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("not a finite number"));
 }
+
+/// Issue: huge seed ranges aborted on allocation or overflowed; they are
+/// now refused with a clear error (exit 2).
+#[test]
+fn a_huge_seed_range_is_refused_clearly() {
+    for range in ["0..1000000000", "0..18446744073709551615"] {
+        let out = sim_host(&["run", "--seeds", range]);
+        assert_eq!(out.status.code(), Some(2), "{range}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("at most 1000000 per run"), "{err}");
+    }
+}
+
+/// Issue: writing to a full disk or a closed pipe panicked (exit 101); it
+/// is now a one-line error with exit 1.
+#[test]
+fn a_full_disk_is_an_error_not_a_panic() {
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
+        eprintln!("no /dev/full here: skipped");
+        return;
+    };
+    let out = Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args([
+            "run",
+            "--scenario",
+            "airport",
+            "--policy",
+            "greedy",
+            "--seeds",
+            "0..2",
+            "--json",
+        ])
+        .stdout(full)
+        .output()
+        .expect("sim-host runs");
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("cannot write the output"), "{err}");
+}
+
+/// Writing into a pipe whose reader is gone ends with exit 1, no panic.
+#[test]
+fn a_closed_pipe_is_an_error_not_a_panic() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args(["scenarios"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("sim-host runs");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("sim-host ends");
+    assert_ne!(
+        out.status.code(),
+        Some(101),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+}

@@ -203,3 +203,22 @@ fn guard_candidates_appear_only_with_a_prediction() {
         "guard candidates without prediction"
     );
 }
+
+/// Issue: `load_steps` above 32767 overflowed `2 * load_steps` in the
+/// candidate features and the assignment planner (a panic in a debug build,
+/// and in the firmware). A whole airport episode with the largest value now
+/// runs through the runtime and the planners.
+#[test]
+fn the_largest_load_steps_never_overflows() {
+    let mut scenario = resolve("airport").unwrap();
+    scenario.load_steps = u16::MAX;
+    let mut runtime = RuntimePolicy::embedded(true).unwrap();
+    let (metrics, _) = run_episode(&scenario, 4, 8, &mut runtime, 2, false);
+    assert_eq!(runtime.frame_errors(), 0);
+    assert!(metrics.get("rate_f").is_some_and(f64::is_finite));
+    for name in ["assignment", "assignment-guard"] {
+        let mut policy = sim_host::policy::by_name(name).unwrap();
+        let (metrics, _) = run_episode(&scenario, 4, 8, policy.as_mut(), 2, false);
+        assert!(metrics.get("rate_f").is_some_and(f64::is_finite));
+    }
+}
