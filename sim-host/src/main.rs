@@ -502,6 +502,22 @@ fn calibration(
     top: usize,
 ) -> Result<(), Failure> {
     let scenario = builtin::resolve(scenario).map_err(bad_input)?;
+    let reported = sim_host::paper::CONFIGURATIONS
+        .iter()
+        .any(|&(a, k)| sim_host::paper::greedy(&scenario.name, a, k).is_some());
+    if !reported {
+        return Err(bad_input(format!(
+            "the paper reports no figures for a site named `{}`: calibration targets the paper's storage, factory and airport",
+            scenario.name
+        )));
+    }
+    for &(agents, incidents) in &sim_host::paper::CONFIGURATIONS {
+        check_team(&scenario, agents, incidents).map_err(|e| {
+            bad_input(format!(
+                "the paper's configuration ({agents}, {incidents}): {e}"
+            ))
+        })?;
+    }
     for value in grid
         .initial_severity
         .iter()
@@ -641,6 +657,12 @@ fn execute(command: Command) -> Result<(), Failure> {
             json,
         } => hil(team, seed, link, json),
         Command::Vehicle { run, id, delay_ms } => {
+            if usize::from(id) >= runtime::world::MAX_VEHICLES {
+                return Err(bad_input(format!(
+                    "vehicle id {id}: a run has vehicles 0..{} at most",
+                    runtime::world::MAX_VEHICLES
+                )));
+            }
             let delay = std::time::Duration::from_millis(delay_ms);
             let report = sim_host::hil::vehicle::run(&run, id, delay).map_err(|e| Failure(1, e))?;
             eprintln!(

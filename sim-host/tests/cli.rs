@@ -373,3 +373,48 @@ fn a_closed_pipe_is_an_error_not_a_panic() {
     );
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
 }
+
+/// Issue: calibrate on a site the paper does not report printed a loss of
+/// "-0.00000", and a site with too few incident nodes was labelled (4, 8);
+/// both are refused now. A vehicle id beyond the largest team is refused.
+#[test]
+fn calibrate_and_vehicle_refuse_what_they_cannot_do() {
+    let renamed =
+        sim_host::builtin::BUILTIN[2]
+            .1
+            .replacen("name = \"airport\"", "name = \"harbour\"", 1);
+    let file = temp_file("harbour.toml", renamed.as_bytes());
+    let out = sim_host(&[
+        "calibrate",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--seeds",
+        "0..1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reports no figures"));
+    let few = sim_host::builtin::BUILTIN[2].1.replacen(
+        "initial_areas = [\"checkin\", \"security\", \"sorting\", \"cargo\", \"buildup\"]",
+        "initial_areas = [\"checkin\"]",
+        1,
+    );
+    assert_ne!(few, sim_host::builtin::BUILTIN[2].1);
+    let file = temp_file("few.toml", few.as_bytes());
+    let out = sim_host(&[
+        "calibrate",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--seeds",
+        "0..1",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("initial incidents asked for"));
+    let out = sim_host(&["vehicle", "--run", "nobody", "--id", "9"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("vehicles 0..8"));
+}
