@@ -27,14 +27,17 @@
 //! The lanes are written in an order that rebuilds every node's neighbour
 //! list in the same order, so routes (and decisions) are the same on both
 //! ends. [`Mission::from_bytes`] checks the CRC, the magic and version, every
-//! id and range, and builds the site with the same checks as [`Site::new`];
-//! each failure is a [`MissionError`].
+//! id and range, builds the site with the same checks as [`Site::new`], and
+//! then the rules a scenario file is held to: grid sides of 1 to 255 cells
+//! holding every node, `steps`, `service_steps` and `carry_capacity` at
+//! least 1, at least one node, lanes as long as their ends are apart, and a
+//! connected G; each failure is a [`MissionError`].
 
 use heapless::Vec;
 
 use crate::spread::IncidentParams;
 use crate::world::{
-    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_CATEGORIES, MAX_NODES,
+    AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_CATEGORIES, MAX_GRID_SIDE, MAX_NODES,
     MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, OperationEdge, Site,
     SpreadEdge, WorldError,
 };
@@ -104,6 +107,23 @@ pub enum MissionError {
     },
     /// The site does not hold together.
     World(WorldError),
+    /// A rule of the episode or the site out of its range (the scenario
+    /// file's checks): a grid side outside 1..=255, `steps`,
+    /// `service_steps` or `carry_capacity` of 0, a site without nodes, or
+    /// an operation graph G that is not connected.
+    BadRule(&'static str),
+    /// A node's cell outside the grid.
+    OffGrid {
+        /// The node.
+        node: NodeId,
+    },
+    /// A lane whose length is not the Manhattan distance of its ends.
+    BadLaneLength {
+        /// One end.
+        a: NodeId,
+        /// The other end.
+        b: NodeId,
+    },
     /// The output buffer is too small.
     BufferTooSmall,
 }
@@ -132,6 +152,13 @@ impl core::fmt::Display for MissionError {
                 "assignment {index} is on an unknown node or released after its deadline"
             ),
             Self::World(e) => write!(f, "mission site: {e}"),
+            Self::BadRule(why) => write!(f, "mission rules: {why}"),
+            Self::OffGrid { node } => write!(f, "node {} lies outside the grid", node.0),
+            Self::BadLaneLength { a, b } => write!(
+                f,
+                "the lane {}-{} is not as long as the cells of its ends are apart",
+                a.0, b.0
+            ),
             Self::BufferTooSmall => write!(f, "buffer too small for the mission file"),
         }
     }
@@ -419,8 +446,80 @@ impl Mission {
         self.service_steps = service_steps;
         self.carry_capacity = carry_capacity;
         self.load_steps = load_steps;
+        self.check_rules()
+    }
+
+    /// The checks a scenario file gets that the site's own do not make:
+    /// rules at least 1, a grid of 1..=255 cells a side holding every node,
+    /// lanes as long as their ends are apart, and a connected G.
+    fn check_rules(&self) -> Result<(), MissionError> {
+        let site = &self.site;
+        let side = 1..=MAX_GRID_SIDE;
+        if !side.contains(&site.width) || !side.contains(&site.height) {
+            return Err(MissionError::BadRule("a grid side must be 1 to 255 cells"));
+        }
+        for (rule, value) in [
+            ("steps must be at least 1", u32::from(self.steps)),
+            (
+                "service_steps must be at least 1",
+                u32::from(self.service_steps),
+            ),
+            ("carry_capacity must be at least 1", self.carry_capacity),
+        ] {
+            if value == 0 {
+                return Err(MissionError::BadRule(rule));
+            }
+        }
+        if site.nodes.is_empty() {
+            return Err(MissionError::BadRule("the site has no nodes"));
+        }
+        for (index, node) in site.nodes.iter().enumerate() {
+            if u16::from(node.cell.x) >= site.width || u16::from(node.cell.y) >= site.height {
+                return Err(MissionError::OffGrid {
+                    node: NodeId(index as u16),
+                });
+            }
+        }
+        for a in site.node_ids() {
+            let from = site.node(a).map(|n| n.cell).unwrap_or_default();
+            for &(b, length) in site.operation.neighbours(a) {
+                let to = site.node(b).map(|n| n.cell).unwrap_or_default();
+                if from.manhattan(to) != length {
+                    return Err(MissionError::BadLaneLength { a, b });
+                }
+            }
+        }
+        if !connected(site) {
+            return Err(MissionError::BadRule(
+                "the operation graph G is not connected",
+            ));
+        }
         Ok(())
     }
+}
+
+/// Whether every node of `site` is reachable from node 0 over G.
+fn connected(site: &Site) -> bool {
+    let n = site.node_count();
+    let mut seen = [false; MAX_NODES];
+    let mut stack: Vec<NodeId, MAX_NODES> = Vec::new();
+    if let Some(first) = seen.first_mut() {
+        *first = true;
+    }
+    let _ = stack.push(NodeId(0));
+    let mut reached = 1;
+    while let Some(node) = stack.pop() {
+        for &(next, _) in site.operation.neighbours(node) {
+            if let Some(slot) = seen.get_mut(next.index())
+                && !*slot
+            {
+                *slot = true;
+                reached += 1;
+                let _ = stack.push(next);
+            }
+        }
+    }
+    reached == n
 }
 
 /// `count` postcard values of type `T` read off the front of `bytes` (which

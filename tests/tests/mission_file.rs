@@ -8,6 +8,7 @@ use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
 use runtime::message::VehicleInput;
 use runtime::mission::{Mission, MissionError};
 use runtime::weights::GruWeights;
+use runtime::world::{NodeId, OperationEdge, OperationGraph};
 use sim_host::builtin::resolve;
 use sim_host::policy::onboard::append_frame;
 use sim_host::record::record;
@@ -130,4 +131,74 @@ fn damaged_mission_files_get_typed_errors() {
         mission.to_bytes(&mut buffer),
         Err(MissionError::BufferTooSmall)
     );
+}
+
+/// `mission` as a mission file, decoded again: what a vehicle would get.
+fn round_trip(mission: &Mission) -> Result<Mission, MissionError> {
+    let mut bytes = vec![0u8; 64 * 1024];
+    let n = mission.to_bytes(&mut bytes).expect("the mission encodes");
+    Mission::from_bytes(&bytes[..n])
+}
+
+/// Issue: with a valid CRC the reader accepted what no scenario file may
+/// hold and decided differently; it now checks the scenario file's rules.
+#[test]
+fn a_mission_file_is_held_to_the_scenario_rules() {
+    let rec = recorded("factory", 1);
+    let good = Mission::from_bytes(&rec.mission).unwrap();
+    assert!(round_trip(&good).is_ok());
+    let broken = |change: &dyn Fn(&mut Mission)| {
+        let mut m = good.clone();
+        change(&mut m);
+        round_trip(&m).err()
+    };
+    let rule = |e: Option<MissionError>| matches!(e, Some(MissionError::BadRule(_)));
+    assert!(rule(broken(&|m| m.steps = 0)));
+    assert!(rule(broken(&|m| m.service_steps = 0)));
+    assert!(rule(broken(&|m| m.carry_capacity = 0)));
+    assert!(rule(broken(&|m| {
+        m.site.width = 0;
+        m.site.height = 0;
+    })));
+    assert!(matches!(
+        broken(&|m| m.site.width = 3),
+        Some(MissionError::OffGrid { .. })
+    ));
+    let lanes: Vec<OperationEdge> = good
+        .site
+        .node_ids()
+        .flat_map(|a| {
+            good.site
+                .operation
+                .neighbours(a)
+                .iter()
+                .filter(move |(b, _)| a.0 < b.0)
+                .map(move |&(b, length)| OperationEdge { a, b, length })
+        })
+        .collect();
+    let with_lanes = |lanes: Vec<OperationEdge>| {
+        move |m: &mut Mission| {
+            let n = m.site.node_count();
+            m.site.operation = OperationGraph::new(n, &lanes).unwrap();
+        }
+    };
+    let mut longer = lanes.clone();
+    longer[0].length += 1;
+    assert!(matches!(
+        broken(&with_lanes(longer)),
+        Some(MissionError::BadLaneLength { .. })
+    ));
+    let last = NodeId(good.site.node_count() as u16 - 1);
+    let cut: Vec<OperationEdge> = lanes
+        .iter()
+        .copied()
+        .filter(|l| l.a != last && l.b != last)
+        .collect();
+    assert!(rule(broken(&with_lanes(cut))));
+    assert!(rule(broken(&|m| {
+        m.site.nodes.clear();
+        m.site.operation = OperationGraph::EMPTY;
+        m.site.spread = runtime::world::SpreadGraph::EMPTY;
+        m.assignments.clear();
+    })));
 }
