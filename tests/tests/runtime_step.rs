@@ -222,3 +222,33 @@ fn the_largest_load_steps_never_overflows() {
         assert!(metrics.get("rate_f").is_some_and(f64::is_finite));
     }
 }
+
+/// Issue: with a perception radius over the whole site the perceived list
+/// was cut to node ids 0-63; it now holds the 64 nearest nodes.
+#[test]
+fn a_wide_perception_sends_the_nearest_nodes() {
+    let mut scenario = resolve("storage").unwrap();
+    scenario.perception_radius = 200;
+    let mut episode = Episode::new(&scenario, 2, 4, 1, false);
+    episode.perceive();
+    let observation = episode.observation();
+    let input = vehicle_input(&observation, 1, &[], &[]);
+    let max = runtime::message::MAX_PERCEIVED;
+    assert_eq!(input.perceived.len(), max);
+    let here = observation.vehicles[1].cell(&scenario.site);
+    let distance = |n: NodeId| here.manhattan(scenario.site.nodes[n.index()].cell);
+    let mut all: Vec<u16> = scenario.site.node_ids().map(distance).collect();
+    all.sort_unstable();
+    let sent = input
+        .perceived
+        .iter()
+        .map(|r| distance(r.node))
+        .max()
+        .unwrap();
+    assert_eq!(
+        sent,
+        all[max - 1],
+        "a farther node was sent before a nearer one"
+    );
+    assert!(input.perceived.iter().any(|r| r.node.index() >= max));
+}

@@ -211,11 +211,19 @@ pub fn vehicle_input(
         assets: observation.view[i].assets,
         seen_at: observation.last_seen[i].min(observation.t),
     };
+    // The nodes the vehicle perceives, nearest first (ties by id), as many
+    // as a frame holds (`MAX_PERCEIVED`).
+    let mut seen: Vec<(u16, usize)> = observation
+        .view
+        .iter()
+        .enumerate()
+        .filter(|(_, node)| observation.scenario.perceives(here, node))
+        .map(|(i, node)| (here.manhattan(node.cell), i))
+        .collect();
+    seen.sort_unstable();
     let mut perceived = heapless::Vec::new();
-    for (i, node) in observation.view.iter().enumerate() {
-        if observation.scenario.perceives(here, node) {
-            let _ = perceived.push(report(i));
-        }
+    for &(_, i) in seen.iter().take(runtime::message::MAX_PERCEIVED) {
+        let _ = perceived.push(report(i));
     }
     let mut incidents = heapless::Vec::new();
     for (i, node) in observation.view.iter().enumerate() {
