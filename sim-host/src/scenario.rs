@@ -1164,6 +1164,14 @@ pub fn check_team(scenario: &Scenario, agents: usize, incidents: usize) -> Resul
             scenario.incident_candidates.len()
         ));
     }
+    if let AssignmentPlan::Rule { per_vehicle, .. } = &scenario.assignments {
+        let total = usize::from(*per_vehicle) * agents;
+        if total > MAX_ASSIGNMENTS {
+            return Err(format!(
+                "{agents} vehicles with {per_vehicle} tasks each make {total} assignments, more than the {MAX_ASSIGNMENTS} a mission holds"
+            ));
+        }
+    }
     if scenario.assignment_sequence(agents).is_empty() {
         return Err("the primary assignment sequence is empty".to_string());
     }

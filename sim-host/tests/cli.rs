@@ -418,3 +418,46 @@ fn calibrate_and_vehicle_refuse_what_they_cannot_do() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("vehicles 0..8"));
 }
+
+/// Issue: `per_vehicle x agents` above the mission's 1024 assignments was
+/// cut without a word; such a team is refused now.
+#[test]
+fn a_team_with_too_many_assignments_is_refused() {
+    let text = sim_host::builtin::BUILTIN[0]
+        .1
+        .replacen("per_vehicle = 21", "per_vehicle = 200", 1);
+    assert_ne!(text, sim_host::builtin::BUILTIN[0].1);
+    let file = temp_file("busy.toml", text.as_bytes());
+    let path = file.to_str().unwrap();
+    let out = sim_host(&[
+        "run",
+        "--scenario",
+        path,
+        "--agents",
+        "8",
+        "--seeds",
+        "0..1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("1600 assignments, more than the 1024"),
+        "{err}"
+    );
+    let fine = sim_host(&[
+        "run",
+        "--scenario",
+        path,
+        "--agents",
+        "4",
+        "--policy",
+        "greedy",
+        "--seeds",
+        "0..1",
+    ]);
+    assert!(
+        fine.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fine.stderr)
+    );
+}
