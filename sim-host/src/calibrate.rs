@@ -15,9 +15,13 @@
 
 use std::ops::Range;
 
-use crate::metrics::Summary;
+use rayon::prelude::*;
+
+use crate::EventKind;
+use crate::metrics::{EpisodeMetrics, Summary};
 use crate::paper;
-use crate::run::{Progress, run_seeds};
+use crate::policy::GreedyPolicy;
+use crate::run::{Progress, run_episode, run_seeds};
 use crate::scenario::Scenario;
 
 /// Seeds used for calibration, kept apart from the seeds of reported runs.
@@ -155,7 +159,8 @@ pub struct Point {
     pub greedy: Vec<Summary>,
     /// The reference's results on the 4/8 configuration.
     pub reference: Summary,
-    /// How hard rescue is where incidents are found ([`Rescue`]).
+    /// How hard rescue is where incidents are found ([`Rescue`]), from the
+    /// greedy episodes of the 4/8 configuration.
     pub rescue: Rescue,
 }
 
@@ -174,20 +179,8 @@ pub struct Rescue {
 }
 
 impl Rescue {
-    /// Measured on greedy episodes of `scenario` over `seeds`.
-    pub fn measure(scenario: &Scenario, seeds: Range<u64>, progress: &Progress) -> Self {
-        let (agents, incidents) = paper::REFERENCE_CONFIGURATION;
-        let mut found: Vec<f32> = Vec::new();
-        for seed in seeds {
-            let mut policy = crate::policy::GreedyPolicy;
-            let (_, trace) =
-                crate::run::run_episode(scenario, agents, incidents, &mut policy, seed, true);
-            progress.tick();
-            found.extend(trace.iter().flatten().filter_map(|e| match e.kind {
-                crate::EventKind::Discovered { severity, .. } => Some(severity),
-                _ => None,
-            }));
-        }
+    /// From the severities at which incidents were found.
+    pub fn from_found(scenario: &Scenario, mut found: Vec<f32>) -> Self {
         found.sort_by(f32::total_cmp);
         let found_at = found
             .get(found.len() / 2)
@@ -258,37 +251,86 @@ fn summary(
     )
 }
 
-/// Greedy on the paper's three configurations.
+/// Greedy on one configuration over `seeds` (in parallel, in seed order);
+/// with `record`, also the severities at which its team found incidents.
+fn greedy_on(
+    scenario: &Scenario,
+    (agents, incidents): (usize, usize),
+    seeds: Range<u64>,
+    progress: &Progress,
+    record: bool,
+) -> (Summary, Vec<f32>) {
+    let runs: Vec<(EpisodeMetrics, Vec<f32>)> = seeds
+        .into_par_iter()
+        .map(|seed| {
+            let mut policy = GreedyPolicy;
+            let (metrics, trace) =
+                run_episode(scenario, agents, incidents, &mut policy, seed, record);
+            progress.tick();
+            let found = trace
+                .iter()
+                .flatten()
+                .filter_map(|e| match e.kind {
+                    EventKind::Discovered { severity, .. } => Some(severity),
+                    _ => None,
+                })
+                .collect();
+            (metrics, found)
+        })
+        .collect();
+    let (episodes, found): (Vec<EpisodeMetrics>, Vec<Vec<f32>>) = runs.into_iter().unzip();
+    let summary = Summary::of(
+        &scenario.name,
+        scenario.metrics,
+        agents,
+        incidents,
+        "greedy",
+        &episodes,
+    );
+    (summary, found.concat())
+}
+
+/// Greedy on the paper's three configurations, and the severities at which
+/// its team found incidents on the reference configuration (4/8).
 pub fn greedy_on_configurations(
     scenario: &Scenario,
     seeds: Range<u64>,
     progress: &Progress,
-) -> Vec<Summary> {
-    paper::CONFIGURATIONS
+) -> (Vec<Summary>, Vec<f32>) {
+    let mut found = Vec::new();
+    let summaries = paper::CONFIGURATIONS
         .iter()
-        .map(|&team| summary(scenario, team, "greedy", seeds.clone(), progress))
-        .collect()
+        .map(|&team| {
+            let reference = team == paper::REFERENCE_CONFIGURATION;
+            let (summary, severities) =
+                greedy_on(scenario, team, seeds.clone(), progress, reference);
+            if reference {
+                found = severities;
+            }
+            summary
+        })
+        .collect();
+    (summaries, found)
 }
 
 /// Scores one point on both targets.
 pub fn score(params: Params, scenario: &Scenario, seeds: Range<u64>, progress: &Progress) -> Point {
-    let greedy = greedy_on_configurations(scenario, seeds.clone(), progress);
+    let (greedy, found) = greedy_on_configurations(scenario, seeds.clone(), progress);
     let team = paper::REFERENCE_CONFIGURATION;
-    let reference = summary(scenario, team, REFERENCE, seeds.clone(), progress);
+    let reference = summary(scenario, team, REFERENCE, seeds, progress);
     Point {
         params,
         greedy_loss: loss(&greedy),
         reference_loss: reference_loss(&reference),
         greedy,
         reference,
-        rescue: Rescue::measure(scenario, seeds, progress),
+        rescue: Rescue::from_found(scenario, found),
     }
 }
 
 /// Episodes one point runs per seed (greedy on three configurations, the
-/// reference on one, greedy again for the rescue figures), for progress
-/// bars.
-pub const EPISODES_PER_SEED: u64 = 5;
+/// reference on one), for progress bars.
+pub const EPISODES_PER_SEED: u64 = 4;
 
 /// Runs the grid search; points come back best first. Points that are not
 /// a valid incident model are skipped.

@@ -393,6 +393,8 @@ impl<'s> Episode<'s> {
     /// Phase 1: vehicles perceive, and the shared view is updated. Call before
     /// [`Episode::observation`]; [`Episode::step`] does both.
     pub fn perceive(&mut self) {
+        let t = self.t;
+        self.seen_now.iter_mut().for_each(|s| *s = t);
         for (v, vehicle) in self.vehicles.iter().enumerate() {
             let here = vehicle.cell(&self.scenario.site);
             for (i, node) in self.nodes.iter().enumerate() {
@@ -437,7 +439,8 @@ impl<'s> Episode<'s> {
 
     /// The true state as an observation, for a full-information reference
     /// only ([`crate::policy::Policy::full_information`]): every node as it
-    /// is, seen now. Never given to a team-view policy.
+    /// is, seen at the step of the last [`Episode::perceive`]. Never given to
+    /// a team-view policy.
     pub fn full_information(&self) -> Observation<'_> {
         Observation {
             view: &self.nodes,
@@ -452,7 +455,6 @@ impl<'s> Episode<'s> {
         let mut actions: Vec<Option<Action>> = self.vehicles.iter().map(|v| v.action).collect();
         let truth = policy.full_information();
         if truth {
-            self.seen_now.iter_mut().for_each(|s| *s = self.t);
             policy.decide(&self.full_information(), &mut actions);
         } else {
             policy.decide(&self.observation(), &mut actions);
