@@ -1,29 +1,46 @@
 #!/usr/bin/env bash
-# Fits the imitation warm start (models/imitation: the actor to the
-# assignment-guard baseline, a GRU to P_j), trains the GRU predictor (into
-# runtime/models/gru.bin), then MADDPG and
-# P-MADDPG on each site's default team (warm-started from the imitation
-# actor, P-MADDPG seeing the new predictor), embeds the storage P-MADDPG
-# actor as the runtime's default (and the storage MADDPG actor beside it),
-# and compares them with the baselines on
-# all nine configurations over held-out seeds 0..50. Writes the run
-# directories under models/ and the tables to models/results.md. About 30
-# minutes on 2 cores.
+# Makes every shipped weight and the result tables:
+#  1. the imitation weights (models/imitation: a GRU fitted to P_j, an actor
+#     fitted to assignment-guard; kept as a reference, no longer a warm start);
+#  2. the GRU predictor (runtime/models/gru.bin), rebuilt into the runtime;
+#  3. per site and algorithm a DAgger warm start over the site's three team
+#     sizes (models/<site>-<algo>-warm), its teacher chosen on validation
+#     seeds (MADDPG: assignment; P-MADDPG: assignment or assignment-guard);
+#  4. MADDPG and P-MADDPG on each site's default team from that warm start,
+#     anchored by the teacher's cross-entropy (models/<site>-<algo>);
+#  5. the storage actors embedded in the runtime, and the comparison with
+#     the baselines on all nine configurations over held-out seeds 0..50
+#     (models/results.md).
+# Prints the time of each stage. About 40 minutes on 2 cores.
+# SKIP_PREDICTOR=1 keeps the shipped imitation weights and GRU (stages 1-2,
+# about 15 minutes) and starts at stage 3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
+started=$SECONDS
+stage() { echo "== $1 ($((SECONDS - started)) s)"; }
 cargo build --release -p trainer
-./target/release/trainer imitate --out models/imitation
-./target/release/trainer train-predictor --episodes 4 --epochs 24 --out runtime/models
-# The runtime embeds gru.bin: rebuild so that training sees the new predictor.
-cargo build --release -p trainer
+if [ -z "${SKIP_PREDICTOR:-}" ]; then
+  stage "imitation weights"
+  ./target/release/trainer imitate --out models/imitation
+  stage "GRU predictor"
+  ./target/release/trainer train-predictor --episodes 4 --epochs 24 --out runtime/models
+  # The runtime embeds gru.bin: rebuild so that training sees the new predictor.
+  cargo build --release -p trainer
+fi
 for site in storage factory airport; do
   for algo in maddpg p-maddpg; do
+    warm=models/$site-$algo-warm
+    stage "$algo $site: warm start"
+    rm -rf "$warm" && ./target/release/trainer warm-start --algo "$algo" --scenario "$site" \
+      --iterations 4 --episodes 3 --epochs 8 --out "$warm"
+    teacher=$(sed -n '1s/.*teacher \([a-z-]*\)$/\1/p' "$warm/warm-start.txt")
     out=models/$site-$algo
+    stage "$algo $site: training (teacher $teacher)"
     rm -rf "$out.partial-run"
     ./target/release/trainer train --algo "$algo" --scenario "$site" \
-      --episodes "$EPISODES" --init models/imitation/actor.tflite \
-      --critic-only-rounds 20 --out "$out.partial-run"
+      --episodes "$EPISODES" --init "$warm/actor.float" --critic-only-rounds 20 \
+      --teacher "$teacher" --imitation 1.0 --out "$out.partial-run"
     rm -f "$out.partial-run/checkpoint.bin"
     rm -rf "$out" && mv "$out.partial-run" "$out"
   done
@@ -31,10 +48,12 @@ done
 cp models/storage-p-maddpg/actor.tflite runtime/models/actor.tflite
 cp models/storage-maddpg/actor.tflite runtime/models/actor-maddpg.tflite
 cargo build --release -p trainer
+stage "evaluation"
 {
   for site in storage factory airport; do
     ./target/release/trainer eval --scenario "$site" --maddpg "models/$site-maddpg" \
       --p-maddpg "models/$site-p-maddpg" --seeds 50 --markdown
   done
 } > models/results.md
+stage "done"
 cat models/results.md

@@ -63,9 +63,12 @@ pub fn main() -> ExitCode {
         eprintln!("usage: firmware MISSION_FILE VEHICLE_ID < input-frames > output-frames");
         return ExitCode::from(2);
     };
-    let Ok(vehicle) = vehicle.parse::<u8>() else {
-        eprintln!("vehicle id {vehicle:?} is not a number 0..255");
-        return ExitCode::from(2);
+    let vehicle = match firmware::vehicle_id(vehicle.as_bytes()) {
+        Ok(id) => id,
+        Err(e) => {
+            eprintln!("vehicle id {vehicle:?}: {e}");
+            return ExitCode::from(2);
+        }
     };
     let mut bytes = Vec::new();
     if let Err(e) = std::fs::File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)) {

@@ -114,6 +114,28 @@ pub struct Counters {
     pub lost_frames: u32,
 }
 
+/// A vehicle id from its text on a command line: a number below
+/// [`runtime::world::MAX_VEHICLES`] (a team has at most that many; frames
+/// of a larger id never come, and a controller for one would answer
+/// nothing).
+///
+/// ```
+/// assert_eq!(firmware::vehicle_id(b"3"), Ok(3));
+/// assert!(firmware::vehicle_id(b"9").is_err());
+/// assert!(firmware::vehicle_id(b"x").is_err());
+/// ```
+pub fn vehicle_id(text: &[u8]) -> Result<u8, &'static str> {
+    let id = core::str::from_utf8(text)
+        .ok()
+        .and_then(|t| t.trim().parse::<u8>().ok())
+        .ok_or("the vehicle id is not a number")?;
+    if usize::from(id) < runtime::world::MAX_VEHICLES {
+        Ok(id)
+    } else {
+        Err("the vehicle id is out of range: a team has vehicles 0..7")
+    }
+}
+
 /// Bytes of a controller's frame buffers: a received frame, a raw frame
 /// and a sent frame.
 pub const BUFFER_BYTES: usize = 2 * MAX_ENCODED + MAX_FRAME;

@@ -364,10 +364,7 @@ fn boot() -> &'static mut Board {
     else {
         fail("usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID (semihosting arguments)")
     };
-    let vehicle = core::str::from_utf8(vehicle)
-        .ok()
-        .and_then(|v| v.parse::<u8>().ok())
-        .unwrap_or_else(|| fail("the vehicle id is not a number 0..255"));
+    let vehicle = firmware::vehicle_id(vehicle).unwrap_or_else(|e| fail(e));
 
     let Some(file) = HostFile::open(mission_path, nr::open::R_BINARY) else {
         fail("cannot open the mission file")

@@ -370,18 +370,27 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
         })
         .collect();
     if json {
-        let mut value: serde_json::Value =
-            serde_json::from_str(&report::json(&summaries)).unwrap_or_default();
-        if let Some(first) = value.get_mut(0).and_then(|v| v.as_object_mut()) {
-            first.insert(
-                "hil".to_string(),
-                serde_json::json!({"run": run, "deadline_ms": deadline_ms, "steps": steps,
-                    "steps_per_second": steps_per_second, "vehicles": vehicles}),
-            );
+        // The summary is serialized as `run --json` serializes it (no
+        // round trip through parsed numbers), with the link's figures after.
+        #[derive(serde::Serialize)]
+        struct WithLink<'a> {
+            #[serde(flatten)]
+            summary: &'a Summary,
+            hil: serde_json::Value,
         }
+        let hil = serde_json::json!({"run": run, "deadline_ms": deadline_ms, "steps": steps,
+            "steps_per_second": steps_per_second, "vehicles": vehicles});
+        let rows: Vec<WithLink<'_>> = summaries
+            .iter()
+            .map(|summary| WithLink {
+                summary,
+                hil: hil.clone(),
+            })
+            .collect();
         outln!(
             "{}",
-            serde_json::to_string_pretty(&value).unwrap_or_default()
+            serde_json::to_string_pretty(&rows)
+                .map_err(|e| Failure(1, format!("the JSON report: {e}")))?
         );
     } else {
         out!("{}", report::table(&summaries));

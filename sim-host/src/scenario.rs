@@ -437,14 +437,44 @@ pub fn parse_str(text: &str, file: &str) -> Result<Scenario, ScenarioError> {
             .as_ref()
             .map(|s| field_at(text, s.start))
             .unwrap_or_default();
-        ScenarioError {
-            file: file.to_string(),
-            position: span.map(|s| line_column(text, s.start)),
-            field,
-            message: e.message().trim().to_string(),
+        let message = e.message().trim().to_string();
+        match missing_section(&message, span.as_ref()) {
+            Some(section) => ScenarioError {
+                file: file.to_string(),
+                position: None,
+                field: String::new(),
+                message: format!("the file has no [{section}] section, which every scenario needs"),
+            },
+            None => ScenarioError {
+                file: file.to_string(),
+                position: span.map(|s| line_column(text, s.start)),
+                field,
+                message,
+            },
         }
     })?;
     Builder { text, file }.build(raw)
+}
+
+/// The top-level tables of a scenario file.
+const SECTIONS: [&str; 9] = [
+    "metrics",
+    "category",
+    "area",
+    "operation_graph",
+    "spread_graph",
+    "assignments",
+    "vehicles",
+    "incident",
+    "reward",
+];
+
+/// The section a top-level "missing field" error is about (the parser
+/// reports it at the start of the file, as if a key were missing there).
+fn missing_section(message: &str, span: Option<&Range<usize>>) -> Option<&'static str> {
+    let name = message.strip_prefix("missing field `")?.strip_suffix('`')?;
+    let at_top = span.is_none_or(|s| s.start == 0);
+    SECTIONS.iter().find(|s| **s == name && at_top).copied()
 }
 
 /// 1-based line and column of a byte offset.
@@ -473,13 +503,53 @@ fn field_at(text: &str, offset: usize) -> String {
     let key = line
         .split_once('=')
         .map(|(k, _)| k.trim())
-        .filter(|k| !k.is_empty() && !k.starts_with('[') && !k.contains(' '));
+        .filter(|k| !k.is_empty() && !k.starts_with('[') && !k.contains(' '))
+        .map(str::to_string)
+        .or_else(|| inline_key(before));
     match (header, key) {
         (Some(h), Some(k)) => format!("{h}.{k}"),
         (Some(h), None) => h,
         (None, Some(k)) => k.to_string(),
         (None, None) => String::new(),
     }
+}
+
+/// The key of an inline table's entry that `before` ends inside, as
+/// `array[index].key` (a line such as `{ area = "a", at = [-1, 0] },` in
+/// `node = [ ... ]`), or `None`.
+fn inline_key(before: &str) -> Option<String> {
+    let line = before.rsplit('\n').next()?;
+    if !line.trim_start().starts_with('{') {
+        return None;
+    }
+    let assign = line.rfind('=')?;
+    let key: String = line[..assign]
+        .trim_end()
+        .chars()
+        .rev()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-')
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect();
+    if key.is_empty() {
+        return None;
+    }
+    // The array the inline table belongs to, and its index in it.
+    let mut index = 0usize;
+    for earlier in before.lines().rev().skip(1) {
+        let trimmed = earlier.trim();
+        if trimmed.starts_with('{') {
+            index += 1;
+        } else if let Some((array, rest)) = trimmed.split_once('=')
+            && rest.trim_start().starts_with('[')
+        {
+            return Some(format!("{}[{index}].{key}", array.trim()));
+        } else if !trimmed.is_empty() && !trimmed.starts_with('#') {
+            break;
+        }
+    }
+    Some(key)
 }
 
 struct Builder<'a> {

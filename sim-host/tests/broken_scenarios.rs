@@ -36,6 +36,26 @@ fn missing_field_is_named() {
 }
 
 #[test]
+fn a_missing_section_is_named_as_a_section() {
+    let text = storage();
+    let start = text.find("\n[incident]\n").expect("storage has [incident]");
+    let end = text[start + 1..]
+        .find("\n[")
+        .map_or(text.len(), |i| start + 1 + i);
+    let e = error_of(&format!("{}{}", &text[..start], &text[end..]));
+    assert!(e.message.contains("no [incident] section"), "{e}");
+    assert_eq!(e.position, None, "{e}");
+}
+
+#[test]
+fn a_bad_value_in_an_inline_table_names_its_field() {
+    let text = BUILTIN[2].1.replacen("at = [2, 1]", "at = [-1, 0]", 1);
+    let e = error_of(&text);
+    assert_eq!(e.field, "node[0].at", "{e}");
+    assert!(e.position.is_some(), "{e}");
+}
+
+#[test]
 fn negative_assets_are_located() {
     let text = storage().replacen("assets = 200", "assets = -5", 1);
     let e = error_of(&text);

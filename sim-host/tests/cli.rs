@@ -461,3 +461,22 @@ fn a_team_with_too_many_assignments_is_refused() {
         String::from_utf8_lossy(&fine.stderr)
     );
 }
+
+#[test]
+fn a_serial_address_that_is_not_host_port_is_refused_at_once() {
+    let out = sim_host(&[
+        "hil",
+        "--scenario",
+        "airport",
+        "--agents",
+        "1",
+        "--incidents",
+        "2",
+        "--serial",
+        "not-an-address",
+    ]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Refused by the address check, not after the connection retries.
+    assert!(stderr.contains("not HOST:PORT"), "{stderr}");
+}

@@ -75,6 +75,13 @@ fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
             &run,
             "--json",
         ]);
+        // A clean run ends in order: its vehicles exit by themselves and
+        // no node of the run, alive or dead, is left in shared memory.
+        assert_eq!(
+            sim_host::hil::transport::nodes_of_run(&run),
+            0,
+            "run {run} left nodes behind"
+        );
         let seeds = format!("{seed}..{}", seed.parse::<u64>().unwrap() + 1);
         let local = sim_host(&[
             "run",
@@ -87,6 +94,11 @@ fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
             "--json",
         ]);
         assert_eq!(metrics(&hil), metrics(&local), "{site} seed {seed}");
+        // Bit for bit: the summary is the same text as `run --json`'s, the
+        // link's figures come after it.
+        let link_at = hil.find(",\n    \"hil\": ").expect("a hil block");
+        let end = local.rfind("\n  }").expect("a summary object");
+        assert_eq!(&hil[..link_at], &local[..end], "{site} seed {seed}");
         let value: Value = serde_json::from_str(&hil).unwrap();
         for vehicle in value[0]["hil"]["vehicles"].as_array().unwrap() {
             assert_eq!(vehicle["missed"], 0, "{vehicle}");
@@ -260,4 +272,115 @@ fn a_late_vehicle_gets_the_safe_state_for_each_late_step_and_is_counted() {
         "late answers not counted: {:?}",
         stats[1]
     );
+}
+
+#[test]
+fn a_vehicle_whose_simulator_goes_away_before_the_mission_stops_waiting() {
+    use iceoryx2::prelude::*;
+    use sim_host::hil::transport::{self, MissionPacket};
+    let run = run_id("orphan");
+    let node = transport::node(&transport::node_name("test-simulator", &run)).unwrap();
+    let missions =
+        transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1).unwrap();
+    let publisher = missions.publisher_builder().create().unwrap();
+    let mut child = Command::new(exe())
+        .args(["vehicle", "--run", &run, "--id", "0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The vehicle is waiting for the mission once it has subscribed.
+    let started = Instant::now();
+    while missions.dynamic_config().number_of_subscribers() == 0 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the vehicle never subscribed"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    drop(publisher);
+    let succeeded = wait_for(&mut child, Duration::from_secs(25));
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!succeeded);
+    // It stopped because the simulator went away, not at the end of its
+    // 30 s wait for the mission.
+    assert!(stderr.contains("went away"), "{stderr}");
+}
+
+#[test]
+fn outside_observers_on_a_vehicles_services_do_not_stop_the_run() {
+    use sim_host::hil::transport::{self, OBSERVERS, Packet};
+    let scenario = resolve("airport").unwrap();
+    let run = run_id("observers");
+    // OBSERVERS outside processes' worth of subscribers and listeners on
+    // vehicle 0's output, opened before the run starts.
+    let node = transport::node(&transport::node_name("test-observer", &run)).unwrap();
+    let [_, output, _, wake_out] = transport::names(&run, 0);
+    let frames = transport::pubsub::<Packet>(&node, &output, 0).unwrap();
+    let wakes = transport::events(&node, &wake_out).unwrap();
+    let subscribers: Vec<_> = (0..OBSERVERS)
+        .map(|_| frames.subscriber_builder().create().unwrap())
+        .collect();
+    let listeners: Vec<_> = (0..OBSERVERS)
+        .map(|_| wakes.listener_builder().create().unwrap())
+        .collect();
+    let mut policy = HilPolicy::new(HilSettings {
+        run: run.clone(),
+        deadline: Duration::from_millis(200),
+        spawn: Some(exe()),
+        connect_timeout: Duration::from_secs(30),
+        serial: Vec::new(),
+    });
+    policy.reset(0);
+    let mut episode = Episode::new(&scenario, 2, 4, 0, false);
+    while !episode.is_done() {
+        episode.step(&mut policy);
+    }
+    assert!(policy.error().is_none(), "{:?}", policy.error());
+    // The observers see vehicle 0's answers.
+    let seen = subscribers[0].receive().unwrap().is_some();
+    let stats = policy.stats().to_vec();
+    policy.shut_down();
+    drop((subscribers, listeners));
+    assert!(seen, "an observer got no frame");
+    for (v, s) in stats.iter().enumerate() {
+        assert_eq!(s.missed, 0, "vehicle {v}: {s:?}");
+        assert_eq!(s.answered, u64::from(scenario.steps), "vehicle {v}");
+    }
+}
+
+#[test]
+fn a_simulator_killed_at_start_up_leaves_a_rerun_that_works_or_says_the_way_out() {
+    // Killed at several moments of its start-up (before, while and after it
+    // creates its services), then the same run id again.
+    for delay_ms in [0u64, 1, 2, 4, 8, 16, 32] {
+        let run = run_id(&format!("startup-{delay_ms}"));
+        let team = ["--scenario", "airport", "--agents", "1", "--incidents", "2"];
+        let mut starting = Command::new(exe())
+            .args(["hil", "--run", &run, "--attach", "--connect-s", "60"])
+            .args(team)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        starting.kill().unwrap();
+        starting.wait().unwrap();
+        let mut rerun = Command::new(exe())
+            .args(["hil", "--run", &run, "--seed", "0"])
+            .args(team)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let succeeded = wait_for(&mut rerun, Duration::from_secs(120));
+        let out = rerun.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            succeeded || (stderr.contains("half-created") && stderr.contains("--run")),
+            "killed after {delay_ms} ms, the rerun failed without the way out: {stderr}"
+        );
+    }
 }

@@ -311,6 +311,16 @@ fn a_damaged_mission_file_stops_the_firmware_with_a_failure_exit() {
 }
 
 #[test]
+fn a_vehicle_id_outside_the_team_stops_the_firmware_with_a_failure_exit() {
+    let (recorded, dir) = recorded("airport", 5);
+    // Vehicle 0's frames, for a vehicle id no team has.
+    let (success, text) = qemu(&dir, 9, &recorded.vehicles[0].inputs);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(!success, "the firmware ran as vehicle 9: {text}");
+    assert!(text.contains("out of range"), "{text}");
+}
+
+#[test]
 fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
     use sim_host::hil::{HilPolicy, HilSettings};
     use sim_host::policy::RuntimePolicy;

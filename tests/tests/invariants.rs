@@ -167,6 +167,45 @@ proptest! {
     }
 }
 
+/// The factory with every node holding 100 million assets: 40 nodes, 4e9 in
+/// all, just inside the u32 total a scenario may hold. Salvage loads and
+/// unloads of that size must not wrap (they did at unloading).
+fn factory_with_large_assets() -> &'static Scenario {
+    use std::sync::OnceLock;
+    static CACHE: OnceLock<Scenario> = OnceLock::new();
+    CACHE.get_or_init(|| {
+        let text = sim_host::builtin::BUILTIN
+            .iter()
+            .find(|(name, _)| *name == "factory")
+            .unwrap()
+            .1;
+        let large: String = text
+            .lines()
+            .map(|l| {
+                if l.starts_with("assets = ") {
+                    "assets = 100000000".to_string()
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        sim_host::scenario::parse_str(&large, "factory-large.toml").unwrap()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn assets_are_conserved_when_they_are_near_the_u32_limit(policy in prop::sample::select(host_policies()), team in 1usize..=4, seed in any::<u64>()) {
+        let scenario = factory_with_large_assets();
+        let total: u64 = scenario.site.nodes.iter().map(|n| u64::from(n.assets)).sum();
+        prop_assert!(total >= 4_000_000_000 && total <= u64::from(u32::MAX));
+        check_episode(scenario, policy, team, 2 * team, seed, u16::MAX);
+    }
+}
+
 #[test]
 fn a_full_storage_episode_keeps_the_invariants() {
     for policy in host_policies() {

@@ -202,3 +202,52 @@ fn a_mission_file_is_held_to_the_scenario_rules() {
         m.assignments.clear();
     })));
 }
+
+#[test]
+fn a_mission_file_begins_with_the_documented_bytes() {
+    // The magic 0x534d4445 and the format 1, as postcard varints.
+    let rec = recorded("factory", 2);
+    assert_eq!(&rec.mission[..6], &[0xc5, 0x88, 0xb5, 0x9a, 0x05, 0x01]);
+    let doc = include_str!("../../docs/PROTOCOL.md");
+    assert!(doc.contains("`c5 88 b5 9a 05 01`"));
+}
+
+#[test]
+fn neighbour_lists_follow_the_lanes_in_file_order() {
+    // The documented rule: lane (a, b, length) appends (b, length) to a's
+    // list and (a, length) to b's, in file order. The lanes are read from
+    // the file's bytes as a peer would read them.
+    use runtime::world::NodeState;
+    type Rules = (u16, u16, u16, u16, u32, u16);
+    type Node = (u8, u8, u8, u8, u32, f32, NodeState);
+    for site in ["storage", "factory", "airport"] {
+        let bytes = recorded(site, 1).mission;
+        let mission = Mission::from_bytes(&bytes).unwrap();
+        let rest = &bytes[..bytes.len() - 4];
+        let (_, rest) = postcard::take_from_bytes::<(u32, u16, Rules, [f32; 6])>(rest).unwrap();
+        let (categories, mut rest) = postcard::take_from_bytes::<u8>(rest).unwrap();
+        for _ in 0..categories {
+            rest = postcard::take_from_bytes::<f32>(rest).unwrap().1;
+        }
+        let (nodes, mut rest) = postcard::take_from_bytes::<u16>(rest).unwrap();
+        for _ in 0..nodes {
+            rest = postcard::take_from_bytes::<Node>(rest).unwrap().1;
+        }
+        let (lanes, mut rest) = postcard::take_from_bytes::<u16>(rest).unwrap();
+        let mut lists: Vec<Vec<(NodeId, u16)>> = vec![Vec::new(); usize::from(nodes)];
+        for _ in 0..lanes {
+            let ((a, b, length), more) =
+                postcard::take_from_bytes::<(u16, u16, u16)>(rest).unwrap();
+            rest = more;
+            lists[usize::from(a)].push((NodeId(b), length));
+            lists[usize::from(b)].push((NodeId(a), length));
+        }
+        for id in mission.site.node_ids() {
+            assert_eq!(
+                mission.site.operation.neighbours(id),
+                &lists[id.index()][..],
+                "{site} {id:?}"
+            );
+        }
+    }
+}

@@ -252,3 +252,82 @@ fn a_wide_perception_sends_the_nearest_nodes() {
     );
     assert!(input.perceived.iter().any(|r| r.node.index() >= max));
 }
+
+#[test]
+fn a_vehicle_reports_the_incidents_it_sees_that_the_shared_set_lacks() {
+    let scenario = resolve("airport").unwrap();
+    let (plan, inputs) = inputs(&scenario, 180);
+    let mut checked = 0;
+    for input in &inputs {
+        let Some(seen) = input
+            .perceived
+            .iter()
+            .find(|r| r.state != runtime::world::NodeState::Normal)
+        else {
+            continue;
+        };
+        // As the simulator sends it, V^f already holds what the vehicle sees.
+        let mut fresh = runtime(&plan, Cost::worst_case().total());
+        assert!(fresh.step(input).changes.is_empty());
+        // V^f lagging by the node the vehicle sees: that node is a change.
+        let mut lagging = input.clone();
+        lagging.incidents.retain(|r| r.node != seen.node);
+        let mut behind = runtime(&plan, Cost::worst_case().total());
+        let output = behind.step(&lagging);
+        assert!(
+            output.changes.iter().any(|r| r == seen),
+            "step {}: {:?} not among the changes {:?}",
+            input.t,
+            seen,
+            output.changes
+        );
+        checked += 1;
+    }
+    assert!(checked > 10, "only {checked} steps saw an incident");
+}
+
+#[test]
+fn teammate_reports_hold_what_the_spec_says() {
+    use runtime::message::{NodeSet, VehicleOutput};
+    use runtime::world::Action;
+    let scenario = resolve("factory").unwrap();
+    let mut episode = Episode::new(&scenario, 3, 6, 2, false);
+    let mut policy = sim_host::policy::GreedyPolicy;
+    for _ in 0..20 {
+        episode.step(&mut policy);
+    }
+    episode.perceive();
+    let observation = episode.observation();
+    // Last step's outputs: each vehicle predicted the node of its own id.
+    let last: Vec<Option<VehicleOutput>> = (0..3)
+        .map(|u| {
+            let mut predicted = NodeSet::default();
+            predicted.insert(NodeId(u as u16));
+            Some(VehicleOutput {
+                t: observation.t - 1,
+                decision: None,
+                next: None,
+                reason: DecisionReason::Policy,
+                predicted,
+                changes: Default::default(),
+            })
+        })
+        .collect();
+    // This step: vehicle 0 has decided to serve node 9; 1 and 2 have not.
+    let decided_by_0 = Some(Action {
+        target: NodeId(9),
+        kind: ActionKind::Serve,
+    });
+    let decided = [decided_by_0, None, None];
+    let input = vehicle_input(&observation, 1, &last, &decided);
+    let mates: Vec<_> = input.teammates.iter().collect();
+    assert_eq!(mates.iter().map(|m| m.vehicle).collect::<Vec<_>>(), [0, 2]);
+    // A lower id: its decision of this step.
+    assert_eq!(mates[0].decision, decided_by_0);
+    // A higher id: its current action, not a broadcast.
+    assert_eq!(mates[1].decision, observation.vehicles[2].action);
+    // Both: the predicted set of their output of step t - 1.
+    assert!(mates[0].predicted.contains(NodeId(0)));
+    assert!(mates[1].predicted.contains(NodeId(2)));
+    assert_eq!(mates[1].at, observation.vehicles[2].at);
+}

@@ -13,7 +13,7 @@ use sim_host::scenario::Scenario;
 
 use crate::marl::files::{FloatActor, curve_svg, dequantize};
 use crate::marl::policy::{ActorPolicy, Scorer};
-use crate::marl::rollout::Env;
+use crate::marl::rollout::{Env, Record};
 use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
 use crate::{tflite, write_atomically};
 
@@ -50,9 +50,14 @@ fn predictor() -> Result<GruWeights, String> {
     GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))
 }
 
-/// Warm-start layers from a TFLite actor file.
+/// Warm-start layers from a float actor file (`actor.float`, as
+/// `trainer warm-start` and `trainer train` write) or a TFLite actor file
+/// (dequantized).
 pub fn initial_actor(path: &Path) -> Result<Vec<tflite::Dense>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    if bytes.starts_with(FloatActor::MAGIC) {
+        return Ok(FloatActor::load(path)?.dense());
+    }
     let model = tflite::read(&bytes).map_err(|e| format!("{}: {}", path.display(), e.0))?;
     Ok(dequantize(&model))
 }
@@ -162,6 +167,59 @@ pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
     run_export(&args.out, None, scenario, &args.commit)
 }
 
+/// `trainer warm-start`: fits the warm start by DAgger and writes it as a
+/// run directory (actor.float, actor.tflite, warm-start.txt).
+pub fn run_warm_start(
+    scenario: &Scenario,
+    settings: &crate::dagger::Settings,
+    out: &Path,
+    commit: &str,
+) -> Result<(), String> {
+    let weights = predictor()?;
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let started = Instant::now();
+    let mut lines = Vec::new();
+    let mut progress = |line: &str| {
+        eprintln!("{} {}: {line}", settings.algo.name(), scenario.name);
+        lines.push(line.to_string());
+    };
+    let made = crate::dagger::warm_start(scenario, &weights, settings, &mut progress)?;
+    let wall = started.elapsed().as_secs();
+    let samples = made.iterations.last().map_or(0, |i| i.samples);
+    lines.push(format!(
+        "chose iteration {} of {}; {samples} decisions; {wall} s",
+        made.best,
+        made.iterations.len()
+    ));
+    let float = FloatActor {
+        algo: settings.algo,
+        scenario: scenario.name.clone(),
+        agents: scenario.default_team.0,
+        incidents: scenario.default_team.1,
+        seed: settings.seed,
+        episodes: (settings.iterations as u64 + 1)
+            * settings.episodes
+            * sim_host::paper::CONFIGURATIONS.len() as u64,
+        wall_seconds: wall,
+        round: made.best as u64,
+        layers: made.actor.clone(),
+    };
+    write_atomically(&out.join("actor.float"), &float.to_bytes()?)?;
+    let mut report = format!(
+        "warm start of {} on {} by DAgger, teacher {}\n",
+        settings.algo.name(),
+        scenario.name,
+        made.teacher.name
+    );
+    for line in &lines {
+        report.push_str(line);
+        report.push('\n');
+    }
+    write_atomically(&out.join("warm-start.txt"), report.as_bytes())?;
+    println!("{report}");
+    run_export(out, None, scenario, commit)
+}
+
 /// `trainer export`: quantizes the run's float actor, checks it against the
 /// float one on held-out states, writes the TFLite file.
 pub fn run_export(
@@ -179,16 +237,15 @@ pub fn run_export(
         incidents: float.incidents,
         weights: &weights,
         use_prediction: float.algo.uses_prediction(),
+        teacher: None,
     };
     let states = |first: u64| -> Vec<Vec<crate::team::Row>> {
         (0..2u64)
             .into_par_iter()
-            .map(|e| env.rollout(&actor, None, 1.0, first + e))
+            .map(|e| env.rollout(&actor, None, Record::DECISIONS, first + e))
             .collect::<Vec<_>>()
             .into_iter()
-            .flat_map(|r| r.transitions)
-            .flat_map(|t| t.choices)
-            .filter(|c| c.rows.len() > 1)
+            .flat_map(|r| r.decisions)
             .map(|c| c.rows)
             .collect()
     };
@@ -363,6 +420,7 @@ pub fn run_eval(
     for &(agents, incidents) in teams {
         let started = Instant::now();
         let mut summaries = Vec::new();
+        let mut episodes: Vec<(&str, Vec<EpisodeMetrics>)> = Vec::new();
         let summary = |name: &str, metrics: &[EpisodeMetrics]| {
             Summary::of(
                 &scenario.name,
@@ -383,6 +441,7 @@ pub fn run_eval(
                 &Progress::silent(),
             )?;
             summaries.push(summary(name, &metrics));
+            episodes.push((name, metrics));
         }
         for (name, scorer, use_prediction, _) in &policies {
             let make = || -> Box<dyn sim_host::policy::Policy> {
@@ -402,7 +461,9 @@ pub fn run_eval(
                 &Progress::silent(),
             );
             summaries.push(summary(name, &metrics));
+            episodes.push((name, metrics));
         }
+        let paired = paired_summaries(&episodes, &|name, m| summary(name, m));
         let table = if markdown {
             format!(
                 "**{} with {agents} vehicles, {incidents} initial incidents** (seeds 0..{seeds}, mean ± 95% CI)\n\n{}",
@@ -414,6 +475,13 @@ pub fn run_eval(
         };
         out.push_str(&table);
         out.push('\n');
+        if !paired.is_empty() {
+            out.push_str("Paired on the same seeds (mean difference [95% CI]):\n\n");
+            for line in sim_host::report::paired_lines(&paired).lines() {
+                out.push_str(&format!("{}{line}\n", if markdown { "- " } else { "  " }));
+            }
+            out.push('\n');
+        }
         eprintln!(
             "{} {agents}x{incidents}: {:.0} s",
             scenario.name,
@@ -433,6 +501,30 @@ pub fn run_eval(
         ));
     }
     Ok(out)
+}
+
+/// The trained policies' paired differences: each int8 actor against
+/// `assignment`, and P-MADDPG against MADDPG (int8 both).
+fn paired_summaries(
+    episodes: &[(&str, Vec<EpisodeMetrics>)],
+    summary: &dyn Fn(&str, &[EpisodeMetrics]) -> Summary,
+) -> Vec<Summary> {
+    let find = |name: &str| episodes.iter().find(|(n, _)| *n == name).map(|(_, m)| m);
+    let mut pairs = vec![
+        ("maddpg-int8", "assignment"),
+        ("p-maddpg-int8", "assignment"),
+        ("p-maddpg-int8", "maddpg-int8"),
+    ];
+    pairs.retain(|(a, b)| find(a).is_some() && find(b).is_some());
+    pairs
+        .into_iter()
+        .filter_map(|(name, against)| {
+            let (mine, theirs) = (find(name)?, find(against)?);
+            let mut s = summary(name, mine);
+            s.pair_with(mine, against, theirs);
+            Some(s)
+        })
+        .collect()
 }
 
 /// `trainer train-predictor`: trains the GRU on rollouts of every site and

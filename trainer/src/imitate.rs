@@ -33,6 +33,7 @@ use sim_host::scenario::Scenario;
 
 use crate::mlp::Mlp;
 use crate::{predictor, tflite};
+use rayon::prelude::*;
 
 /// First seed of the imitation episodes (kept apart from evaluation seeds).
 pub const IMITATION_SEEDS: u64 = 3_000_000;
@@ -246,6 +247,21 @@ fn choice_samples(
 /// the first and last epochs.
 pub fn fit_actor(samples: &[ChoiceSample], seed: u64, epochs: usize) -> (Mlp, f32, f32) {
     let mut mlp = Mlp::new(&ACTOR_SIZES, seed);
+    let (first, last) = fit_actor_into(&mut mlp, samples, (seed, epochs), 0.0);
+    (mlp, first, last)
+}
+
+/// Fits `mlp` further to the samples for `epochs` epochs shuffled by
+/// `seed` (softmax cross-entropy over each decision's candidates,
+/// minibatches of 64, the learning rate falling from 0.01 to 0.001, the
+/// weights decayed by `decay` times the learning rate each step); returns
+/// the mean loss of the first and last epochs.
+pub fn fit_actor_into(
+    mlp: &mut Mlp,
+    samples: &[ChoiceSample],
+    (seed, epochs): (u64, usize),
+    decay: f32,
+) -> (f32, f32) {
     let mut order: Vec<usize> = (0..samples.len()).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xac70);
     let (mut first, mut last) = (f32::NAN, f32::NAN);
@@ -256,12 +272,32 @@ pub fn fit_actor(samples: &[ChoiceSample], seed: u64, epochs: usize) -> (Mlp, f3
         let lr = 0.01 * (1.0 - epoch as f32 / epochs.max(1) as f32).max(0.1);
         let mut total = 0.0;
         for batch in order.chunks(64) {
+            // Four parts on the cores, summed in order: the same result
+            // whatever the scheduling.
+            let parts: Vec<(crate::mlp::Gradients, f32)> = batch
+                .par_chunks(16)
+                .map(|part| {
+                    let mut grads = mlp.zero_gradients();
+                    let mut loss = 0.0;
+                    for &k in part {
+                        let (rows, label) = &samples[k];
+                        loss += mlp.choice_loss(rows, *label, &mut grads);
+                    }
+                    (grads, loss)
+                })
+                .collect();
             let mut grads = mlp.zero_gradients();
-            for &k in batch {
-                let (rows, label) = &samples[k];
-                total += mlp.choice_loss(rows, *label, &mut grads);
+            for (part, loss) in parts {
+                total += loss;
+                for ((w, b), (pw, pb)) in grads.iter_mut().zip(part) {
+                    w.iter_mut().zip(pw).for_each(|(a, x)| *a += x);
+                    b.iter_mut().zip(pb).for_each(|(a, x)| *a += x);
+                }
             }
             mlp.apply(&grads, batch.len(), lr);
+            if decay > 0.0 {
+                mlp.decay(lr * decay);
+            }
         }
         let mean = total / samples.len().max(1) as f32;
         if epoch == 0 {
@@ -269,7 +305,7 @@ pub fn fit_actor(samples: &[ChoiceSample], seed: u64, epochs: usize) -> (Mlp, f3
         }
         last = mean;
     }
-    (mlp, first, last)
+    (first, last)
 }
 
 /// What [`run`] made.

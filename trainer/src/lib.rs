@@ -1,6 +1,7 @@
 //! Trains and exports the weights the on-vehicle runtime holds.
 //!
 //! * [`commands`]: the MADDPG / P-MADDPG subcommands (train, export, eval);
+//! * [`dagger`]: warm starts fitted to a teacher in the actor's own states;
 //! * [`imitate`]: the imitation weights shipped until trained ones exist;
 //! * [`mlp`]: the small float network those fits use;
 //! * [`predictor`]: training the GRU incident predictor with burn;
@@ -10,6 +11,7 @@
 //! * [`tflite`]: the TensorFlow Lite writer the actor reaches the runtime by.
 
 pub mod commands;
+pub mod dagger;
 pub mod imitate;
 pub mod marl;
 pub mod mlp;

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use trainer::marl::rollout::Teacher;
 use trainer::marl::train::{Algo, Config};
 use trainer::{commands, imitate};
 
@@ -99,6 +100,56 @@ enum Command {
         /// Exploration epsilon at the start.
         #[arg(long, default_value_t = 0.1)]
         epsilon: f32,
+        /// A teacher (assignment, assignment-guard) whose choices in the
+        /// learner's states anchor the actor by cross-entropy.
+        #[arg(long)]
+        teacher: Option<String>,
+        /// Weight of that cross-entropy in the actor loss.
+        #[arg(long, default_value_t = 0.0)]
+        imitation: f32,
+        /// Weight of the policy's entropy in the actor loss.
+        #[arg(long, default_value_t = 0.01)]
+        entropy: f32,
+        /// Steps of the critic's n-step return.
+        #[arg(long, default_value_t = 8)]
+        n_step: usize,
+        /// Rounds between validations.
+        #[arg(long, default_value_t = 20)]
+        validate_every: u64,
+        /// Validation episodes (the same seeds each time).
+        #[arg(long, default_value_t = 32)]
+        validation_episodes: u64,
+    },
+    /// Fit a warm start by DAgger: the actor imitates a teacher in the
+    /// states it reaches itself, over the site's three team sizes; the
+    /// teacher (for P-MADDPG: assignment or assignment-guard, for MADDPG:
+    /// assignment) and the iteration are chosen on validation seeds. Writes
+    /// actor.float and actor.tflite into the run directory.
+    WarmStart {
+        /// maddpg or p-maddpg.
+        #[arg(long, value_parser = ["maddpg", "p-maddpg"])]
+        algo: String,
+        /// A built-in site (storage, factory, airport) or a scenario file.
+        #[arg(long)]
+        scenario: String,
+        /// The teacher (default: chosen on validation seeds).
+        #[arg(long)]
+        teacher: Option<String>,
+        /// DAgger iterations after the teacher's own episodes.
+        #[arg(long, default_value_t = 4)]
+        iterations: usize,
+        /// Episodes per team size and iteration.
+        #[arg(long, default_value_t = 3)]
+        episodes: u64,
+        /// Epochs of each fit over the data so far.
+        #[arg(long, default_value_t = 8)]
+        epochs: usize,
+        /// Seed of the fits and episodes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Run directory.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Quantize a run's float actor to the runtime's int8 TFLite file
     /// (activation ranges calibrated on rollouts).
@@ -198,6 +249,12 @@ fn main() -> ExitCode {
             checkpoint_every,
             actor_lr,
             epsilon,
+            teacher,
+            imitation,
+            entropy,
+            n_step,
+            validate_every,
+            validation_episodes,
         } => {
             let site = match site(&scenario) {
                 Ok(s) => s,
@@ -208,7 +265,13 @@ fn main() -> ExitCode {
                     agents.unwrap_or(site.default_team.0),
                     incidents.unwrap_or(site.default_team.1),
                 );
-                let mut config = Config::new(algo, agents, incidents, episodes, seed);
+                let mut config = Config::new(algo, (agents, incidents), site.steps, episodes, seed);
+                config.teacher = teacher.as_deref().map(Teacher::of).transpose()?;
+                config.hyper.imitation = imitation;
+                config.hyper.entropy = entropy;
+                config.n_step = n_step;
+                config.validate_every = validate_every;
+                config.validation_episodes = validation_episodes;
                 config.critic_only_rounds = critic_only_rounds;
                 config.updates_per_round = updates;
                 config.checkpoint_every = checkpoint_every;
@@ -234,6 +297,33 @@ fn main() -> ExitCode {
                     },
                     &site,
                 )
+            });
+            finish(result)
+        }
+        Command::WarmStart {
+            algo,
+            scenario,
+            teacher,
+            iterations,
+            episodes,
+            epochs,
+            seed,
+            out,
+        } => {
+            let site = match site(&scenario) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let result = commands::algo(&algo).and_then(|algo| {
+                let settings = trainer::dagger::Settings {
+                    algo,
+                    teacher: teacher.as_deref().map(Teacher::of).transpose()?,
+                    iterations,
+                    episodes,
+                    epochs,
+                    seed,
+                };
+                commands::run_warm_start(&site, &settings, &out, &commit())
             });
             finish(result)
         }

@@ -150,6 +150,14 @@ impl Mlp {
     }
 
     /// One Adam step with gradients averaged over `count` samples.
+    /// Shrinks every weight (not the biases) by the factor `1 - rate`
+    /// (decoupled weight decay, as AdamW applies it).
+    pub fn decay(&mut self, rate: f32) {
+        for layer in &mut self.layers {
+            layer.weights.iter_mut().for_each(|w| *w -= rate * *w);
+        }
+    }
+
     pub fn apply(&mut self, grads: &Gradients, count: usize, lr: f32) {
         self.steps += 1;
         let scale = 1.0 / count.max(1) as f32;

@@ -26,7 +26,15 @@ pub struct Choice {
     pub rows: Vec<Row>,
     /// Index of the chosen row (0 when `rows` is empty).
     pub chosen: usize,
+    /// Index of the row a teacher chose in the same state (imitation and
+    /// the learner's anchor), when a teacher was asked and its choice is a
+    /// candidate.
+    pub label: Option<usize>,
 }
+
+/// A chooser: `(vehicle, candidate rows, the actions they stand for)` to
+/// the index of the chosen row.
+pub type Chooser<'c> = dyn FnMut(usize, &[Row], &[Action]) -> usize + 'c;
 
 /// The vehicles' runtimes for one episode.
 pub struct Team {
@@ -55,14 +63,14 @@ impl Team {
     }
 
     /// One step: vehicles decide in id order (each sees the decisions of
-    /// lower ids, as on the link); `choose(v, rows)` picks vehicle `v`'s
-    /// candidate. `actions` holds the current decisions on entry and the new
+    /// lower ids, as on the link); `choose(v, rows, actions)` picks vehicle
+    /// `v`'s candidate from its rows and the actions they stand for. `actions` holds the current decisions on entry and the new
     /// ones on return.
     pub fn decide(
         &mut self,
         observation: &Observation<'_>,
         actions: &mut [Option<Action>],
-        choose: &mut dyn FnMut(usize, &[Row]) -> usize,
+        choose: &mut Chooser<'_>,
     ) -> Vec<Choice> {
         let mut choices = Vec::with_capacity(self.runtimes.len());
         let mut outputs = Vec::with_capacity(self.runtimes.len());
@@ -71,13 +79,19 @@ impl Team {
             let output = match self.runtimes[v].prepare(&input) {
                 Ok(prepared) => {
                     let rows: Vec<Row> = prepared.candidates.iter().map(|c| c.features).collect();
+                    let targets: Vec<Action> =
+                        prepared.candidates.iter().map(|c| c.action).collect();
                     let chosen = if rows.is_empty() {
                         0
                     } else {
-                        choose(v, &rows).min(rows.len() - 1)
+                        choose(v, &rows, &targets).min(rows.len() - 1)
                     };
                     let decision = prepared.candidates.get(chosen).map(|c| c.action);
-                    choices.push(Choice { rows, chosen });
+                    choices.push(Choice {
+                        rows,
+                        chosen,
+                        label: None,
+                    });
                     VehicleOutput {
                         t: input.t,
                         decision,

@@ -57,7 +57,9 @@ fn compiled_follows(bytes: &[u8], compiled: ActorModel) {
         let compiled = actor.scores(&rows);
         let reference: Vec<f32> = rows.iter().map(|r| model.evaluate(r)[0]).collect();
         for (a, b) in compiled.iter().zip(&reference) {
-            worst = worst.max((a - b).abs() / out_scale);
+            // Both are whole output steps (int8 values times the scale): the
+            // difference in steps is a whole number up to float rounding.
+            worst = worst.max(((a - b).abs() / out_scale).round());
         }
         let best = |s: &[f32]| {
             (0..s.len())
@@ -148,22 +150,21 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
             incidents: float.incidents,
             weights: &weights,
             use_prediction: float.algo.uses_prediction(),
+            teacher: None,
         };
         let rollout = env.rollout(
             &layers,
             None,
-            1.0,
+            trainer::marl::rollout::Record::DECISIONS,
             trainer::commands::AGREEMENT_SEEDS + 100 + e,
         );
-        for t in &rollout.transitions {
-            for choice in t.choices.iter().filter(|c| c.rows.len() > 1) {
-                let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
-                rows[..choice.rows.len()].copy_from_slice(&choice.rows);
-                let compiled = actor.scores(&rows);
-                let int8 = trainer::team::best(&compiled[..choice.rows.len()]);
-                agree += usize::from(int8 == choice.chosen);
-                total += 1;
-            }
+        for choice in &rollout.decisions {
+            let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
+            rows[..choice.rows.len()].copy_from_slice(&choice.rows);
+            let compiled = actor.scores(&rows);
+            let int8 = trainer::team::best(&compiled[..choice.rows.len()]);
+            agree += usize::from(int8 == choice.chosen);
+            total += 1;
         }
     }
     assert!(total > 1000, "only {total} decisions");

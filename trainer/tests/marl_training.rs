@@ -43,6 +43,14 @@ fn run_of(out: &Path, resume: bool, episodes: &str) -> Command {
         "24",
         "--checkpoint-every",
         "1",
+        "--validate-every",
+        "4",
+        "--validation-episodes",
+        "2",
+        "--teacher",
+        "assignment-guard",
+        "--imitation",
+        "0.5",
         "--out",
     ])
     .arg(out);
@@ -52,15 +60,20 @@ fn run_of(out: &Path, resume: bool, episodes: &str) -> Command {
     c
 }
 
-fn critic_losses(out: &Path) -> Vec<f64> {
+/// The finite values of a curve column.
+fn column(out: &Path, name: &str) -> Vec<f64> {
     let csv = std::fs::read_to_string(out.join("curve.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let column = header.iter().position(|h| *h == "critic_loss").unwrap();
+    let column = header.iter().position(|h| *h == name).unwrap();
     lines
         .map(|l| l.split(',').nth(column).unwrap().parse::<f64>().unwrap())
         .filter(|v| v.is_finite())
         .collect()
+}
+
+fn critic_losses(out: &Path) -> Vec<f64> {
+    column(out, "critic_loss")
 }
 
 #[test]
@@ -92,6 +105,11 @@ fn a_small_p_maddpg_run_trains_exports_and_resumes_exactly_after_a_kill() {
         tail < head,
         "critic loss did not go down: {losses:?} ({head} -> {tail})"
     );
+    // The critic-quality figure is logged at each validation (rounds 4, 8)
+    // and is an R^2: at most 1.
+    let r2 = column(&whole, "critic_r2");
+    assert_eq!(r2.len(), 2, "critic R^2 per validation: {r2:?}");
+    assert!(r2.iter().all(|r| *r <= 1.0), "{r2:?}");
 
     // Killed with SIGKILL once a few checkpoints exist, then resumed.
     let killed = scratch("killed");

@@ -20,6 +20,10 @@ use crate::episode::Observation;
 use crate::policy::Policy;
 use crate::policy::onboard::{mission, mission_file, vehicle_input};
 
+/// How long a spawned vehicle may take to exit by itself once the
+/// simulator has gone (its own deadline is 1 s).
+pub const VEHICLE_EXIT_WAIT: Duration = Duration::from_secs(3);
+
 /// How a run meets its vehicles.
 #[derive(Clone, Debug)]
 pub struct HilSettings {
@@ -176,8 +180,8 @@ impl HilPolicy {
         if cleaned > 0 {
             log::info!("cleaned {cleaned} dead iceoryx2 nodes of earlier runs");
         }
-        let node = transport::node("edei-simulator")?;
         let run = self.settings.run.clone();
+        let node = transport::node(&transport::node_name("simulator", &run))?;
         let file = mission_file(&mission(observation.scenario, observation.assignments))?;
         let missions =
             transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
@@ -275,14 +279,29 @@ impl HilPolicy {
         }
     }
 
-    /// Stops and reaps the spawned vehicles.
+    /// Ends the run in order: the simulator's ports and node go first, so
+    /// each spawned vehicle sees its simulator gone within its own deadline
+    /// and exits by itself, removing its node; a vehicle still there after
+    /// [`VEHICLE_EXIT_WAIT`] is killed. The spawned vehicles are reaped.
     pub fn shut_down(&mut self) {
         self.links.clear();
         self.mission = None;
         self.node = None;
+        let until = Instant::now() + VEHICLE_EXIT_WAIT;
         for child in &mut self.children {
-            let _ = child.kill();
-            let _ = child.wait();
+            loop {
+                match child.try_wait() {
+                    Ok(Some(_)) => break,
+                    Ok(None) if Instant::now() < until => {
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                    _ => {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        break;
+                    }
+                }
+            }
         }
         self.children.clear();
     }

@@ -3,7 +3,7 @@
 //! `-serial tcp:HOST:PORT,server=on,wait=off` or a serial-to-TCP adapter.
 
 use std::io::{ErrorKind, Read, Write};
-use std::net::TcpStream;
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
 use super::transport::Error;
@@ -15,11 +15,21 @@ pub struct SerialLink {
 }
 
 impl SerialLink {
-    /// Connects to `address` (`HOST:PORT`), retrying until `timeout`.
+    /// Connects to `address` (`HOST:PORT`), retrying until `timeout` while
+    /// nothing listens there yet (an emulator may still be starting). An
+    /// address that is not `HOST:PORT`, or whose host does not resolve, is
+    /// refused at once.
     pub fn connect(address: &str, timeout: Duration) -> Result<Self, Error> {
+        let targets: Vec<SocketAddr> = address
+            .to_socket_addrs()
+            .map_err(|e| format!("serial link `{address}` is not HOST:PORT: {e}"))?
+            .collect();
+        if targets.is_empty() {
+            return Err(format!("serial link `{address}`: no address to connect to"));
+        }
         let started = Instant::now();
         loop {
-            match TcpStream::connect(address) {
+            match TcpStream::connect(&targets[..]) {
                 Ok(stream) => {
                     let _ = stream.set_nodelay(true);
                     return Ok(Self {

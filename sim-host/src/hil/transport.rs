@@ -15,6 +15,7 @@
 
 use std::time::Duration;
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -119,7 +120,26 @@ pub fn publish<T: Payload>(
 pub type Error = String;
 
 fn err(what: &str) -> impl Fn(&dyn core::fmt::Debug) -> Error + '_ {
-    move |e| format!("{what}: {e:?}")
+    move |e| {
+        let text = format!("{e:?}");
+        if text.contains("HangsInCreation") {
+            half_made(what, &text)
+        } else {
+            format!("{what}: {text}")
+        }
+    }
+}
+
+/// The error for a service a killed process left half-created: what it
+/// is, and the way out.
+fn half_made(name: &str, text: &str) -> Error {
+    let root = Config::global_config().global.root_path().to_string();
+    format!(
+        "{name}: {text}: the service was left half-created by a process killed while it was \
+         creating it, and iceoryx2 0.10 cannot remove such a service (upstream issue 1584). \
+         Start the run with another --run id; or, with no run active on this machine, remove \
+         iceoryx2's files under {root} and /dev/shm"
+    )
 }
 
 /// A process's iceoryx2 node, without iceoryx2's own signal handlers.
@@ -129,6 +149,34 @@ pub fn node(name: &str) -> Result<Node<Service>, Error> {
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Service>()
         .map_err(|e| err("iceoryx2 node")(&e))
+}
+
+/// The node name of a process of run `run`: `edei-<role>@<run>`, so the
+/// nodes a run leaves behind (if any) can be found by its id.
+pub fn node_name(role: &str, run: &str) -> String {
+    format!("edei-{role}@{run}")
+}
+
+/// How many iceoryx2 nodes of run `run` exist, alive or dead (a clean run
+/// leaves none once it has ended).
+pub fn nodes_of_run(run: &str) -> usize {
+    let marker = format!("@{run}");
+    let mut count = 0;
+    let _ = Node::<Service>::list(Config::global_config(), |state| {
+        let details = match &state {
+            NodeState::Alive(view) => view.details().clone(),
+            NodeState::Dead(view) => view.details().clone(),
+            _ => None,
+        };
+        if details.is_some_and(|d| {
+            let name = d.name().as_str();
+            name.starts_with("edei-") && name.ends_with(&marker)
+        }) {
+            count += 1;
+        }
+        CallbackProgression::Continue
+    });
+    count
 }
 
 /// Removes what dead processes of earlier runs left in shared memory;
@@ -146,14 +194,32 @@ pub fn clean_dead_nodes() -> usize {
     cleaned
 }
 
+/// Whether a publish-subscribe service called `name` exists.
+pub fn exists(name: &str) -> bool {
+    ServiceName::new(name).is_ok_and(|service| {
+        <Service as iceoryx2::service::Service>::does_exist(
+            &service,
+            Config::global_config(),
+            MessagingPattern::PublishSubscribe,
+        )
+        .unwrap_or(false)
+    })
+}
+
 /// The names of vehicle `v`'s services in run `run`: in, out, wake_in, wake_out.
 pub fn names(run: &str, v: usize) -> [String; 4] {
     ["in", "out", "wake_in", "wake_out"].map(|s| format!("edei/{run}/v{v}/{s}"))
 }
 
+/// Outside processes (monitors, recorders, a Python client) that may
+/// subscribe to or listen on each of a vehicle's services beside the run's
+/// own two ends.
+pub const OBSERVERS: usize = 4;
+
 /// Opens or creates a publish-subscribe service of `T` with the run's
 /// settings: two ports of each side (room for a restarted process before
-/// the dead one is cleaned), no history, a small buffer.
+/// the dead one is cleaned) and [`OBSERVERS`] more subscribers, no history,
+/// a small buffer.
 pub fn pubsub<T: Payload>(
     node: &Node<Service>,
     name: &str,
@@ -163,8 +229,8 @@ pub fn pubsub<T: Payload>(
         .service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
         .publish_subscribe::<T>()
         .max_publishers(2)
-        .max_subscribers(if history > 0 { 16 } else { 2 })
-        .max_nodes(if history > 0 { 20 } else { 4 })
+        .max_subscribers(if history > 0 { 16 } else { 2 + OBSERVERS })
+        .max_nodes(if history > 0 { 20 } else { 4 + OBSERVERS })
         .history_size(history)
         .subscriber_max_buffer_size(4)
         .subscriber_max_borrowed_samples(2)
@@ -172,13 +238,14 @@ pub fn pubsub<T: Payload>(
     builder.open_or_create().map_err(|e| err(name)(&e))
 }
 
-/// Opens or creates an event service with the run's settings.
+/// Opens or creates an event service with the run's settings (room for
+/// [`OBSERVERS`] more listeners).
 pub fn events(node: &Node<Service>, name: &str) -> Result<event::PortFactory<Service>, Error> {
     node.service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
         .event()
         .max_notifiers(2)
-        .max_listeners(2)
-        .max_nodes(4)
+        .max_listeners(2 + OBSERVERS)
+        .max_nodes(4 + OBSERVERS)
         .open_or_create()
         .map_err(|e| err(name)(&e))
 }
@@ -219,34 +286,40 @@ impl Link {
         v: usize,
         simulator_side: bool,
     ) -> Result<Self, Error> {
-        let [input, output, wake_in, wake_out] = names(run, v);
-        let input = pubsub::<Packet>(node, &input, 0)?;
-        let output = pubsub::<Packet>(node, &output, 0)?;
-        let wake_in = events(node, &wake_in)?;
-        let wake_out = events(node, &wake_out)?;
+        let service_names = names(run, v);
+        let [input_name, output_name, wake_in_name, wake_out_name] = &service_names;
+        let input = pubsub::<Packet>(node, input_name, 0)?;
+        let output = pubsub::<Packet>(node, output_name, 0)?;
+        let wake_in = events(node, wake_in_name)?;
+        let wake_out = events(node, wake_out_name)?;
         let (send, receive, notify, listen) = if simulator_side {
             (&input, &output, &wake_in, &wake_out)
         } else {
             (&output, &input, &wake_out, &wake_in)
         };
+        let [send_name, receive_name, notify_name, listen_name] = if simulator_side {
+            [input_name, output_name, wake_in_name, wake_out_name]
+        } else {
+            [output_name, input_name, wake_out_name, wake_in_name]
+        };
         let publisher = send
             .publisher_builder()
             .max_loaned_samples(1)
             .create()
-            .map_err(|e| err("publisher")(&e))?;
+            .map_err(|e| err(&format!("publisher on {send_name}"))(&e))?;
         let subscriber = receive
             .subscriber_builder()
             .buffer_size(4)
             .create()
-            .map_err(|e| err("subscriber")(&e))?;
+            .map_err(|e| err(&format!("subscriber on {receive_name}"))(&e))?;
         let notifier = notify
             .notifier_builder()
             .create()
-            .map_err(|e| err("notifier")(&e))?;
+            .map_err(|e| err(&format!("notifier on {notify_name}"))(&e))?;
         let listener = listen
             .listener_builder()
             .create()
-            .map_err(|e| err("listener")(&e))?;
+            .map_err(|e| err(&format!("listener on {listen_name}"))(&e))?;
         Ok(Self {
             services: (input, output, wake_in, wake_out),
             publisher,

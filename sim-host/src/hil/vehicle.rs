@@ -5,6 +5,7 @@
 //! joiners, so a restarted vehicle gets it too), then answers frames until
 //! the simulator is gone.
 
+use iceoryx2::service::port_factory::PortFactory as _;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
@@ -19,6 +20,9 @@ use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Payload};
 
 /// How long a vehicle waits for its run's mission.
 pub const MISSION_WAIT: Duration = Duration::from_secs(30);
+/// How long a vehicle waiting for its mission goes on without a simulator
+/// once one has been there (a simulator killed before it sent the mission).
+pub const ORPHAN_WAIT: Duration = Duration::from_secs(1);
 /// The vehicle's own deadline for an input: after it, it sends the safe
 /// output and checks that the simulator is still there.
 pub const VEHICLE_DEADLINE: Duration = Duration::from_secs(1);
@@ -112,13 +116,21 @@ pub struct VehicleReport {
 /// Runs vehicle `id` of run `run` until the simulator is gone. `delay`
 /// holds every answer back that long (a fault to inject: a slow vehicle).
 pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
-    let node = transport::node(&format!("edei-vehicle-{id}"))?;
-    let missions = transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
+    let node = transport::node(&transport::node_name(&format!("vehicle-{id}"), run))?;
+    let mission_name = format!("edei/{run}/mission");
+    // A mission service that exists already was made by the run's
+    // simulator (a vehicle that comes first makes it itself).
+    let made_by_simulator = transport::exists(&mission_name);
+    let missions = transport::pubsub::<MissionPacket>(&node, &mission_name, 1)?;
     let subscriber = missions
         .subscriber_builder()
         .create()
         .map_err(|e| format!("mission subscriber: {e:?}"))?;
     let started = Instant::now();
+    // A vehicle may start before its simulator (attached runs); once a
+    // simulator has been there, [`ORPHAN_WAIT`] without one ends the wait.
+    let mut seen_simulator = made_by_simulator;
+    let mut alone_since: Option<Instant> = None;
     let mission = loop {
         if let Some(sample) = subscriber
             .receive()
@@ -126,6 +138,17 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
         {
             break Mission::from_bytes(sample.payload().used())
                 .map_err(|e| format!("the run's mission file: {e}"))?;
+        }
+        let _ = missions.try_cleanup_dead_nodes();
+        if missions.dynamic_config().number_of_publishers() > 0 {
+            seen_simulator = true;
+            alone_since = None;
+        } else if seen_simulator
+            && alone_since.get_or_insert_with(Instant::now).elapsed() > ORPHAN_WAIT
+        {
+            return Err(format!(
+                "the simulator of run {run} went away before it sent the mission"
+            ));
         }
         if started.elapsed() > MISSION_WAIT {
             return Err(format!("no mission for run {run} within {MISSION_WAIT:?}"));

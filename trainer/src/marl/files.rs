@@ -31,10 +31,10 @@ pub struct FloatActor {
     pub layers: Vec<Dense>,
 }
 
-/// File magic of a float actor.
-const MAGIC: &[u8; 4] = b"EDFA";
-
 impl FloatActor {
+    /// File magic of a float actor.
+    pub const MAGIC: &'static [u8; 4] = b"EDFA";
+
     /// The layers.
     pub fn dense(&self) -> Vec<Dense> {
         self.layers.clone()
@@ -42,7 +42,7 @@ impl FloatActor {
 
     /// The file's bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
-        let mut out = MAGIC.to_vec();
+        let mut out = Self::MAGIC.to_vec();
         out.extend(postcard::to_allocvec(self).map_err(|e| e.to_string())?);
         Ok(out)
     }
@@ -52,7 +52,7 @@ impl FloatActor {
         let bytes =
             std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
         let body = bytes
-            .strip_prefix(MAGIC)
+            .strip_prefix(Self::MAGIC)
             .ok_or_else(|| format!("{} is not a float actor file", path.display()))?;
         let actor: Self = postcard::from_bytes(body)
             .map_err(|e| format!("{} is a damaged float actor file: {e}", path.display()))?;

@@ -9,10 +9,16 @@
 //!   feature row of the chosen candidate, or the Gumbel-softmax-weighted sum
 //!   of rows while the actor learns). The team shares one reward, so one
 //!   critic serves every vehicle.
-//! * Critic target: r + gamma Q'(s', u'), u' the target actor's argmax.
-//! * Actor loss, per vehicle i: -Q(s, u_1..u_i(theta)..u_N), u_i a
-//!   straight-through Gumbel-softmax sample and the others' actions from the
-//!   buffer, plus a small penalty on the scores (as in the reference code).
+//! * Critic target: R + d Q'(s', u'), R the transition's (n-step) return,
+//!   d its bootstrap discount (gamma^n, 0 at the end) and u' the target
+//!   actor's argmax.
+//! * Actor loss, per vehicle i: the exact expectation of the critic over
+//!   the vehicle's candidates, -sum_k pi_k Q(s, u_-i, row_k) with the
+//!   others' actions from the buffer (at most 32 candidates, so nothing is
+//!   sampled and no estimator bias enters), minus an entropy bonus, plus
+//!   the cross-entropy to the teacher's label where the state has one (the
+//!   anchor that keeps the teacher as the floor) and a small penalty on the
+//!   scores.
 //! * Target networks follow by Polyak averaging.
 //!
 //! Parameters carry fixed ids, so an optimizer's state saved in a
@@ -20,14 +26,13 @@
 
 use burn::module::{Module, Param, ParamId};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::relu;
+use burn::tensor::activation::{log_softmax, relu};
 use burn::tensor::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 
 use super::replay::Batch;
-use super::rollout::gumbel;
 use crate::tensors::{tensor, values};
 use crate::tflite::Dense;
 
@@ -213,15 +218,6 @@ pub fn glorot(sizes: &[usize], seed: u64) -> Vec<Dense> {
     crate::mlp::Mlp::new(sizes, seed).layers
 }
 
-/// Softmax over the last axis with the maximum subtracted first, so rows
-/// of padding only (about -1e4 each) stay finite.
-fn stable_softmax(x: Tensor<3>) -> Tensor<3> {
-    let dims = x.dims();
-    let shifted = x.clone() - x.max_dim(2).detach().expand(dims);
-    let e = shifted.exp();
-    e.clone() / e.sum_dim(2).expand(dims)
-}
-
 /// Adam with the gradient norm clipped at 1.
 fn adam() -> ModuleOptimizer {
     AdamConfig::new()
@@ -234,16 +230,16 @@ fn adam() -> ModuleOptimizer {
 /// Hyper-parameters of the updates.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hyper {
-    /// Discount per step.
-    pub gamma: f32,
     /// Polyak factor of the target networks.
     pub tau: f32,
     /// Actor learning rate.
     pub actor_lr: f64,
     /// Critic learning rate.
     pub critic_lr: f64,
-    /// Gumbel-softmax temperature.
-    pub temperature: f32,
+    /// Weight of the policy's entropy in the actor loss.
+    pub entropy: f32,
+    /// Weight of the cross-entropy to the teacher's labels.
+    pub imitation: f32,
     /// Weight of the score penalty in the actor loss.
     pub score_penalty: f32,
 }
@@ -270,7 +266,8 @@ pub struct Learner {
 pub struct Losses {
     /// Mean squared TD error.
     pub critic: f32,
-    /// -Q + penalty (NaN when the actor was not updated).
+    /// -E_pi[Q] - entropy + imitation + penalty (NaN when the actor was
+    /// not updated).
     pub actor: f32,
     /// Mean Q of the batch.
     pub q: f32,
@@ -358,17 +355,28 @@ impl Learner {
         out
     }
 
-    /// One update of the critic and, with `update_actor`, of the actor;
-    /// then the targets follow. `seed` fixes the Gumbel noise.
-    pub fn update(&mut self, batch: &Batch, update_actor: bool, seed: u64) -> Losses {
+    /// Q of the batch's taken actions by the online critic (for the
+    /// critic-quality figures).
+    pub fn q_taken(&self, batch: &Batch) -> Vec<f32> {
         let (b, n) = (batch.size, batch.agents);
         let d = &self.device;
         let rows: Tensor<4> = tensor(batch.rows.clone(), [b, n, K, X], d);
         let mask: Tensor<3> = tensor(batch.mask.clone(), [b, n, K], d);
         let chosen: Tensor<3> = tensor(batch.chosen.clone(), [b, n, K], d);
-        let active: Tensor<2> = tensor(batch.active.clone(), [b, n], d);
+        let observed = Self::observe(rows.clone(), mask);
+        values(Self::q(&self.critic.frozen(0), observed, Self::act(rows, chosen)).detach())
+    }
+
+    /// One update of the critic and, with `update_actor`, of the actor;
+    /// then the targets follow.
+    pub fn update(&mut self, batch: &Batch, update_actor: bool) -> Losses {
+        let (b, n) = (batch.size, batch.agents);
+        let d = &self.device;
+        let rows: Tensor<4> = tensor(batch.rows.clone(), [b, n, K, X], d);
+        let mask: Tensor<3> = tensor(batch.mask.clone(), [b, n, K], d);
+        let chosen: Tensor<3> = tensor(batch.chosen.clone(), [b, n, K], d);
         let rewards: Tensor<1> = tensor(batch.rewards.clone(), [b], d);
-        let not_done: Tensor<1> = tensor(batch.not_done.clone(), [b], d);
+        let discount: Tensor<1> = tensor(batch.discount.clone(), [b], d);
         let next_rows: Tensor<4> = tensor(batch.next_rows.clone(), [b, n, K, X], d);
         let next_mask: Tensor<3> = tensor(batch.next_mask.clone(), [b, n, K], d);
 
@@ -385,13 +393,10 @@ impl Learner {
             Self::act(next_rows, next_choice),
         )
         .detach();
-        let target = (rewards + not_done * next_q.mul_scalar(self.hyper.gamma)).detach();
+        let target = (rewards + discount * next_q).detach();
         let observed = Self::observe(rows.clone(), mask.clone()).detach();
-        let q = Self::q(
-            &self.critic,
-            observed.clone(),
-            Self::act(rows.clone(), chosen.clone()),
-        );
+        let taken = Self::act(rows.clone(), chosen).detach();
+        let q = Self::q(&self.critic, observed.clone(), taken.clone());
         let q_mean = q.clone().mean().into_scalar::<f32>();
         let critic_loss = (q - target).square().mean();
         let critic_value = critic_loss.clone().into_scalar::<f32>();
@@ -404,36 +409,8 @@ impl Learner {
         // Actor.
         let mut actor_value = f32::NAN;
         if update_actor {
-            let scores = Self::scores(&self.actor, rows.clone(), mask.clone());
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let noise: Vec<f32> = (0..b * n * K).map(|_| gumbel(&mut rng)).collect();
-            let noise: Tensor<3> = tensor(noise, [b, n, K], d);
-            let perturbed = scores.clone().detach() + noise.clone();
-            let hard: Tensor<3> =
-                tensor(Self::one_hot_best(&values(perturbed), b, n), [b, n, K], d);
-            let soft = stable_softmax((scores.clone() + noise).div_scalar(self.hyper.temperature));
-            let sample = hard - soft.clone().detach() + soft;
-            let own = Self::act(rows.clone(), sample);
-            let taken = Self::act(rows, chosen).detach();
-            // Vehicle i's copy of the team's actions: its own from the
-            // actor, the others' from the buffer.
-            let eye: Vec<f32> = (0..n * n)
-                .map(|k| f32::from(u8::from(k / n == k % n)))
-                .collect();
-            let eye: Tensor<4> = tensor(eye, [1, n, n, 1], d).expand([b, n, n, X]);
-            let own4: Tensor<4> = own.reshape([b, 1, n, X]).expand([b, n, n, X]);
-            let taken4: Tensor<4> = taken.reshape([b, 1, n, X]).expand([b, n, n, X]);
-            let actions = eye.clone() * own4 + (eye.neg().add_scalar(1.0)) * taken4;
-            let observed4: Tensor<4> = observed.reshape([b, 1, n, 2 * X]).expand([b, n, n, 2 * X]);
-            let input = Tensor::cat(vec![observed4, actions], 3)
-                .reshape([b * n, n * CRITIC_FEATURES_PER_AGENT]);
-            let q_i = self.critic.forward(input).reshape([b, n]);
-            let weight = active.clone().sum().add_scalar(1e-6);
-            let policy_loss = (q_i * active).sum().neg() / weight;
-            let valid = mask.clone().sum().add_scalar(1e-6);
-            let penalty =
-                ((scores * mask).square().sum() / valid).mul_scalar(self.hyper.score_penalty);
-            let actor_loss = policy_loss + penalty;
+            let q_rows = self.candidate_q(observed, taken, rows.clone());
+            let actor_loss = self.actor_loss(batch, rows, mask, q_rows);
             actor_value = actor_loss.clone().into_scalar::<f32>();
             let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
             let actor = std::mem::replace(&mut self.actor, Net { layers: Vec::new() });
@@ -449,6 +426,81 @@ impl Learner {
             actor: actor_value,
             q: q_mean,
         }
+    }
+
+    /// Q(s, u_-i, row_ik) `[B, N, K]` for every vehicle i and candidate k,
+    /// the others' actions as taken, outside the gradient graph. The first
+    /// layer is linear in each vehicle's action row, so only vehicle i's
+    /// slice of it is recomputed per candidate: z_ik = z + (row_ik - a_i)
+    /// W_a_i.
+    fn candidate_q(&self, observed: Tensor<3>, taken: Tensor<3>, rows: Tensor<4>) -> Tensor<3> {
+        let [b, n, k, x] = rows.dims();
+        let Some((first, rest)) = self.critic.layers.split_first() else {
+            return Tensor::zeros([b, n, k], &self.device);
+        };
+        let w = first.w.val().detach();
+        let hidden = w.dims()[1];
+        let input = Tensor::cat(vec![observed, taken.clone()], 2)
+            .reshape([b, n * CRITIC_FEATURES_PER_AGENT]);
+        let z = input.matmul(w.clone()) + first.b.val().detach().unsqueeze::<2>();
+        let w_a: Tensor<3> = Tensor::stack(
+            (0..n)
+                .map(|i| {
+                    w.clone()
+                        .narrow(0, i * CRITIC_FEATURES_PER_AGENT + 2 * X, X)
+                })
+                .collect(),
+            0,
+        );
+        // [N, B*K, X] x [N, X, H] -> [N, B*K, H].
+        let by_agent = rows.swap_dims(0, 1).reshape([n, b * k, x]);
+        let delta = by_agent.matmul(w_a.clone()).reshape([n, b, k, hidden]);
+        let own = taken.swap_dims(0, 1).matmul(w_a).reshape([n, b, 1, hidden]);
+        let z4 = z.reshape([1, b, 1, hidden]).expand([n, b, k, hidden]);
+        let pre = z4 + delta - own.expand([n, b, k, hidden]);
+        let mut h = relu(pre).swap_dims(0, 1).reshape([b * n * k, hidden]);
+        let count = rest.len();
+        for (i, l) in rest.iter().enumerate() {
+            h = h.matmul(l.w.val().detach()) + l.b.val().detach().unsqueeze::<2>();
+            if i + 1 < count {
+                h = relu(h);
+            }
+        }
+        h.reshape([b, n, k])
+    }
+
+    /// The actor's loss on a batch, given every candidate's Q.
+    fn actor_loss(
+        &self,
+        batch: &Batch,
+        rows: Tensor<4>,
+        mask: Tensor<3>,
+        q_rows: Tensor<3>,
+    ) -> Tensor<1> {
+        let (b, n) = (batch.size, batch.agents);
+        let d = &self.device;
+        let active: Tensor<2> = tensor(batch.active.clone(), [b, n], d);
+        let label: Tensor<3> = tensor(batch.label.clone(), [b, n, K], d);
+        let labelled: Tensor<2> = tensor(batch.labelled.clone(), [b, n], d);
+        let scores = Self::scores(&self.actor, rows, mask.clone());
+        let log_pi = log_softmax(scores.clone(), 2);
+        let pi = log_pi.clone().exp();
+        let expected_q = (pi.clone() * q_rows.detach()).sum_dim(2).reshape([b, n]);
+        let entropy = (pi * log_pi.clone() * mask.clone())
+            .sum_dim(2)
+            .reshape([b, n])
+            .neg();
+        let weight = active.clone().sum().add_scalar(1e-6);
+        let policy =
+            ((expected_q + entropy.mul_scalar(self.hyper.entropy)) * active).sum() / weight;
+        let cross = (label * log_pi).sum_dim(2).reshape([b, n]).neg();
+        let labels = labelled.clone().sum().add_scalar(1e-6);
+        let imitation = (cross * labelled).sum() / labels;
+        let valid = mask.clone().sum().add_scalar(1e-6);
+        let penalty = (scores * mask).square().sum() / valid;
+        policy.neg()
+            + imitation.mul_scalar(self.hyper.imitation)
+            + penalty.mul_scalar(self.hyper.score_penalty)
     }
 
     /// The optimizers' states, for a checkpoint.

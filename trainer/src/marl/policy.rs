@@ -81,7 +81,7 @@ impl Policy for ActorPolicy {
             .team
             .get_or_insert_with(|| Team::new(observation, weights, use_prediction));
         let scorer = &self.scorer;
-        team.decide(observation, actions, &mut |_, rows| {
+        team.decide(observation, actions, &mut |_, rows, _| {
             best(&scorer.scores(rows))
         });
     }

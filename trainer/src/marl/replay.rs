@@ -26,15 +26,22 @@ pub struct Replay {
     counts: Vec<u8>,
     /// `[capacity][agents]` chosen candidate.
     chosen: Vec<u8>,
+    /// `[capacity][agents]` the teacher's candidate ([`NO_LABEL`]: none).
+    labels: Vec<u8>,
     /// `[capacity]` team reward.
     rewards: Vec<f32>,
     /// `[capacity][agents][K][X]` candidate rows at t+1.
     next_rows: Vec<f32>,
     /// `[capacity][agents]` candidates at t+1.
     next_counts: Vec<u8>,
-    /// `[capacity]` 1 if t+1 ends the episode.
-    done: Vec<u8>,
+    /// `[capacity]` discount of the bootstrap value (0: the episode ended).
+    discounts: Vec<f32>,
+    /// `[capacity]` discounted return to the end of the episode.
+    to_go: Vec<f32>,
 }
+
+/// A vehicle's label when the teacher's choice was not a candidate.
+const NO_LABEL: u8 = u8::MAX;
 
 /// A sampled batch, flat, in the layouts the learner's tensors take.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,14 +58,21 @@ pub struct Batch {
     pub chosen: Vec<f32>,
     /// `[B][N]`: 1 if the vehicle had a choice.
     pub active: Vec<f32>,
+    /// `[B][N][K]`: one-hot of the teacher's choice (all zero without one).
+    pub label: Vec<f32>,
+    /// `[B][N]`: 1 if the vehicle has a teacher's label.
+    pub labelled: Vec<f32>,
     /// `[B]`.
     pub rewards: Vec<f32>,
     /// `[B][N][K][X]`.
     pub next_rows: Vec<f32>,
     /// `[B][N][K]`.
     pub next_mask: Vec<f32>,
-    /// `[B]`: 1 if not the end of the episode.
-    pub not_done: Vec<f32>,
+    /// `[B]`: discount of the bootstrap value (0 at the end of the
+    /// episode).
+    pub discount: Vec<f32>,
+    /// `[B]`: discounted return to the end of the episode.
+    pub return_to_go: Vec<f32>,
 }
 
 impl Replay {
@@ -73,10 +87,12 @@ impl Replay {
             rows: vec![0.0; capacity * agents * K * X],
             counts: vec![0; capacity * agents],
             chosen: vec![0; capacity * agents],
+            labels: vec![NO_LABEL; capacity * agents],
             rewards: vec![0.0; capacity],
             next_rows: vec![0.0; capacity * agents * K * X],
             next_counts: vec![0; capacity * agents],
-            done: vec![0; capacity],
+            discounts: vec![0.0; capacity],
+            to_go: vec![0.0; capacity],
         }
     }
 
@@ -118,6 +134,12 @@ impl Replay {
             let count = usize::from(self.counts[i * n + a]);
             let chosen = t.choices.get(a).map_or(0, |c| c.chosen);
             self.chosen[i * n + a] = chosen.min(count.saturating_sub(1)) as u8;
+            let label = t
+                .choices
+                .get(a)
+                .and_then(|c| c.label)
+                .filter(|l| *l < count);
+            self.labels[i * n + a] = label.map_or(NO_LABEL, |l| l as u8);
         }
         self.rewards[i] = t.reward;
         Self::write(
@@ -125,13 +147,28 @@ impl Replay {
             &mut self.next_counts[i * n..(i + 1) * n],
             &t.next,
         );
-        self.done[i] = u8::from(t.done);
+        self.discounts[i] = t.discount;
+        self.to_go[i] = t.return_to_go;
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
 
     /// `size` transitions drawn uniformly (with replacement).
     pub fn sample(&self, size: usize, rng: &mut ChaCha8Rng) -> Batch {
+        let picks: Vec<usize> = (0..size)
+            .map(|_| (rng.next_u64() % self.len.max(1) as u64) as usize)
+            .collect();
+        self.gather(&picks)
+    }
+
+    /// Every transition held, oldest slot first.
+    pub fn everything(&self) -> Batch {
+        self.gather(&(0..self.len).collect::<Vec<_>>())
+    }
+
+    /// The batch of the transitions in slots `picks`.
+    fn gather(&self, picks: &[usize]) -> Batch {
+        let size = picks.len();
         let (n, span) = (self.agents, self.agents * K * X);
         let mut b = Batch {
             size,
@@ -140,19 +177,22 @@ impl Replay {
             mask: vec![0.0; size * n * K],
             chosen: vec![0.0; size * n * K],
             active: vec![0.0; size * n],
+            label: vec![0.0; size * n * K],
+            labelled: vec![0.0; size * n],
             rewards: Vec::with_capacity(size),
             next_rows: Vec::with_capacity(size * span),
             next_mask: vec![0.0; size * n * K],
-            not_done: Vec::with_capacity(size),
+            discount: Vec::with_capacity(size),
+            return_to_go: Vec::with_capacity(size),
         };
-        for j in 0..size {
-            let i = (rng.next_u64() % self.len.max(1) as u64) as usize;
+        for (j, &i) in picks.iter().enumerate() {
             b.rows
                 .extend_from_slice(&self.rows[i * span..(i + 1) * span]);
             b.next_rows
                 .extend_from_slice(&self.next_rows[i * span..(i + 1) * span]);
             b.rewards.push(self.rewards[i]);
-            b.not_done.push(1.0 - f32::from(self.done[i]));
+            b.discount.push(self.discounts[i]);
+            b.return_to_go.push(self.to_go[i]);
             for a in 0..n {
                 let count = usize::from(self.counts[i * n + a]);
                 let next_count = usize::from(self.next_counts[i * n + a]);
@@ -164,6 +204,11 @@ impl Replay {
                 if count > 0 {
                     b.active[j * n + a] = 1.0;
                     b.chosen[at + usize::from(self.chosen[i * n + a])] = 1.0;
+                }
+                let label = self.labels[i * n + a];
+                if label != NO_LABEL {
+                    b.labelled[j * n + a] = 1.0;
+                    b.label[at + usize::from(label)] = 1.0;
                 }
             }
         }
@@ -180,6 +225,7 @@ mod tests {
         Choice {
             rows: (0..count).map(|k| [value + k as f32; X]).collect(),
             chosen,
+            label: (count > 0).then_some(0),
         }
     }
 
@@ -190,7 +236,8 @@ mod tests {
             choices: vec![choice(3, 2, 1.0), Choice::default()],
             reward: 0.5,
             next: vec![choice(1, 0, 7.0), choice(2, 1, 9.0)],
-            done: true,
+            discount: 0.0,
+            return_to_go: 2.0,
         };
         replay.push(&t);
         let b = replay.sample(1, &mut ChaCha8Rng::seed_from_u64(1));
@@ -201,7 +248,10 @@ mod tests {
         assert_eq!(b.chosen[2], 1.0);
         assert_eq!(b.active, vec![1.0, 0.0]);
         assert_eq!(b.rewards, vec![0.5]);
-        assert_eq!(b.not_done, vec![0.0]);
+        assert_eq!(b.discount, vec![0.0]);
+        assert_eq!(b.return_to_go, vec![2.0]);
+        assert_eq!(b.labelled, vec![1.0, 0.0]);
+        assert_eq!(&b.label[..3], &[1.0, 0.0, 0.0]);
         assert_eq!(b.next_rows[K * X + X], 10.0);
         assert_eq!(b.next_mask[K..K + 3], [1.0, 1.0, 0.0]);
     }
@@ -214,7 +264,8 @@ mod tests {
                 choices: vec![choice(1, 0, 0.0)],
                 reward: r as f32,
                 next: vec![Choice::default()],
-                done: false,
+                discount: 0.9,
+                return_to_go: 0.0,
             });
         }
         assert_eq!(replay.len(), 2);

@@ -10,7 +10,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use rand_chacha::rand_core::Rng;
 use rayon::prelude::*;
 use runtime::candidates::ACTOR_FEATURES;
 use runtime::weights::GruWeights;
@@ -19,7 +18,7 @@ use sim_host::scenario::Scenario;
 
 use super::learner::{Hyper, Learner, Losses, glorot, round_rng};
 use super::replay::Replay;
-use super::rollout::{Env, Explore};
+use super::rollout::{Env, Explore, Record, Rollout, Teacher};
 use crate::tflite::Dense;
 
 /// First seed of the training episodes (apart from evaluation seeds 0..,
@@ -34,7 +33,17 @@ pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, 16, 16, 1];
 /// learning rates serves sites whose rewards differ by 20 times.
 const REWARD_STD: f64 = 0.1;
 /// Version of the checkpoint layout.
-const CHECKPOINT_FORMAT: u32 = 1;
+const CHECKPOINT_FORMAT: u32 = 2;
+/// Share of a validation episode's steps whose transitions the
+/// critic-quality figure is computed on.
+const QUALITY_KEEP: f32 = 0.05;
+
+/// The discount of a site whose episodes last `steps`: an effective horizon
+/// of a fifth of the episode (storage 700 steps: 0.9929; factory 500: 0.99;
+/// airport 180: 0.972), so one setting spans episodes of 180 to 700 steps.
+pub fn site_gamma(steps: u16) -> f32 {
+    (1.0 - 5.0 / f32::from(steps.max(1))).clamp(0.9, 0.999)
+}
 
 /// MADDPG, or P-MADDPG with the predictor's T_{t+1} in every observation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -83,6 +92,12 @@ pub struct Config {
     pub capacity: usize,
     /// Probability that a step's transition is kept.
     pub keep: f32,
+    /// Discount per step (see [`site_gamma`]).
+    pub gamma: f32,
+    /// Steps of the critic's n-step return.
+    pub n_step: usize,
+    /// The teacher that labels every state (the actor's imitation anchor).
+    pub teacher: Option<Teacher>,
     /// Update hyper-parameters.
     pub hyper: Hyper,
     /// Exploration epsilon at the start and at the end of the schedule.
@@ -101,15 +116,24 @@ pub struct Config {
     /// Rounds between checkpoints.
     pub checkpoint_every: u64,
     /// Rounds between validations (greedy episodes on validation seeds; the
-    /// actor with the best mean validation reward is the run's result).
+    /// actor with the best mean validation reward is the run's result, the
+    /// starting actor included).
     pub validate_every: u64,
-    /// Episodes per validation.
+    /// Episodes per validation (the same seeds each time, so validations
+    /// are paired).
     pub validation_episodes: u64,
 }
 
 impl Config {
-    /// The defaults for `algo` on a team of `agents` with `incidents`.
-    pub fn new(algo: Algo, agents: usize, incidents: usize, episodes: u64, seed: u64) -> Self {
+    /// The defaults for `algo` on a team of `agents` with `incidents`, on a
+    /// site whose episodes last `steps`.
+    pub fn new(
+        algo: Algo,
+        (agents, incidents): (usize, usize),
+        steps: u16,
+        episodes: u64,
+        seed: u64,
+    ) -> Self {
         Self {
             algo,
             agents,
@@ -121,12 +145,15 @@ impl Config {
             batch: 128,
             capacity: 16_384,
             keep: 0.25,
+            gamma: site_gamma(steps),
+            n_step: 8,
+            teacher: None,
             hyper: Hyper {
-                gamma: 0.99,
                 tau: 0.01,
                 actor_lr: 1e-4,
                 critic_lr: 1e-3,
-                temperature: 1.0,
+                entropy: 0.01,
+                imitation: 0.0,
                 score_penalty: 0.0,
             },
             epsilon: (0.1, 0.02),
@@ -136,8 +163,8 @@ impl Config {
             critic_hidden: 64,
             initial_actor: None,
             checkpoint_every: 25,
-            validate_every: 10,
-            validation_episodes: 8,
+            validate_every: 20,
+            validation_episodes: 32,
         }
     }
 
@@ -158,6 +185,7 @@ impl Config {
     fn fingerprint(&self, scenario: &Scenario) -> String {
         let mut c = self.clone();
         c.episodes = 0;
+        let teacher = c.teacher.take().map(|t| t.name);
         c.checkpoint_every = 0;
         // The warm start by a hash of its weights, not the weights.
         let start = c.initial_actor.take().map(|layers| {
@@ -167,7 +195,10 @@ impl Config {
                     (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
                 })
         });
-        format!("{} {c:?} initial actor {start:x?}", scenario.name)
+        format!(
+            "{} {c:?} teacher {teacher:?} initial actor {start:x?}",
+            scenario.name
+        )
     }
 }
 
@@ -201,6 +232,9 @@ pub struct CurvePoint {
     pub validation_reward: f64,
     /// Mean rate_s of the validation episodes (NaN likewise).
     pub validation_rate_s: f64,
+    /// R^2 of the critic's Q against the realised discounted returns of the
+    /// validation episodes (NaN likewise).
+    pub critic_r2: f64,
 }
 
 /// Everything a resumed run needs.
@@ -293,6 +327,7 @@ pub fn train(
         incidents: config.incidents,
         weights,
         use_prediction: config.algo.uses_prediction(),
+        teacher: config.teacher,
     };
     let actor = config
         .initial_actor
@@ -355,10 +390,26 @@ pub fn train(
         {
             break;
         }
+        if round == 0 && best.is_none() {
+            // The starting actor is a candidate of the selection.
+            let v = validate(&env, &learner, config, 1.0);
+            best = Some(Best {
+                round: 0,
+                reward: v.reward,
+                actor: learner.actor.flat(),
+            });
+        }
         let epsilon = config.epsilon_at(round);
         let explore = Explore {
             epsilon,
             sample: config.sample,
+            beta: 0.0,
+        };
+        let record = Record {
+            keep: config.keep,
+            gamma: config.gamma,
+            n_step: config.n_step,
+            decisions: false,
         };
         let actor = learner.actor.to_dense();
         let per = config.episodes_per_round as u64;
@@ -368,7 +419,7 @@ pub fn train(
                 env.rollout(
                     &actor,
                     Some(explore),
-                    config.keep,
+                    record,
                     TRAINING_SEEDS + config.seed * 1_000_000_000 + round * per + e,
                 )
             })
@@ -391,6 +442,7 @@ pub fn train(
             for t in &r.transitions {
                 let mut t = t.clone();
                 t.reward *= scale;
+                t.return_to_go *= scale;
                 replay.push(&t);
             }
         }
@@ -399,27 +451,18 @@ pub fn train(
         if replay.len() >= 4 * config.batch {
             for _ in 0..config.updates_per_round {
                 let batch = replay.sample(config.batch, &mut rng);
-                let noise = rng.next_u64();
-                losses.push(learner.update(&batch, round >= config.critic_only_rounds, noise));
+                losses.push(learner.update(&batch, round >= config.critic_only_rounds));
             }
         }
         let metric = |name: &str| mean(rollouts.iter().filter_map(|r| r.metrics.get(name)));
-        let (mut validation_reward, mut validation_rate_s) = (f64::NAN, f64::NAN);
+        let mut validation = Validation::NONE;
         if (round + 1) % config.validate_every.max(1) == 0 || round + 1 == config.rounds() {
-            let actor = learner.actor.to_dense();
-            let runs: Vec<_> = (0..config.validation_episodes)
-                .into_par_iter()
-                .map(|e| env.rollout(&actor, None, 0.0, VALIDATION_SEEDS + e).metrics)
-                .collect();
-            validation_reward = mean(runs.iter().filter_map(|m| m.get("reward")));
-            validation_rate_s = mean(runs.iter().filter_map(|m| m.get("rate_s")));
-            // Only actors the updates have changed compete (a warm start is
-            // not a result of this run).
+            validation = validate(&env, &learner, config, scale);
             let trained = round >= config.critic_only_rounds && !losses.is_empty();
-            if trained && best.as_ref().is_none_or(|b| validation_reward > b.reward) {
+            if trained && best.as_ref().is_none_or(|b| validation.reward > b.reward) {
                 best = Some(Best {
                     round: round + 1,
-                    reward: validation_reward,
+                    reward: validation.reward,
                     actor: learner.actor.flat(),
                 });
             }
@@ -441,8 +484,9 @@ pub fn train(
             ) as f32,
             q: mean(losses.iter().map(|l| f64::from(l.q))) as f32,
             epsilon,
-            validation_reward,
-            validation_rate_s,
+            validation_reward: validation.reward,
+            validation_rate_s: validation.rate_s,
+            critic_r2: validation.critic_r2,
         };
         progress(&point);
         curve.push(point);
@@ -472,14 +516,88 @@ pub fn train(
     })
 }
 
+/// What a validation measured.
+struct Validation {
+    reward: f64,
+    rate_s: f64,
+    critic_r2: f64,
+}
+
+impl Validation {
+    const NONE: Validation = Validation {
+        reward: f64::NAN,
+        rate_s: f64::NAN,
+        critic_r2: f64::NAN,
+    };
+}
+
+/// Greedy episodes of the current actor on the validation seeds (the same
+/// ones every time), and the critic's R^2 on their returns (rewards times
+/// `scale`, as the critic learns them).
+fn validate(env: &Env<'_>, learner: &Learner, config: &Config, scale: f32) -> Validation {
+    let actor = learner.actor.to_dense();
+    let record = Record {
+        keep: QUALITY_KEEP,
+        gamma: config.gamma,
+        n_step: config.n_step,
+        decisions: false,
+    };
+    let env = Env {
+        teacher: None,
+        ..*env
+    };
+    let runs: Vec<Rollout> = (0..config.validation_episodes)
+        .into_par_iter()
+        .map(|e| env.rollout(&actor, None, record, VALIDATION_SEEDS + e))
+        .collect();
+    let mut held = Replay::new(
+        config.agents,
+        runs.iter().map(|r| r.transitions.len()).sum(),
+    );
+    for t in runs.iter().flat_map(|r| &r.transitions) {
+        let mut t = t.clone();
+        t.reward *= scale;
+        t.return_to_go *= scale;
+        held.push(&t);
+    }
+    let batch = held.everything();
+    let critic_r2 = if batch.size == 0 {
+        f64::NAN
+    } else {
+        r_squared(&learner.q_taken(&batch), &batch.return_to_go)
+    };
+    Validation {
+        reward: mean(runs.iter().filter_map(|r| r.metrics.get("reward"))),
+        rate_s: mean(runs.iter().filter_map(|r| r.metrics.get("rate_s"))),
+        critic_r2,
+    }
+}
+
+/// 1 - SS_res / SS_tot of `predicted` against `actual` (NaN when empty or
+/// constant).
+pub fn r_squared(predicted: &[f32], actual: &[f32]) -> f64 {
+    let m = mean(actual.iter().map(|a| f64::from(*a)));
+    let total: f64 = actual.iter().map(|a| (f64::from(*a) - m).powi(2)).sum();
+    let residual: f64 = predicted
+        .iter()
+        .zip(actual)
+        .map(|(p, a)| (f64::from(*p) - f64::from(*a)).powi(2))
+        .sum();
+    if actual.is_empty() || total <= 0.0 {
+        f64::NAN
+    } else {
+        1.0 - residual / total
+    }
+}
+
 /// The curve as CSV, with a header.
 pub fn curve_csv(curve: &[CurvePoint]) -> String {
     let mut out = String::from(
-        "round,episodes,env_steps,wall_seconds,reward,rate_s,rate_f,critic_loss,actor_loss,q,epsilon,validation_reward,validation_rate_s\n",
+        "round,episodes,env_steps,wall_seconds,reward,rate_s,rate_f,critic_loss,actor_loss,q,epsilon,validation_reward,validation_rate_s,critic_r2\n",
     );
     for p in curve {
         out.push_str(&format!(
-            "{},{},{},{:.1},{:.4},{:.4},{:.4},{:.6},{:.6},{:.4},{:.3},{:.4},{:.4}\n",
+            "{},{},{},{:.1},{:.4},{:.4},{:.4},{:.6},{:.6},{:.4},{:.3},{:.4},{:.4},{:.4}\n",
             p.round,
             p.episodes,
             p.env_steps,
@@ -492,7 +610,8 @@ pub fn curve_csv(curve: &[CurvePoint]) -> String {
             p.q,
             p.epsilon,
             p.validation_reward,
-            p.validation_rate_s
+            p.validation_rate_s,
+            p.critic_r2
         ));
     }
     out

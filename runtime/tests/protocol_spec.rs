@@ -1,0 +1,155 @@
+//! The rules of `docs/PROTOCOL.md` that a peer written from the spec alone
+//! depends on, each checked against the code: the order of the frame
+//! checks, the byte-stream rules, the sequence counters and the varint
+//! limits.
+
+use runtime::frame::{
+    self, CRC_LEN, FrameError, FrameKind, HEADER_LEN, Header, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD,
+    SequenceGuard,
+};
+use runtime::message::{DecisionReason, NodeSet, VehicleOutput};
+
+fn output() -> VehicleOutput {
+    VehicleOutput {
+        t: 3,
+        decision: None,
+        next: None,
+        reason: DecisionReason::Policy,
+        predicted: NodeSet::default(),
+        changes: heapless::Vec::new(),
+    }
+}
+
+fn raw_frame() -> Vec<u8> {
+    let mut raw = [0u8; MAX_FRAME];
+    let header = Header {
+        kind: FrameKind::Output,
+        vehicle: 1,
+        seq: 3,
+    };
+    let n = frame::encode(header, &output(), &mut raw).unwrap();
+    raw[..n].to_vec()
+}
+
+fn check(bytes: &[u8]) -> FrameError {
+    frame::decode::<VehicleOutput>(bytes).unwrap_err()
+}
+
+#[test]
+fn the_frame_checks_come_in_the_documented_order() {
+    let good = raw_frame();
+    // 1. Fewer than 13 bytes.
+    assert_eq!(check(&good[..12]), FrameError::Truncated { len: 12 });
+    // 2. A declared length above 6144 is refused before the frame's length
+    //    is compared with it.
+    let mut large = good[..HEADER_LEN + CRC_LEN].to_vec();
+    large[7..9].copy_from_slice(&7000u16.to_le_bytes());
+    assert_eq!(check(&large), FrameError::TooLarge);
+    let mut at_limit = large.clone();
+    at_limit[7..9].copy_from_slice(&(MAX_PAYLOAD as u16).to_le_bytes());
+    assert_eq!(check(&at_limit), FrameError::Truncated { len: 13 });
+    // 3. Exactly 13 + n bytes.
+    assert_eq!(
+        check(&good[..good.len() - 1]),
+        FrameError::Truncated {
+            len: good.len() - 1
+        }
+    );
+    let mut longer = good.clone();
+    longer.push(0);
+    assert_eq!(
+        check(&longer),
+        FrameError::TrailingBytes {
+            len: good.len() + 1
+        }
+    );
+    // 4. The CRC before the version: a changed version byte with the old CRC.
+    let mut version = good.clone();
+    version[0] = 2;
+    assert!(matches!(check(&version), FrameError::BadChecksum { .. }));
+}
+
+#[test]
+fn byte_stream_pieces_get_the_documented_errors() {
+    let mut scratch = [0u8; MAX_FRAME];
+    // An empty piece: two 0x00 in a row, or nothing before the delimiter.
+    assert_eq!(
+        frame::unstuff(&[], &mut scratch).unwrap_err(),
+        FrameError::Truncated { len: 0 }
+    );
+    assert_eq!(
+        frame::unstuff(&[0], &mut scratch).unwrap_err(),
+        FrameError::Truncated { len: 0 }
+    );
+    // Not COBS: the code byte 0x05 announces four bytes, one follows.
+    assert_eq!(
+        frame::unstuff(&[0x05, 0x01, 0x00], &mut scratch).unwrap_err(),
+        FrameError::BadEncoding
+    );
+    // A piece that decodes to more than the frame buffer.
+    let long = vec![0x11u8; MAX_FRAME + 10];
+    let mut encoded = vec![0u8; MAX_ENCODED + 64];
+    let n = cobs::encode(&long, &mut encoded);
+    assert_eq!(
+        frame::unstuff(&encoded[..n], &mut scratch).unwrap_err(),
+        FrameError::TooLarge
+    );
+}
+
+#[test]
+fn sequence_counters_follow_the_documented_rules() {
+    // The first frame is accepted whatever its counter.
+    let mut guard = SequenceGuard::new();
+    assert_eq!(guard.accept(0xdead_beef), Ok(0));
+    // Equal: a replay.
+    assert_eq!(
+        guard.accept(0xdead_beef),
+        Err(FrameError::Repeated { seq: 0xdead_beef })
+    );
+    // Ahead by exactly 2^31: reordered.
+    let half = 0xdead_beefu32.wrapping_add(1 << 31);
+    assert_eq!(
+        guard.accept(half),
+        Err(FrameError::Reordered {
+            last: 0xdead_beef,
+            found: half
+        })
+    );
+    // Ahead by 2^31 - 1, across the wrap: newer, with 2^31 - 2 lost.
+    let newest = 0xdead_beefu32.wrapping_add((1 << 31) - 1);
+    assert_eq!(guard.accept(newest), Ok((1 << 31) - 2));
+    // Ahead by one: nothing lost.
+    assert_eq!(guard.accept(newest.wrapping_add(1)), Ok(0));
+}
+
+#[test]
+fn varints_are_accepted_up_to_the_documented_length() {
+    // Longer than the shortest form is accepted, up to the type's limit.
+    assert_eq!(postcard::from_bytes::<u16>(&[0x80, 0x00]), Ok(0));
+    assert_eq!(postcard::from_bytes::<u16>(&[0x80, 0x80, 0x00]), Ok(0));
+    assert!(postcard::from_bytes::<u16>(&[0x80, 0x80, 0x80, 0x00]).is_err());
+    assert_eq!(
+        postcard::from_bytes::<u32>(&[0x80, 0x80, 0x80, 0x80, 0x00]),
+        Ok(0)
+    );
+    assert!(postcard::from_bytes::<u32>(&[0x80, 0x80, 0x80, 0x80, 0x80, 0x00]).is_err());
+    let ten = [0x80u8, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00];
+    assert_eq!(postcard::from_bytes::<u64>(&ten), Ok(0));
+    let eleven = [
+        0x80u8, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x00,
+    ];
+    assert!(postcard::from_bytes::<u64>(&eleven).is_err());
+    // A value that does not fit the type.
+    assert!(postcard::from_bytes::<u16>(&[0xff, 0xff, 0x7f]).is_err());
+    // In a frame: an over-long varint makes the payload malformed. The
+    // output's `t` (first field) written in four bytes.
+    let good = raw_frame();
+    let mut payload = vec![0x83u8, 0x80, 0x80, 0x00];
+    payload.extend_from_slice(&good[HEADER_LEN + 1..good.len() - CRC_LEN]);
+    let mut bad = good[..HEADER_LEN].to_vec();
+    bad[7..9].copy_from_slice(&(payload.len() as u16).to_le_bytes());
+    bad.extend_from_slice(&payload);
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR).checksum(&bad);
+    bad.extend_from_slice(&crc.to_le_bytes());
+    assert_eq!(check(&bad), FrameError::Malformed);
+}
