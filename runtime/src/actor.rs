@@ -52,6 +52,10 @@ impl ActorModel {
 /// Hidden units of the actor's two hidden layers.
 pub const ACTOR_HIDDEN: usize = 16;
 
+/// The actor's layer widths, input to output (ReLU after the hidden ones):
+/// the shape every trained or fitted actor file must have.
+pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, ACTOR_HIDDEN, ACTOR_HIDDEN, 1];
+
 /// Scores candidates with one of the compiled networks.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Actor {

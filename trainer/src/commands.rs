@@ -17,11 +17,6 @@ use crate::marl::rollout::{Env, Record};
 use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
 use crate::{tflite, write_atomically};
 
-/// First seed of the episodes that calibrate the int8 actor.
-pub const CALIBRATION_SEEDS: u64 = 7_000_000;
-/// First seed of the held-out states the quantization is checked on.
-pub const AGREEMENT_SEEDS: u64 = 8_000_000;
-
 /// The settings of `trainer train` beyond the [`Config`].
 pub struct TrainArgs {
     /// The run's configuration.
@@ -249,7 +244,7 @@ pub fn run_export(
             .map(|c| c.rows)
             .collect()
     };
-    let decisions = states(CALIBRATION_SEEDS);
+    let decisions = states(crate::seeds::INT8_CALIBRATION);
     let (centred, range) = centre_scores(&actor, &decisions);
     let actor = tflite::equalize(&centred);
     let calibration: Vec<Vec<f32>> = decisions
@@ -264,7 +259,7 @@ pub fn run_export(
         runtime::candidates::MAX_CANDIDATES,
         Some(range),
     );
-    let held_out = states(AGREEMENT_SEEDS);
+    let held_out = states(crate::seeds::INT8_AGREEMENT);
     let (agree, total) = agreement(&actor, &quantized, &held_out);
     let description = format!(
         "edei-actor kind=trained algo={} scenario={} agents={} incidents={} seed={} episodes={} round={} wall_seconds={} commit={commit}",
@@ -551,7 +546,7 @@ pub fn run_train_predictor(
                     scenario,
                     agents,
                     incidents,
-                    predictor::TRAINING_SEEDS + (s as u64 * 10 + c as u64) * 1000 + e,
+                    crate::seeds::PREDICTOR_TRAINING + (s as u64 * 10 + c as u64) * 1000 + e,
                 ));
             }
         }
@@ -561,7 +556,7 @@ pub fn run_train_predictor(
                 scenario,
                 agents,
                 incidents,
-                predictor::HELD_OUT_SEEDS + s as u64 * 1000 + e,
+                crate::seeds::PREDICTOR_HELD_OUT + s as u64 * 1000 + e,
             ));
         }
     }

@@ -14,23 +14,23 @@
 //! * The iteration whose actor has the best mean validation reward (paired:
 //!   the same seeds every time) is the result.
 //!
-//! Episodes use seeds from [`DAGGER_SEEDS`]; validation uses the training
-//! loop's validation seeds, never the held-out evaluation seeds 0...
+//! Episodes use seeds from [`crate::seeds::DAGGER`]; validation uses the
+//! validation seeds, never the held-out evaluation seeds 0..
 
 use rayon::prelude::*;
+use runtime::actor::ACTOR_SIZES;
 use runtime::weights::GruWeights;
 use sim_host::paper::CONFIGURATIONS;
 use sim_host::run::{Progress, run_seeds};
 use sim_host::scenario::Scenario;
 
-use crate::imitate::{ACTOR_SIZES, ChoiceSample, fit_actor_into};
+use crate::imitate::{ChoiceSample, fit_actor_into};
 use crate::marl::rollout::{Env, Explore, Record, Teacher};
-use crate::marl::train::{Algo, VALIDATION_SEEDS};
+use crate::marl::train::Algo;
 use crate::mlp::Mlp;
+use crate::seeds::VALIDATION;
 use crate::tflite::Dense;
 
-/// First seed of the DAgger episodes.
-pub const DAGGER_SEEDS: u64 = 5_000_000;
 /// Validation episodes per team size.
 pub const VALIDATION_EPISODES: u64 = 16;
 /// Decoupled weight decay of the fits (times the learning rate per step):
@@ -94,7 +94,7 @@ pub struct WarmStart {
 fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
     let mut total = 0.0;
     for &(agents, incidents) in &CONFIGURATIONS {
-        let seeds = VALIDATION_SEEDS..VALIDATION_SEEDS + VALIDATION_EPISODES;
+        let seeds = VALIDATION..VALIDATION + VALIDATION_EPISODES;
         let runs = run_seeds(
             scenario,
             agents,
@@ -186,7 +186,7 @@ fn gather(
                 sample: false,
                 beta,
             };
-            let seed = DAGGER_SEEDS + iteration as u64 * 10_000 + c as u64 * 1_000 + e;
+            let seed = crate::seeds::DAGGER + iteration as u64 * 10_000 + c as u64 * 1_000 + e;
             let decisions = env
                 .rollout(actor, Some(explore), Record::DECISIONS, seed)
                 .decisions;
@@ -222,7 +222,7 @@ pub fn actor_validation(
         .into_par_iter()
         .map(|(c, e)| {
             let env = env(scenario, weights, algo, CONFIGURATIONS[c], None);
-            env.rollout(actor, None, Record::NOTHING, VALIDATION_SEEDS + e)
+            env.rollout(actor, None, Record::NOTHING, VALIDATION + e)
                 .metrics
                 .get("reward")
                 .unwrap_or(f64::NAN)
@@ -249,6 +249,15 @@ pub fn warm_start(
     settings: &Settings,
     progress: &mut dyn FnMut(&str),
 ) -> Result<WarmStart, String> {
+    use crate::seeds::{DAGGER_MAX_EPISODES, DAGGER_MAX_ITERATIONS};
+    if settings.iterations > DAGGER_MAX_ITERATIONS || settings.episodes > DAGGER_MAX_EPISODES {
+        return Err(format!(
+            "at most {DAGGER_MAX_ITERATIONS} iterations and {DAGGER_MAX_EPISODES} episodes per team size (their seeds are numbered within the DAgger range)"
+        ));
+    }
+    if settings.episodes == 0 || settings.epochs == 0 {
+        return Err("a warm start needs at least one episode and one epoch".to_string());
+    }
     let (teacher, teachers) = choose_teacher(scenario, settings)?;
     progress(&format!(
         "teacher {} (validation reward {})",

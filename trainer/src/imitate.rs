@@ -12,13 +12,12 @@
 //!   baseline (softmax cross-entropy over the runtime's own candidate rows).
 //!
 //! Data come from episodes of the assignment baseline on all nine
-//! configurations, with seeds from [`IMITATION_SEEDS`].
+//! configurations, with seeds from [`crate::seeds::IMITATION`].
 
 use std::sync::Arc;
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
-use runtime::candidates::ACTOR_FEATURES;
 use runtime::decision::{Options, Runtime};
 use runtime::features::FEATURES;
 use runtime::message::VehicleOutput;
@@ -35,14 +34,11 @@ use crate::mlp::Mlp;
 use crate::{predictor, tflite};
 use rayon::prelude::*;
 
-/// First seed of the imitation episodes (kept apart from evaluation seeds).
-pub const IMITATION_SEEDS: u64 = 3_000_000;
 /// Assets mapped to feature value 1 in the default weights.
 pub const ASSETS_SCALE: f32 = 200.0;
 /// Predicted probability above which a node joins T_{t+1}.
 pub const THRESHOLD: f32 = 0.1;
-/// Widths of the actor network, input to output.
-pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, 16, 16, 1];
+use runtime::actor::ACTOR_SIZES;
 
 /// How the imitation fit is run.
 #[derive(Clone, Debug)]
@@ -72,7 +68,7 @@ fn predictor_rows(
     for (s, scenario) in scenarios.iter().enumerate() {
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
-                let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + e;
+                let seed = crate::seeds::IMITATION + (s as u64 * 100 + c as u64 * 10) * 1000 + e;
                 let sequence = predictor::rollout(scenario, agents, incidents, seed);
                 for t in (0..sequence.steps).step_by(stride) {
                     for i in 0..sequence.nodes {
@@ -186,7 +182,8 @@ fn choice_samples(
     for (s, scenario) in scenarios.iter().enumerate() {
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
-                let seed = IMITATION_SEEDS + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
+                let seed =
+                    crate::seeds::IMITATION + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
                 let mut teacher = AssignmentPolicy::guarding();
                 let mut episode = Episode::new(scenario, agents, incidents, seed, false);
                 let plan = Arc::new(mission(scenario, episode.assignments().0));

@@ -5,6 +5,7 @@
 //! * [`imitate`]: the imitation weights shipped until trained ones exist;
 //! * [`mlp`]: the small float network those fits use;
 //! * [`predictor`]: training the GRU incident predictor with burn;
+//! * [`seeds`]: the first seed of every kind of episode;
 //! * [`marl`]: MADDPG and P-MADDPG training of the actor;
 //! * [`tensors`]: vectors to burn tensors and back;
 //! * [`team`]: the vehicles' runtimes with the actor replaced by a chooser;
@@ -16,6 +17,7 @@ pub mod imitate;
 pub mod marl;
 pub mod mlp;
 pub mod predictor;
+pub mod seeds;
 pub mod team;
 pub mod tensors;
 pub mod tflite;

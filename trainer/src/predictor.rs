@@ -30,11 +30,6 @@ use crate::tensors::{tensor, values};
 
 const H: usize = GRU_HIDDEN;
 
-/// First seed of the training rollouts.
-pub const TRAINING_SEEDS: u64 = 4_000_000;
-/// First seed of the held-out rollouts (never used in training).
-pub const HELD_OUT_SEEDS: u64 = 5_000_000;
-
 /// One episode's data: per node and step the feature row, the label and
 /// whether the step counts (the node is normal, in truth and in the view).
 #[derive(Clone, Debug)]

@@ -156,7 +156,7 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
             &layers,
             None,
             trainer::marl::rollout::Record::DECISIONS,
-            trainer::commands::AGREEMENT_SEEDS + 100 + e,
+            trainer::seeds::INT8_AGREEMENT + 100 + e,
         );
         for choice in &rollout.decisions {
             let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];

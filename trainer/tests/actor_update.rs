@@ -4,11 +4,11 @@
 //! policy to the best row; the teacher's cross-entropy alone must move it
 //! to the labelled row.
 
+use runtime::actor::ACTOR_SIZES;
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 use trainer::marl::learner::{Hyper, Learner, glorot};
 use trainer::marl::policy::float_scores;
 use trainer::marl::replay::Batch;
-use trainer::marl::train::ACTOR_SIZES;
 use trainer::team::{Row, best};
 use trainer::tflite::Dense;
 

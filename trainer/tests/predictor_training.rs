@@ -7,9 +7,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use runtime::features::FEATURES;
 use runtime::weights::GRU_HIDDEN;
 use sim_host::builtin::resolve;
-use trainer::predictor::{
-    GruModel, HELD_OUT_SEEDS, Schedule, TRAINING_SEEDS, Targets, evaluate, rollout, train,
-};
+use trainer::predictor::{GruModel, Schedule, Targets, evaluate, rollout, train};
+use trainer::seeds::{PREDICTOR_HELD_OUT, PREDICTOR_TRAINING};
 
 /// `float` quantized as the trainer writes it (threshold 0.1, assets scale
 /// 200), with a test provenance.
@@ -33,7 +32,7 @@ fn quantized(
 fn the_predictor_loss_goes_down() {
     let scenario = resolve("airport").unwrap();
     let training: Vec<_> = (0..3)
-        .map(|e| rollout(&scenario, 4, 8, TRAINING_SEEDS + e))
+        .map(|e| rollout(&scenario, 4, 8, PREDICTOR_TRAINING + e))
         .collect();
     let schedule = Schedule {
         epochs: 4,
@@ -46,7 +45,7 @@ fn the_predictor_loss_goes_down() {
         curve.last() < curve.first(),
         "loss did not go down: {curve:?}"
     );
-    let held = vec![rollout(&scenario, 4, 8, HELD_OUT_SEEDS)];
+    let held = vec![rollout(&scenario, 4, 8, PREDICTOR_HELD_OUT)];
     let float = model.to_float();
     let weights = quantized(&float, runtime::weights::WeightKind::Untrained, 3);
     let [f, q, p] = evaluate(&float, &weights, &held);
@@ -94,7 +93,7 @@ fn quantization_auc_drop(site: &str) {
     // A predictor that does predict (the imitation fit to P_j), so that the
     // AUC it could lose is there to lose.
     let scenario = resolve(site).unwrap();
-    let training = rollout(&scenario, 4, 8, TRAINING_SEEDS + 7);
+    let training = rollout(&scenario, 4, 8, PREDICTOR_TRAINING + 7);
     let rows: Vec<([f32; FEATURES], f32)> = (0..training.nodes * training.steps)
         .filter(|&at| training.mask[at] > 0.0)
         .step_by(5)
@@ -108,7 +107,7 @@ fn quantization_auc_drop(site: &str) {
     let float = trainer::imitate::fit_predictor(&rows, 1, 300);
     let weights = quantized(&float, runtime::weights::WeightKind::Imitation, 1);
     let held: Vec<_> = (0..2)
-        .map(|e| rollout(&scenario, 4, 8, HELD_OUT_SEEDS + 20 + e))
+        .map(|e| rollout(&scenario, 4, 8, PREDICTOR_HELD_OUT + 20 + e))
         .collect();
     let [f, q, _] = evaluate(&float, &weights, &held);
     let (float_auc, int8_auc) = (f.score(0.1).auc, q.score(0.1).auc);

@@ -336,7 +336,15 @@ fn rollout(
         let remaining = scenario.steps.saturating_sub(episode.t());
         episode.apply(&actions);
         let reward = credited_reward(&before, episode.tally(), remaining) as f32;
-        steps.push((choices, reward));
+        // The rows are kept only when transitions are recorded.
+        steps.push((
+            if record.keep > 0.0 {
+                choices
+            } else {
+                Vec::new()
+            },
+            reward,
+        ));
     }
     Rollout {
         transitions: transitions(&steps, agents, record, &mut rng),

@@ -21,13 +21,7 @@ use super::replay::Replay;
 use super::rollout::{Env, Explore, Record, Rollout, Teacher};
 use crate::tflite::Dense;
 
-/// First seed of the training episodes (apart from evaluation seeds 0..,
-/// calibration 1,000,000.., imitation 3,000,000.., predictor 4,000,000..).
-pub const TRAINING_SEEDS: u64 = 6_000_000;
-/// First seed of the validation episodes the best actor is chosen on.
-pub const VALIDATION_SEEDS: u64 = 9_000_000;
-/// Widths of the actor, input to output (the runtime's actor).
-pub const ACTOR_SIZES: [usize; 4] = [ACTOR_FEATURES, 16, 16, 1];
+use runtime::actor::ACTOR_SIZES;
 /// Standard deviation the per-step rewards are scaled to (the scale is set
 /// from the first round's transitions and kept for the run), so one set of
 /// learning rates serves sites whose rewards differ by 20 times.
@@ -420,7 +414,7 @@ pub fn train(
                     &actor,
                     Some(explore),
                     record,
-                    TRAINING_SEEDS + config.seed * 1_000_000_000 + round * per + e,
+                    crate::seeds::MARL_TRAINING + config.seed * 1_000_000_000 + round * per + e,
                 )
             })
             .collect();
@@ -548,7 +542,7 @@ fn validate(env: &Env<'_>, learner: &Learner, config: &Config, scale: f32) -> Va
     };
     let runs: Vec<Rollout> = (0..config.validation_episodes)
         .into_par_iter()
-        .map(|e| env.rollout(&actor, None, record, VALIDATION_SEEDS + e))
+        .map(|e| env.rollout(&actor, None, record, crate::seeds::VALIDATION + e))
         .collect();
     let mut held = Replay::new(
         config.agents,
