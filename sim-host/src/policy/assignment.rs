@@ -28,7 +28,7 @@ use crate::episode::Observation;
 ///
 /// With guard (`assignment-guard`, `oracle`) it also plans the pre-emptive
 /// actions on the nodes P_j predicts: guard (the stake of the node times its
-/// chance to ignite within [`HORIZON`] steps, for the steps spent there) and
+/// chance to ignite within `HORIZON` (30) steps, for the steps spent there) and
 /// pre-emptive salvage of a node likely to ignite. A vehicle may also stay
 /// idle (weight 0).
 #[derive(Clone, Debug)]

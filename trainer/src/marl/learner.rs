@@ -266,7 +266,7 @@ pub struct Learner {
 pub struct Losses {
     /// Mean squared TD error.
     pub critic: f32,
-    /// -E_pi[Q] - entropy + imitation + penalty (NaN when the actor was
+    /// -E_pi(Q) - entropy + imitation + penalty (NaN when the actor was
     /// not updated).
     pub actor: f32,
     /// Mean Q of the batch.

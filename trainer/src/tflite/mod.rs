@@ -457,14 +457,14 @@ pub fn write(model: &QuantizedMlp, description: &str) -> Result<Vec<u8>, ShapeEr
     Ok(fbb.finished_data().to_vec())
 }
 
-/// Reads back the description string of a model written by [`write`]
+/// Reads back the description string of a model written by [`write()`]
 /// (checks the file with the flatbuffers verifier).
 pub fn description(bytes: &[u8]) -> Option<String> {
     let model = tfl::root_as_model(bytes).ok()?;
     model.description().map(str::to_string)
 }
 
-/// Reads back a model written by [`write`]: its layers, scales and zero
+/// Reads back a model written by [`write()`]: its layers, scales and zero
 /// points (the flatbuffers verifier checks the file first).
 pub fn read(bytes: &[u8]) -> Result<QuantizedMlp, ShapeError> {
     let bad = |what: &str| ShapeError(format!("not a model this writer makes: {what}"));
