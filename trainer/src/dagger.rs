@@ -26,7 +26,7 @@ use sim_host::scenario::Scenario;
 
 use crate::imitate::{ChoiceSample, fit_actor_into};
 use crate::marl::rollout::{Env, Explore, Record, Teacher};
-use crate::marl::train::Algo;
+use crate::marl::train::{Algo, mean};
 use crate::mlp::Mlp;
 use crate::seeds::VALIDATION;
 use crate::tflite::Dense;
@@ -106,11 +106,6 @@ fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
         total += mean(runs.iter().filter_map(|m| m.get("reward")));
     }
     Ok(total / CONFIGURATIONS.len() as f64)
-}
-
-fn mean(xs: impl Iterator<Item = f64>) -> f64 {
-    let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 { f64::NAN } else { sum / n as f64 }
 }
 
 /// The teacher of `settings` for `algo`, with every candidate's validation

@@ -364,7 +364,7 @@ impl Learner {
         let mask: Tensor<3> = tensor(batch.mask.clone(), [b, n, K], d);
         let chosen: Tensor<3> = tensor(batch.chosen.clone(), [b, n, K], d);
         let observed = Self::observe(rows.clone(), mask);
-        values(Self::q(&self.critic.frozen(0), observed, Self::act(rows, chosen)).detach())
+        values(Self::q(&self.critic, observed, Self::act(rows, chosen)).detach())
     }
 
     /// One update of the critic and, with `update_actor`, of the actor;

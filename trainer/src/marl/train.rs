@@ -299,7 +299,8 @@ fn load(path: &Path, fingerprint: &str) -> Result<Checkpoint, String> {
     Ok(checkpoint)
 }
 
-fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+/// The mean of `xs`; NaN when there are none.
+pub(crate) fn mean(xs: impl Iterator<Item = f64>) -> f64 {
     let (sum, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { f64::NAN } else { sum / n as f64 }
 }
