@@ -4,7 +4,10 @@
 //! The paper's action directs a vehicle to a valid node: a pending primary
 //! assignment (serve) or an incident node (rescue, or salvage of its assets),
 //! and, with a prediction, a node of T_{t+1} that is still normal (guard: be
-//! there before the incident arrives, Sec. V-B).
+//! there before the incident arrives, Sec. V-B), or one of the
+//! [`MAX_GUARDS`] normal nodes with the most assets at risk by the team's
+//! belief (risk at least [`GUARD_RISK`] times assets and pending value):
+//! there an incident may burn unseen, or arrive within the horizon.
 //! One set of actor weights serves every site because the actor scores each
 //! candidate from its own features with shared weights; at most
 //! [`MAX_CANDIDATES`] candidates are scored, the nearest ones.
@@ -26,7 +29,7 @@
 //! | 12 | 1 if it is the vehicle's current decision |
 //! | 13 | share of the episode left, (t_max - t) / t_max |
 //! | 14 | work: steps at the node / 100, clamped to 1 (rescue: to put it out alone) |
-//! | 15 | known incidents / nodes |
+//! | 15 | risk: the chance the node burns within the belief's horizon (seen or not), by the team's analytic belief ([`crate::belief`]); 0 on nodes that are not normal and without prediction |
 
 use heapless::Vec;
 
@@ -39,6 +42,11 @@ use crate::world::{Action, ActionKind, MAX_NODES, MAX_VEHICLES, Node, NodeId, No
 pub const ACTOR_FEATURES: usize = 16;
 /// Most candidates scored per decision.
 pub const MAX_CANDIDATES: usize = 32;
+/// Most guard candidates taken from the belief's risk per decision.
+pub const MAX_GUARDS: usize = 12;
+/// Least risk (chance to burn within the horizon) of a guard candidate
+/// taken from the belief.
+pub const GUARD_RISK: f32 = 0.02;
 
 /// One candidate and its feature row.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,6 +82,9 @@ pub struct Context<'a> {
     pub teammates: &'a TeamDecisions,
     /// The vehicle's current decision.
     pub current: Option<Action>,
+    /// Per node, the chance to burn within the belief's horizon
+    /// ([`crate::belief::Belief::risk`]; empty without prediction).
+    pub risk: &'a [f32],
     /// Whether the prediction features are used (P-MADDPG) or zero (MADDPG).
     pub use_prediction: bool,
     /// Assets that map to feature value 1.
@@ -135,13 +146,47 @@ impl Context<'_> {
         tables
     }
 
-    fn features(
-        &self,
-        action: Action,
-        distance: u16,
-        known_incidents: usize,
-        tables: &Tables,
-    ) -> [f32; ACTOR_FEATURES] {
+    /// The belief's risk at a normal node (0 elsewhere and without
+    /// prediction).
+    fn risk_at(&self, id: NodeId, node: &Node) -> f32 {
+        if !self.use_prediction || node.state != NodeState::Normal {
+            return 0.0;
+        }
+        self.risk
+            .get(id.index())
+            .copied()
+            .unwrap_or(0.0)
+            .clamp(0.0, 1.0)
+    }
+
+    /// The [`MAX_GUARDS`] normal nodes with the most at stake (risk times
+    /// assets and pending value) whose risk is at least [`GUARD_RISK`];
+    /// ties by node id.
+    fn belief_guards(&self, tables: &Tables) -> NodeSet {
+        let mut best: Vec<(f32, u16), MAX_GUARDS> = Vec::new();
+        for (i, node) in self.view.iter().enumerate() {
+            let risk = self.risk_at(NodeId(i as u16), node);
+            if risk < GUARD_RISK {
+                continue;
+            }
+            let pending = tables.pending.get(i).copied().unwrap_or(0);
+            let stake = risk * (node.assets as f32 + pending as f32);
+            let position = best.iter().position(|b| b.0 < stake).unwrap_or(best.len());
+            if position < MAX_GUARDS {
+                if best.is_full() {
+                    best.pop();
+                }
+                let _ = best.insert(position, (stake, i as u16));
+            }
+        }
+        let mut set = NodeSet::default();
+        for (_, i) in best {
+            set.insert(NodeId(i));
+        }
+        set
+    }
+
+    fn features(&self, action: Action, distance: u16, tables: &Tables) -> [f32; ACTOR_FEATURES] {
         let mission = self.mission;
         let site = &mission.site;
         let params = &mission.incident;
@@ -230,7 +275,7 @@ impl Context<'_> {
             },
             (steps - f32::from(self.t)).max(0.0) / steps,
             (work / 100.0).min(1.0),
-            known_incidents as f32 / (site.node_count().max(1) as f32),
+            self.risk_at(action.target, &node),
         ]
     }
 
@@ -240,18 +285,19 @@ impl Context<'_> {
     /// id order, so two never keep swapping one task); incidents stay (n
     /// vehicles rescue in CT / n). Salvage is offered where one vehicle could
     /// not put the incident out before the node is destroyed. Guard is
-    /// offered only with prediction, at the normal nodes of T_{t+1}.
+    /// offered only with prediction, at the normal nodes of T_{t+1} and at
+    /// the belief's guards ([`MAX_GUARDS`] at most).
     ///
     /// Cost: one pass over the nodes, one over the assignments per node with
     /// an open assignment, and an insertion into a list of at most
     /// [`MAX_CANDIDATES`] per valid candidate.
     pub fn candidates(&self) -> Vec<Candidate, MAX_CANDIDATES> {
-        let known_incidents = self
-            .view
-            .iter()
-            .filter(|n| n.state == NodeState::Incident)
-            .count();
         let tables = self.tables();
+        let guards = if self.use_prediction {
+            self.predicted_set.union(&self.belief_guards(&tables))
+        } else {
+            NodeSet::default()
+        };
         let params = &self.mission.incident;
         let mut best: Vec<(u16, u8, u16, Action), MAX_CANDIDATES> = Vec::new();
         let mut offer = |action: Action, distance: u16| {
@@ -310,8 +356,7 @@ impl Context<'_> {
                 target: id,
                 kind: ActionKind::Guard,
             };
-            let predicted = self.use_prediction && self.predicted_set.contains(id);
-            if predicted && node.state == NodeState::Normal && !taken(&guard) {
+            if guards.contains(id) && node.state == NodeState::Normal && !taken(&guard) {
                 offer(guard, distance);
             }
         }
@@ -320,7 +365,7 @@ impl Context<'_> {
             let _ = out.push(Candidate {
                 action,
                 distance,
-                features: self.features(action, distance, known_incidents, &tables),
+                features: self.features(action, distance, &tables),
             });
         }
         out

@@ -19,6 +19,7 @@ use core::borrow::Borrow;
 use heapless::Vec;
 
 use crate::actor::{Actor, ActorModel};
+use crate::belief::{Belief, HORIZON, Prior, View};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
 use crate::features::{FEATURES, node_features};
 use crate::message::{
@@ -28,7 +29,9 @@ use crate::mission::Mission;
 use crate::predictor::Predictor;
 use crate::route::Routes;
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruWeights};
-use crate::world::{Action, MAX_NODES, MAX_OPERATION_EDGES, MAX_VEHICLES, Node, NodeId, NodeState};
+use crate::world::{
+    Action, MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_VEHICLES, Node, NodeId, NodeState,
+};
 
 /// Abstract operations of one step, by part (see the cost model).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -41,6 +44,10 @@ pub struct Cost {
     pub routes: u32,
     /// Actor multiply-adds: candidates x the MLP's multiply-adds.
     pub actor: u32,
+    /// The belief about unseen incidents and the risk: the teammates'
+    /// sight over the nodes, and four passes over G' and two over the
+    /// nodes.
+    pub belief: u32,
 }
 
 impl Cost {
@@ -50,24 +57,39 @@ impl Cost {
             .saturating_add(self.predictor)
             .saturating_add(self.routes)
             .saturating_add(self.actor)
+            .saturating_add(self.belief)
     }
 
     /// The cost of a step over `nodes` nodes with `incidents` known
-    /// incidents, `edges` lanes and `candidates` candidates.
-    pub fn of(nodes: usize, incidents: usize, edges: usize, candidates: usize) -> Self {
+    /// incidents, `edges` lanes, `spread_edges` edges of G' and
+    /// `candidates` candidates.
+    pub fn of(
+        nodes: usize,
+        incidents: usize,
+        edges: usize,
+        spread_edges: usize,
+        candidates: usize,
+    ) -> Self {
         let gru = (GRU_GATES * (GRU_INPUTS + GRU_HIDDEN) + GRU_HIDDEN) as u32;
         Self {
             features: (nodes * incidents) as u32,
             predictor: nodes as u32 * gru,
             routes: 2 * edges as u32,
             actor: candidates as u32 * Actor::MULTIPLY_ADDS,
+            belief: ((MAX_VEHICLES + 2) * nodes + 4 * spread_edges) as u32,
         }
     }
 
     /// The cost at full capacity: every node on incident, the most lanes and
     /// candidates. The default budget, so no input can exceed it.
     pub fn worst_case() -> Self {
-        Self::of(MAX_NODES, MAX_NODES, MAX_OPERATION_EDGES, MAX_CANDIDATES)
+        Self::of(
+            MAX_NODES,
+            MAX_NODES,
+            MAX_OPERATION_EDGES,
+            MAX_SPREAD_EDGES,
+            MAX_CANDIDATES,
+        )
     }
 }
 
@@ -122,6 +144,9 @@ pub struct Runtime<M: Borrow<Mission>> {
     view: [Node; MAX_NODES],
     last_t: Option<u16>,
     predicted: [f32; MAX_NODES],
+    /// Per node, the last step the team is known to have seen it.
+    seen_at: [u16; MAX_NODES],
+    belief: Belief,
 }
 
 impl<M: Borrow<Mission>> Runtime<M> {
@@ -140,6 +165,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view,
             last_t: None,
             predicted: [0.0; MAX_NODES],
+            seen_at: [u16::MAX; MAX_NODES],
+            belief: Belief::new(),
         }
     }
 
@@ -244,6 +271,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             n,
             known_incidents,
             self.mission().site.operation.edge_count(),
+            self.mission().site.spread.edge_count(),
             MAX_CANDIDATES,
         );
         if cost.total() > self.options.budget {
@@ -275,6 +303,10 @@ impl<M: Borrow<Mission>> Runtime<M> {
             input.position.travelled,
         );
         let team = teammates(input, self.options.vehicle);
+        let mut risk = [0.0f32; MAX_NODES];
+        if self.options.use_prediction {
+            self.risk(input, &team, &mut risk);
+        }
         let predicted_set = input
             .teammates
             .iter()
@@ -287,6 +319,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             routes: &routes,
             predicted: self.predicted.get(..n).unwrap_or(&[]),
             predicted_set: &predicted_set,
+            risk: risk.get(..n).unwrap_or(&[]),
             vehicle: self.options.vehicle,
             teammates: &team,
             current: input.position.current,
@@ -300,6 +333,68 @@ impl<M: Borrow<Mission>> Runtime<M> {
             predicted,
             changes,
         })
+    }
+
+    /// Brings the belief about unseen incidents to this step and writes each
+    /// node's chance to burn within [`HORIZON`] steps (fewer near the end)
+    /// into `risk`. What the team saw: this vehicle's perception, the nodes
+    /// within the perception radius of each teammate's position, and the
+    /// shared V^f at the steps its reports were seen.
+    fn risk(&mut self, input: &VehicleInput, team: &TeamDecisions, risk: &mut [f32]) {
+        let t = input.t;
+        let mission = self.mission.borrow();
+        let site = &mission.site;
+        let n = site.node_count();
+        for report in &input.incidents {
+            if let Some(seen) = self.seen_at.get_mut(report.node.index()) {
+                let at = report.seen_at.min(t);
+                *seen = if *seen == u16::MAX {
+                    at
+                } else {
+                    (*seen).max(at)
+                };
+            }
+        }
+        for report in &input.perceived {
+            if let Some(seen) = self.seen_at.get_mut(report.node.index()) {
+                *seen = t;
+            }
+        }
+        for mate in &input.teammates {
+            let Some(here) = site.node(mate.at).map(|node| node.cell) else {
+                continue;
+            };
+            for (node, seen) in site.nodes.iter().zip(self.seen_at.iter_mut()) {
+                if here.manhattan(node.cell) <= mission.perception_radius {
+                    *seen = t;
+                }
+            }
+        }
+        let view = View {
+            site,
+            incident: &mission.incident,
+            nodes: self.view.get(..n).unwrap_or(&[]),
+            seen_at: self.seen_at.get(..n).unwrap_or(&[]),
+            t,
+        };
+        let prior = Prior {
+            sites: &mission.incident_sites,
+            count: mission.initial_incidents,
+        };
+        self.belief.update(&view, prior);
+        let current = input.position.current;
+        let rescuers = |node: NodeId| {
+            let rescue = Some(Action {
+                target: node,
+                kind: crate::world::ActionKind::Rescue,
+            });
+            team.iter()
+                .chain(core::iter::once(&current))
+                .filter(|a| **a == rescue)
+                .count() as u16
+        };
+        let horizon = HORIZON.min(mission.steps.saturating_sub(t));
+        self.belief.risk(&view, horizon, rescuers, risk);
     }
 
     /// Normal nodes whose predicted probability is above the threshold.
@@ -424,6 +519,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             routes: &routes,
             predicted: &[],
             predicted_set: &NodeSet::default(),
+            risk: &[],
             vehicle: self.options.vehicle,
             teammates: &team,
             current: p.current,

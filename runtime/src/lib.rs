@@ -31,6 +31,7 @@
 )]
 
 pub mod actor;
+pub mod belief;
 pub mod candidates;
 pub mod decision;
 pub mod features;

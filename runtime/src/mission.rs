@@ -1,6 +1,8 @@
 //! The static data a vehicle carries for a site: the map, the primary
-//! assignment sequence and the rules of the episode, and the mission file
-//! that carries it to a vehicle.
+//! assignment sequence, the rules of the episode and what it needs to keep
+//! a belief about incidents it has not seen (its perception radius, how many
+//! incidents the episode starts with and where they may be), and the mission
+//! file that carries it to a vehicle.
 //!
 //! # Mission file
 //!
@@ -21,6 +23,8 @@
 //! edges of G': count u16, then (from u16, to u16, coupling f32) each
 //! assignments: count u16, then (node u16, release u16, deadline u16,
 //!              value u32) each
+//! perception_radius u16, initial_incidents u16
+//! incident sites: count u16, then node u16 each, strictly ascending
 //! CRC-32 of all the bytes above, 4 bytes little endian
 //! ```
 //!
@@ -30,11 +34,14 @@
 //! id and range, builds the site with the same checks as [`Site::new`], and
 //! then the rules a scenario file is held to: grid sides of 1 to 255 cells
 //! holding every node, `steps`, `service_steps` and `carry_capacity` at
-//! least 1, at least one node, lanes as long as their ends are apart, and a
-//! connected G; each failure is a [`MissionError`].
+//! least 1, at least one node, lanes as long as their ends are apart, a
+//! connected G, incident sites on existing nodes listed once each in
+//! ascending order, and no more initial incidents than incident sites (none
+//! when there are no sites); each failure is a [`MissionError`].
 
 use heapless::Vec;
 
+use crate::message::NodeSet;
 use crate::spread::IncidentParams;
 use crate::world::{
     AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_CATEGORIES, MAX_GRID_SIDE, MAX_NODES,
@@ -45,7 +52,7 @@ use crate::world::{
 /// First field of a mission file: "EDMS" read as a little-endian u32.
 pub const MISSION_MAGIC: u32 = u32::from_le_bytes(*b"EDMS");
 /// The mission file format this runtime reads and writes.
-pub const MISSION_FORMAT_VERSION: u16 = 1;
+pub const MISSION_FORMAT_VERSION: u16 = 2;
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
@@ -67,6 +74,18 @@ pub struct Mission {
     pub carry_capacity: u32,
     /// Steps to load or unload a salvage.
     pub load_steps: u16,
+    /// A vehicle sees every node within this Manhattan distance of its cell
+    /// (cells; the scenario's `perception_radius`). Incidents may be seen
+    /// from further away by their smoke; this is the radius within which a
+    /// node's state is always known.
+    pub perception_radius: u16,
+    /// K: how many incidents the episode starts with, drawn without
+    /// replacement from [`Mission::incident_sites`]. At most the number of
+    /// sites.
+    pub initial_incidents: u16,
+    /// The nodes where an initial incident may be drawn (the scenario's
+    /// `incident_candidates`).
+    pub incident_sites: NodeSet,
 }
 
 /// Why a mission file was rejected (or could not be written).
@@ -105,12 +124,21 @@ pub enum MissionError {
         /// Its index in the sequence.
         index: usize,
     },
+    /// An incident site on a node that does not exist, or not above the
+    /// site before it (the sites are listed once each, ascending).
+    BadIncidentSite {
+        /// Its index in the list of sites.
+        index: usize,
+        /// The node id the file gives.
+        node: u16,
+    },
     /// The site does not hold together.
     World(WorldError),
     /// A rule of the episode or the site out of its range (the scenario
     /// file's checks): a grid side outside 1..=255, `steps`,
-    /// `service_steps` or `carry_capacity` of 0, a site without nodes, or
-    /// an operation graph G that is not connected.
+    /// `service_steps` or `carry_capacity` of 0, a site without nodes, an
+    /// operation graph G that is not connected, or more initial incidents
+    /// than incident sites.
     BadRule(&'static str),
     /// A node's cell outside the grid.
     OffGrid {
@@ -150,6 +178,10 @@ impl core::fmt::Display for MissionError {
             Self::BadAssignment { index } => write!(
                 f,
                 "assignment {index} is on an unknown node or released after its deadline"
+            ),
+            Self::BadIncidentSite { index, node } => write!(
+                f,
+                "incident site {index} (node {node}) is an unknown node or not above the site before it"
             ),
             Self::World(e) => write!(f, "mission site: {e}"),
             Self::BadRule(why) => write!(f, "mission rules: {why}"),
@@ -277,6 +309,13 @@ impl Mission {
         for a in &self.assignments {
             w.put(&(a.node.0, a.release, a.deadline, a.value))?;
         }
+        w.put(&(self.perception_radius, self.initial_incidents))?;
+        w.put(&(self.incident_sites.len() as u16))?;
+        for id in 0..MAX_NODES as u16 {
+            if self.incident_sites.contains(NodeId(id)) {
+                w.put(&id)?;
+            }
+        }
         let end = w.at;
         let crc = CRC.checksum(w.out.get(..end).ok_or(MissionError::BufferTooSmall)?);
         w.out
@@ -303,6 +342,9 @@ impl Mission {
         service_steps: 0,
         carry_capacity: 0,
         load_steps: 0,
+        perception_radius: 0,
+        initial_incidents: 0,
+        incident_sites: NodeSet([0; MAX_NODES / 32]),
     };
 
     /// Reads and checks a mission file.
@@ -339,6 +381,9 @@ impl Mission {
         self.service_steps = 0;
         self.carry_capacity = 0;
         self.load_steps = 0;
+        self.perception_radius = 0;
+        self.initial_incidents = 0;
+        self.incident_sites = NodeSet::default();
     }
 
     fn decode(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
@@ -438,6 +483,17 @@ impl Mission {
                 value,
             });
         }
+        let (perception_radius, initial_incidents) = r.take::<(u16, u16)>()?;
+        let count = r.count("incident sites", MAX_NODES)?;
+        let mut previous: Option<u16> = None;
+        for index in 0..count {
+            let node = r.take::<u16>()?;
+            if usize::from(node) >= nodes || previous.is_some_and(|p| node <= p) {
+                return Err(MissionError::BadIncidentSite { index, node });
+            }
+            self.incident_sites.insert(NodeId(node));
+            previous = Some(node);
+        }
         if !r.rest.is_empty() {
             return Err(MissionError::Malformed);
         }
@@ -446,12 +502,15 @@ impl Mission {
         self.service_steps = service_steps;
         self.carry_capacity = carry_capacity;
         self.load_steps = load_steps;
+        self.perception_radius = perception_radius;
+        self.initial_incidents = initial_incidents;
         self.check_rules()
     }
 
     /// The checks a scenario file gets that the site's own do not make:
     /// rules at least 1, a grid of 1..=255 cells a side holding every node,
-    /// lanes as long as their ends are apart, and a connected G.
+    /// lanes as long as their ends are apart, a connected G, and no more
+    /// initial incidents than incident sites.
     fn check_rules(&self) -> Result<(), MissionError> {
         let site = &self.site;
         let side = 1..=MAX_GRID_SIDE;
@@ -492,6 +551,11 @@ impl Mission {
         if !connected(site) {
             return Err(MissionError::BadRule(
                 "the operation graph G is not connected",
+            ));
+        }
+        if usize::from(self.initial_incidents) > self.incident_sites.len() {
+            return Err(MissionError::BadRule(
+                "initial_incidents must be at most the number of incident sites (0 without sites)",
             ));
         }
         Ok(())

@@ -88,7 +88,7 @@ impl IncidentParams {
 
     /// -ln(1 - g_ij): the additive hazard of one edge.
     #[inline]
-    fn hazard(&self, source_severity: f32, coupling: f32, flammability: f32) -> f32 {
+    pub fn hazard(&self, source_severity: f32, coupling: f32, flammability: f32) -> f32 {
         if source_severity <= 0.0 {
             return 0.0;
         }

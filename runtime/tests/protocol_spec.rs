@@ -1,7 +1,7 @@
 //! The rules of `docs/PROTOCOL.md` that a peer written from the spec alone
 //! depends on, each checked against the code: the order of the frame
-//! checks, the byte-stream rules, the sequence counters and the varint
-//! limits.
+//! checks, the byte-stream rules, the sequence counters, the varint limits,
+//! and the mission file's layout and its checks of the incident sites.
 
 use runtime::frame::{
     self, CRC_LEN, FrameError, FrameKind, HEADER_LEN, Header, MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD,
@@ -152,4 +152,101 @@ fn varints_are_accepted_up_to_the_documented_length() {
     let crc = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR).checksum(&bad);
     bad.extend_from_slice(&crc.to_le_bytes());
     assert_eq!(check(&bad), FrameError::Malformed);
+}
+
+/// A mission file assembled from the table of `docs/PROTOCOL.md` alone: a
+/// row of three nodes joined by two lanes, one assignment, then the
+/// perception radius, K and the incident sites given by `tail`.
+fn spec_mission(tail: &[u8]) -> Vec<u8> {
+    let mut body = vec![0xc5, 0x88, 0xb5, 0x9a, 0x05, 0x02];
+    let mut put = |bytes: &[u8]| body.extend_from_slice(bytes);
+    // width 3, height 1, steps 10, service_steps 2, carry_capacity 5,
+    // load_steps 1 (varints, each one byte here).
+    put(&[3, 1, 10, 2, 5, 1]);
+    // initial_severity, growth, tau, spread_rate, rescue_rate,
+    // extinguish_below: f32 little endian.
+    for value in [10.0f32, 0.04, 100.0, 0.5, 3.0, 0.5] {
+        put(&value.to_le_bytes());
+    }
+    // One category, flammability 0.5.
+    put(&[1]);
+    put(&0.5f32.to_le_bytes());
+    // Three nodes: x, y, area, category, assets, severity, state (normal).
+    put(&[3]);
+    for x in 0..3u8 {
+        put(&[x, 0, 0, 0, 7]);
+        put(&0.0f32.to_le_bytes());
+        put(&[0]);
+    }
+    // Lanes 0-1 and 1-2, length 1; no spread edges.
+    put(&[2, 0, 1, 1, 1, 2, 1]);
+    put(&[0]);
+    // One assignment: node 2, release 0, deadline 9, value 1.
+    put(&[1, 2, 0, 9, 1]);
+    put(tail);
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR).checksum(&body);
+    body.extend_from_slice(&crc.to_le_bytes());
+    body
+}
+
+#[test]
+fn a_mission_file_written_from_the_spec_reads_and_writes_the_same_bytes() {
+    use runtime::mission::{MISSION_FORMAT_VERSION, Mission};
+    use runtime::world::NodeId;
+    assert_eq!(MISSION_FORMAT_VERSION, 2);
+    // Perception radius 3, K = 2, sites {0, 2}.
+    let bytes = spec_mission(&[3, 2, 2, 0, 2]);
+    let mission = Mission::from_bytes(&bytes).unwrap();
+    assert_eq!(mission.site.node_count(), 3);
+    assert_eq!(mission.assignments.len(), 1);
+    assert_eq!(mission.perception_radius, 3);
+    assert_eq!(mission.initial_incidents, 2);
+    let sites: Vec<u16> = (0..3)
+        .filter(|&i| mission.incident_sites.contains(NodeId(i)))
+        .collect();
+    assert_eq!(sites, [0, 2]);
+    let mut again = vec![0u8; bytes.len() + 8];
+    let n = mission.to_bytes(&mut again).unwrap();
+    assert_eq!(&again[..n], &bytes[..]);
+    // The radius is a varint like every u16: 128 takes two bytes.
+    let radius = spec_mission(&[0x80, 0x01, 0, 0]);
+    assert_eq!(Mission::from_bytes(&radius).unwrap().perception_radius, 128);
+}
+
+#[test]
+fn mission_incident_sites_and_k_are_checked() {
+    use runtime::mission::{Mission, MissionError};
+    let read = |tail: &[u8]| Mission::from_bytes(&spec_mission(tail)).err();
+    // A site on node 3 of a three-node site.
+    assert_eq!(
+        read(&[3, 1, 1, 3]),
+        Some(MissionError::BadIncidentSite { index: 0, node: 3 })
+    );
+    // Not ascending, and listed twice.
+    assert_eq!(
+        read(&[3, 1, 2, 2, 0]),
+        Some(MissionError::BadIncidentSite { index: 1, node: 0 })
+    );
+    assert_eq!(
+        read(&[3, 1, 2, 2, 2]),
+        Some(MissionError::BadIncidentSite { index: 1, node: 2 })
+    );
+    // K above the number of sites; with no sites K must be 0.
+    assert!(matches!(
+        read(&[3, 3, 2, 0, 2]),
+        Some(MissionError::BadRule(_))
+    ));
+    assert!(matches!(read(&[3, 1, 0]), Some(MissionError::BadRule(_))));
+    assert_eq!(read(&[3, 0, 0]), None);
+    assert_eq!(read(&[3, 2, 2, 0, 2]), None);
+    // More sites than MAX_NODES, and a missing or extra byte.
+    assert!(matches!(
+        read(&[3, 0, 0x81, 0x02]),
+        Some(MissionError::TooMany {
+            what: "incident sites",
+            count: 257
+        })
+    ));
+    assert_eq!(read(&[3, 0]), Some(MissionError::Malformed));
+    assert_eq!(read(&[3, 0, 0, 0]), Some(MissionError::Malformed));
 }

@@ -12,7 +12,7 @@ use runtime::world::{NodeId, NodeState};
 use sim_host::Episode;
 use sim_host::builtin::resolve;
 use sim_host::policy::RuntimePolicy;
-use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 
 fn decision(c: &mut Criterion) {
     let scenario = resolve("storage").unwrap_or_else(|e| panic!("{e}"));
@@ -25,7 +25,11 @@ fn decision(c: &mut Criterion) {
     episode.perceive();
     let observation = episode.observation();
     let input = vehicle_input(&observation, 0, &[], &[]);
-    let plan = Arc::new(mission(&scenario, observation.assignments));
+    let plan = Arc::new(mission(
+        &scenario,
+        observation.assignments,
+        initial_incidents(&observation),
+    ));
     let options = Options::deployed(0);
     let runtime = Runtime::new(Arc::clone(&plan), weights, options);
 

@@ -1,7 +1,8 @@
 //! The mission file carries a site to a vehicle exactly: the decoded mission
-//! has the same nodes, neighbour lists (in order), spread edges and
-//! assignments, a runtime holding it answers a recorded episode with the
-//! same bytes, and damaged files get typed errors.
+//! has the same nodes, neighbour lists (in order), spread edges,
+//! assignments, perception radius, initial incident count and incident
+//! sites, a runtime holding it answers a recorded episode with the same
+//! bytes, and damaged files get typed errors.
 
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
@@ -42,10 +43,31 @@ fn a_mission_file_rebuilds_the_same_mission() {
         assert_eq!(mission.incident, scenario.incident);
         assert_eq!(mission.steps, scenario.steps);
         assert!(!mission.assignments.is_empty());
+        assert_eq!(mission.perception_radius, scenario.perception_radius);
+        assert_eq!(
+            usize::from(mission.initial_incidents),
+            scenario
+                .default_team
+                .1
+                .min(scenario.incident_candidates.len()),
+            "{site}"
+        );
+        let mut candidates = scenario.incident_candidates.clone();
+        candidates.sort_unstable();
+        assert_eq!(sites(&mission), candidates, "{site}");
         let mut again = vec![0u8; rec.mission.len() + 16];
         let n = mission.to_bytes(&mut again).unwrap();
         assert_eq!(&again[..n], &rec.mission[..], "{site}: re-encoding differs");
     }
+}
+
+/// The incident sites of `mission`, ascending.
+fn sites(mission: &Mission) -> Vec<NodeId> {
+    mission
+        .site
+        .node_ids()
+        .filter(|&n| mission.incident_sites.contains(n))
+        .collect()
 }
 
 /// Replays vehicle `v`'s recorded inputs through a runtime holding the
@@ -200,16 +222,18 @@ fn a_mission_file_is_held_to_the_scenario_rules() {
         m.site.operation = OperationGraph::EMPTY;
         m.site.spread = runtime::world::SpreadGraph::EMPTY;
         m.assignments.clear();
+        m.incident_sites = runtime::message::NodeSet::default();
+        m.initial_incidents = 0;
     })));
 }
 
 #[test]
 fn a_mission_file_begins_with_the_documented_bytes() {
-    // The magic 0x534d4445 and the format 1, as postcard varints.
+    // The magic 0x534d4445 and the format 2, as postcard varints.
     let rec = recorded("factory", 2);
-    assert_eq!(&rec.mission[..6], &[0xc5, 0x88, 0xb5, 0x9a, 0x05, 0x01]);
+    assert_eq!(&rec.mission[..6], &[0xc5, 0x88, 0xb5, 0x9a, 0x05, 0x02]);
     let doc = include_str!("../../docs/PROTOCOL.md");
-    assert!(doc.contains("`c5 88 b5 9a 05 01`"));
+    assert!(doc.contains("`c5 88 b5 9a 05 02`"));
 }
 
 #[test]
@@ -250,4 +274,125 @@ fn neighbour_lists_follow_the_lanes_in_file_order() {
             );
         }
     }
+}
+
+/// The bytes a mission file ends with before its CRC, as documented:
+/// (perception_radius u16, initial_incidents u16), then the count of
+/// incident sites (u16) and each site's node id (u16), ascending.
+fn tail(radius: u16, k: u16, sites: &[u16]) -> Vec<u8> {
+    let mut buffer = [0u8; 16];
+    let mut out = postcard::to_slice(&(radius, k, sites.len() as u16), &mut buffer)
+        .unwrap()
+        .to_vec();
+    for &site in sites {
+        out.extend_from_slice(postcard::to_slice(&site, &mut buffer).unwrap());
+    }
+    out
+}
+
+/// `file` with its last `old` bytes before the CRC replaced by `new`, and
+/// the CRC made right again.
+fn with_tail(file: &[u8], old: usize, new: &[u8]) -> Vec<u8> {
+    let body = file.len() - 4;
+    let mut out = file[..body - old].to_vec();
+    out.extend_from_slice(new);
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR).checksum(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+#[test]
+fn a_mission_file_carries_the_perception_radius_k_and_the_incident_sites() {
+    let rec = recorded("factory", 1);
+    let good = Mission::from_bytes(&rec.mission).unwrap();
+    let ids: Vec<u16> = sites(&good).iter().map(|n| n.0).collect();
+    assert!(ids.len() >= 2);
+    let old = tail(good.perception_radius, good.initial_incidents, &ids);
+    // The file ends with the documented fields, just before the CRC.
+    let body = &rec.mission[..rec.mission.len() - 4];
+    assert!(body.ends_with(&old), "the file does not end as documented");
+
+    // The three fields round-trip, changed.
+    let mut changed = good.clone();
+    changed.perception_radius = 300;
+    changed.initial_incidents = 2;
+    changed.incident_sites = runtime::message::NodeSet::default();
+    let last = NodeId(good.site.node_count() as u16 - 1);
+    for node in [NodeId(0), last] {
+        changed.incident_sites.insert(node);
+    }
+    let back = round_trip(&changed).unwrap();
+    assert_eq!(back.perception_radius, 300);
+    assert_eq!(back.initial_incidents, 2);
+    assert_eq!(back.incident_sites, changed.incident_sites);
+    assert_eq!(sites(&back), [NodeId(0), last]);
+    // No sites and K = 0 is a mission too.
+    changed.incident_sites = runtime::message::NodeSet::default();
+    changed.initial_incidents = 0;
+    let back = round_trip(&changed).unwrap();
+    assert!(back.incident_sites.is_empty());
+
+    // A site id out of range.
+    let nodes = good.site.node_count() as u16;
+    let mut out_of_range = good.clone();
+    out_of_range.incident_sites.insert(NodeId(nodes));
+    let index = ids.len();
+    assert_eq!(
+        round_trip(&out_of_range).err(),
+        Some(MissionError::BadIncidentSite { index, node: nodes })
+    );
+    // Sites out of order, and a site twice (written by hand: the writer
+    // lists a set, ascending).
+    let (k, radius) = (good.initial_incidents, good.perception_radius);
+    let mut swapped = ids.clone();
+    swapped.swap(0, 1);
+    assert_eq!(
+        Mission::from_bytes(&with_tail(
+            &rec.mission,
+            old.len(),
+            &tail(radius, k, &swapped)
+        ))
+        .err(),
+        Some(MissionError::BadIncidentSite {
+            index: 1,
+            node: ids[0]
+        })
+    );
+    let mut twice = ids.clone();
+    twice.insert(1, ids[0]);
+    assert_eq!(
+        Mission::from_bytes(&with_tail(
+            &rec.mission,
+            old.len(),
+            &tail(radius, k, &twice)
+        ))
+        .err(),
+        Some(MissionError::BadIncidentSite {
+            index: 1,
+            node: ids[0]
+        })
+    );
+    // The same bytes with the documented order read, and are the original.
+    let same = with_tail(&rec.mission, old.len(), &tail(radius, k, &ids));
+    assert_eq!(same, rec.mission);
+    // K greater than the number of sites; no sites with K above 0.
+    let too_many = ids.len() as u16 + 1;
+    assert!(matches!(
+        Mission::from_bytes(&with_tail(
+            &rec.mission,
+            old.len(),
+            &tail(radius, too_many, &ids)
+        )),
+        Err(MissionError::BadRule(_))
+    ));
+    let mut more = good.clone();
+    more.initial_incidents = too_many;
+    assert!(matches!(round_trip(&more), Err(MissionError::BadRule(_))));
+    let mut none = good.clone();
+    none.incident_sites = runtime::message::NodeSet::default();
+    assert!(matches!(round_trip(&none), Err(MissionError::BadRule(_))));
+    // K equal to the number of sites is fine.
+    let mut all = good.clone();
+    all.initial_incidents = ids.len() as u16;
+    assert!(round_trip(&all).is_ok());
 }

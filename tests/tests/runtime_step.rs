@@ -3,6 +3,7 @@
 
 use std::sync::Arc;
 
+use runtime::candidates::{GUARD_RISK, MAX_GUARDS};
 use runtime::decision::{Cost, Options, Runtime};
 use runtime::message::{DecisionReason, VehicleInput};
 use runtime::mission::Mission;
@@ -11,7 +12,7 @@ use runtime::world::{ActionKind, NodeId};
 use sim_host::builtin::resolve;
 use sim_host::metrics::EpisodeMetrics;
 use sim_host::policy::RuntimePolicy;
-use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 use sim_host::run::run_episode;
 use sim_host::{Episode, Scenario};
 
@@ -26,7 +27,11 @@ fn options(budget: u32) -> Options {
 fn inputs(scenario: &Scenario, steps: u16) -> (Arc<Mission>, Vec<VehicleInput>) {
     let mut policy = sim_host::policy::GreedyPolicy;
     let mut episode = Episode::new(scenario, 3, 6, 5, false);
-    let plan = Arc::new(mission(scenario, episode.assignments().0));
+    let plan = Arc::new(mission(
+        scenario,
+        episode.assignments().0,
+        initial_incidents(&episode.observation()),
+    ));
     let mut out = Vec::new();
     while episode.t() < steps {
         episode.perceive();
@@ -101,7 +106,7 @@ fn over_budget_gets_the_greedy_rule() {
     assert_eq!(out.reason, DecisionReason::OverBudget);
     // The greedy rule still gives a target: the nearest open assignment or incident.
     assert!(out.decision.is_some());
-    assert!(Cost::of(31, 0, 54, 32).total() > 1000);
+    assert!(Cost::of(31, 0, 54, 60, 32).total() > 1000);
 }
 
 #[test]
@@ -189,15 +194,26 @@ fn guard_candidates_appear_only_with_a_prediction() {
             .candidates
             .iter()
             .filter(|c| c.action.kind == ActionKind::Guard)
-            .map(|c| (predicted.contains(c.action.target), c.features[10]))
+            .map(|c| {
+                let predicted = predicted.contains(c.action.target);
+                (predicted, c.features[15] >= GUARD_RISK, c.features[10])
+            })
             .collect::<Vec<_>>()
     };
     let with = guards(true);
     assert!(!with.is_empty(), "no guard candidate with a prediction");
-    for (in_predicted_set, kind) in &with {
-        assert!(*in_predicted_set, "a guard outside T_{{t+1}}");
+    for (in_predicted_set, at_risk, kind) in &with {
+        assert!(
+            *in_predicted_set || *at_risk,
+            "a guard outside T_{{t+1}} and not at risk"
+        );
         assert_eq!(*kind, 1.0);
     }
+    let from_belief = with.iter().filter(|(p, _, _)| !p).count();
+    assert!(
+        from_belief <= MAX_GUARDS,
+        "{from_belief} guards from the belief"
+    );
     assert!(
         guards(false).is_empty(),
         "guard candidates without prediction"
@@ -330,4 +346,47 @@ fn teammate_reports_hold_what_the_spec_says() {
     assert!(mates[0].predicted.contains(NodeId(0)));
     assert!(mates[1].predicted.contains(NodeId(2)));
     assert_eq!(mates[1].at, observation.vehicles[2].at);
+}
+
+/// Before anything is seen, the initial incidents may burn at any incident
+/// site: with prediction the runtime offers guards there (a search), each
+/// with the prior K / sites as its risk at least; without, none.
+#[test]
+fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
+    let scenario = resolve("airport").unwrap();
+    let (plan, inputs) = inputs(&scenario, 1);
+    let prior = f32::from(plan.initial_incidents) / plan.incident_sites.len() as f32;
+    let offered = |use_prediction: bool| {
+        let options = Options {
+            use_prediction,
+            ..options(Cost::worst_case().total())
+        };
+        let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
+        let Ok(prepared) = rt.prepare(&inputs[0]) else {
+            panic!("the input is valid")
+        };
+        prepared
+            .candidates
+            .iter()
+            .filter(|c| c.action.kind == ActionKind::Guard)
+            .map(|c| (c.action.target, c.features[15]))
+            .collect::<Vec<_>>()
+    };
+    let guards = offered(true);
+    let unseen_sites: Vec<_> = guards
+        .iter()
+        .filter(|(node, _)| plan.incident_sites.contains(*node))
+        .collect();
+    assert!(
+        !unseen_sites.is_empty(),
+        "no search of an incident site: {guards:?}"
+    );
+    for (node, risk) in &unseen_sites {
+        assert!(
+            *risk >= prior * 0.999 && *risk <= 1.0,
+            "node {}: risk {risk}, prior {prior}",
+            node.0
+        );
+    }
+    assert!(offered(false).is_empty());
 }

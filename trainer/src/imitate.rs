@@ -26,7 +26,7 @@ use runtime::weights::{GRU_GATES, GRU_HIDDEN, GruWeights, Provenance, WeightKind
 use runtime::world::Action;
 use sim_host::Episode;
 use sim_host::paper::CONFIGURATIONS;
-use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 use sim_host::policy::{AssignmentPolicy, Policy};
 use sim_host::scenario::Scenario;
 
@@ -186,7 +186,11 @@ fn choice_samples(
                     crate::seeds::IMITATION + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
                 let mut teacher = AssignmentPolicy::guarding();
                 let mut episode = Episode::new(scenario, agents, incidents, seed, false);
-                let plan = Arc::new(mission(scenario, episode.assignments().0));
+                let plan = Arc::new(mission(
+                    scenario,
+                    episode.assignments().0,
+                    initial_incidents(&episode.observation()),
+                ));
                 let mut shadows: Vec<_> = (0..agents)
                     .map(|v| {
                         let options = Options::deployed(v as u8);

@@ -13,7 +13,7 @@ use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
 use sim_host::episode::Observation;
-use sim_host::policy::onboard::{mission, vehicle_input};
+use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 
 /// One candidate's feature row.
 pub type Row = [f32; ACTOR_FEATURES];
@@ -45,7 +45,11 @@ pub struct Team {
 impl Team {
     /// Runtimes for every vehicle of the episode `observation` belongs to.
     pub fn new(observation: &Observation<'_>, weights: &GruWeights, use_prediction: bool) -> Self {
-        let plan = Arc::new(mission(observation.scenario, observation.assignments));
+        let plan = Arc::new(mission(
+            observation.scenario,
+            observation.assignments,
+            initial_incidents(observation),
+        ));
         let agents = observation.agents();
         let runtimes = (0..agents)
             .map(|v| {

@@ -18,7 +18,7 @@ use super::serial::SerialLink;
 use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Service};
 use crate::episode::Observation;
 use crate::policy::Policy;
-use crate::policy::onboard::{mission, mission_file, vehicle_input};
+use crate::policy::onboard::{initial_incidents, mission, mission_file, vehicle_input};
 
 /// How long a spawned vehicle may take to exit by itself once the
 /// simulator has gone (its own deadline is 1 s).
@@ -182,7 +182,11 @@ impl HilPolicy {
         }
         let run = self.settings.run.clone();
         let node = transport::node(&transport::node_name("simulator", &run))?;
-        let file = mission_file(&mission(observation.scenario, observation.assignments))?;
+        let file = mission_file(&mission(
+            observation.scenario,
+            observation.assignments,
+            initial_incidents(observation),
+        ))?;
         let missions =
             transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
         let publisher = missions

@@ -7,7 +7,10 @@ use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
 use runtime::world::{Action, ActionKind, NodeId, NodeState};
 
-use super::belief::{Belief, add_hazard, estimated_severity};
+use runtime::belief::HORIZON;
+use runtime::candidates::GUARD_RISK;
+
+use super::belief::Belief;
 use super::{Policy, candidates};
 use crate::episode::Observation;
 
@@ -44,13 +47,9 @@ const VALUE: f64 = 1000.0;
 const SLACK: f64 = 10.0;
 /// Factor on the weight of a vehicle's current target, against dithering.
 const KEEP: f64 = 1.3;
-/// Steps of spread looked ahead when valuing a rescue or a guard.
-const HORIZON: u16 = 30;
 /// Share of the assets an incident is expected to spread to that a rescue
 /// is credited with.
 const SPREAD_SHARE: f64 = 0.5;
-/// Least chance of ignition within [`HORIZON`] steps for a guard column.
-const GUARD_RISK: f64 = 0.02;
 /// Chance of ignition within [`HORIZON`] steps above which the assets of a
 /// normal node are worth carrying away pre-emptively.
 const SALVAGE_RISK: f64 = 0.5;
@@ -304,14 +303,21 @@ impl Plan<'_, '_> {
     }
 
     /// Guard and pre-emptive salvage columns at the normal nodes the team's
-    /// analytic spread model predicts ([`Plan::exposure`]): the most valuable
-    /// [`GUARDS_PER_VEHICLE`] per planned vehicle whose chance to ignite
-    /// within [`HORIZON`] steps is at least [`GUARD_RISK`].
+    /// belief puts at risk ([`runtime::belief::Belief::risk`]): the most
+    /// valuable [`GUARDS_PER_VEHICLE`] per planned vehicle whose chance to
+    /// burn within [`HORIZON`] steps is at least [`GUARD_RISK`].
     fn pre_emptive_columns(&self) -> Vec<Column> {
         let observation = self.observation;
         let scenario = observation.scenario;
         let horizon = HORIZON.min(scenario.steps.saturating_sub(observation.t));
-        let exposure = self.exposure(horizon);
+        let rescuers = |node: NodeId| {
+            let rescue = Some(Action {
+                target: node,
+                kind: ActionKind::Rescue,
+            });
+            self.actions.iter().filter(|a| **a == rescue).count() as u16
+        };
+        let risk = self.belief.risk(observation, horizon, rescuers);
         let mut guards: Vec<(f64, Column)> = Vec::new();
         let mut columns = Vec::new();
         for (i, node) in observation.view.iter().enumerate() {
@@ -321,30 +327,29 @@ impl Plan<'_, '_> {
             let target = NodeId(i as u16);
             // Burning unseen already (found on arrival), or catching fire
             // within the horizon (caught by the guard).
-            let hidden = self.belief.hidden(i);
-            let future = (1.0 - hidden) * (1.0 - (-exposure[i]).exp());
-            let risk = hidden + future;
-            if risk < GUARD_RISK {
+            let r = f64::from(risk[i]);
+            if r < f64::from(GUARD_RISK) {
                 continue;
             }
+            let future = (r - f64::from(self.belief.hidden(i))).max(0.0);
             let stake = f64::from(node.assets) + self.pending_value(target);
             let guard = Column {
                 action: Action {
                     target,
                     kind: ActionKind::Guard,
                 },
-                value: risk * stake,
-                work: f64::from(horizon) * future / risk,
+                value: r * stake,
+                work: f64::from(horizon) * future / r,
                 deadline: None,
             };
             guards.push((guard.value, guard));
-            if risk > SALVAGE_RISK && node.assets > 0 {
+            if r > SALVAGE_RISK && node.assets > 0 {
                 columns.push(Column {
                     action: Action {
                         target,
                         kind: ActionKind::Salvage,
                     },
-                    value: risk * f64::from(node.assets.min(scenario.carry_capacity)),
+                    value: r * f64::from(node.assets.min(scenario.carry_capacity)),
                     work: self.salvage_work(),
                     deadline: None,
                 });
@@ -354,61 +359,6 @@ impl Plan<'_, '_> {
         let keep = GUARDS_PER_VEHICLE * self.free.len();
         columns.extend(guards.into_iter().take(keep).map(|(_, c)| c));
         columns
-    }
-
-    /// Per node, the spread hazard it is exposed to over the next `horizon`
-    /// steps: sum over known incidents i of -ln(1 - g_ij) times the steps i
-    /// is expected to burn on (until the vehicles rescuing it put it out,
-    /// or it is destroyed; at most `horizon`). An incident about to be put
-    /// out threatens little; one that outruns its rescuers threatens for
-    /// the whole horizon.
-    fn exposure(&self, horizon: u16) -> Vec<f64> {
-        let observation = self.observation;
-        let params = &observation.scenario.incident;
-        let mut exposure = vec![0.0f64; observation.view.len()];
-        for source in observation.known_incidents() {
-            // An incident not seen this step has grown since (unfought), and
-            // may be gone: the view's severity is extrapolated.
-            let Some(severity) = estimated_severity(observation, source) else {
-                continue;
-            };
-            let rescue = Some(Action {
-                target: source,
-                kind: ActionKind::Rescue,
-            });
-            let rescuers = self.actions.iter().filter(|a| **a == rescue).count() as u16;
-            let burns = params
-                .steps_to_extinguish(severity, rescuers)
-                .min(params.steps_to_destruction(severity))
-                .min(horizon);
-            add_hazard(
-                observation,
-                source,
-                severity,
-                f64::from(burns),
-                &mut exposure,
-            );
-        }
-        // Unseen incidents spread too, weighted by the chance they burn.
-        for i in 0..observation.view.len() {
-            let hidden = self.belief.hidden(i);
-            if hidden > 0.0 {
-                let burns = f64::from(
-                    params
-                        .steps_to_destruction(self.belief.hidden_severity(i))
-                        .min(horizon),
-                );
-                let severity = self.belief.hidden_severity(i);
-                add_hazard(
-                    observation,
-                    NodeId(i as u16),
-                    severity,
-                    hidden * burns,
-                    &mut exposure,
-                );
-            }
-        }
-        exposure
     }
 
     /// Vehicle `v`'s weight for `column` (None when infeasible).

@@ -123,7 +123,11 @@ impl RuntimePolicy {
     }
 
     fn start(&mut self, observation: &Observation<'_>) {
-        let mission = Arc::new(mission(observation.scenario, observation.assignments));
+        let mission = Arc::new(mission(
+            observation.scenario,
+            observation.assignments,
+            initial_incidents(observation),
+        ));
         self.vehicles = (0..observation.agents())
             .map(|v| {
                 let options = Options {
@@ -164,11 +168,27 @@ pub fn provenance_line() -> String {
     )
 }
 
-/// The runtime's mission for a scenario and its assignment sequence.
-pub fn mission(scenario: &Scenario, assignments: &[runtime::world::Assignment]) -> Mission {
+/// K of the episode `observation` belongs to, as a mission carries it
+/// (saturating at `u16::MAX`; a mission holds at most `MAX_NODES` sites, so
+/// a larger K is refused anyway).
+pub fn initial_incidents(observation: &Observation<'_>) -> u16 {
+    u16::try_from(observation.initial_incidents).unwrap_or(u16::MAX)
+}
+
+/// The runtime's mission for a scenario, its assignment sequence and the
+/// number of initial incidents K of the episode.
+pub fn mission(
+    scenario: &Scenario,
+    assignments: &[runtime::world::Assignment],
+    initial_incidents: u16,
+) -> Mission {
     let mut list = heapless::Vec::new();
     for a in assignments {
         let _ = list.push(*a);
+    }
+    let mut incident_sites = NodeSet::default();
+    for &node in &scenario.incident_candidates {
+        incident_sites.insert(node);
     }
     Mission {
         site: (*scenario.site).clone(),
@@ -178,6 +198,9 @@ pub fn mission(scenario: &Scenario, assignments: &[runtime::world::Assignment]) 
         service_steps: scenario.service_steps,
         carry_capacity: scenario.carry_capacity,
         load_steps: scenario.load_steps,
+        perception_radius: scenario.perception_radius,
+        initial_incidents,
+        incident_sites,
     }
 }
 

@@ -1,0 +1,441 @@
+//! The team's belief about incidents it has not seen, and the chance that a
+//! node burns within a horizon: the analytic prediction behind pre-emptive
+//! action (guard a node before the incident reaches it, or find an incident
+//! where it is likely to burn unseen).
+//!
+//! The belief is made from the team's view and the rules of the site, known
+//! in advance (the [`crate::mission::Mission`] carries them): per node the
+//! probability that an incident burns there unseen, and that incident's
+//! expected severity.
+//!
+//! * At the start every node where an initial incident may be drawn holds
+//!   min(1, K / (number of such nodes)).
+//! * Each step an unseen normal node catches fire from the incidents the
+//!   team knows (at their severity grown since they were last seen) and from
+//!   the unseen ones (weighted by their probability), by the spread hazard
+//!   of Eq. Pj; an unseen incident grows, and past tau it has destroyed its
+//!   node and spreads no more.
+//! * A node seen this step is known: it holds 0.
+//!
+//! [`Belief::risk`] turns it into the chance that each normal node burns
+//! within a horizon: burning unseen already, or catching fire from the
+//! known and the unseen incidents while they burn (a known incident until
+//! its rescuers put it out or it destroys its node).
+//!
+//! The same code serves the host planner (`assignment-guard`, with the
+//! team's exact record of what it saw) and the vehicle runtime (with what
+//! the vehicle and its teammates' positions let it know), so both mean the
+//! same by risk.
+//!
+//! Cost per step: one pass over the edges of G' and one over the nodes; a
+//! gap of several steps is caught up for at most [`MAX_CATCH_UP`] steps.
+//!
+//! ```
+//! use runtime::belief::{Belief, Prior, View};
+//! use runtime::message::NodeSet;
+//! use runtime::spread::IncidentParams;
+//! use runtime::world::{AssetCategory, Cell, Node, NodeId, Site, SpreadEdge};
+//!
+//! // Two nodes, an incident may start at node 0 and spread to node 1.
+//! let nodes = [Node { cell: Cell::new(0, 0), ..Node::default() },
+//!              Node { cell: Cell::new(1, 0), ..Node::default() }];
+//! let spread = [SpreadEdge { from: NodeId(0), to: NodeId(1), coupling: 1.0 }];
+//! let category = [AssetCategory { flammability: 1.0 }];
+//! let site = Site::new(2, 1, &nodes, &category, &[], &spread).unwrap();
+//! let incident = IncidentParams { initial_severity: 5.0, growth: 0.05, tau: 100.0,
+//!     spread_rate: 0.5, rescue_rate: 5.0, extinguish_below: 1.0 };
+//! let mut sites = NodeSet::default();
+//! sites.insert(NodeId(0));
+//! let prior = Prior { sites: &sites, count: 1 };
+//! let never = [u16::MAX; 2];
+//! let view = View { site: &site, incident: &incident, nodes: &nodes, seen_at: &never, t: 0 };
+//! let mut belief = Belief::new();
+//! belief.update(&view, prior);
+//! assert_eq!(belief.hidden(0), 1.0); // the only place it can be
+//! let mut risk = [0.0; 2];
+//! belief.risk(&view, 30, |_| 0, &mut risk);
+//! assert!(risk[1] > 0.0 && risk[1] < 1.0); // it may reach node 1 in 30 steps
+//! ```
+
+use crate::message::NodeSet;
+use crate::spread::IncidentParams;
+use crate::world::{MAX_NODES, Node, NodeId, NodeState, Site};
+
+/// Steps ahead a risk looks by default: about the time a vehicle needs to
+/// cross a site and be of use there.
+pub const HORIZON: u16 = 30;
+/// Most steps of unseen growth caught up at once after a gap in the inputs
+/// (so a step's cost stays bounded); a longer gap advances the belief by
+/// this many steps.
+pub const MAX_CATCH_UP: u16 = 8;
+
+/// Where the episode's initial incidents may be, known in advance.
+#[derive(Clone, Copy, Debug)]
+pub struct Prior<'a> {
+    /// The nodes an initial incident may be drawn at.
+    pub sites: &'a NodeSet,
+    /// How many initial incidents are drawn (K).
+    pub count: u16,
+}
+
+/// What the team knows at one step.
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    /// The site and its spread graph G'.
+    pub site: &'a Site,
+    /// The incident model.
+    pub incident: &'a IncidentParams,
+    /// The team's view of every node (state, severity and assets as last
+    /// seen).
+    pub nodes: &'a [Node],
+    /// Per node, the last step the team saw it (`u16::MAX`: never).
+    pub seen_at: &'a [u16],
+    /// The step.
+    pub t: u16,
+}
+
+impl View<'_> {
+    /// The severity of known incident `i` now: its last seen severity grown
+    /// (unfought) for the steps since it was seen, or `None` when that
+    /// passes tau (it has probably destroyed the node by now).
+    pub fn estimated_severity(&self, i: NodeId) -> Option<f32> {
+        let seen = self.seen_at.get(i.index()).copied()?.min(self.t);
+        let age = i32::from(self.t - seen);
+        let growth = 1.0 + self.incident.growth;
+        let severity = self.nodes.get(i.index())?.severity * libm::powf(growth, age as f32);
+        (severity <= self.incident.tau).then_some(severity)
+    }
+
+    /// Adds `weight` times the spread hazard -ln(1 - g_ij) of a source at
+    /// `from` with `severity` to each of its G' out-neighbours j.
+    pub fn add_hazard(&self, from: NodeId, severity: f32, weight: f32, hazard: &mut [f32]) {
+        for &(to, coupling) in self.site.spread.out_edges(from) {
+            let h = self
+                .incident
+                .hazard(severity, coupling, self.site.flammability(to));
+            if let Some(slot) = hazard.get_mut(to.index()) {
+                *slot += weight * h;
+            }
+        }
+    }
+
+    fn known_incidents(&self) -> impl Iterator<Item = NodeId> + '_ {
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.state == NodeState::Incident)
+            .map(|(i, _)| NodeId(i as u16))
+    }
+}
+
+/// The belief of one episode about unseen incidents.
+#[derive(Clone, Debug)]
+pub struct Belief {
+    /// Probability that the node burns unseen.
+    hidden: [f32; MAX_NODES],
+    /// Expected severity of that unseen incident.
+    severity: [f32; MAX_NODES],
+    /// The step it was brought to last.
+    t: Option<u16>,
+}
+
+impl Default for Belief {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Belief {
+    /// A belief before the first step.
+    pub const fn new() -> Self {
+        Self {
+            hidden: [0.0; MAX_NODES],
+            severity: [0.0; MAX_NODES],
+            t: None,
+        }
+    }
+
+    /// Probability that node `i` burns unseen (0 out of range).
+    pub fn hidden(&self, i: usize) -> f32 {
+        self.hidden.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// Expected severity of node `i`'s unseen incident.
+    pub fn hidden_severity(&self, i: usize) -> f32 {
+        self.severity.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// Brings the belief to the view's step: starts it at the first step
+    /// (or at a step earlier than the last one: a new episode), adds the
+    /// unseen growth and spread of the steps since the last call (at most
+    /// [`MAX_CATCH_UP`]), and clears the nodes seen this step.
+    pub fn update(&mut self, view: &View<'_>, prior: Prior<'_>) {
+        match self.t {
+            Some(t) if t == view.t => return,
+            Some(t) if t < view.t => {
+                for _ in 0..(view.t - t).min(MAX_CATCH_UP) {
+                    self.spread(view);
+                }
+            }
+            _ => self.start(view, prior),
+        }
+        let n = view.nodes.len().min(MAX_NODES);
+        for (h, seen) in self.hidden.iter_mut().zip(view.seen_at).take(n) {
+            if *seen == view.t {
+                *h = 0.0;
+            }
+        }
+        self.t = Some(view.t);
+    }
+
+    fn start(&mut self, view: &View<'_>, prior: Prior<'_>) {
+        self.hidden = [0.0; MAX_NODES];
+        self.severity = [view.incident.initial_severity; MAX_NODES];
+        let sites = prior.sites.len();
+        if sites > 0 {
+            let p = (f32::from(prior.count) / sites as f32).min(1.0);
+            for (i, h) in self.hidden.iter_mut().enumerate() {
+                if prior.sites.contains(NodeId(i as u16)) {
+                    *h = p;
+                }
+            }
+        }
+    }
+
+    /// One step of unseen growth and spread.
+    fn spread(&mut self, view: &View<'_>) {
+        let params = view.incident;
+        let mut hazard = [0.0f32; MAX_NODES];
+        for i in view.known_incidents() {
+            if let Some(severity) = view.estimated_severity(i) {
+                view.add_hazard(i, severity, 1.0, &mut hazard);
+            }
+        }
+        let n = view.nodes.len().min(MAX_NODES);
+        for i in 0..n {
+            let (h, s) = (self.hidden(i), self.hidden_severity(i));
+            if h > 0.0 {
+                view.add_hazard(NodeId(i as u16), s, h, &mut hazard);
+            }
+        }
+        let f0 = params.initial_severity;
+        for (i, node) in view.nodes.iter().enumerate().take(n) {
+            let (Some(h), Some(s), Some(x)) = (
+                self.hidden.get_mut(i),
+                self.severity.get_mut(i),
+                hazard.get(i),
+            ) else {
+                continue;
+            };
+            if node.state != NodeState::Normal {
+                *h = 0.0;
+                continue;
+            }
+            // The unseen incident grows; past tau it has destroyed the node.
+            *s = params.grown(*s);
+            if *s > params.tau {
+                *h = 0.0;
+                *s = f0;
+            }
+            let caught = (1.0 - *h) * (1.0 - libm::expf(-*x));
+            if caught > 0.0 {
+                let total = *h + caught;
+                *s = (*h * *s + caught * f0) / total;
+                *h = total.min(1.0);
+            }
+        }
+    }
+
+    /// Per node of the view, the chance that it burns within `horizon`
+    /// steps: it burns unseen already (found on arrival), or it catches
+    /// fire from the spread of the known incidents (each for the steps it
+    /// is expected to burn: until `rescuers(node)` vehicles put it out, or
+    /// it destroys its node; at most `horizon`) and of the unseen ones
+    /// (weighted by their probability). 0 on nodes that are not normal.
+    /// Writes `view.nodes.len()` entries of `out` (at most `out.len()`).
+    pub fn risk(
+        &self,
+        view: &View<'_>,
+        horizon: u16,
+        rescuers: impl Fn(NodeId) -> u16,
+        out: &mut [f32],
+    ) {
+        let params = view.incident;
+        let mut exposure = [0.0f32; MAX_NODES];
+        for source in view.known_incidents() {
+            let Some(severity) = view.estimated_severity(source) else {
+                continue;
+            };
+            let burns = params
+                .steps_to_extinguish(severity, rescuers(source))
+                .min(params.steps_to_destruction(severity))
+                .min(horizon);
+            view.add_hazard(source, severity, f32::from(burns), &mut exposure);
+        }
+        let n = view.nodes.len().min(MAX_NODES);
+        for i in 0..n {
+            let h = self.hidden(i);
+            if h > 0.0 {
+                let severity = self.hidden_severity(i);
+                let burns = params.steps_to_destruction(severity).min(horizon);
+                view.add_hazard(
+                    NodeId(i as u16),
+                    severity,
+                    h * f32::from(burns),
+                    &mut exposure,
+                );
+            }
+        }
+        for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
+            *r = if node.state == NodeState::Normal {
+                let h = self.hidden(i);
+                let x = exposure.get(i).copied().unwrap_or(0.0);
+                h + (1.0 - h) * (1.0 - libm::expf(-x))
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{AssetCategory, Cell, SpreadEdge};
+
+    fn line() -> (Site, IncidentParams) {
+        let nodes: [Node; 3] = core::array::from_fn(|i| Node {
+            cell: Cell::new(i as u8, 0),
+            assets: 10,
+            ..Node::default()
+        });
+        let spread = [
+            SpreadEdge {
+                from: NodeId(0),
+                to: NodeId(1),
+                coupling: 1.0,
+            },
+            SpreadEdge {
+                from: NodeId(1),
+                to: NodeId(2),
+                coupling: 1.0,
+            },
+        ];
+        let category = [AssetCategory { flammability: 1.0 }];
+        let site = Site::new(3, 1, &nodes, &category, &[], &spread).unwrap();
+        let incident = IncidentParams {
+            initial_severity: 5.0,
+            growth: 0.05,
+            tau: 100.0,
+            spread_rate: 0.5,
+            rescue_rate: 5.0,
+            extinguish_below: 1.0,
+        };
+        (site, incident)
+    }
+
+    #[test]
+    fn an_unseen_incident_spreads_and_a_seen_node_is_cleared() {
+        let (site, incident) = line();
+        let mut sites = NodeSet::default();
+        sites.insert(NodeId(0));
+        let prior = Prior {
+            sites: &sites,
+            count: 1,
+        };
+        let nodes = site.nodes.clone();
+        let mut seen = [u16::MAX; 3];
+        let mut belief = Belief::new();
+        for t in 0..10 {
+            let view = View {
+                site: &site,
+                incident: &incident,
+                nodes: &nodes,
+                seen_at: &seen,
+                t,
+            };
+            belief.update(&view, prior);
+        }
+        assert_eq!(belief.hidden(0), 1.0);
+        assert!(belief.hidden(1) > 0.0, "spread from the unseen incident");
+        assert!(
+            belief.hidden(2) < belief.hidden(1),
+            "farther is less likely"
+        );
+        assert!(belief.hidden_severity(0) > incident.initial_severity);
+        seen[0] = 10;
+        let view = View {
+            site: &site,
+            incident: &incident,
+            nodes: &nodes,
+            seen_at: &seen,
+            t: 10,
+        };
+        belief.update(&view, prior);
+        assert_eq!(belief.hidden(0), 0.0, "seen: known to be normal");
+        let mut risk = [0.0; 3];
+        belief.risk(&view, HORIZON, |_| 0, &mut risk);
+        assert!(risk.iter().all(|r| (0.0..=1.0).contains(r)));
+        assert!(risk[1] >= belief.hidden(1) && risk[1] > 0.0);
+    }
+
+    #[test]
+    fn rescuers_shorten_the_threat_of_a_known_incident() {
+        let (site, incident) = line();
+        let mut nodes = site.nodes.clone();
+        nodes[0].state = NodeState::Incident;
+        nodes[0].severity = 20.0;
+        let seen = [5u16; 3];
+        let view = View {
+            site: &site,
+            incident: &incident,
+            nodes: &nodes,
+            seen_at: &seen,
+            t: 5,
+        };
+        let sites = NodeSet::default();
+        let mut belief = Belief::new();
+        belief.update(
+            &view,
+            Prior {
+                sites: &sites,
+                count: 0,
+            },
+        );
+        let risk = |rescuers: u16| {
+            let mut out = [0.0; 3];
+            belief.risk(&view, HORIZON, |_| rescuers, &mut out);
+            out
+        };
+        let (alone, fought) = (risk(0), risk(2));
+        assert_eq!(alone[0], 0.0, "a burning node has no risk to take");
+        assert!(alone[1] > fought[1] && fought[1] > 0.0);
+        assert_eq!(alone[2], 0.0, "two edges away within one step of spread");
+    }
+
+    #[test]
+    fn a_long_gap_is_caught_up_for_a_bounded_number_of_steps() {
+        let (site, incident) = line();
+        let mut sites = NodeSet::default();
+        sites.insert(NodeId(0));
+        let prior = Prior {
+            sites: &sites,
+            count: 1,
+        };
+        let nodes = site.nodes.clone();
+        let seen = [u16::MAX; 3];
+        let at = |t: u16| View {
+            site: &site,
+            incident: &incident,
+            nodes: &nodes,
+            seen_at: &seen,
+            t,
+        };
+        let (mut gap, mut capped) = (Belief::new(), Belief::new());
+        gap.update(&at(0), prior);
+        gap.update(&at(u16::MAX - 1), prior);
+        capped.update(&at(0), prior);
+        capped.update(&at(MAX_CATCH_UP), prior);
+        assert_eq!(gap.hidden(1), capped.hidden(1));
+    }
+}
