@@ -100,9 +100,15 @@ impl View<'_> {
     /// passes tau (it has probably destroyed the node by now).
     pub fn estimated_severity(&self, i: NodeId) -> Option<f32> {
         let seen = self.seen_at.get(i.index()).copied()?.min(self.t);
-        let age = i32::from(self.t - seen);
-        let growth = 1.0 + self.incident.growth;
-        let severity = self.nodes.get(i.index())?.severity * libm::powf(growth, age as f32);
+        let age = self.t - seen;
+        let seen_severity = self.nodes.get(i.index())?.severity;
+        // Seen this step (the common case): no growth to add, and powf is
+        // dear on a controller (x^0 is exactly 1, so the result is the same).
+        let severity = if age == 0 {
+            seen_severity
+        } else {
+            seen_severity * libm::powf(1.0 + self.incident.growth, f32::from(age))
+        };
         (severity <= self.incident.tau).then_some(severity)
     }
 
@@ -334,11 +340,17 @@ mod tests {
         (site, incident)
     }
 
+    /// Initial incidents may start only at node 0.
+    fn first_node() -> NodeSet {
+        let mut sites = NodeSet::default();
+        sites.insert(NodeId(0));
+        sites
+    }
+
     #[test]
     fn an_unseen_incident_spreads_and_a_seen_node_is_cleared() {
         let (site, incident) = line();
-        let mut sites = NodeSet::default();
-        sites.insert(NodeId(0));
+        let sites = first_node();
         let prior = Prior {
             sites: &sites,
             count: 1,
@@ -416,8 +428,7 @@ mod tests {
     #[test]
     fn a_long_gap_is_caught_up_for_a_bounded_number_of_steps() {
         let (site, incident) = line();
-        let mut sites = NodeSet::default();
-        sites.insert(NodeId(0));
+        let sites = first_node();
         let prior = Prior {
             sites: &sites,
             count: 1,

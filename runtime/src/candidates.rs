@@ -29,7 +29,7 @@
 //! | 12 | 1 if it is the vehicle's current decision |
 //! | 13 | share of the episode left, (t_max - t) / t_max |
 //! | 14 | work: steps at the node / 100, clamped to 1 (rescue: to put it out alone) |
-//! | 15 | risk: the chance the node burns within the belief's horizon (seen or not), by the team's analytic belief ([`crate::belief`]); 0 on nodes that are not normal and without prediction |
+//! | 15 | sqrt(risk), risk: the chance the node burns within the belief's horizon (unseen now, or caught), by the team's analytic belief ([`crate::belief`]); 0 on nodes that are not normal and without prediction |
 
 use heapless::Vec;
 
@@ -159,6 +159,13 @@ impl Context<'_> {
             .clamp(0.0, 1.0)
     }
 
+    /// Feature 15: the square root of the risk, so that the small risks that
+    /// tell guard candidates apart keep their resolution in the actor's
+    /// int8 input (a risk of 0.02 is 18 of 127 steps, not 3).
+    fn risk_feature(&self, id: NodeId, node: &Node) -> f32 {
+        libm::sqrtf(self.risk_at(id, node))
+    }
+
     /// The [`MAX_GUARDS`] normal nodes with the most at stake (risk times
     /// assets and pending value) whose risk is at least [`GUARD_RISK`];
     /// ties by node id.
@@ -275,7 +282,7 @@ impl Context<'_> {
             },
             (steps - f32::from(self.t)).max(0.0) / steps,
             (work / 100.0).min(1.0),
-            self.risk_at(action.target, &node),
+            self.risk_feature(action.target, &node),
         ]
     }
 

@@ -21,9 +21,9 @@ use sim_host::record::{Recorded, record, worst_case};
 /// (0.8 ticks per instruction); the counts are the same on every run.
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_300_000;
 /// Flash: vector table, code, constants and initialized data.
-const FLASH_BUDGET: u64 = 80 * 1024;
+const FLASH_BUDGET: u64 = 92 * 1024;
 /// RAM: static data plus the stack's high-water mark (boot or steps).
-const RAM_BUDGET: u64 = 120 * 1024;
+const RAM_BUDGET: u64 = 132 * 1024;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

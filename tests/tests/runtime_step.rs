@@ -196,7 +196,11 @@ fn guard_candidates_appear_only_with_a_prediction() {
             .filter(|c| c.action.kind == ActionKind::Guard)
             .map(|c| {
                 let predicted = predicted.contains(c.action.target);
-                (predicted, c.features[15] >= GUARD_RISK, c.features[10])
+                (
+                    predicted,
+                    c.features[15].powi(2) >= GUARD_RISK * 0.999,
+                    c.features[10],
+                )
             })
             .collect::<Vec<_>>()
     };
@@ -369,7 +373,7 @@ fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
             .candidates
             .iter()
             .filter(|c| c.action.kind == ActionKind::Guard)
-            .map(|c| (c.action.target, c.features[15]))
+            .map(|c| (c.action.target, c.features[15].powi(2)))
             .collect::<Vec<_>>()
     };
     let guards = offered(true);

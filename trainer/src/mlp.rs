@@ -35,6 +35,10 @@ impl Moments {
     }
 }
 
+/// Weight of the centring term of [`Mlp::choice_loss`]: small beside the
+/// cross-entropy once the scores are centred, large against a level of tens.
+pub const CENTRE_WEIGHT: f32 = 0.01;
+
 /// An MLP of [`Dense`] layers (ReLU on all but the last) with Adam.
 #[derive(Clone, Debug)]
 pub struct Mlp {
@@ -135,18 +139,29 @@ impl Mlp {
     }
 
     /// Softmax cross-entropy of choosing `label` among `rows` (one score per
-    /// row); adds its gradient to `grads` and returns the loss.
+    /// row), plus [`CENTRE_WEIGHT`] times the square of the rows' mean score;
+    /// adds its gradient to `grads` and returns the loss.
+    ///
+    /// The cross-entropy does not care where a decision's scores lie, only
+    /// how far apart; left free, their level drifts with the state (the
+    /// share of the episode left, the known incidents) and the int8 output,
+    /// one range for every state, must cover all levels and loses the
+    /// resolution that tells the best candidates apart. The centring term
+    /// holds each decision's scores around 0 and leaves its choice alone.
     pub fn choice_loss(&self, rows: &[Vec<f32>], label: usize, grads: &mut Gradients) -> f32 {
         let scores: Vec<f32> = rows.iter().map(|r| self.score(r)).collect();
         let max = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let exp: Vec<f32> = scores.iter().map(|s| (s - max).exp()).collect();
         let total: f32 = exp.iter().sum();
+        let count = rows.len().max(1) as f32;
+        let mean = scores.iter().sum::<f32>() / count;
+        let centring = 2.0 * CENTRE_WEIGHT * mean / count;
         for (k, row) in rows.iter().enumerate() {
             let p = exp[k] / total;
             let target = if k == label { 1.0 } else { 0.0 };
-            self.backward(row, p - target, grads);
+            self.backward(row, p - target + centring, grads);
         }
-        -(exp[label] / total).ln()
+        -(exp[label] / total).ln() + CENTRE_WEIGHT * mean * mean
     }
 
     /// One Adam step with gradients averaged over `count` samples.
