@@ -10,8 +10,10 @@
 #     anchored by the teacher's cross-entropy (models/<site>-<algo>);
 #  5. the storage actors embedded in the runtime, and the comparison with
 #     the baselines on all nine configurations over held-out seeds 0..50
-#     (models/results.md).
-# Prints the time of each stage. About 40 minutes on 2 cores.
+#     (models/results.md);
+#  6. P-MADDPG's training seeds 2 and 3 on each site's default team
+#     (scripts/seeds.sh: models/seeds, about 30 minutes; SKIP_SEEDS=1 skips).
+# Prints the time of each stage. About 70 minutes on 2 cores.
 # SKIP_PREDICTOR=1 keeps the shipped imitation weights and GRU (stages 1-2,
 # about 15 minutes) and starts at stage 3.
 set -euo pipefail
@@ -55,5 +57,9 @@ stage "evaluation"
       --p-maddpg "models/$site-p-maddpg" --seeds 50 --markdown
   done
 } > models/results.md
+if [ -z "${SKIP_SEEDS:-}" ]; then
+  stage "training seeds 2 and 3"
+  scripts/seeds.sh
+fi
 stage "done"
 cat models/results.md

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The spread over training seeds of P-MADDPG on each site's default team:
+# seeds 2 and 3 made exactly as scripts/reproduce.sh makes seed 1 (DAgger
+# warm start, then the run), each evaluated on held-out seeds 0..50 paired
+# against `assignment` and against the shipped MADDPG run
+# (models/seeds/results.md). Needs the shipped runs of reproduce.sh.
+# About 30 minutes on 2 cores.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+EPISODES=${EPISODES:-400}
+SEEDS=${SEEDS:-"2 3"}
+started=$SECONDS
+stage() { echo "== $1 ($((SECONDS - started)) s)"; }
+cargo build --release -p trainer
+mkdir -p models/seeds
+for site in storage factory airport; do
+  for seed in $SEEDS; do
+    warm=models/seeds/$site-p-maddpg-seed$seed-warm
+    out=models/seeds/$site-p-maddpg-seed$seed
+    stage "p-maddpg $site seed $seed: warm start"
+    rm -rf "$warm" && ./target/release/trainer warm-start --algo p-maddpg --scenario "$site" \
+      --iterations 4 --episodes 3 --epochs 8 --seed "$seed" --out "$warm"
+    teacher=$(sed -n '1s/.*teacher \([a-z-]*\)$/\1/p' "$warm/warm-start.txt")
+    stage "p-maddpg $site seed $seed: training (teacher $teacher)"
+    rm -rf "$out.partial-run"
+    ./target/release/trainer train --algo p-maddpg --scenario "$site" \
+      --episodes "$EPISODES" --init "$warm/actor.float" --critic-only-rounds 20 \
+      --teacher "$teacher" --imitation 1.0 --seed "$seed" --out "$out.partial-run"
+    rm -f "$out.partial-run/checkpoint.bin"
+    rm -rf "$out" && mv "$out.partial-run" "$out"
+  done
+done
+stage "evaluation"
+{
+  for site in storage factory airport; do
+    team=$(sed -n 's/^defaults = { agents = \([0-9]*\), incidents = \([0-9]*\) }/\1x\2/p' "scenarios/$site.toml")
+    for seed in $SEEDS; do
+      echo "### $site $team, P-MADDPG training seed $seed"
+      echo
+      ./target/release/trainer eval --scenario "$site" --teams "$team" --maddpg "models/$site-maddpg" \
+        --p-maddpg "models/seeds/$site-p-maddpg-seed$seed" --seeds 50 --markdown
+      echo
+    done
+  done
+} > models/seeds/results.md
+stage "done"
+grep -E "^###|p-maddpg-int8 - " models/seeds/results.md
