@@ -211,19 +211,8 @@ impl Belief {
     /// One step of unseen growth and spread.
     fn spread(&mut self, view: &View<'_>) {
         let params = view.incident;
-        let mut hazard = [0.0f32; MAX_NODES];
-        for i in view.known_incidents() {
-            if let Some(severity) = view.estimated_severity(i) {
-                view.add_hazard(i, severity, 1.0, &mut hazard);
-            }
-        }
+        let hazard = self.exposure(view, |_, _| 1.0, |_| 1.0);
         let n = view.nodes.len().min(MAX_NODES);
-        for i in 0..n {
-            let (h, s) = (self.hidden(i), self.hidden_severity(i));
-            if h > 0.0 {
-                view.add_hazard(NodeId(i as u16), s, h, &mut hazard);
-            }
-        }
         let f0 = params.initial_severity;
         for (i, node) in view.nodes.iter().enumerate().take(n) {
             let (Some(h), Some(s), Some(x)) = (
@@ -252,6 +241,37 @@ impl Belief {
         }
     }
 
+    /// Per node, the spread hazard from every source: each known incident
+    /// (at its estimated severity, weighted by `known(node, severity)`),
+    /// then each unseen one (weighted by its probability times
+    /// `unseen(severity)`).
+    fn exposure(
+        &self,
+        view: &View<'_>,
+        known: impl Fn(NodeId, f32) -> f32,
+        unseen: impl Fn(f32) -> f32,
+    ) -> [f32; MAX_NODES] {
+        let mut hazard = [0.0f32; MAX_NODES];
+        for source in view.known_incidents() {
+            if let Some(severity) = view.estimated_severity(source) {
+                view.add_hazard(source, severity, known(source, severity), &mut hazard);
+            }
+        }
+        for i in 0..view.nodes.len().min(MAX_NODES) {
+            let h = self.hidden(i);
+            if h > 0.0 {
+                let severity = self.hidden_severity(i);
+                view.add_hazard(
+                    NodeId(i as u16),
+                    severity,
+                    h * unseen(severity),
+                    &mut hazard,
+                );
+            }
+        }
+        hazard
+    }
+
     /// Per node of the view, the chance that it burns within `horizon`
     /// steps: it burns unseen already (found on arrival), or it catches
     /// fire from the spread of the known incidents (each for the steps it
@@ -267,31 +287,16 @@ impl Belief {
         out: &mut [f32],
     ) {
         let params = view.incident;
-        let mut exposure = [0.0f32; MAX_NODES];
-        for source in view.known_incidents() {
-            let Some(severity) = view.estimated_severity(source) else {
-                continue;
-            };
+        let known = |source: NodeId, severity: f32| {
             let burns = params
                 .steps_to_extinguish(severity, rescuers(source))
                 .min(params.steps_to_destruction(severity))
                 .min(horizon);
-            view.add_hazard(source, severity, f32::from(burns), &mut exposure);
-        }
+            f32::from(burns)
+        };
+        let unseen = |severity: f32| f32::from(params.steps_to_destruction(severity).min(horizon));
+        let exposure = self.exposure(view, known, unseen);
         let n = view.nodes.len().min(MAX_NODES);
-        for i in 0..n {
-            let h = self.hidden(i);
-            if h > 0.0 {
-                let severity = self.hidden_severity(i);
-                let burns = params.steps_to_destruction(severity).min(horizon);
-                view.add_hazard(
-                    NodeId(i as u16),
-                    severity,
-                    h * f32::from(burns),
-                    &mut exposure,
-                );
-            }
-        }
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
             *r = if node.state == NodeState::Normal {
                 let h = self.hidden(i);
@@ -340,6 +345,22 @@ mod tests {
         (site, incident)
     }
 
+    /// The view of `nodes` of `site` at step `t`.
+    fn at<'a>(
+        (site, incident): &'a (Site, IncidentParams),
+        nodes: &'a [Node],
+        seen_at: &'a [u16],
+        t: u16,
+    ) -> View<'a> {
+        View {
+            site,
+            incident,
+            nodes,
+            seen_at,
+            t,
+        }
+    }
+
     /// Initial incidents may start only at node 0.
     fn first_node() -> NodeSet {
         let mut sites = NodeSet::default();
@@ -349,23 +370,17 @@ mod tests {
 
     #[test]
     fn an_unseen_incident_spreads_and_a_seen_node_is_cleared() {
-        let (site, incident) = line();
+        let world = line();
         let sites = first_node();
         let prior = Prior {
             sites: &sites,
             count: 1,
         };
-        let nodes = site.nodes.clone();
+        let nodes = world.0.nodes.clone();
         let mut seen = [u16::MAX; 3];
         let mut belief = Belief::new();
         for t in 0..10 {
-            let view = View {
-                site: &site,
-                incident: &incident,
-                nodes: &nodes,
-                seen_at: &seen,
-                t,
-            };
+            let view = at(&world, &nodes, &seen, t);
             belief.update(&view, prior);
         }
         assert_eq!(belief.hidden(0), 1.0);
@@ -374,15 +389,9 @@ mod tests {
             belief.hidden(2) < belief.hidden(1),
             "farther is less likely"
         );
-        assert!(belief.hidden_severity(0) > incident.initial_severity);
+        assert!(belief.hidden_severity(0) > world.1.initial_severity);
         seen[0] = 10;
-        let view = View {
-            site: &site,
-            incident: &incident,
-            nodes: &nodes,
-            seen_at: &seen,
-            t: 10,
-        };
+        let view = at(&world, &nodes, &seen, 10);
         belief.update(&view, prior);
         assert_eq!(belief.hidden(0), 0.0, "seen: known to be normal");
         let mut risk = [0.0; 3];
@@ -393,18 +402,12 @@ mod tests {
 
     #[test]
     fn rescuers_shorten_the_threat_of_a_known_incident() {
-        let (site, incident) = line();
-        let mut nodes = site.nodes.clone();
+        let world = line();
+        let mut nodes = world.0.nodes.clone();
         nodes[0].state = NodeState::Incident;
         nodes[0].severity = 20.0;
         let seen = [5u16; 3];
-        let view = View {
-            site: &site,
-            incident: &incident,
-            nodes: &nodes,
-            seen_at: &seen,
-            t: 5,
-        };
+        let view = at(&world, &nodes, &seen, 5);
         let sites = NodeSet::default();
         let mut belief = Belief::new();
         belief.update(
@@ -427,26 +430,20 @@ mod tests {
 
     #[test]
     fn a_long_gap_is_caught_up_for_a_bounded_number_of_steps() {
-        let (site, incident) = line();
+        let world = line();
         let sites = first_node();
         let prior = Prior {
             sites: &sites,
             count: 1,
         };
-        let nodes = site.nodes.clone();
+        let nodes = world.0.nodes.clone();
         let seen = [u16::MAX; 3];
-        let at = |t: u16| View {
-            site: &site,
-            incident: &incident,
-            nodes: &nodes,
-            seen_at: &seen,
-            t,
-        };
+        let view = |t: u16| at(&world, &nodes, &seen, t);
         let (mut gap, mut capped) = (Belief::new(), Belief::new());
-        gap.update(&at(0), prior);
-        gap.update(&at(u16::MAX - 1), prior);
-        capped.update(&at(0), prior);
-        capped.update(&at(MAX_CATCH_UP), prior);
+        gap.update(&view(0), prior);
+        gap.update(&view(u16::MAX - 1), prior);
+        capped.update(&view(0), prior);
+        capped.update(&view(MAX_CATCH_UP), prior);
         assert_eq!(gap.hidden(1), capped.hidden(1));
     }
 }

@@ -4,8 +4,8 @@
 //! record of what it saw.
 
 use runtime::belief::{Prior, View};
-use runtime::message::NodeSet;
 
+use super::onboard::{incident_sites, initial_incidents};
 use crate::episode::Observation;
 
 /// The belief of one episode.
@@ -18,13 +18,10 @@ impl Belief {
     /// Brings the belief to the observation's step (a step earlier than the
     /// last one starts a new episode).
     pub fn update(&mut self, observation: &Observation<'_>) {
-        let mut sites = NodeSet::default();
-        for c in &observation.scenario.incident_candidates {
-            sites.insert(*c);
-        }
+        let sites = incident_sites(observation.scenario);
         let prior = Prior {
             sites: &sites,
-            count: u16::try_from(observation.initial_incidents).unwrap_or(u16::MAX),
+            count: initial_incidents(observation),
         };
         self.belief.update(&view(observation), prior);
     }

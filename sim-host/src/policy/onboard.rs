@@ -175,6 +175,15 @@ pub fn initial_incidents(observation: &Observation<'_>) -> u16 {
     u16::try_from(observation.initial_incidents).unwrap_or(u16::MAX)
 }
 
+/// The nodes where `scenario` may draw an initial incident, as a set.
+pub fn incident_sites(scenario: &Scenario) -> NodeSet {
+    let mut sites = NodeSet::default();
+    for &node in &scenario.incident_candidates {
+        sites.insert(node);
+    }
+    sites
+}
+
 /// The runtime's mission for a scenario, its assignment sequence and the
 /// number of initial incidents K of the episode.
 pub fn mission(
@@ -186,10 +195,7 @@ pub fn mission(
     for a in assignments {
         let _ = list.push(*a);
     }
-    let mut incident_sites = NodeSet::default();
-    for &node in &scenario.incident_candidates {
-        incident_sites.insert(node);
-    }
+    let incident_sites = incident_sites(scenario);
     Mission {
         site: (*scenario.site).clone(),
         assignments: list,
