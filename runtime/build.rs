@@ -1,5 +1,8 @@
 //! Compiles the actor networks in `models/actor.tflite` (P-MADDPG) and
-//! `models/actor-maddpg.tflite` (MADDPG) into the crate.
+//! `models/actor-maddpg.tflite` (MADDPG) into the crate, twice: as
+//! microflow's networks (the reference), and as the parameters of the
+//! runtime's own int8 kernel (`actor_kernel.rs`: weights, and the constants
+//! microflow precomputes, computed here the same way in f32).
 //!
 //! microflow's `#[microflow::model("...")]` reads the file relative to rustc's
 //! working directory and does not ask cargo to rebuild when the file changes,
@@ -15,12 +18,19 @@ fn main() {
         PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     println!("cargo:rerun-if-changed=models/gru.bin");
     let mut source = String::new();
-    for (file, network, variable) in [
-        ("actor.tflite", "ActorNetwork", "EDEI_ACTOR_PROVENANCE"),
+    let mut kernel = String::new();
+    for (file, network, variable, constant) in [
+        (
+            "actor.tflite",
+            "ActorNetwork",
+            "EDEI_ACTOR_PROVENANCE",
+            "PMADDPG",
+        ),
         (
             "actor-maddpg.tflite",
             "MaddpgNetwork",
             "EDEI_MADDPG_ACTOR_PROVENANCE",
+            "MADDPG",
         ),
     ] {
         let model = manifest.join("models").join(file);
@@ -33,6 +43,13 @@ fn main() {
                 model.display()
             )
         });
+        let parsed = tflite_mlp::read(&bytes).unwrap_or_else(|e| {
+            panic!(
+                "the actor model {} is not an int8 MLP file: {e}",
+                model.display()
+            )
+        });
+        kernel.push_str(&network_source(file, constant, &parsed));
         let path = model.to_str().expect("the model path is UTF-8");
         source.push_str(&format!(
             "/// The actor network compiled from `models/{file}` by microflow.\n\
@@ -40,9 +57,79 @@ fn main() {
              pub struct {network};\n"
         ));
     }
-    let out =
-        PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("actor_model.rs");
-    fs::write(out, source).expect("OUT_DIR is writable");
+    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
+    fs::write(out.join("actor_model.rs"), source).expect("OUT_DIR is writable");
+    fs::write(out.join("actor_kernel.rs"), kernel).expect("OUT_DIR is writable");
+}
+
+/// An f32 as an exact Rust expression.
+fn float(x: f32) -> String {
+    format!("f32::from_bits({:#010x})", x.to_bits())
+}
+
+/// The kernel's `Network` constant for one model: per layer the weights
+/// `[outputs][inputs]` and microflow's constants (microflow-macros 0.1.1,
+/// `ops/fully_connected.rs`, `preprocess`), in f32 as it computes them:
+/// `offset[j] = output zero point + (bias scale / output scale) * bias[j]`,
+/// `scale = input scale * weight scale / output scale`,
+/// `correction[j] = input zero point * sum_k w[j][k]` (weights have zero
+/// point 0, so microflow's other two terms vanish). The bias scale is the
+/// input scale times the weight scale, as the writer stores it. A model of
+/// another shape than the runtime's `Network` does not compile.
+fn network_source(file: &str, constant: &str, model: &tflite_mlp::QuantizedMlp) -> String {
+    let mut layers = Vec::new();
+    let mut input_scale = model.input_scale;
+    let mut input_zero = model.input_zero_point;
+    for l in &model.layers {
+        let bias_scale = input_scale * l.weight_scale;
+        let ratio = bias_scale / l.output_scale;
+        let rows: Vec<String> = l
+            .weights
+            .chunks(l.inputs.max(1))
+            .map(|row| {
+                format!(
+                    "[{}]",
+                    row.iter().map(i8::to_string).collect::<Vec<_>>().join(", ")
+                )
+            })
+            .collect();
+        let offsets: Vec<String> = l
+            .bias
+            .iter()
+            .map(|b| float(f32::from(l.output_zero_point) + ratio * *b as f32))
+            .collect();
+        let corrections: Vec<String> = l
+            .weights
+            .chunks(l.inputs.max(1))
+            .map(|row| {
+                let sum: i32 = row.iter().map(|w| i32::from(*w)).sum();
+                (sum * i32::from(input_zero)).to_string()
+            })
+            .collect();
+        layers.push(format!(
+            "Layer {{ weights: [{}], offset: [{}], scale: {}, correction: [{}], zero_point: {}, relu: {} }}",
+            rows.join(", "),
+            offsets.join(", "),
+            float(input_scale * l.weight_scale / l.output_scale),
+            corrections.join(", "),
+            l.output_zero_point,
+            l.relu
+        ));
+        input_scale = l.output_scale;
+        input_zero = l.output_zero_point;
+    }
+    let [first, second, last] = layers.as_slice() else {
+        panic!("the actor model {file} has {} layers, not 3", layers.len());
+    };
+    format!(
+        "/// The int8 parameters of `models/{file}`.\n\
+         pub const {constant}: Network = Network {{ input_scale: {}, input_zero_point: {}, \
+         output_scale: {}, output_zero_point: {}, first: {first}, second: {second}, output: {last} }};\n",
+        float(model.input_scale),
+        model.input_zero_point,
+        float(input_scale),
+        input_zero,
+    )
 }
 
 /// The description string the trainer writes into the model

@@ -32,19 +32,8 @@ if [ -z "${SKIP_PREDICTOR:-}" ]; then
 fi
 for site in storage factory airport; do
   for algo in maddpg p-maddpg; do
-    warm=models/$site-$algo-warm
-    stage "$algo $site: warm start"
-    rm -rf "$warm" && ./target/release/trainer warm-start --algo "$algo" --scenario "$site" \
-      --iterations 4 --episodes 3 --epochs 8 --out "$warm"
-    teacher=$(sed -n '1s/.*teacher \([a-z-]*\)$/\1/p' "$warm/warm-start.txt")
-    out=models/$site-$algo
-    stage "$algo $site: training (teacher $teacher)"
-    rm -rf "$out.partial-run"
-    ./target/release/trainer train --algo "$algo" --scenario "$site" \
-      --episodes "$EPISODES" --init "$warm/actor.float" --critic-only-rounds 20 \
-      --teacher "$teacher" --imitation 1.0 --out "$out.partial-run"
-    rm -f "$out.partial-run/checkpoint.bin"
-    rm -rf "$out" && mv "$out.partial-run" "$out"
+    stage "$algo $site: warm start and training"
+    EPISODES=$EPISODES scripts/train-run.sh "$algo" "$site" 1 "models/$site-$algo"
   done
 done
 cp models/storage-p-maddpg/actor.tflite runtime/models/actor.tflite

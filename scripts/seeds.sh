@@ -15,19 +15,9 @@ cargo build --release -p trainer
 mkdir -p models/seeds
 for site in storage factory airport; do
   for seed in $SEEDS; do
-    warm=models/seeds/$site-p-maddpg-seed$seed-warm
-    out=models/seeds/$site-p-maddpg-seed$seed
-    stage "p-maddpg $site seed $seed: warm start"
-    rm -rf "$warm" && ./target/release/trainer warm-start --algo p-maddpg --scenario "$site" \
-      --iterations 4 --episodes 3 --epochs 8 --seed "$seed" --out "$warm"
-    teacher=$(sed -n '1s/.*teacher \([a-z-]*\)$/\1/p' "$warm/warm-start.txt")
-    stage "p-maddpg $site seed $seed: training (teacher $teacher)"
-    rm -rf "$out.partial-run"
-    ./target/release/trainer train --algo p-maddpg --scenario "$site" \
-      --episodes "$EPISODES" --init "$warm/actor.float" --critic-only-rounds 20 \
-      --teacher "$teacher" --imitation 1.0 --seed "$seed" --out "$out.partial-run"
-    rm -f "$out.partial-run/checkpoint.bin"
-    rm -rf "$out" && mv "$out.partial-run" "$out"
+    stage "p-maddpg $site seed $seed: warm start and training"
+    EPISODES=$EPISODES scripts/train-run.sh p-maddpg "$site" "$seed" \
+      "models/seeds/$site-p-maddpg-seed$seed"
   done
 done
 stage "evaluation"

@@ -49,6 +49,7 @@ use runtime::frame::{
 };
 use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
 use runtime::mission::Mission;
+use runtime::probe::{PARTS, Part, Probe};
 use runtime::weights::GruWeights;
 
 /// A free-running tick counter (wrapping at `u32::MAX`): the deadline and the
@@ -189,6 +190,24 @@ pub struct Controller<'b, M: Borrow<Mission>, L, P, C, D> {
     length: usize,
     overflowed: bool,
     counters: Counters,
+    part_ticks: [u64; PARTS],
+}
+
+/// A probe over the controller's clock: adds each part's ticks to its total.
+struct PartClock<'a, C> {
+    clock: &'a mut C,
+    last: u32,
+    ticks: &'a mut [u64; PARTS],
+}
+
+impl<C: Clock> Probe for PartClock<'_, C> {
+    fn done(&mut self, part: Part) {
+        let now = self.clock.now();
+        if let Some(total) = self.ticks.get_mut(part as usize) {
+            *total = total.saturating_add(u64::from(now.wrapping_sub(self.last)));
+        }
+        self.last = now;
+    }
 }
 
 impl<'b, M, L, P, C, D> Controller<'b, M, L, P, C, D>
@@ -221,12 +240,20 @@ where
             length: 0,
             overflowed: false,
             counters: Counters::default(),
+            part_ticks: [0; PARTS],
         }
     }
 
     /// The counts so far.
     pub fn counters(&self) -> Counters {
         self.counters
+    }
+
+    /// Clock ticks spent in each part of the decisions so far, summed over
+    /// them, indexed by [`Part`] (`part as usize`). A decision that took the
+    /// safe rule counts the parts it ran. The marks cost a clock read each.
+    pub fn part_ticks(&self) -> [u64; PARTS] {
+        self.part_ticks
     }
 
     /// The board parts back (to check mocks, or to reuse the link).
@@ -294,7 +321,12 @@ where
 
     fn decide(&mut self, input: &VehicleInput) -> Result<Step, Fault> {
         let before = self.clock.now();
-        let output = self.runtime.step(input);
+        let mut probe = PartClock {
+            clock: &mut self.clock,
+            last: before,
+            ticks: &mut self.part_ticks,
+        };
+        let output = self.runtime.step_probed(input, &mut probe);
         let ticks = self.clock.now().wrapping_sub(before);
         self.counters.decided += 1;
         let by_policy = matches!(

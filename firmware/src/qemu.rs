@@ -17,6 +17,7 @@ use embedded_hal_nb::serial;
 use firmware::{Buffers, Clock, Controller, Settings, Step};
 use runtime::decision::Options;
 use runtime::mission::Mission;
+use runtime::probe::Part;
 use runtime::weights::GruWeights;
 
 /// SysTick ticks per microsecond: QEMU clocks the mps2 SysTick at 25 MHz.
@@ -466,6 +467,16 @@ fn main() -> ! {
             total / u64::from(count),
             most
         );
+    }
+    if count > 0 {
+        let parts = controller.part_ticks();
+        for (part, total) in Part::ALL.iter().zip(parts) {
+            hprintln!(
+                "ticks-per-part {} {}",
+                part.name(),
+                total / u64::from(count)
+            );
+        }
     }
     hprintln!("ticks-per-million-instructions {}", per_million);
     hprintln!(

@@ -1,18 +1,112 @@
-//! The actor: an int8 fully-connected ReLU network compiled from a TFLite
-//! file by microflow, scoring every candidate row with shared weights in one
-//! call (`[MAX_CANDIDATES, ACTOR_FEATURES]` in, `[MAX_CANDIDATES, 1]` out).
+//! The actor: an int8 fully-connected ReLU network read from a TFLite file
+//! at compile time, scoring every candidate row with shared weights; a
+//! decision scores the candidates that exist, so its cost follows their
+//! number.
 //!
 //! The network is 16 -> 16 (ReLU) -> 16 (ReLU) -> 1. Its shapes are fixed by
 //! the model file at compile time; a file of another shape does not compile.
 //! Two trained actors are compiled in (a few hundred bytes of weights each):
 //! the P-MADDPG actor (`models/actor.tflite`, the deployed one) and the
 //! MADDPG actor (`models/actor-maddpg.tflite`), chosen by [`ActorModel`].
+//!
+//! Two engines compute the same scores, bit for bit:
+//!
+//! * **microflow** ([`Actor::reference_scores`]), the chosen package, which
+//!   compiles the file into Rust; it is the reference the kernel is tested
+//!   against (`tests/actor_kernel.rs`, on every recorded decision and on
+//!   random rows). Its fully-connected operator walks each input row with
+//!   nalgebra's matrix iterator, which on the Cortex-M4F costs about 17
+//!   instructions per multiply-add (about 15,000 per candidate row).
+//! * **the kernel** ([`Actor::scores`], what a decision uses): the same
+//!   arithmetic (int8 inputs and weights, i32 accumulation, microflow's
+//!   constants and its f32 requantization with `roundf`, the same order of
+//!   f32 operations) over plain arrays `[outputs][inputs]`, with the
+//!   constants made by the build script from the same file.
+//!
+//! Each row's score depends on that row alone (the quantization is per
+//! tensor and fixed in the file), so it does not depend on the other
+//! candidates.
 
 use crate::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 
 mod network {
     #![allow(missing_docs, clippy::all)]
     include!(concat!(env!("OUT_DIR"), "/actor_model.rs"));
+}
+
+mod kernel {
+    #![allow(clippy::all)]
+    use super::{Layer, Network};
+    include!(concat!(env!("OUT_DIR"), "/actor_kernel.rs"));
+}
+
+/// One int8 fully-connected layer with `IN` inputs and `OUT` outputs, and
+/// microflow's precomputed constants: output j is
+/// `roundf(offset[j] + scale * (sum_k w[j][k] x[k] - correction[j]))`,
+/// saturated to int8, then ReLU (at the zero point) if `relu`.
+pub struct Layer<const IN: usize, const OUT: usize> {
+    /// Weights `[outputs][inputs]` (zero point 0).
+    pub weights: [[i8; IN]; OUT],
+    /// Per output: the output zero point plus the bias at output scale.
+    pub offset: [f32; OUT],
+    /// Input scale times weight scale over output scale.
+    pub scale: f32,
+    /// Per output: the input zero point times the sum of its weights.
+    pub correction: [i32; OUT],
+    /// Output zero point.
+    pub zero_point: i8,
+    /// Fused ReLU.
+    pub relu: bool,
+}
+
+impl<const IN: usize, const OUT: usize> Layer<IN, OUT> {
+    fn apply(&self, x: &[i8; IN]) -> [i8; OUT] {
+        let mut out = [0i8; OUT];
+        let parts = self.weights.iter().zip(&self.offset).zip(&self.correction);
+        for (y, ((w, offset), correction)) in out.iter_mut().zip(parts) {
+            let acc = w
+                .iter()
+                .zip(x)
+                .fold(0i32, |acc, (w, x)| acc + i32::from(*w) * i32::from(*x));
+            // `as` saturates (and maps NaN to 0), as microflow's conversion does.
+            let q = libm::roundf(*offset + self.scale * (acc - *correction) as f32) as i8;
+            *y = if self.relu { q.max(self.zero_point) } else { q };
+        }
+        out
+    }
+}
+
+/// The int8 parameters of one actor file.
+pub struct Network {
+    /// Input scale.
+    pub input_scale: f32,
+    /// Input zero point.
+    pub input_zero_point: i8,
+    /// Output scale.
+    pub output_scale: f32,
+    /// Output zero point.
+    pub output_zero_point: i8,
+    /// The first hidden layer.
+    pub first: Layer<ACTOR_FEATURES, ACTOR_HIDDEN>,
+    /// The second hidden layer.
+    pub second: Layer<ACTOR_HIDDEN, ACTOR_HIDDEN>,
+    /// The output layer (no activation).
+    pub output: Layer<ACTOR_HIDDEN, 1>,
+}
+
+impl Network {
+    /// The score of one candidate row: quantize the row as microflow does
+    /// (`roundf(x / scale + zero point)`, saturated), the three layers, and
+    /// the output dequantized (`scale * (q - zero point)`).
+    pub fn score(&self, row: &[f32; ACTOR_FEATURES]) -> f32 {
+        let zero = f32::from(self.input_zero_point);
+        let mut x = [0i8; ACTOR_FEATURES];
+        for (q, v) in x.iter_mut().zip(row) {
+            *q = libm::roundf(*v / self.input_scale + zero) as i8;
+        }
+        let [q] = self.output.apply(&self.second.apply(&self.first.apply(&x)));
+        self.output_scale * (f32::from(q) - f32::from(self.output_zero_point))
+    }
 }
 
 /// The model file, embedded so that a new model rebuilds the crate.
@@ -49,6 +143,11 @@ impl ActorModel {
     }
 }
 
+/// Candidate rows the model scores per call (the batch of every actor
+/// model file, microflow's input shape): one, so that n candidates cost n
+/// rows, not [`MAX_CANDIDATES`].
+pub const ACTOR_ROWS: usize = 1;
+
 /// Hidden units of the actor's two hidden layers.
 pub const ACTOR_HIDDEN: usize = 16;
 
@@ -77,15 +176,43 @@ impl Actor {
         self.model
     }
 
-    /// One score per candidate row (higher is better).
-    pub fn scores(&self, rows: &[[f32; ACTOR_FEATURES]; MAX_CANDIDATES]) -> [f32; MAX_CANDIDATES] {
-        let input = nalgebra::SMatrix::<f32, MAX_CANDIDATES, ACTOR_FEATURES>::from_fn(|i, j| {
-            rows.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0)
-        });
-        let output = match self.model {
-            ActorModel::PMaddpg => network::ActorNetwork::predict(input),
-            ActorModel::Maddpg => network::MaddpgNetwork::predict(input),
-        };
-        core::array::from_fn(|i| output.get(i).copied().unwrap_or(f32::NEG_INFINITY))
+    /// The int8 parameters of its model.
+    pub const fn network(&self) -> &'static Network {
+        match self.model {
+            ActorModel::PMaddpg => &kernel::PMADDPG,
+            ActorModel::Maddpg => &kernel::MADDPG,
+        }
+    }
+
+    /// One score per candidate row (higher is better), in the order of
+    /// `rows`, by the runtime's kernel; the slots past the rows given (at
+    /// most [`MAX_CANDIDATES`]) are negative infinity.
+    pub fn scores(&self, rows: &[[f32; ACTOR_FEATURES]]) -> [f32; MAX_CANDIDATES] {
+        let mut out = [f32::NEG_INFINITY; MAX_CANDIDATES];
+        let network = self.network();
+        for (score, row) in out.iter_mut().zip(rows) {
+            *score = network.score(row);
+        }
+        out
+    }
+
+    /// The same scores by microflow's compiled network (the reference the
+    /// kernel is tested against; about four times its cost on the target).
+    pub fn reference_scores(&self, rows: &[[f32; ACTOR_FEATURES]]) -> [f32; MAX_CANDIDATES] {
+        let mut out = [f32::NEG_INFINITY; MAX_CANDIDATES];
+        let rows = rows.get(..MAX_CANDIDATES).unwrap_or(rows);
+        for (scores, chunk) in out.chunks_mut(ACTOR_ROWS).zip(rows.chunks(ACTOR_ROWS)) {
+            let input = nalgebra::SMatrix::<f32, ACTOR_ROWS, ACTOR_FEATURES>::from_fn(|i, j| {
+                chunk.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0)
+            });
+            let output = match self.model {
+                ActorModel::PMaddpg => network::ActorNetwork::predict(input),
+                ActorModel::Maddpg => network::MaddpgNetwork::predict(input),
+            };
+            for (score, value) in scores.iter_mut().zip(output.iter()).take(chunk.len()) {
+                *score = *value;
+            }
+        }
+        out
     }
 }

@@ -27,7 +27,9 @@ use crate::message::{
 };
 use crate::mission::Mission;
 use crate::predictor::Predictor;
+use crate::probe::{Part, Probe};
 use crate::route::Routes;
+use crate::spread::ignition_probabilities;
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruWeights};
 use crate::world::{
     Action, MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_VEHICLES, Node, NodeId, NodeState,
@@ -93,14 +95,48 @@ impl Cost {
     }
 }
 
+/// Where a vehicle's prediction comes from: the rungs of the ablation
+/// ladder, from none to the full-information reference.
+///
+/// Every rung but [`Prediction::Off`] keeps the team's belief about unseen
+/// incidents ([`crate::belief`]: candidate feature 15 and the belief's guard
+/// candidates); the rungs differ in the probability of an incident at t+1
+/// per node (candidate features 8 and 9, and T_{t+1}: the nodes above the
+/// predictor's threshold).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Prediction {
+    /// No prediction: the prediction features are zero and no guard is
+    /// offered (MADDPG). The GRU still runs, for the predicted set on the
+    /// link.
+    Off,
+    /// The belief only: the probabilities at t+1 are zero, T_{t+1} empty.
+    Belief,
+    /// The probabilities at t+1 by Eq. Pj over the vehicle's view.
+    Analytic,
+    /// The probabilities at t+1 from the GRU (P-MADDPG; deployed).
+    #[default]
+    Gru,
+    /// The probabilities at t+1 the caller gives before each step with
+    /// [`Runtime::give_prediction`]: a host-side reference, such as the
+    /// simulator's true P_j (full information, never a vehicle's view).
+    Given,
+}
+
+impl Prediction {
+    /// Whether the actor sees prediction features and guard candidates.
+    pub const fn is_on(self) -> bool {
+        !matches!(self, Self::Off)
+    }
+}
+
 /// Options of a runtime.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Options {
     /// The vehicle this runtime drives.
     pub vehicle: u8,
-    /// Use the predictor's output in the actor (P-MADDPG); without it the
-    /// prediction features are zero (MADDPG).
-    pub use_prediction: bool,
+    /// Where the prediction features come from ([`Prediction::Gru`] for
+    /// P-MADDPG, [`Prediction::Off`] for MADDPG).
+    pub prediction: Prediction,
     /// Most abstract operations a step may cost before the safe rule is used.
     pub budget: u32,
     /// Which compiled actor scores the candidates.
@@ -113,7 +149,7 @@ impl Options {
     pub fn deployed(vehicle: u8) -> Self {
         Self {
             vehicle,
-            use_prediction: true,
+            prediction: Prediction::Gru,
             budget: Cost::worst_case().total(),
             actor: ActorModel::PMaddpg,
         }
@@ -186,6 +222,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
         self.predicted.get(..self.node_count()).unwrap_or(&[])
     }
 
+    /// The vehicle's view of every node: what it perceived and was told,
+    /// as of the last step.
+    pub fn view(&self) -> &[Node] {
+        self.view.get(..self.node_count()).unwrap_or(&[])
+    }
+
     /// The mission this runtime serves.
     pub fn mission(&self) -> &Mission {
         self.mission.borrow()
@@ -197,13 +239,21 @@ impl<M: Borrow<Mission>> Runtime<M> {
 
     /// One decision.
     pub fn step(&mut self, input: &VehicleInput) -> VehicleOutput {
-        let prepared = match self.prepare(input) {
+        self.step_probed(input, &mut ())
+    }
+
+    /// [`Runtime::step`], marking the end of each part on `probe`.
+    pub fn step_probed(&mut self, input: &VehicleInput, probe: &mut impl Probe) -> VehicleOutput {
+        let prepared = match self.prepare_probed(input, probe) {
             Ok(prepared) => prepared,
-            Err(safe) => return safe,
+            Err(safe) => {
+                probe.done(Part::Safe);
+                return safe;
+            }
         };
-        let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
-        for (row, c) in rows.iter_mut().zip(prepared.candidates.iter()) {
-            *row = c.features;
+        let mut rows: Vec<[f32; ACTOR_FEATURES], MAX_CANDIDATES> = Vec::new();
+        for c in &prepared.candidates {
+            let _ = rows.push(c.features);
         }
         let scores = self.actor.scores(&rows);
         let decision = prepared
@@ -215,14 +265,16 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 _ => Some((*s, c.action)),
             })
             .map(|(_, a)| a);
-        VehicleOutput {
+        let output = VehicleOutput {
             t: input.t,
             decision,
             next: decision.and_then(|a| next_move(&prepared.routes, input, a.target)),
             reason: DecisionReason::Policy,
             predicted: prepared.predicted,
             changes: prepared.changes,
-        }
+        };
+        probe.done(Part::Actor);
+        output
     }
 
     /// The safe output of step `t` when no valid input arrived by its
@@ -251,6 +303,16 @@ impl<M: Borrow<Mission>> Runtime<M> {
     // Without a heap both outcomes are returned by value.
     #[allow(clippy::result_large_err)]
     pub fn prepare(&mut self, input: &VehicleInput) -> Result<Prepared, VehicleOutput> {
+        self.prepare_probed(input, &mut ())
+    }
+
+    /// [`Runtime::prepare`], marking the end of each part on `probe`.
+    #[allow(clippy::result_large_err)]
+    pub fn prepare_probed(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+    ) -> Result<Prepared, VehicleOutput> {
         let stale = self.last_t.is_some_and(|last| input.t <= last);
         if stale {
             return Err(self.safe(input, DecisionReason::StaleInput, Vec::new()));
@@ -274,6 +336,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             self.mission().site.spread.edge_count(),
             MAX_CANDIDATES,
         );
+        probe.done(Part::Merge);
         if cost.total() > self.options.budget {
             return Err(self.safe(input, DecisionReason::OverBudget, changes));
         }
@@ -289,9 +352,10 @@ impl<M: Borrow<Mission>> Runtime<M> {
             assets_scale,
             &mut rows,
         );
-        self.predictor
-            .step(rows.get(..n).unwrap_or(&[]), &mut self.predicted);
+        probe.done(Part::Features);
+        self.predict(rows.get(..n).unwrap_or(&[]));
         let predicted = self.predicted_set();
+        probe.done(Part::Predictor);
         if input.position.load > 0 {
             return Err(self.safe(input, DecisionReason::Delivering, changes));
         }
@@ -302,11 +366,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
             input.position.heading,
             input.position.travelled,
         );
+        probe.done(Part::Routes);
         let team = teammates(input, self.options.vehicle);
         let mut risk = [0.0f32; MAX_NODES];
-        if self.options.use_prediction {
+        if self.options.prediction.is_on() {
             self.risk(input, &team, &mut risk);
         }
+        probe.done(Part::Belief);
         let predicted_set = input
             .teammates
             .iter()
@@ -323,16 +389,55 @@ impl<M: Borrow<Mission>> Runtime<M> {
             vehicle: self.options.vehicle,
             teammates: &team,
             current: input.position.current,
-            use_prediction: self.options.use_prediction,
+            use_prediction: self.options.prediction.is_on(),
             assets_scale,
         };
         let candidates = context.candidates();
+        probe.done(Part::Candidates);
         Ok(Prepared {
             candidates,
             routes,
             predicted,
             changes,
         })
+    }
+
+    /// This step's probability of an incident at t+1 per node, from the
+    /// source of [`Options::prediction`]; `rows` are the nodes' GRU inputs.
+    /// The analytic P_j costs a pass over G' and the nodes, within the
+    /// GRU's share of the cost model.
+    fn predict(&mut self, rows: &[[f32; FEATURES]]) {
+        let n = rows.len();
+        match self.options.prediction {
+            Prediction::Off | Prediction::Gru => self.predictor.step(rows, &mut self.predicted),
+            Prediction::Belief => self.predicted.fill(0.0),
+            Prediction::Analytic => {
+                let mission = self.mission.borrow();
+                ignition_probabilities(
+                    &mission.site,
+                    self.view.get(..n).unwrap_or(&[]),
+                    &mission.incident,
+                    self.predicted.get_mut(..n).unwrap_or(&mut []),
+                );
+            }
+            Prediction::Given => {}
+        }
+    }
+
+    /// Gives the probabilities of an incident at t+1 (one per node, in
+    /// node order; missing ones are 0, values are clamped to [0, 1] and
+    /// NaN is 0) that the next step uses under [`Prediction::Given`].
+    /// Under the other sources the next step overwrites them.
+    pub fn give_prediction(&mut self, p: &[f32]) {
+        let n = self.node_count();
+        for (i, slot) in self.predicted.iter_mut().enumerate() {
+            let value = p.get(i).copied().filter(|_| i < n).unwrap_or(0.0);
+            *slot = if value.is_nan() {
+                0.0
+            } else {
+                value.clamp(0.0, 1.0)
+            };
+        }
     }
 
     /// Brings the belief about unseen incidents to this step and writes each

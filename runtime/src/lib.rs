@@ -39,6 +39,7 @@ pub mod frame;
 pub mod message;
 pub mod mission;
 pub mod predictor;
+pub mod probe;
 pub mod route;
 pub mod spread;
 pub mod weights;

@@ -449,10 +449,27 @@ impl<'s> Episode<'s> {
         }
     }
 
+    /// The true probability of an incident at t+1 per node (Eq. Pj on the
+    /// true state: the very probability the next step draws with). For a
+    /// full-information reference only.
+    pub fn true_ignition_probabilities(&self) -> Vec<f32> {
+        let mut p = vec![0.0f32; self.nodes.len()];
+        runtime::spread::ignition_probabilities(
+            &self.scenario.site,
+            &self.nodes,
+            &self.scenario.incident,
+            &mut p,
+        );
+        p
+    }
+
     /// Runs one step with the decisions of `policy`.
     pub fn step(&mut self, policy: &mut dyn crate::policy::Policy) {
         self.perceive();
         let mut actions: Vec<Option<Action>> = self.vehicles.iter().map(|v| v.action).collect();
+        if policy.true_prediction() {
+            policy.give_true_prediction(&self.true_ignition_probabilities());
+        }
         let truth = policy.full_information();
         if truth {
             policy.decide(&self.full_information(), &mut actions);

@@ -9,7 +9,6 @@
 
 use std::ops::Range;
 
-use runtime::spread::ignition_probabilities;
 use runtime::world::NodeState;
 use serde::Serialize;
 
@@ -126,7 +125,6 @@ pub fn collect(
 ) -> PredictionSamples {
     let mut out = PredictionSamples::default();
     let n = scenario.site.node_count();
-    let mut truth = vec![0.0f32; n];
     for seed in seeds {
         policy.reset(seed);
         let mut episode = Episode::new(scenario, agents, incidents, seed, false);
@@ -136,12 +134,7 @@ pub fn collect(
             let mut actions: Vec<_> = observation.vehicles.iter().map(|v| v.action).collect();
             policy.decide(&observation, &mut actions);
             let from_view = observation.ignition_probabilities();
-            ignition_probabilities(
-                &scenario.site,
-                episode.nodes(),
-                &scenario.incident,
-                &mut truth,
-            );
+            let truth = episode.true_ignition_probabilities();
             let before: Vec<NodeState> = episode.nodes().iter().map(|node| node.state).collect();
             let gru: Vec<f32> = policy.predicted(0).map(<[f32]>::to_vec).unwrap_or_default();
             episode.apply(&actions);

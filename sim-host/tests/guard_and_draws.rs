@@ -145,3 +145,62 @@ fn only_predicting_policies_guard() {
     let (steps, _) = guards("assignment-guard");
     assert!(steps > 0, "assignment-guard never guards");
 }
+
+/// A policy that asks for the true P_j and records what it is given.
+struct TrueP {
+    asks: bool,
+    given: Vec<Vec<f32>>,
+}
+
+impl sim_host::policy::Policy for TrueP {
+    fn name(&self) -> &'static str {
+        "true-p"
+    }
+
+    fn true_prediction(&self) -> bool {
+        self.asks
+    }
+
+    fn give_true_prediction(&mut self, p: &[f32]) {
+        self.given.push(p.to_vec());
+    }
+
+    fn decide(&mut self, _: &sim_host::episode::Observation<'_>, _: &mut [Option<Action>]) {}
+}
+
+/// A policy that asks for the true P_j gets, before each decision, Eq. Pj on
+/// the true state of that step (unseen incidents included); one that does
+/// not ask never gets it.
+#[test]
+fn the_true_prediction_reaches_only_the_policy_that_asks() {
+    let scenario = resolve("factory").unwrap();
+    let mut episode = Episode::new(&scenario, 3, 6, 7, false);
+    let mut asks = TrueP {
+        asks: true,
+        given: Vec::new(),
+    };
+    let mut expected = Vec::new();
+    while episode.t() < 40 {
+        let mut p = vec![0.0f32; scenario.site.node_count()];
+        runtime::spread::ignition_probabilities(
+            &scenario.site,
+            episode.nodes(),
+            &scenario.incident,
+            &mut p,
+        );
+        expected.push(p);
+        episode.step(&mut asks);
+    }
+    assert_eq!(asks.given, expected);
+    assert!(expected.iter().flatten().any(|p| *p > 0.0));
+
+    let mut quiet = TrueP {
+        asks: false,
+        given: Vec::new(),
+    };
+    let mut episode = Episode::new(&scenario, 3, 6, 7, false);
+    while episode.t() < 40 {
+        episode.step(&mut quiet);
+    }
+    assert!(quiet.given.is_empty());
+}

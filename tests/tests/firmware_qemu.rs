@@ -19,11 +19,24 @@ use sim_host::record::{Recorded, record, worst_case};
 /// node on incident, a full candidate list). Measured as SysTick ticks under
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_300_000;
-/// Flash: vector table, code, constants and initialized data.
-const FLASH_BUDGET: u64 = 92 * 1024;
-/// RAM: static data plus the stack's high-water mark (boot or steps).
-const RAM_BUDGET: u64 = 132 * 1024;
+/// Every budget here is the measured figure plus at most 10%, so that a
+/// slowdown or growth fails the test (measured: 1,891,595).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_080_000;
+/// Mean instructions per decision of each site's recorded episode (seed 0,
+/// every vehicle), at most: measured storage 846,056 (vehicle 0; the
+/// others less), factory 192,474, airport 142,476, plus at most 10%. They
+/// follow the shipped actors' decisions, so a new actor may move them.
+const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
+    ("storage", 930_000),
+    ("factory", 211_000),
+    ("airport", 156_000),
+];
+/// Flash: vector table, code, constants and initialized data (measured
+/// 82,964 bytes).
+const FLASH_BUDGET: u64 = 91_000;
+/// RAM: static data plus the stack's high-water mark, boot or steps
+/// (measured 120,800 bytes).
+const RAM_BUDGET: u64 = 132_000;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -71,6 +84,8 @@ struct Run {
     ticks_per_million: u64,
     boot_stack: u64,
     step_stack: u64,
+    /// Mean ticks per decision in each part of the step, in step order.
+    parts: Vec<(String, u64)>,
 }
 
 /// Runs the firmware in QEMU on `dir`'s mission and `inputs` for
@@ -151,6 +166,13 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
             Some(&"ticks-per-million-instructions") => {
                 report.ticks_per_million = number("ticks-per-million-instructions").unwrap();
             }
+            Some(&"ticks-per-part") => {
+                if let [_, name, ticks] = words[..] {
+                    report
+                        .parts
+                        .push((name.to_string(), ticks.parse().unwrap()));
+                }
+            }
             Some(&"stack-high-water") => {
                 report.boot_stack = number("boot").unwrap();
                 report.step_stack = number("steps").unwrap();
@@ -167,6 +189,26 @@ impl Run {
     fn instructions(&self, ticks: u32) -> u64 {
         assert!(self.ticks_per_million > 0, "no calibration line: {self:?}");
         u64::from(ticks) * 1_000_000 / self.ticks_per_million
+    }
+
+    /// The mean instructions per decision of each part, checked to account
+    /// for the decision: the parts' sum is the mean decision, but for the
+    /// last clock read and the rounding of the means.
+    fn parts(&self) -> String {
+        let names: Vec<&str> = runtime::probe::Part::ALL.iter().map(|p| p.name()).collect();
+        let got: Vec<&str> = self.parts.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(got, names, "the firmware's parts: {self:?}");
+        let sum: u64 = self.parts.iter().map(|(_, t)| t).sum();
+        let mean = u64::from(self.mean_ticks);
+        assert!(
+            sum <= mean && sum + mean / 50 + 50 >= mean,
+            "the parts ({sum} ticks) do not account for the decision ({mean}): {self:?}"
+        );
+        self.parts
+            .iter()
+            .map(|(name, ticks)| format!("{name} {}", self.instructions(*ticks as u32)))
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -195,10 +237,20 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
                 outputs == vehicle.outputs,
                 "{site} vehicle {v}: the firmware's output frames differ from the host's"
             );
+            let mean = report.instructions(report.mean_ticks);
             eprintln!(
-                "{site} vehicle {v}: {frames} decisions identical; instructions per decision mean {} max {}",
-                report.instructions(report.mean_ticks),
-                report.instructions(report.max_ticks)
+                "{site} vehicle {v}: {frames} decisions identical; instructions per decision mean {mean} max {}; mean by part: {}",
+                report.instructions(report.max_ticks),
+                report.parts()
+            );
+            let budget = TYPICAL_BUDGET_INSTRUCTIONS
+                .iter()
+                .find(|(s, _)| *s == site)
+                .map(|(_, b)| *b)
+                .unwrap();
+            assert!(
+                mean <= budget,
+                "{site} vehicle {v}: {mean} instructions per decision on average, over the budget of {budget}"
             );
         }
         let _ = std::fs::remove_dir_all(&dir);
@@ -220,8 +272,9 @@ fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
     );
     let worst = report.instructions(report.max_ticks);
     eprintln!(
-        "worst case at 224 nodes: {worst} instructions per decision at most ({} ticks; budget {DECISION_BUDGET_INSTRUCTIONS})",
-        report.max_ticks
+        "worst case at 224 nodes: {worst} instructions per decision at most ({} ticks; budget {DECISION_BUDGET_INSTRUCTIONS}); mean by part: {}",
+        report.max_ticks,
+        report.parts()
     );
     assert!(
         worst <= DECISION_BUDGET_INSTRUCTIONS,

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use runtime::candidates::{GUARD_RISK, MAX_GUARDS};
-use runtime::decision::{Cost, Options, Runtime};
+use runtime::decision::{Cost, Options, Prediction, Runtime};
 use runtime::message::{DecisionReason, VehicleInput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -174,9 +174,9 @@ fn guard_candidates_appear_only_with_a_prediction() {
     for node in &normal {
         input.teammates[0].predicted.insert(*node);
     }
-    let guards = |use_prediction: bool| {
+    let guards = |prediction: Prediction| {
         let options = Options {
-            use_prediction,
+            prediction,
             ..options(Cost::worst_case().total())
         };
         let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
@@ -204,7 +204,7 @@ fn guard_candidates_appear_only_with_a_prediction() {
             })
             .collect::<Vec<_>>()
     };
-    let with = guards(true);
+    let with = guards(Prediction::Gru);
     assert!(!with.is_empty(), "no guard candidate with a prediction");
     for (in_predicted_set, at_risk, kind) in &with {
         assert!(
@@ -219,7 +219,7 @@ fn guard_candidates_appear_only_with_a_prediction() {
         "{from_belief} guards from the belief"
     );
     assert!(
-        guards(false).is_empty(),
+        guards(Prediction::Off).is_empty(),
         "guard candidates without prediction"
     );
 }
@@ -360,9 +360,9 @@ fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
     let scenario = resolve("airport").unwrap();
     let (plan, inputs) = inputs(&scenario, 1);
     let prior = f32::from(plan.initial_incidents) / plan.incident_sites.len() as f32;
-    let offered = |use_prediction: bool| {
+    let offered = |prediction: Prediction| {
         let options = Options {
-            use_prediction,
+            prediction,
             ..options(Cost::worst_case().total())
         };
         let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
@@ -376,7 +376,7 @@ fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
             .map(|c| (c.action.target, c.features[15].powi(2)))
             .collect::<Vec<_>>()
     };
-    let guards = offered(true);
+    let guards = offered(Prediction::Gru);
     let unseen_sites: Vec<_> = guards
         .iter()
         .filter(|(node, _)| plan.incident_sites.contains(*node))
@@ -392,5 +392,102 @@ fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
             node.0
         );
     }
-    assert!(offered(false).is_empty());
+    assert!(offered(Prediction::Off).is_empty());
+}
+
+/// A runtime of `plan` with the prediction from `prediction`, stepped
+/// through all but the last of `inputs`.
+fn stepped(
+    plan: &Arc<Mission>,
+    inputs: &[VehicleInput],
+    prediction: Prediction,
+) -> Runtime<Arc<Mission>> {
+    let options = Options {
+        prediction,
+        ..options(Cost::worst_case().total())
+    };
+    let mut rt = Runtime::new(Arc::clone(plan), GruWeights::embedded().unwrap(), options);
+    for input in &inputs[..inputs.len() - 1] {
+        rt.step(input);
+    }
+    rt
+}
+
+/// The analytic rung's probabilities are Eq. Pj over the vehicle's own
+/// view, and differ from the GRU's.
+#[test]
+fn the_analytic_prediction_is_eq_pj_over_the_view() {
+    let scenario = resolve("factory").unwrap();
+    let (plan, inputs) = inputs(&scenario, 80);
+    let mut analytic = stepped(&plan, &inputs, Prediction::Analytic);
+    let mut gru = stepped(&plan, &inputs, Prediction::Gru);
+    let last = &inputs[inputs.len() - 1];
+    assert!(analytic.prepare(last).is_ok() && gru.prepare(last).is_ok());
+    let mut expected = vec![0.0f32; plan.site.node_count()];
+    runtime::spread::ignition_probabilities(
+        &plan.site,
+        analytic.view(),
+        &plan.incident,
+        &mut expected,
+    );
+    assert!(
+        expected.iter().any(|p| *p > 0.0),
+        "no known incident spreads by step 80"
+    );
+    assert_eq!(analytic.predicted(), &expected[..]);
+    assert_ne!(analytic.predicted(), gru.predicted());
+}
+
+/// The given rung uses exactly what the host gives (clamped to [0, 1], NaN
+/// as 0), in T_{t+1} and in candidate feature 8; the belief rung has no
+/// probabilities at t+1 but keeps the belief's guards.
+#[test]
+fn given_and_belief_predictions_feed_the_candidates_as_documented() {
+    let scenario = resolve("airport").unwrap();
+    let (plan, inputs) = inputs(&scenario, 1);
+    let n = plan.site.node_count();
+    let mut given = stepped(&plan, &inputs, Prediction::Given);
+    let normal: Vec<usize> = (0..n)
+        .filter(|&i| given.view()[i].state == runtime::world::NodeState::Normal)
+        .take(3)
+        .collect();
+    let mut p = vec![0.0f32; n];
+    p[normal[0]] = 2.0;
+    p[normal[1]] = f32::NAN;
+    p[normal[2]] = -1.0;
+    given.give_prediction(&p);
+    let Ok(prepared) = given.prepare(&inputs[0]) else {
+        panic!("the input is valid")
+    };
+    assert_eq!(given.predicted()[normal[0]], 1.0);
+    assert_eq!(given.predicted()[normal[1]], 0.0);
+    assert_eq!(given.predicted()[normal[2]], 0.0);
+    let target = NodeId(normal[0] as u16);
+    assert!(prepared.predicted.contains(target));
+    assert_eq!(prepared.predicted.len(), 1);
+    if let Some(c) = prepared
+        .candidates
+        .iter()
+        .find(|c| c.action.target == target)
+    {
+        assert_eq!(c.features[8], 1.0);
+    }
+
+    let mut belief = stepped(&plan, &inputs, Prediction::Belief);
+    let Ok(prepared) = belief.prepare(&inputs[0]) else {
+        panic!("the input is valid")
+    };
+    assert!(belief.predicted().iter().all(|p| *p == 0.0));
+    assert_eq!(prepared.predicted.len(), 0);
+    let guards: Vec<_> = prepared
+        .candidates
+        .iter()
+        .filter(|c| c.action.kind == ActionKind::Guard)
+        .collect();
+    assert!(!guards.is_empty(), "the belief's guards are gone");
+    assert!(
+        guards
+            .iter()
+            .all(|c| c.features[8] == 0.0 && c.features[9] == 0.0)
+    );
 }

@@ -33,11 +33,7 @@ pub struct TrainArgs {
 
 /// The algorithm of a command-line name.
 pub fn algo(name: &str) -> Result<Algo, String> {
-    match name {
-        "maddpg" => Ok(Algo::Maddpg),
-        "p-maddpg" => Ok(Algo::PMaddpg),
-        other => Err(format!("unknown algorithm `{other}` (maddpg, p-maddpg)")),
-    }
+    Algo::of(name)
 }
 
 /// The runtime's embedded predictor weights.
@@ -231,7 +227,7 @@ pub fn run_export(
         agents: float.agents,
         incidents: float.incidents,
         weights: &weights,
-        use_prediction: float.algo.uses_prediction(),
+        prediction: float.algo.prediction(),
         teacher: None,
     };
     let states = |first: u64| -> Vec<Vec<crate::team::Row>> {
@@ -256,7 +252,7 @@ pub fn run_export(
     let quantized = tflite::quantize_with_output(
         &actor,
         &calibration,
-        runtime::candidates::MAX_CANDIDATES,
+        runtime::actor::ACTOR_ROWS,
         Some(range),
     );
     let held_out = states(crate::seeds::INT8_AGREEMENT);
@@ -394,11 +390,8 @@ pub fn run_eval(
     let weights = predictor()?;
     let mut policies = Vec::new();
     for (algo, dir) in runs {
-        let (names, int8) = match algo {
-            Algo::Maddpg => ("maddpg", "maddpg-int8"),
-            Algo::PMaddpg => ("p-maddpg", "p-maddpg-int8"),
-        };
-        let (float, scorers) = run_policies(dir, names, int8)?;
+        let (name, int8) = algo.table_names();
+        let (float, scorers) = run_policies(dir, name, int8)?;
         if float.algo != *algo {
             return Err(format!(
                 "{} holds a {} actor, not {}",
@@ -408,7 +401,7 @@ pub fn run_eval(
             ));
         }
         for (name, scorer) in scorers {
-            policies.push((name, scorer, algo.uses_prediction(), float.clone()));
+            policies.push((name, scorer, algo.prediction(), float.clone()));
         }
     }
     let mut out = String::new();
@@ -438,13 +431,13 @@ pub fn run_eval(
             summaries.push(summary(name, &metrics));
             episodes.push((name, metrics));
         }
-        for (name, scorer, use_prediction, _) in &policies {
+        for (name, scorer, prediction, _) in &policies {
             let make = || -> Box<dyn sim_host::policy::Policy> {
                 Box::new(ActorPolicy::new(
                     name,
                     scorer.clone(),
                     weights.clone(),
-                    *use_prediction,
+                    *prediction,
                 ))
             };
             let metrics = run_seeds_of(
@@ -499,17 +492,16 @@ pub fn run_eval(
 }
 
 /// The trained policies' paired differences: each int8 actor against
-/// `assignment`, and P-MADDPG against MADDPG (int8 both).
+/// `assignment`, and every P-MADDPG rung against MADDPG (int8 both).
 fn paired_summaries(
     episodes: &[(&str, Vec<EpisodeMetrics>)],
     summary: &dyn Fn(&str, &[EpisodeMetrics]) -> Summary,
 ) -> Vec<Summary> {
     let find = |name: &str| episodes.iter().find(|(n, _)| *n == name).map(|(_, m)| m);
-    let mut pairs = vec![
-        ("maddpg-int8", "assignment"),
-        ("p-maddpg-int8", "assignment"),
-        ("p-maddpg-int8", "maddpg-int8"),
-    ];
+    let int8 = || Algo::ALL.into_iter().map(|a| a.table_names().1);
+    let maddpg = Algo::Maddpg.table_names().1;
+    let mut pairs: Vec<(&str, &str)> = int8().map(|name| (name, "assignment")).collect();
+    pairs.extend(int8().filter(|n| *n != maddpg).map(|name| (name, maddpg)));
     pairs.retain(|(a, b)| find(a).is_some() && find(b).is_some());
     pairs
         .into_iter()

@@ -117,7 +117,7 @@ pub fn choose_teacher(
     let candidates: Vec<Teacher> = match (settings.teacher, settings.algo) {
         (Some(t), _) => vec![t],
         (None, Algo::Maddpg) => vec![Teacher::of("assignment")?],
-        (None, Algo::PMaddpg) => Teacher::ALL.to_vec(),
+        (None, _) => Teacher::ALL.to_vec(),
     };
     if settings.algo == Algo::Maddpg && candidates.iter().any(|t| t.name != "assignment") {
         return Err("MADDPG has no guard candidates: its teacher is assignment".to_string());
@@ -148,7 +148,7 @@ fn env<'a>(
         agents: team.0,
         incidents: team.1,
         weights,
-        use_prediction: algo.uses_prediction(),
+        prediction: algo.prediction(),
         teacher,
     }
 }

@@ -374,11 +374,7 @@ pub fn run(
         .flat_map(|(rows, _)| rows.iter().cloned())
         .step_by(7)
         .collect();
-    let quantized = tflite::quantize(
-        &mlp.layers,
-        &calibration,
-        runtime::candidates::MAX_CANDIDATES,
-    );
+    let quantized = tflite::quantize(&mlp.layers, &calibration, runtime::actor::ACTOR_ROWS);
     let description = format!(
         "edei-actor kind=imitation seed={} episodes={} wall_seconds={} commit={} note=imitation of the assignment baseline (trainer imitate)",
         settings.seed,

@@ -9,7 +9,8 @@
 //! * [`marl`]: MADDPG and P-MADDPG training of the actor;
 //! * [`tensors`]: vectors to burn tensors and back;
 //! * [`team`]: the vehicles' runtimes with the actor replaced by a chooser;
-//! * [`tflite`]: the TensorFlow Lite writer the actor reaches the runtime by.
+//! * [`tflite`]: the TensorFlow Lite reader and writer the actor reaches the
+//!   runtime by (the `tflite-mlp` crate).
 
 pub mod commands;
 pub mod dagger;
@@ -20,7 +21,7 @@ pub mod predictor;
 pub mod seeds;
 pub mod team;
 pub mod tensors;
-pub mod tflite;
+pub use tflite_mlp as tflite;
 
 /// Writes `bytes` to `path` through a temporary file beside it, synced to
 /// disk before a rename: a reader, or a run killed at any moment, never

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use trainer::marl::rollout::Teacher;
 use trainer::marl::train::{Algo, Config};
+
 use trainer::{commands, imitate};
 
 #[derive(Parser)]
@@ -56,8 +57,9 @@ enum Command {
     /// checkpoint.bin (resumable), actor.float, actor.tflite (int8) and the
     /// curve (curve.csv, curve.svg) into the run directory.
     Train {
-        /// maddpg or p-maddpg.
-        #[arg(long, value_parser = ["maddpg", "p-maddpg"])]
+        /// maddpg or p-maddpg; the ablation ladder's rungs: p-maddpg-belief,
+        /// p-maddpg-analytic, p-maddpg-true (full information).
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(Algo::ALL.map(Algo::name)))]
         algo: String,
         /// A built-in site (storage, factory, airport) or a scenario file.
         #[arg(long)]
@@ -126,8 +128,9 @@ enum Command {
     /// assignment) and the iteration are chosen on validation seeds. Writes
     /// actor.float and actor.tflite into the run directory.
     WarmStart {
-        /// maddpg or p-maddpg.
-        #[arg(long, value_parser = ["maddpg", "p-maddpg"])]
+        /// maddpg or p-maddpg; the ablation ladder's rungs: p-maddpg-belief,
+        /// p-maddpg-analytic, p-maddpg-true (full information).
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(Algo::ALL.map(Algo::name)))]
         algo: String,
         /// A built-in site (storage, factory, airport) or a scenario file.
         #[arg(long)]
@@ -176,6 +179,10 @@ enum Command {
         /// A run directory of P-MADDPG.
         #[arg(long)]
         p_maddpg: Option<PathBuf>,
+        /// A run directory of any algorithm, read from its actor.float
+        /// (repeat it: the ablation ladder's rungs).
+        #[arg(long)]
+        run: Vec<PathBuf>,
         /// Seeds 0..N.
         #[arg(long, default_value_t = 50)]
         seeds: u64,
@@ -340,6 +347,7 @@ fn main() -> ExitCode {
             teams,
             maddpg,
             p_maddpg,
+            run,
             seeds,
             markdown,
         } => {
@@ -354,7 +362,14 @@ fn main() -> ExitCode {
             if let Some(dir) = p_maddpg {
                 runs.push((Algo::PMaddpg, dir));
             }
-            let result = commands::teams(&teams)
+            let result = run
+                .into_iter()
+                .try_for_each(|dir| {
+                    let float = trainer::marl::files::FloatActor::load(&dir.join("actor.float"))?;
+                    runs.push((float.algo, dir));
+                    Ok(())
+                })
+                .and_then(|()| commands::teams(&teams))
                 .and_then(|teams| commands::run_eval(&site, &teams, &runs, seeds, markdown))
                 .map(|table| print!("{table}"));
             finish(result)

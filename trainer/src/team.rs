@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use runtime::candidates::ACTOR_FEATURES;
-use runtime::decision::{Options, Runtime};
+use runtime::decision::{Options, Prediction, Runtime};
 use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -44,7 +44,11 @@ pub struct Team {
 
 impl Team {
     /// Runtimes for every vehicle of the episode `observation` belongs to.
-    pub fn new(observation: &Observation<'_>, weights: &GruWeights, use_prediction: bool) -> Self {
+    pub fn new(
+        observation: &Observation<'_>,
+        weights: &GruWeights,
+        prediction: Prediction,
+    ) -> Self {
         let plan = Arc::new(mission(
             observation.scenario,
             observation.assignments,
@@ -54,7 +58,7 @@ impl Team {
         let runtimes = (0..agents)
             .map(|v| {
                 let options = Options {
-                    use_prediction,
+                    prediction,
                     ..Options::deployed(v as u8)
                 };
                 Runtime::new(Arc::clone(&plan), weights.clone(), options)
@@ -63,6 +67,15 @@ impl Team {
         Self {
             runtimes,
             last: vec![None; agents],
+        }
+    }
+
+    /// Gives every vehicle this step's probabilities of an incident at t+1
+    /// (used under [`Prediction::Given`]: the true P_j of the ladder's
+    /// full-information rung). Call before [`Team::decide`].
+    pub fn give_prediction(&mut self, p: &[f32]) {
+        for runtime in &mut self.runtimes {
+            runtime.give_prediction(p);
         }
     }
 

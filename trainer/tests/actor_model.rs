@@ -5,7 +5,8 @@
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::actor::{
-    ACTOR_MODEL, ACTOR_PROVENANCE, Actor, ActorModel, MADDPG_ACTOR_MODEL, MADDPG_ACTOR_PROVENANCE,
+    ACTOR_MODEL, ACTOR_PROVENANCE, ACTOR_ROWS, Actor, ActorModel, MADDPG_ACTOR_MODEL,
+    MADDPG_ACTOR_PROVENANCE,
 };
 use runtime::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
 use trainer::marl::files::FloatActor;
@@ -23,7 +24,7 @@ fn the_embedded_models_are_described_and_shaped_for_the_runtime() {
 
 fn embedded_model(bytes: &[u8], provenance: &str) {
     let model = tflite::read(bytes).unwrap();
-    assert_eq!(model.batch, MAX_CANDIDATES);
+    assert_eq!(model.batch, ACTOR_ROWS);
     assert_eq!(model.layers[0].inputs, ACTOR_FEATURES);
     assert_eq!(model.layers.last().unwrap().outputs, 1);
     let description = tflite::description(bytes).unwrap();
@@ -149,7 +150,7 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
             agents: float.agents,
             incidents: float.incidents,
             weights: &weights,
-            use_prediction: float.algo.uses_prediction(),
+            prediction: float.algo.prediction(),
             teacher: None,
         };
         let rollout = env.rollout(
@@ -159,9 +160,7 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
             trainer::seeds::INT8_AGREEMENT + 100 + e,
         );
         for choice in &rollout.decisions {
-            let mut rows = [[0.0f32; ACTOR_FEATURES]; MAX_CANDIDATES];
-            rows[..choice.rows.len()].copy_from_slice(&choice.rows);
-            let compiled = actor.scores(&rows);
+            let compiled = actor.scores(&choice.rows);
             let int8 = trainer::team::best(&compiled[..choice.rows.len()]);
             agree += usize::from(int8 == choice.chosen);
             total += 1;

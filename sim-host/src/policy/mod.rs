@@ -34,9 +34,24 @@ pub trait Policy: Send {
 
     /// Whether the policy is a full-information reference: it is then given
     /// the true state instead of the team's view. Such a policy is labelled
-    /// as such wherever it appears and never trains anything.
+    /// as such wherever it appears and never trains a team-view policy.
     fn full_information(&self) -> bool {
         false
+    }
+
+    /// Whether the policy is given, beside the team's view, the true
+    /// probability of an incident at t+1 per node (the ablation ladder's
+    /// top rung). That makes it a full-information reference too, labelled
+    /// as one.
+    fn true_prediction(&self) -> bool {
+        false
+    }
+
+    /// Before each [`Policy::decide`] of a policy with
+    /// [`Policy::true_prediction`]: the true probability of an incident at
+    /// t+1 per node, in node order.
+    fn give_true_prediction(&mut self, p: &[f32]) {
+        let _ = p;
     }
 
     /// Sets the decisions for this step.

@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use runtime::actor::ActorModel;
-use runtime::decision::{Options, Runtime};
+use runtime::decision::{Options, Prediction, Runtime};
 use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode, encode_cobs};
 use runtime::message::{
     AssignmentSet, NodeReport, NodeSet, Position, TeammateReport, VehicleInput, VehicleOutput,
@@ -131,7 +131,11 @@ impl RuntimePolicy {
         self.vehicles = (0..observation.agents())
             .map(|v| {
                 let options = Options {
-                    use_prediction: self.use_prediction,
+                    prediction: if self.use_prediction {
+                        Prediction::Gru
+                    } else {
+                        Prediction::Off
+                    },
                     actor: self.actor,
                     ..Options::deployed(v as u8)
                 };

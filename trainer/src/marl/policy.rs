@@ -2,6 +2,7 @@
 //! vehicle's step and the actor (float, or int8 as the runtime computes it)
 //! picks the candidate with the best score.
 
+use runtime::decision::Prediction;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
 use sim_host::episode::Observation;
@@ -44,7 +45,8 @@ pub struct ActorPolicy {
     name: &'static str,
     scorer: Scorer,
     weights: GruWeights,
-    use_prediction: bool,
+    prediction: Prediction,
+    truth: Vec<f32>,
     team: Option<Team>,
 }
 
@@ -54,13 +56,14 @@ impl ActorPolicy {
         name: &'static str,
         scorer: Scorer,
         weights: GruWeights,
-        use_prediction: bool,
+        prediction: Prediction,
     ) -> Self {
         Self {
             name,
             scorer,
             weights,
-            use_prediction,
+            prediction,
+            truth: Vec::new(),
             team: None,
         }
     }
@@ -75,11 +78,23 @@ impl Policy for ActorPolicy {
         self.team = None;
     }
 
+    fn true_prediction(&self) -> bool {
+        self.prediction == Prediction::Given
+    }
+
+    fn give_true_prediction(&mut self, p: &[f32]) {
+        self.truth.clear();
+        self.truth.extend_from_slice(p);
+    }
+
     fn decide(&mut self, observation: &Observation<'_>, actions: &mut [Option<Action>]) {
-        let (weights, use_prediction) = (&self.weights, self.use_prediction);
+        let (weights, prediction) = (&self.weights, self.prediction);
         let team = self
             .team
-            .get_or_insert_with(|| Team::new(observation, weights, use_prediction));
+            .get_or_insert_with(|| Team::new(observation, weights, prediction));
+        if prediction == Prediction::Given {
+            team.give_prediction(&self.truth);
+        }
         let scorer = &self.scorer;
         team.decide(observation, actions, &mut |_, rows, _| {
             best(&scorer.scores(rows))

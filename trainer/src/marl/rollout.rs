@@ -3,6 +3,7 @@
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
+use runtime::decision::Prediction;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
 use sim_host::Episode;
@@ -182,8 +183,8 @@ pub struct Env<'a> {
     pub incidents: usize,
     /// The vehicles' GRU weights.
     pub weights: &'a GruWeights,
-    /// P-MADDPG (true) or MADDPG.
-    pub use_prediction: bool,
+    /// Where the vehicles' prediction comes from (MADDPG: off).
+    pub prediction: Prediction,
     /// The teacher asked in every state.
     pub teacher: Option<Teacher>,
 }
@@ -283,7 +284,7 @@ fn rollout(
         agents,
         incidents,
         weights,
-        use_prediction,
+        prediction,
         teacher,
     } = *env;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_e8b1_0e00_0000);
@@ -304,7 +305,10 @@ fn rollout(
             advice
         });
         let mut labels: Vec<Option<usize>> = vec![None; agents];
-        let team = team.get_or_insert_with(|| Team::new(&observation, weights, use_prediction));
+        let team = team.get_or_insert_with(|| Team::new(&observation, weights, prediction));
+        if prediction == Prediction::Given {
+            team.give_prediction(&episode.true_ignition_probabilities());
+        }
         let mut choose = |v: usize, rows: &[Row], targets: &[Action]| -> usize {
             let label = advice
                 .as_ref()

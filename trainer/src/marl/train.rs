@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 use runtime::candidates::ACTOR_FEATURES;
+use runtime::decision::Prediction;
 use runtime::weights::GruWeights;
 use serde::{Deserialize, Serialize};
 use sim_host::scenario::Scenario;
@@ -39,27 +40,85 @@ pub fn site_gamma(steps: u16) -> f32 {
     (1.0 - 5.0 / f32::from(steps.max(1))).clamp(0.9, 0.999)
 }
 
-/// MADDPG, or P-MADDPG with the predictor's T_{t+1} in every observation.
+/// MADDPG, or P-MADDPG with the predictor's T_{t+1} in every observation;
+/// the `PMaddpg*` variants past the GRU are the rungs of the ablation
+/// ladder (each its own warm start and run). New variants go at the end:
+/// run files store the variant's index.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Algo {
-    /// Prediction features zero.
+    /// Prediction features zero (the ladder's bottom rung).
     Maddpg,
     /// Prediction features from the runtime's GRU (Algorithm 3).
     PMaddpg,
+    /// P-MADDPG with the team's belief only: no probability at t+1.
+    PMaddpgBelief,
+    /// P-MADDPG with the analytic P_j of the vehicle's view instead of the GRU.
+    PMaddpgAnalytic,
+    /// P-MADDPG with the true P_j (full information: a reference, labelled).
+    PMaddpgTrue,
 }
 
 impl Algo {
+    /// Every algorithm, in ladder order: none, belief, analytic, GRU, true.
+    pub const ALL: [Algo; 5] = [
+        Algo::Maddpg,
+        Algo::PMaddpgBelief,
+        Algo::PMaddpgAnalytic,
+        Algo::PMaddpg,
+        Algo::PMaddpgTrue,
+    ];
+
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {
             Algo::Maddpg => "maddpg",
             Algo::PMaddpg => "p-maddpg",
+            Algo::PMaddpgBelief => "p-maddpg-belief",
+            Algo::PMaddpgAnalytic => "p-maddpg-analytic",
+            Algo::PMaddpgTrue => "p-maddpg-true",
+        }
+    }
+
+    /// The names of its float and int8 actors in tables; the true-P_j
+    /// rung is marked as a full-information reference.
+    pub fn table_names(self) -> (&'static str, &'static str) {
+        match self {
+            Algo::Maddpg => ("maddpg", "maddpg-int8"),
+            Algo::PMaddpg => ("p-maddpg", "p-maddpg-int8"),
+            Algo::PMaddpgBelief => ("p-maddpg-belief", "p-maddpg-belief-int8"),
+            Algo::PMaddpgAnalytic => ("p-maddpg-analytic", "p-maddpg-analytic-int8"),
+            Algo::PMaddpgTrue => (
+                "p-maddpg-true (full information)",
+                "p-maddpg-true-int8 (full information)",
+            ),
+        }
+    }
+
+    /// The algorithm of a command-line name.
+    pub fn of(name: &str) -> Result<Algo, String> {
+        Self::ALL
+            .into_iter()
+            .find(|a| a.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<_> = Self::ALL.iter().map(|a| a.name()).collect();
+                format!("unknown algorithm `{name}` ({})", names.join(", "))
+            })
+    }
+
+    /// Where the runtime's prediction comes from.
+    pub fn prediction(self) -> Prediction {
+        match self {
+            Algo::Maddpg => Prediction::Off,
+            Algo::PMaddpg => Prediction::Gru,
+            Algo::PMaddpgBelief => Prediction::Belief,
+            Algo::PMaddpgAnalytic => Prediction::Analytic,
+            Algo::PMaddpgTrue => Prediction::Given,
         }
     }
 
     /// Whether the actor sees the prediction features.
     pub fn uses_prediction(self) -> bool {
-        self == Algo::PMaddpg
+        self.prediction().is_on()
     }
 }
 
@@ -321,7 +380,7 @@ pub fn train(
         agents: config.agents,
         incidents: config.incidents,
         weights,
-        use_prediction: config.algo.uses_prediction(),
+        prediction: config.algo.prediction(),
         teacher: config.teacher,
     };
     let actor = config
@@ -610,4 +669,31 @@ pub fn curve_csv(curve: &[CurvePoint]) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every algorithm is found by its name, and the ladder's rungs differ
+    /// in their prediction source only.
+    #[test]
+    fn algorithms_round_trip_by_name_and_each_has_its_own_prediction() {
+        for algo in Algo::ALL {
+            assert_eq!(Algo::of(algo.name()), Ok(algo));
+        }
+        let sources: std::collections::HashSet<_> = Algo::ALL
+            .iter()
+            .map(|a| format!("{:?}", a.prediction()))
+            .collect();
+        assert_eq!(sources.len(), Algo::ALL.len());
+        assert!(!Algo::Maddpg.uses_prediction());
+        assert!(Algo::of("ppo").unwrap_err().contains("p-maddpg-true"));
+        assert!(
+            Algo::PMaddpgTrue
+                .table_names()
+                .1
+                .contains("full information")
+        );
+    }
 }

@@ -531,11 +531,15 @@ pub fn read(bytes: &[u8]) -> Result<QuantizedMlp, ShapeError> {
             .map(|c| i32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
         let (output_scale, output_zero) = quant(o)?;
+        let (weight_scale, weight_zero) = quant(w)?;
+        if weight_zero != 0 {
+            return Err(bad("weights with a zero point other than 0"));
+        }
         layers.push(QuantizedDense {
             inputs: inputs as usize,
             outputs: outputs as usize,
             weights: data(w).iter().map(|b| *b as i8).collect(),
-            weight_scale: quant(w)?.0,
+            weight_scale,
             bias,
             output_scale,
             output_zero_point: output_zero as i8,
