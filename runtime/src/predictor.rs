@@ -82,11 +82,25 @@ fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
 }
 
 /// The predictor: weights, one hidden state per node, and the gate tables.
+///
+/// A node's update is a function of its quantized input and hidden state
+/// alone, so a node whose last update left its hidden state unchanged (a
+/// fixed point) and whose quantized input is the same again gets the same
+/// result: the predictor keeps each node's last quantized input and
+/// probability and skips such nodes. The outputs are those of computing
+/// every node (the skip is exact); a step where every node changes costs
+/// what it did without the skip.
 #[derive(Clone, Debug)]
 pub struct Predictor {
     weights: GruWeights,
     kernel: Kernel,
     hidden: [[i8; GRU_HIDDEN]; MAX_NODES],
+    /// Per node, the quantized input of its last update.
+    last_input: [[i8; GRU_INPUTS]; MAX_NODES],
+    /// Per node, the probability of its last update.
+    last_p: [f32; MAX_NODES],
+    /// Per node, whether its last update left the hidden state as it was.
+    fixed: [bool; MAX_NODES],
     sigmoid: Table,
     tanh: Table,
 }
@@ -98,6 +112,9 @@ impl Predictor {
             kernel: Kernel::of(&weights),
             weights,
             hidden: [[0; GRU_HIDDEN]; MAX_NODES],
+            last_input: [[0; GRU_INPUTS]; MAX_NODES],
+            last_p: [0.0; MAX_NODES],
+            fixed: [false; MAX_NODES],
             sigmoid: Table::new(sigmoid),
             tanh: Table::new(tanh),
         }
@@ -111,6 +128,7 @@ impl Predictor {
     /// Forgets every node's hidden state (a new episode).
     pub fn reset(&mut self) {
         self.hidden = [[0; GRU_HIDDEN]; MAX_NODES];
+        self.fixed = [false; MAX_NODES];
     }
 
     /// The int8 hidden state of node `i` (zeros out of range).
@@ -122,56 +140,33 @@ impl Predictor {
     /// states, writes each node's probability to `out` (as many as all three
     /// of `features`, `out` and [`MAX_NODES`] hold).
     ///
-    /// Cost per node: 3H(4 + H) + H multiply-adds and 3H + 1 table reads.
+    /// Cost per node: 3H(4 + H) + H multiply-adds and 3H + 1 table reads;
+    /// a node at a fixed point with the same quantized input as at its last
+    /// update costs a comparison.
     pub fn step(&mut self, features: &[[f32; FEATURES]], out: &mut [f32]) {
-        let k = &self.kernel;
-        for ((x, p), h) in features
+        let inverse_scale = self.kernel.inverse_input_scale;
+        let memo = self
+            .last_input
+            .iter_mut()
+            .zip(self.last_p.iter_mut())
+            .zip(self.fixed.iter_mut());
+        for (((x, p), h), ((last_input, last_p), fixed)) in features
             .iter()
             .zip(out.iter_mut())
             .zip(self.hidden.iter_mut())
+            .zip(memo)
         {
-            let xq: [i32; GRU_INPUTS] = x.map(|v| i32::from(quantize_by(v, k.inverse_input_scale)));
-            let hq: [i32; GRU_HIDDEN] = h.map(i32::from);
-            // Pre-activations of the three gate groups: (input part, recurrent part).
-            let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
-                let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
-                for ((o, (wx, bx)), (uh, bh)) in out
-                    .iter_mut()
-                    .zip(group.input.iter().zip(group.input_bias.iter()))
-                    .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
-                {
-                    let ax: i32 = wx.iter().zip(xq.iter()).map(|(a, b)| a * b).sum();
-                    let ah: i32 = uh.iter().zip(hq.iter()).map(|(a, b)| a * b).sum();
-                    *o = (
-                        (ax + bx) as f32 * k.input_product,
-                        (ah + bh) as f32 * k.recurrent_product,
-                    );
-                }
-                out
-            };
-            let [reset, update, new] = &k.groups;
-            let (r, z, n) = (pre(reset), pre(update), pre(new));
-            let mut next = [0i8; GRU_HIDDEN];
-            for ((slot, old), ((r, z), n)) in next
-                .iter_mut()
-                .zip(h.iter())
-                .zip(r.iter().zip(z.iter()).zip(n.iter()))
-            {
-                let r = self.sigmoid.eval(r.0 + r.1);
-                let z = self.sigmoid.eval(z.0 + z.1);
-                let n = self.tanh.eval(n.0 + r * n.1);
-                *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
+            let xq: [i8; GRU_INPUTS] = x.map(|v| quantize_by(v, inverse_scale));
+            if *fixed && xq == *last_input {
+                *p = *last_p;
+                continue;
             }
+            let (next, probability) = self.kernel.update(&xq, h, &self.sigmoid, &self.tanh);
+            *fixed = next == *h;
             *h = next;
-            let acc: i32 = k
-                .head
-                .iter()
-                .zip(next.iter())
-                .map(|(a, b)| a * i32::from(*b))
-                .sum();
-            *p = self
-                .sigmoid
-                .eval((acc + k.head_bias) as f32 * k.head_product);
+            *last_input = xq;
+            *last_p = probability;
+            *p = probability;
         }
     }
 }
@@ -198,6 +193,56 @@ struct Kernel {
 }
 
 impl Kernel {
+    /// One node's update: the next hidden state and the probability.
+    fn update(
+        &self,
+        xq: &[i8; GRU_INPUTS],
+        h: &[i8; GRU_HIDDEN],
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> ([i8; GRU_HIDDEN], f32) {
+        let xq: [i32; GRU_INPUTS] = xq.map(i32::from);
+        let hq: [i32; GRU_HIDDEN] = h.map(i32::from);
+        // Pre-activations of the three gate groups: (input part, recurrent part).
+        let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
+            let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
+            for ((o, (wx, bx)), (uh, bh)) in out
+                .iter_mut()
+                .zip(group.input.iter().zip(group.input_bias.iter()))
+                .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
+            {
+                let ax: i32 = wx.iter().zip(xq.iter()).map(|(a, b)| a * b).sum();
+                let ah: i32 = uh.iter().zip(hq.iter()).map(|(a, b)| a * b).sum();
+                *o = (
+                    (ax + bx) as f32 * self.input_product,
+                    (ah + bh) as f32 * self.recurrent_product,
+                );
+            }
+            out
+        };
+        let [reset, update, new] = &self.groups;
+        let (r, z, n) = (pre(reset), pre(update), pre(new));
+        let mut next = [0i8; GRU_HIDDEN];
+        for ((slot, old), ((r, z), n)) in next
+            .iter_mut()
+            .zip(h.iter())
+            .zip(r.iter().zip(z.iter()).zip(n.iter()))
+        {
+            let r = sigmoid.eval(r.0 + r.1);
+            let z = sigmoid.eval(z.0 + z.1);
+            let n = tanh.eval(n.0 + r * n.1);
+            *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
+        }
+        let acc: i32 = self
+            .head
+            .iter()
+            .zip(next.iter())
+            .map(|(a, b)| a * i32::from(*b))
+            .sum();
+        let p = sigmoid.eval((acc + self.head_bias) as f32 * self.head_product);
+        (next, p)
+    }
+
     fn of(w: &GruWeights) -> Self {
         let q = w.quantization;
         let group = |g: usize| {
@@ -405,5 +450,45 @@ mod tests {
         assert_ne!(predictor.hidden(0), predictor.hidden(1));
         predictor.reset();
         assert_eq!(predictor.hidden(0), [0; GRU_HIDDEN]);
+    }
+
+    /// Skipping the nodes at a fixed point with an unchanged input gives
+    /// exactly the outputs of updating every node: 16 nodes over 120 steps
+    /// of inputs that stay put for a while, then move.
+    #[test]
+    fn skipping_fixed_points_is_exact() {
+        for seed in 1..6 {
+            let mut predictor =
+                Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0));
+            let kernel = predictor.kernel.clone();
+            let (sigmoid, tanh) = (predictor.sigmoid.clone(), predictor.tanh.clone());
+            let mut hidden = [[0i8; GRU_HIDDEN]; 16];
+            let mut skipped = 0;
+            for t in 0..120u32 {
+                let rows: [[f32; FEATURES]; 16] = core::array::from_fn(|i| {
+                    let phase = (t / (10 + i as u32)) as f32;
+                    [0.0, 0.8, (i % 4) as f32 / 4.0, (phase * 0.13) % 1.0]
+                });
+                let fixed_before = predictor.fixed.iter().take(16).filter(|f| **f).count();
+                let mut p = [0.0f32; 16];
+                predictor.step(&rows, &mut p);
+                for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {
+                    let xq = row.map(|v| quantize_by(v, kernel.inverse_input_scale));
+                    let (next, reference) = kernel.update(&xq, h, &sigmoid, &tanh);
+                    *h = next;
+                    assert_eq!(
+                        p[i].to_bits(),
+                        reference.to_bits(),
+                        "seed {seed} t {t} node {i}"
+                    );
+                    assert_eq!(predictor.hidden(i), next, "seed {seed} t {t} node {i}");
+                }
+                skipped += fixed_before;
+            }
+            assert!(
+                skipped > 100,
+                "seed {seed}: only {skipped} node-steps at a fixed point"
+            );
+        }
     }
 }

@@ -20,22 +20,22 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,891,595).
+/// slowdown or growth fails the test (measured: 1,897,427).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_080_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 846,056 (vehicle 0; the
-/// others less), factory 192,474, airport 142,476, plus at most 10%. They
+/// every vehicle), at most: measured storage 779,500 (vehicle 0; the
+/// others less), factory 176,111, airport 127,013, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 930_000),
-    ("factory", 211_000),
-    ("airport", 156_000),
+    ("storage", 857_000),
+    ("factory", 193_000),
+    ("airport", 139_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 82,964 bytes).
+/// 83,196 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 120,800 bytes).
+/// (measured 123,096 bytes).
 const RAM_BUDGET: u64 = 132_000;
 
 fn workspace() -> PathBuf {
