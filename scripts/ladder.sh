@@ -3,31 +3,34 @@
 # the rungs between MADDPG (no prediction) and the shipped P-MADDPG (GRU),
 # each its own warm start and run (training seed 1, made as
 # scripts/reproduce.sh makes the shipped runs), evaluated on held-out seeds
-# 0..50 paired against `assignment` and against MADDPG (models/ladder/results.md):
+# 0..50 paired against `assignment`, against MADDPG and against the rung
+# below (models/ladder/results.md):
 #   none      MADDPG (models/<site>-maddpg)
 #   belief    the team's belief about unseen incidents, no P_j at t+1
 #   analytic  the belief and Eq. Pj over the vehicle's view
 #   GRU       the belief and the GRU (models/<site>-p-maddpg)
 #   true      the belief and the true P_j (full information, a reference)
 # Needs the shipped runs of reproduce.sh. About 35 minutes on 2 cores.
+# SKIP_TRAINING=1 evaluates the runs there are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
 RUNGS="p-maddpg-belief p-maddpg-analytic p-maddpg-true"
-started=$SECONDS
-stage() { echo "== $1 ($((SECONDS - started)) s)"; }
+. scripts/common.sh
 cargo build --release -p trainer
 mkdir -p models/ladder
-for site in storage factory airport; do
-  for algo in $RUNGS; do
-    stage "$algo $site: warm start and training"
-    EPISODES=$EPISODES scripts/train-run.sh "$algo" "$site" 1 "models/ladder/$site-$algo"
+if [ -z "${SKIP_TRAINING:-}" ]; then
+  for site in storage factory airport; do
+    for algo in $RUNGS; do
+      stage "$algo $site: warm start and training"
+      EPISODES=$EPISODES scripts/train-run.sh "$algo" "$site" 1 "models/ladder/$site-$algo"
+    done
   done
-done
+fi
 stage "evaluation"
 {
   for site in storage factory airport; do
-    team=$(sed -n 's/^defaults = { agents = \([0-9]*\), incidents = \([0-9]*\) }/\1x\2/p' "scenarios/$site.toml")
+    team=$(default_team "$site")
     runs=()
     for algo in $RUNGS; do runs+=(--run "models/ladder/$site-$algo"); done
     echo "### $site $team"
@@ -38,4 +41,4 @@ stage "evaluation"
   done
 } > models/ladder/results.md
 stage "done"
-grep -E "^###| - maddpg-int8" models/ladder/results.md
+grep -E "^###|int8( \(full information\))? - (maddpg|p-maddpg)" models/ladder/results.md

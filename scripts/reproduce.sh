@@ -12,15 +12,17 @@
 #     the baselines on all nine configurations over held-out seeds 0..50
 #     (models/results.md);
 #  6. P-MADDPG's training seeds 2 and 3 on each site's default team
-#     (scripts/seeds.sh: models/seeds, about 30 minutes; SKIP_SEEDS=1 skips).
-# Prints the time of each stage. About 70 minutes on 2 cores.
+#     (scripts/seeds.sh: models/seeds, about 30 minutes; SKIP_SEEDS=1 skips);
+#  7. the ablation ladder of the prediction on each site's default team
+#     (scripts/ladder.sh: models/ladder, about 26 minutes; SKIP_LADDER=1
+#     skips).
+# Prints the time of each stage. About 95 minutes on 2 cores.
 # SKIP_PREDICTOR=1 keeps the shipped imitation weights and GRU (stages 1-2,
 # about 15 minutes) and starts at stage 3.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
-started=$SECONDS
-stage() { echo "== $1 ($((SECONDS - started)) s)"; }
+. scripts/common.sh
 cargo build --release -p trainer
 if [ -z "${SKIP_PREDICTOR:-}" ]; then
   stage "imitation weights"
@@ -49,6 +51,10 @@ stage "evaluation"
 if [ -z "${SKIP_SEEDS:-}" ]; then
   stage "training seeds 2 and 3"
   scripts/seeds.sh
+fi
+if [ -z "${SKIP_LADDER:-}" ]; then
+  stage "ablation ladder"
+  scripts/ladder.sh
 fi
 stage "done"
 cat models/results.md

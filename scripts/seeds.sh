@@ -9,8 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
 SEEDS=${SEEDS:-"2 3"}
-started=$SECONDS
-stage() { echo "== $1 ($((SECONDS - started)) s)"; }
+. scripts/common.sh
 cargo build --release -p trainer
 mkdir -p models/seeds
 for site in storage factory airport; do
@@ -23,7 +22,7 @@ done
 stage "evaluation"
 {
   for site in storage factory airport; do
-    team=$(sed -n 's/^defaults = { agents = \([0-9]*\), incidents = \([0-9]*\) }/\1x\2/p' "scenarios/$site.toml")
+    team=$(default_team "$site")
     for seed in $SEEDS; do
       echo "### $site $team, P-MADDPG training seed $seed"
       echo

@@ -492,16 +492,23 @@ pub fn run_eval(
 }
 
 /// The trained policies' paired differences: each int8 actor against
-/// `assignment`, and every P-MADDPG rung against MADDPG (int8 both).
+/// `assignment`, every P-MADDPG rung against MADDPG, and each rung of the
+/// ablation ladder against the rung below it (int8 all).
 fn paired_summaries(
     episodes: &[(&str, Vec<EpisodeMetrics>)],
     summary: &dyn Fn(&str, &[EpisodeMetrics]) -> Summary,
 ) -> Vec<Summary> {
     let find = |name: &str| episodes.iter().find(|(n, _)| *n == name).map(|(_, m)| m);
-    let int8 = || Algo::ALL.into_iter().map(|a| a.table_names().1);
+    let int8: Vec<&str> = Algo::ALL.iter().map(|a| a.table_names().1).collect();
     let maddpg = Algo::Maddpg.table_names().1;
-    let mut pairs: Vec<(&str, &str)> = int8().map(|name| (name, "assignment")).collect();
-    pairs.extend(int8().filter(|n| *n != maddpg).map(|name| (name, maddpg)));
+    let mut pairs: Vec<(&str, &str)> = int8.iter().map(|name| (*name, "assignment")).collect();
+    pairs.extend(
+        int8.iter()
+            .filter(|n| **n != maddpg)
+            .map(|name| (*name, maddpg)),
+    );
+    // Each rung of the ladder against the one below it (above MADDPG's).
+    pairs.extend(int8.windows(2).skip(1).map(|w| (w[1], w[0])));
     pairs.retain(|(a, b)| find(a).is_some() && find(b).is_some());
     pairs
         .into_iter()
