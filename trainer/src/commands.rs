@@ -529,6 +529,7 @@ pub fn run_train_predictor(
     held_out: u64,
     schedule: crate::predictor::Schedule,
     targets: crate::predictor::Targets,
+    recording: crate::predictor::Recording,
     out: &Path,
     commit: &str,
 ) -> Result<(), String> {
@@ -541,22 +542,24 @@ pub fn run_train_predictor(
     for (s, scenario) in scenarios.iter().enumerate() {
         for (c, &(agents, incidents)) in sim_host::paper::CONFIGURATIONS.iter().enumerate() {
             for e in 0..episodes {
-                training.push(predictor::rollout(
+                training.push(predictor::rollout_with(
                     scenario,
                     agents,
                     incidents,
                     crate::seeds::PREDICTOR_TRAINING + (s as u64 * 10 + c as u64) * 1000 + e,
-                ));
+                    recording,
+                )?);
             }
         }
         let (agents, incidents) = scenario.default_team;
         for e in 0..held_out {
-            held.push(predictor::rollout(
+            held.push(predictor::rollout_with(
                 scenario,
                 agents,
                 incidents,
                 crate::seeds::PREDICTOR_HELD_OUT + s as u64 * 1000 + e,
-            ));
+                recording,
+            )?);
         }
     }
     eprintln!(
@@ -572,8 +575,15 @@ pub fn run_train_predictor(
         )
     });
     let float = model.to_float();
-    let note =
-        format!("trained on rollouts (trainer train-predictor, {epochs} epochs, {targets:?})");
+    let note = format!(
+        "{} rollouts, {targets:?} within {} steps, {epochs} epochs",
+        if recording.runtime {
+            "runtime"
+        } else {
+            "assignment"
+        },
+        recording.horizon
+    );
     let provenance = Provenance {
         kind: WeightKind::Trained,
         seed,

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use trainer::marl::rollout::Teacher;
-use trainer::marl::train::{Algo, Config};
+use trainer::marl::train::{Algo, Config, defaults};
 
 use trainer::{commands, imitate};
 
@@ -49,6 +49,13 @@ enum Command {
         /// expectation without the draw's noise).
         #[arg(long, default_value = "probabilities", value_parser = ["ignitions", "probabilities"])]
         targets: String,
+        /// Steps ahead: fit "ignites within this many steps" (1: at t+1).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=200))]
+        horizon: u16,
+        /// Record the episodes driven by the runtime itself (the embedded
+        /// actor and GRU, vehicle 0's own view) instead of by `assignment`.
+        #[arg(long)]
+        runtime_episodes: bool,
         /// Where to write gru.bin.
         #[arg(long, default_value = "runtime/models")]
         out: PathBuf,
@@ -71,10 +78,10 @@ enum Command {
         #[arg(long)]
         incidents: Option<usize>,
         /// Training episodes.
-        #[arg(long, default_value_t = 400)]
+        #[arg(long, default_value_t = defaults::EPISODES)]
         episodes: u64,
         /// Seed of the run.
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = defaults::SEED)]
         seed: u64,
         /// Run directory (default runs/<site>-<algo>-<agents>x<incidents>).
         #[arg(long)]
@@ -88,38 +95,38 @@ enum Command {
         #[arg(long)]
         init: Option<PathBuf>,
         /// Rounds in which only the critic learns.
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = defaults::CRITIC_ONLY_ROUNDS)]
         critic_only_rounds: u64,
         /// Updates per round (a round is 2 parallel episodes).
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, default_value_t = defaults::UPDATES_PER_ROUND)]
         updates: usize,
         /// Rounds between checkpoints.
-        #[arg(long, default_value_t = 25)]
+        #[arg(long, default_value_t = defaults::CHECKPOINT_EVERY)]
         checkpoint_every: u64,
         /// Actor learning rate.
-        #[arg(long, default_value_t = 1e-4)]
+        #[arg(long, default_value_t = defaults::ACTOR_LR)]
         actor_lr: f64,
         /// Exploration epsilon at the start.
-        #[arg(long, default_value_t = 0.1)]
+        #[arg(long, default_value_t = defaults::EPSILON)]
         epsilon: f32,
         /// A teacher (assignment, assignment-guard) whose choices in the
         /// learner's states anchor the actor by cross-entropy.
         #[arg(long)]
         teacher: Option<String>,
         /// Weight of that cross-entropy in the actor loss.
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = defaults::IMITATION)]
         imitation: f32,
         /// Weight of the policy's entropy in the actor loss.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = defaults::ENTROPY)]
         entropy: f32,
         /// Steps of the critic's n-step return.
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = defaults::N_STEP)]
         n_step: usize,
         /// Rounds between validations.
-        #[arg(long, default_value_t = 20)]
+        #[arg(long, default_value_t = defaults::VALIDATE_EVERY)]
         validate_every: u64,
         /// Validation episodes (the same seeds each time).
-        #[arg(long, default_value_t = 32)]
+        #[arg(long, default_value_t = defaults::VALIDATION_EPISODES)]
         validation_episodes: u64,
     },
     /// Fit a warm start by DAgger: the actor imitates a teacher in the
@@ -382,8 +389,14 @@ fn main() -> ExitCode {
             nodes_per_step,
             seed,
             targets,
+            horizon,
+            runtime_episodes,
             out,
         } => {
+            let recording = trainer::predictor::Recording {
+                runtime: runtime_episodes,
+                horizon: usize::from(horizon),
+            };
             let schedule = trainer::predictor::Schedule {
                 epochs,
                 learning_rate,
@@ -400,6 +413,7 @@ fn main() -> ExitCode {
                 held_out,
                 schedule,
                 targets,
+                recording,
                 &out,
                 &commit(),
             ))

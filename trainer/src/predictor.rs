@@ -1,8 +1,10 @@
 //! Training the runtime's GRU incident predictor (Sec. V-B) with burn.
 //!
-//! Data: simulator rollouts driven by the assignment baseline; at every step
-//! the feature rows a vehicle computes from the team's view, and for every
-//! node that is normal whether it ignites at t+1. Loss: binary cross-entropy
+//! Data: simulator rollouts driven by the assignment baseline (the feature
+//! rows a vehicle computes from the team's view) or by the runtime itself
+//! (the rows vehicle 0's runtime computes from its own view), and for every
+//! node that is normal whether it ignites within the horizon (at t+1 for a
+//! horizon of 1). Loss: binary cross-entropy
 //! over those nodes, through whole episodes (back-propagation through time
 //! from step 0, where the runtime's hidden state starts). The network is the
 //! runtime's GRU, with the same gate equations and order, so its weights go
@@ -21,7 +23,7 @@ use runtime::spread::ignition_probabilities;
 use runtime::weights::{GRU_GATES, GRU_HIDDEN};
 use runtime::world::NodeState;
 use sim_host::Episode;
-use sim_host::policy::AssignmentPolicy;
+use sim_host::policy::{AssignmentPolicy, Policy, RuntimePolicy};
 use sim_host::prediction::Samples;
 use sim_host::scenario::Scenario;
 
@@ -40,14 +42,53 @@ pub struct Sequence {
     pub steps: usize,
     /// `[nodes][steps][FEATURES]`, flattened.
     pub features: Vec<f32>,
-    /// 1 if the node ignites at t+1.
+    /// 1 if the node ignites within the horizon (at t+1 for a horizon of 1).
     pub labels: Vec<f32>,
     /// 1 if the sample counts.
     pub mask: Vec<f32>,
     /// P_j from the team's view (the analytic baseline predictor).
     pub analytic: Vec<f32>,
-    /// P_j from the true state: the probability the simulator draws with.
+    /// The chance the node ignites within the horizon by the simulator's
+    /// own P_j along the episode: 1 - prod over the steps of (1 - P_j from
+    /// the true state) (for a horizon of 1, the probability the simulator
+    /// draws with).
     pub truth: Vec<f32>,
+}
+
+/// How [`rollout_with`] records an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Recording {
+    /// Drive the episode with the runtime itself (the embedded actor and
+    /// GRU; the rows from vehicle 0's own view) instead of the assignment
+    /// baseline (the rows from the team's view).
+    pub runtime: bool,
+    /// Steps ahead: a sample's label is whether the node ignites within
+    /// this many steps (1: at t+1).
+    pub horizon: usize,
+}
+
+impl Default for Recording {
+    fn default() -> Self {
+        Self {
+            runtime: false,
+            horizon: 1,
+        }
+    }
+}
+
+/// What drives a recorded episode.
+enum Driver {
+    Assignment(AssignmentPolicy),
+    Runtime(Box<RuntimePolicy>),
+}
+
+impl Driver {
+    fn policy(&mut self) -> &mut dyn Policy {
+        match self {
+            Driver::Assignment(p) => p,
+            Driver::Runtime(p) => p.as_mut(),
+        }
+    }
 }
 
 impl Sequence {
@@ -68,8 +109,43 @@ impl Sequence {
     }
 }
 
-/// Records one episode of the assignment baseline.
+/// Records one episode of the assignment baseline, labelled at t+1.
 pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) -> Sequence {
+    let mut driver = Driver::Assignment(AssignmentPolicy::plain());
+    record(scenario, agents, incidents, seed, &mut driver, 1)
+}
+
+/// Records one episode as `recording` says.
+pub fn rollout_with(
+    scenario: &Scenario,
+    agents: usize,
+    incidents: usize,
+    seed: u64,
+    recording: Recording,
+) -> Result<Sequence, String> {
+    let mut driver = if recording.runtime {
+        Driver::Runtime(Box::new(RuntimePolicy::embedded(true)?))
+    } else {
+        Driver::Assignment(AssignmentPolicy::plain())
+    };
+    Ok(record(
+        scenario,
+        agents,
+        incidents,
+        seed,
+        &mut driver,
+        recording.horizon,
+    ))
+}
+
+fn record(
+    scenario: &Scenario,
+    agents: usize,
+    incidents: usize,
+    seed: u64,
+    driver: &mut Driver,
+    horizon: usize,
+) -> Sequence {
     let n = scenario.site.node_count();
     let t_max = usize::from(scenario.steps);
     let mut s = Sequence {
@@ -81,38 +157,32 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
         analytic: vec![0.0; n * t_max],
         truth: vec![0.0; n * t_max],
     };
-    let mut teacher = AssignmentPolicy::plain();
+    driver.policy().reset(seed);
     let mut episode = Episode::new(scenario, agents, incidents, seed, false);
     let mut rows = vec![[0.0f32; FEATURES]; n];
     let mut from_view = vec![0.0f32; n];
-    let mut truth = vec![0.0f32; n];
     while !episode.is_done() {
         let t = usize::from(episode.t());
         episode.perceive();
         let observation = episode.observation();
+        let mut actions: Vec<_> = observation.vehicles.iter().map(|v| v.action).collect();
+        driver.policy().decide(&observation, &mut actions);
+        let view = match driver {
+            Driver::Runtime(p) => p.view(0).unwrap_or(observation.view),
+            Driver::Assignment(_) => observation.view,
+        };
         node_features(
             &scenario.site,
-            observation.view,
+            view,
             scenario.incident.tau,
             ASSETS_SCALE,
             &mut rows,
         );
-        ignition_probabilities(
-            &scenario.site,
-            observation.view,
-            &scenario.incident,
-            &mut from_view,
-        );
-        ignition_probabilities(
-            &scenario.site,
-            episode.nodes(),
-            &scenario.incident,
-            &mut truth,
-        );
+        ignition_probabilities(&scenario.site, view, &scenario.incident, &mut from_view);
+        let truth = episode.true_ignition_probabilities();
         let counts: Vec<bool> = (0..n)
             .map(|i| {
-                episode.nodes()[i].state == NodeState::Normal
-                    && observation.view[i].state == NodeState::Normal
+                episode.nodes()[i].state == NodeState::Normal && view[i].state == NodeState::Normal
             })
             .collect();
         for i in 0..n {
@@ -122,13 +192,41 @@ pub fn rollout(scenario: &Scenario, agents: usize, incidents: usize, seed: u64) 
             s.analytic[at] = from_view[i];
             s.truth[at] = truth[i];
         }
-        episode.step(&mut teacher);
+        episode.apply(&actions);
         for (i, counted) in counts.iter().enumerate() {
             let ignited = *counted && episode.nodes()[i].state == NodeState::Incident;
             s.labels[i * t_max + t] = f32::from(u8::from(ignited));
         }
     }
+    s.extend_horizon(horizon);
     s
+}
+
+impl Sequence {
+    /// Turns the labels and the true probabilities at t+1 into "within
+    /// `horizon` steps": a label is 1 if the node ignites at any of the next
+    /// `horizon` steps, the truth 1 - prod (1 - P_j) over them (cut at the
+    /// episode's end).
+    fn extend_horizon(&mut self, horizon: usize) {
+        if horizon <= 1 {
+            return;
+        }
+        let t_max = self.steps;
+        for i in 0..self.nodes {
+            let row = i * t_max..(i + 1) * t_max;
+            let (labels, truth) = (
+                self.labels[row.clone()].to_vec(),
+                self.truth[row.clone()].to_vec(),
+            );
+            for t in 0..t_max {
+                let ahead = t..(t + horizon).min(t_max);
+                self.labels[row.start + t] =
+                    f32::from(u8::from(labels[ahead.clone()].iter().any(|y| *y > 0.5)));
+                let stays = truth[ahead].iter().fold(1.0f32, |acc, p| acc * (1.0 - p));
+                self.truth[row.start + t] = 1.0 - stays;
+            }
+        }
+    }
 }
 
 /// The runtime's GRU in burn: fused gates `[r | z | n]` along the 3H axis.

@@ -121,3 +121,59 @@ fn quantization_auc_drop(site: &str) {
         "AUC float {float_auc:.4}, int8 {int8_auc:.4}"
     );
 }
+
+/// A horizon of k labels a sample with "ignites within the next k steps"
+/// and gives it 1 - prod (1 - P_j) over them; the runtime can drive the
+/// recorded episode, its rows then from vehicle 0's own view.
+#[test]
+fn a_horizon_labels_ignitions_within_it() {
+    use trainer::predictor::{Recording, rollout_with};
+    let scenario = resolve("factory").unwrap();
+    let seed = PREDICTOR_TRAINING + 3;
+    let one = rollout(&scenario, 3, 6, seed);
+    let k = 10;
+    let ahead = rollout_with(
+        &scenario,
+        3,
+        6,
+        seed,
+        Recording {
+            runtime: false,
+            horizon: k,
+        },
+    )
+    .unwrap();
+    assert_eq!(one.features, ahead.features);
+    let (n, steps) = (one.nodes, one.steps);
+    let mut more = 0;
+    for i in 0..n {
+        for t in 0..steps {
+            let at = i * steps + t;
+            let within = (t..(t + k).min(steps)).any(|s| one.labels[i * steps + s] > 0.5);
+            assert_eq!(ahead.labels[at] > 0.5, within, "node {i} step {t}");
+            let stays: f32 = (t..(t + k).min(steps))
+                .map(|s| 1.0 - one.truth[i * steps + s])
+                .product();
+            assert!((ahead.truth[at] - (1.0 - stays)).abs() < 1e-6);
+            assert!(ahead.truth[at] >= one.truth[at]);
+            more += usize::from(ahead.labels[at] > one.labels[at]);
+        }
+    }
+    assert!(
+        more > 0,
+        "no sample labelled earlier than its ignition step"
+    );
+    let driven = rollout_with(
+        &scenario,
+        3,
+        6,
+        seed,
+        Recording {
+            runtime: true,
+            horizon: 1,
+        },
+    )
+    .unwrap();
+    assert_eq!(driven.features.len(), one.features.len());
+    assert_ne!(driven.features, one.features);
+}

@@ -110,6 +110,11 @@ impl RuntimePolicy {
             .map(|vehicle| vehicle.runtime.predicted())
     }
 
+    /// Vehicle `v`'s view of every node, from its last step.
+    pub fn view(&self, v: usize) -> Option<&[runtime::world::Node]> {
+        self.vehicles.get(v).map(|vehicle| vehicle.runtime.view())
+    }
+
     /// Vehicle `v`'s last output.
     pub fn last_output(&self, v: usize) -> Option<&VehicleOutput> {
         self.vehicles

@@ -122,6 +122,35 @@ impl Algo {
     }
 }
 
+/// The defaults of [`Config::new`] a command line can change (the one home
+/// of each: `trainer train`'s flags show these).
+pub mod defaults {
+    /// Training episodes.
+    pub const EPISODES: u64 = 400;
+    /// Seed of a run.
+    pub const SEED: u64 = 1;
+    /// Updates per round.
+    pub const UPDATES_PER_ROUND: usize = 32;
+    /// Rounds between checkpoints.
+    pub const CHECKPOINT_EVERY: u64 = 25;
+    /// Actor learning rate.
+    pub const ACTOR_LR: f64 = 1e-4;
+    /// Exploration epsilon at the start.
+    pub const EPSILON: f32 = 0.1;
+    /// Weight of the teacher's cross-entropy.
+    pub const IMITATION: f32 = 0.0;
+    /// Weight of the policy's entropy.
+    pub const ENTROPY: f32 = 0.01;
+    /// Steps of the critic's n-step return.
+    pub const N_STEP: usize = 8;
+    /// Rounds between validations.
+    pub const VALIDATE_EVERY: u64 = 20;
+    /// Validation episodes.
+    pub const VALIDATION_EPISODES: u64 = 32;
+    /// Rounds in which only the critic learns.
+    pub const CRITIC_ONLY_ROUNDS: u64 = 0;
+}
+
 /// Everything a training run depends on.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Config {
@@ -194,30 +223,30 @@ impl Config {
             episodes,
             seed,
             episodes_per_round: 2,
-            updates_per_round: 32,
+            updates_per_round: defaults::UPDATES_PER_ROUND,
             batch: 128,
             capacity: 16_384,
             keep: 0.25,
             gamma: site_gamma(steps),
-            n_step: 8,
+            n_step: defaults::N_STEP,
             teacher: None,
             hyper: Hyper {
                 tau: 0.01,
-                actor_lr: 1e-4,
+                actor_lr: defaults::ACTOR_LR,
                 critic_lr: 1e-3,
-                entropy: 0.01,
-                imitation: 0.0,
+                entropy: defaults::ENTROPY,
+                imitation: defaults::IMITATION,
                 score_penalty: 0.0,
             },
-            epsilon: (0.1, 0.02),
+            epsilon: (defaults::EPSILON, 0.02),
             sample: false,
             epsilon_share: 0.5,
-            critic_only_rounds: 0,
+            critic_only_rounds: defaults::CRITIC_ONLY_ROUNDS,
             critic_hidden: 64,
             initial_actor: None,
-            checkpoint_every: 25,
-            validate_every: 20,
-            validation_episodes: 32,
+            checkpoint_every: defaults::CHECKPOINT_EVERY,
+            validate_every: defaults::VALIDATE_EVERY,
+            validation_episodes: defaults::VALIDATION_EPISODES,
         }
     }
 
