@@ -43,7 +43,7 @@ use core::borrow::Borrow;
 use embedded_hal::delay::DelayNs;
 use embedded_hal::digital::OutputPin;
 use embedded_hal_nb::serial;
-use runtime::decision::{Options, Runtime};
+use runtime::decision::{Budget, Cost, Options, Runtime};
 use runtime::frame::{
     FrameError, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs,
 };
@@ -137,6 +137,32 @@ pub fn vehicle_id(text: &[u8]) -> Result<u8, &'static str> {
     }
 }
 
+/// A step budget from its text on a command line: `budget=US@IPUS`, a step
+/// of `US` microseconds on a controller that runs `IPUS` instructions a
+/// microsecond ([`Budget::from_micros`]), or `budget=N` instructions.
+///
+/// ```
+/// use runtime::decision::Budget;
+/// assert_eq!(firmware::budget(b"budget=4000@31"), Ok(Budget { instructions: 124_000 }));
+/// assert_eq!(firmware::budget(b"budget=90000"), Ok(Budget { instructions: 90_000 }));
+/// assert!(firmware::budget(b"budget=").is_err());
+/// assert!(firmware::budget(b"budget=5@x").is_err());
+/// assert!(firmware::budget(b"speed=5").is_err());
+/// ```
+pub fn budget(text: &[u8]) -> Result<Budget, &'static str> {
+    const BAD: &str =
+        "a budget is budget=INSTRUCTIONS or budget=MICROSECONDS@INSTRUCTIONS_PER_MICROSECOND";
+    let text = core::str::from_utf8(text).map_err(|_| BAD)?;
+    let value = text.strip_prefix("budget=").ok_or(BAD)?;
+    let number = |t: &str| t.parse::<u32>().map_err(|_| BAD);
+    match value.split_once('@') {
+        Some((micros, rate)) => Ok(Budget::from_micros(number(micros)?, number(rate)?)),
+        None => Ok(Budget {
+            instructions: number(value)?,
+        }),
+    }
+}
+
 /// Bytes of a controller's frame buffers: a received frame, a raw frame
 /// and a sent frame.
 pub const BUFFER_BYTES: usize = 2 * MAX_ENCODED + MAX_FRAME;
@@ -191,20 +217,21 @@ pub struct Controller<'b, M: Borrow<Mission>, L, P, C, D> {
     overflowed: bool,
     counters: Counters,
     part_ticks: [u64; PARTS],
+    last_parts: [u32; PARTS],
 }
 
-/// A probe over the controller's clock: adds each part's ticks to its total.
+/// A probe over the controller's clock: each part's ticks in one step.
 struct PartClock<'a, C> {
     clock: &'a mut C,
     last: u32,
-    ticks: &'a mut [u64; PARTS],
+    ticks: [u32; PARTS],
 }
 
 impl<C: Clock> Probe for PartClock<'_, C> {
     fn done(&mut self, part: Part) {
         let now = self.clock.now();
-        if let Some(total) = self.ticks.get_mut(part as usize) {
-            *total = total.saturating_add(u64::from(now.wrapping_sub(self.last)));
+        if let Some(ticks) = self.ticks.get_mut(part as usize) {
+            *ticks = ticks.saturating_add(now.wrapping_sub(self.last));
         }
         self.last = now;
     }
@@ -241,6 +268,7 @@ where
             overflowed: false,
             counters: Counters::default(),
             part_ticks: [0; PARTS],
+            last_parts: [0; PARTS],
         }
     }
 
@@ -254,6 +282,16 @@ where
     /// safe rule counts the parts it ran. The marks cost a clock read each.
     pub fn part_ticks(&self) -> [u64; PARTS] {
         self.part_ticks
+    }
+
+    /// Clock ticks of each part of the last decision.
+    pub fn last_part_ticks(&self) -> [u32; PARTS] {
+        self.last_parts
+    }
+
+    /// The runtime's cost estimate of the last decision.
+    pub fn last_cost(&self) -> Cost {
+        self.runtime.last_cost()
     }
 
     /// The board parts back (to check mocks, or to reuse the link).
@@ -324,9 +362,13 @@ where
         let mut probe = PartClock {
             clock: &mut self.clock,
             last: before,
-            ticks: &mut self.part_ticks,
+            ticks: [0; PARTS],
         };
         let output = self.runtime.step_probed(input, &mut probe);
+        self.last_parts = probe.ticks;
+        for (total, ticks) in self.part_ticks.iter_mut().zip(probe.ticks) {
+            *total = total.saturating_add(u64::from(ticks));
+        }
         let ticks = self.clock.now().wrapping_sub(before);
         self.counters.decided += 1;
         let by_policy = matches!(

@@ -10,14 +10,17 @@
 //! `-serial`), for a live peer such as `sim-host hil --serial`; it then runs
 //! until QEMU is stopped.
 
+use core::sync::atomic::{AtomicBool, Ordering};
+
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln, nr, syscall};
 use embedded_hal_nb::serial;
 use firmware::{Buffers, Clock, Controller, Settings, Step};
-use runtime::decision::Options;
+use runtime::decision::{Cost, Options};
+use runtime::message::DecisionReason;
 use runtime::mission::Mission;
-use runtime::probe::Part;
+use runtime::probe::{PARTS, Part};
 use runtime::weights::GruWeights;
 
 /// SysTick ticks per microsecond: QEMU clocks the mps2 SysTick at 25 MHz.
@@ -336,6 +339,9 @@ type Board = Controller<'static, &'static Mission, Link, Led0, SysTickClock, Spi
 
 /// The mission, decoded in place at boot.
 static mut MISSION: Mission = Mission::EMPTY;
+/// Whether to print every decision's parts (`samples` on the command line):
+/// the data the cost model is calibrated on.
+static SAMPLES: AtomicBool = AtomicBool::new(false);
 /// The controller's frame buffers.
 static mut BUFFERS: Buffers = Buffers::new();
 
@@ -363,9 +369,19 @@ fn boot() -> &'static mut Board {
     let (Some(mission_path), Some(input_path), Some(output_path), Some(vehicle)) =
         (words.next(), words.next(), words.next(), words.next())
     else {
-        fail("usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID (semihosting arguments)")
+        fail(
+            "usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID [budget=N|budget=US@IPUS] [samples] (semihosting arguments)",
+        )
     };
     let vehicle = firmware::vehicle_id(vehicle).unwrap_or_else(|e| fail(e));
+    let mut options = Options::deployed(vehicle);
+    for word in words {
+        if word == b"samples" {
+            SAMPLES.store(true, Ordering::Relaxed);
+        } else {
+            options.budget = firmware::budget(word).unwrap_or_else(|e| fail(e));
+        }
+    }
 
     let Some(file) = HostFile::open(mission_path, nr::open::R_BINARY) else {
         fail("cannot open the mission file")
@@ -409,7 +425,6 @@ fn boot() -> &'static mut Board {
             pending: 0,
         })
     };
-    let options = Options::deployed(vehicle);
     let settings = Settings {
         step_ticks: STEP_TICKS,
         poll_us: 10,
@@ -428,6 +443,78 @@ fn boot() -> &'static mut Board {
     controller
 }
 
+/// The cost model against the measured decisions: how many took more
+/// instructions than it bounds them by, and per part the largest measured
+/// instructions per operation (in sixteenths) and instructions.
+struct CostCheck {
+    per_million: u32,
+    decisions: u32,
+    over: u32,
+    worst_ratio_per_mille: u64,
+    per_op: [u64; PARTS],
+    most: [u64; PARTS],
+}
+
+impl CostCheck {
+    fn new(per_million: u32) -> Self {
+        Self {
+            per_million: per_million.max(1),
+            decisions: 0,
+            over: 0,
+            worst_ratio_per_mille: 0,
+            per_op: [0; PARTS],
+            most: [0; PARTS],
+        }
+    }
+
+    fn instructions(&self, ticks: u32) -> u64 {
+        u64::from(ticks) * 1_000_000 / u64::from(self.per_million)
+    }
+
+    fn add(&mut self, ticks: u32, reason: DecisionReason, cost: &Cost, parts: &[u32; PARTS]) {
+        let bound = u64::from(match reason {
+            DecisionReason::OverBudget => cost.safe_instructions(),
+            _ => cost.instructions(),
+        });
+        let measured = self.instructions(ticks);
+        self.decisions += 1;
+        if measured > bound {
+            self.over += 1;
+        }
+        self.worst_ratio_per_mille = self
+            .worst_ratio_per_mille
+            .max(measured * 1000 / bound.max(1));
+        for (i, part) in Part::ALL.iter().enumerate() {
+            let spent = self.instructions(parts[i]);
+            let ops = u64::from(cost.part(*part));
+            if ops > 0 {
+                self.per_op[i] = self.per_op[i].max((spent * 16).div_ceil(ops));
+            }
+            self.most[i] = self.most[i].max(spent);
+            if SAMPLES.load(Ordering::Relaxed) {
+                hprintln!("cost-sample {} {} {}", part.name(), ops, spent);
+            }
+        }
+    }
+
+    fn print(&self) {
+        hprintln!(
+            "cost-model decisions {} over {} worst-per-mille {}",
+            self.decisions,
+            self.over,
+            self.worst_ratio_per_mille
+        );
+        for (i, part) in Part::ALL.iter().enumerate() {
+            hprintln!(
+                "cost-part {} sixteenths-per-op {} most {}",
+                part.name(),
+                self.per_op[i],
+                self.most[i]
+            );
+        }
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let controller = boot();
@@ -439,13 +526,20 @@ fn main() -> ! {
     let boot_stack = stack_high_water();
     repaint_free_stack();
     let (mut count, mut total, mut least, mut most) = (0u32, 0u64, u32::MAX, 0u32);
+    let mut model = CostCheck::new(per_million);
     loop {
         match controller.step() {
-            Ok(Step::Decided { ticks, .. }) => {
+            Ok(Step::Decided { ticks, reason, .. }) => {
                 count += 1;
                 total += u64::from(ticks);
                 least = least.min(ticks);
                 most = most.max(ticks);
+                model.add(
+                    ticks,
+                    reason,
+                    &controller.last_cost(),
+                    &controller.last_part_ticks(),
+                );
             }
             Ok(Step::Missed { .. }) => {}
             Err(_) => break,
@@ -478,6 +572,7 @@ fn main() -> ! {
             );
         }
     }
+    model.print();
     hprintln!("ticks-per-million-instructions {}", per_million);
     hprintln!(
         "stack-high-water boot {} steps {}",

@@ -23,75 +23,189 @@ use crate::belief::{Belief, HORIZON, Prior, View};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
 use crate::features::{FEATURES, node_features};
 use crate::message::{
-    DecisionReason, MAX_CHANGES, NodeReport, NodeSet, VehicleInput, VehicleOutput,
+    DecisionReason, MAX_CHANGES, MAX_INCIDENTS, MAX_PERCEIVED, NodeReport, NodeSet, VehicleInput,
+    VehicleOutput,
 };
 use crate::mission::Mission;
 use crate::predictor::Predictor;
-use crate::probe::{Part, Probe};
+use crate::probe::{PARTS, Part, Probe};
 use crate::route::Routes;
 use crate::spread::ignition_probabilities;
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruWeights};
 use crate::world::{
-    Action, MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_VEHICLES, Node, NodeId, NodeState,
+    Action, MAX_ASSIGNMENTS, MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_VEHICLES, Node,
+    NodeId, NodeState,
 };
 
-/// Abstract operations of one step, by part (see the cost model).
+/// The sizes a step's cost depends on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Sizes {
+    /// Nodes of the site.
+    pub nodes: usize,
+    /// Nodes the view holds on incident (after the merge).
+    pub incidents: usize,
+    /// Lanes of G.
+    pub edges: usize,
+    /// Edges of G'.
+    pub spread_edges: usize,
+    /// Candidates scored (at most [`MAX_CANDIDATES`]).
+    pub candidates: usize,
+    /// Node reports of the input (perceived and shared).
+    pub reports: usize,
+    /// Primary assignments of the mission.
+    pub assignments: usize,
+}
+
+impl Sizes {
+    /// Every size at the runtime's capacity.
+    pub const fn capacity() -> Self {
+        Self {
+            nodes: MAX_NODES,
+            incidents: MAX_NODES,
+            edges: MAX_OPERATION_EDGES,
+            spread_edges: MAX_SPREAD_EDGES,
+            candidates: MAX_CANDIDATES,
+            reports: MAX_PERCEIVED + MAX_INCIDENTS,
+            assignments: MAX_ASSIGNMENTS,
+        }
+    }
+}
+
+/// Instructions on the target (Cortex-M4F, `thumbv7em-none-eabihf`, release)
+/// per abstract operation of each part, in sixteenths, indexed by
+/// [`Part`]: calibrated under QEMU `-icount` on every decision of every
+/// vehicle of a recorded episode of each site and on the worst case at 224
+/// nodes (the least per-operation and per-node terms that bound every
+/// sample, plus 20%), so that [`Cost::instructions`] bounds each decision
+/// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
+/// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
+/// gives them).
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [837, 374, 153, 2, 310, 304, 153, 3084];
+
+/// Instructions on the target per node of the site of each part besides
+/// its operations, in sixteenths, indexed by [`Part`] (calibrated with
+/// [`SIXTEENTHS_PER_OP`]).
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [551, 7206, 8386, 5873, 12338, 12204, 1258, 4598];
+
+/// Abstract operations of one step by part (indexed by [`Part`]; see the
+/// cost model), and what they cost on the target: a part takes at most
+/// `SIXTEENTHS_PER_OP x ops + SIXTEENTHS_PER_NODE x nodes` sixteenths of
+/// an instruction.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Cost {
-    /// F_xi: nodes x known incidents.
-    pub features: u32,
-    /// GRU multiply-adds: nodes x (3H(4 + H) + H).
-    pub predictor: u32,
-    /// Route search: 2 |E| relaxations.
-    pub routes: u32,
-    /// Actor multiply-adds: candidates x the MLP's multiply-adds.
-    pub actor: u32,
-    /// The belief about unseen incidents and the risk: the teammates'
-    /// sight over the nodes, and four passes over G' and two over the
-    /// nodes.
-    pub belief: u32,
+    /// Operations per part.
+    pub ops: [u32; PARTS],
+    /// Nodes of the site.
+    pub nodes: u32,
 }
 
 impl Cost {
-    /// The sum of the parts.
+    /// The sum of the parts' operations.
     pub fn total(&self) -> u32 {
-        self.features
-            .saturating_add(self.predictor)
-            .saturating_add(self.routes)
-            .saturating_add(self.actor)
-            .saturating_add(self.belief)
+        self.ops.iter().fold(0u32, |a, b| a.saturating_add(*b))
     }
 
-    /// The cost of a step over `nodes` nodes with `incidents` known
-    /// incidents, `edges` lanes, `spread_edges` edges of G' and
-    /// `candidates` candidates.
-    pub fn of(
-        nodes: usize,
-        incidents: usize,
-        edges: usize,
-        spread_edges: usize,
-        candidates: usize,
-    ) -> Self {
-        let gru = (GRU_GATES * (GRU_INPUTS + GRU_HIDDEN) + GRU_HIDDEN) as u32;
+    /// The operations of `part`.
+    pub fn part(&self, part: Part) -> u32 {
+        self.ops.get(part as usize).copied().unwrap_or(0)
+    }
+
+    /// The instructions `part` takes on the target at most, by the
+    /// calibration.
+    pub fn part_instructions(&self, part: Part) -> u32 {
+        let i = part as usize;
+        let per_op = SIXTEENTHS_PER_OP.get(i).copied().unwrap_or(0);
+        let per_node = SIXTEENTHS_PER_NODE.get(i).copied().unwrap_or(0);
+        let sixteenths = u64::from(self.part(part)) * u64::from(per_op)
+            + u64::from(self.nodes) * u64::from(per_node);
+        u32::try_from(sixteenths.div_ceil(16)).unwrap_or(u32::MAX)
+    }
+
+    /// The instructions the step takes on the target at most: the sum over
+    /// the parts of a step decided by the policy.
+    pub fn instructions(&self) -> u32 {
+        Part::ALL
+            .iter()
+            .filter(|p| **p != Part::Safe)
+            .fold(0u32, |a, p| a.saturating_add(self.part_instructions(*p)))
+    }
+
+    /// The instructions of a step that takes the safe rule after the merge
+    /// (over budget): the merge and the safe rule.
+    pub fn safe_instructions(&self) -> u32 {
+        self.part_instructions(Part::Merge)
+            .saturating_add(self.part_instructions(Part::Safe))
+    }
+
+    /// The operations of a step of the given sizes.
+    pub fn of(sizes: Sizes) -> Self {
+        let gru = GRU_GATES * (GRU_INPUTS + GRU_HIDDEN) + GRU_HIDDEN;
+        let Sizes {
+            nodes: n,
+            incidents,
+            edges,
+            spread_edges,
+            candidates,
+            reports,
+            assignments,
+        } = sizes;
+        let mut ops = [0usize; PARTS];
+        let mut set = |part: Part, value: usize| {
+            if let Some(slot) = ops.get_mut(part as usize) {
+                *slot = value;
+            }
+        };
+        set(Part::Merge, reports);
+        set(Part::Features, n * incidents);
+        set(Part::Predictor, n * gru);
+        set(Part::Routes, 2 * edges);
+        set(Part::Belief, 4 * spread_edges);
+        set(
+            Part::Candidates,
+            assignments + candidates * (MAX_CANDIDATES + ACTOR_FEATURES),
+        );
+        set(Part::Actor, candidates * Actor::MULTIPLY_ADDS as usize);
+        // The greedy rule searches routes and scans the assignments.
+        set(Part::Safe, 2 * edges + assignments);
         Self {
-            features: (nodes * incidents) as u32,
-            predictor: nodes as u32 * gru,
-            routes: 2 * edges as u32,
-            actor: candidates as u32 * Actor::MULTIPLY_ADDS,
-            belief: ((MAX_VEHICLES + 2) * nodes + 4 * spread_edges) as u32,
+            ops: ops.map(|v| u32::try_from(v).unwrap_or(u32::MAX)),
+            nodes: u32::try_from(n).unwrap_or(u32::MAX),
         }
     }
 
-    /// The cost at full capacity: every node on incident, the most lanes and
-    /// candidates. The default budget, so no input can exceed it.
+    /// The cost at full capacity: every node on incident, the most lanes,
+    /// reports, assignments and candidates. The default budget, so no input
+    /// can exceed it.
     pub fn worst_case() -> Self {
-        Self::of(
-            MAX_NODES,
-            MAX_NODES,
-            MAX_OPERATION_EDGES,
-            MAX_SPREAD_EDGES,
-            MAX_CANDIDATES,
-        )
+        Self::of(Sizes::capacity())
+    }
+}
+
+/// A step's budget: the instructions it may take on the target before the
+/// safe rule is used instead of the policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Budget {
+    /// Instructions.
+    pub instructions: u32,
+}
+
+impl Budget {
+    /// The budget of a step of `micros` microseconds on a controller that
+    /// runs `instructions_per_micro` instructions a microsecond (its clock
+    /// in MHz times its instructions per cycle: about 0.8 on a Cortex-M4F
+    /// running from flash, so 168 MHz gives about 134; QEMU's `-icount
+    /// shift=5` runs 31.25). Saturates.
+    pub const fn from_micros(micros: u32, instructions_per_micro: u32) -> Self {
+        Self {
+            instructions: micros.saturating_mul(instructions_per_micro),
+        }
+    }
+
+    /// The budget that no input at the runtime's capacity exceeds.
+    pub fn worst_case() -> Self {
+        Self {
+            instructions: Cost::worst_case().instructions(),
+        }
     }
 }
 
@@ -137,8 +251,8 @@ pub struct Options {
     /// Where the prediction features come from ([`Prediction::Gru`] for
     /// P-MADDPG, [`Prediction::Off`] for MADDPG).
     pub prediction: Prediction,
-    /// Most abstract operations a step may cost before the safe rule is used.
-    pub budget: u32,
+    /// What a step may cost before the safe rule is used.
+    pub budget: Budget,
     /// Which compiled actor scores the candidates.
     pub actor: ActorModel,
 }
@@ -150,7 +264,7 @@ impl Options {
         Self {
             vehicle,
             prediction: Prediction::Gru,
-            budget: Cost::worst_case().total(),
+            budget: Budget::worst_case(),
             actor: ActorModel::PMaddpg,
         }
     }
@@ -183,6 +297,7 @@ pub struct Runtime<M: Borrow<Mission>> {
     /// Per node, the last step the team is known to have seen it.
     seen_at: [u16; MAX_NODES],
     belief: Belief,
+    last_cost: Cost,
 }
 
 impl<M: Borrow<Mission>> Runtime<M> {
@@ -203,6 +318,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             predicted: [0.0; MAX_NODES],
             seen_at: [u16::MAX; MAX_NODES],
             belief: Belief::new(),
+            last_cost: Cost::default(),
         }
     }
 
@@ -292,6 +408,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
         }
     }
 
+    /// The cost model's estimate of the last step that passed the input's
+    /// checks (zero before the first).
+    pub fn last_cost(&self) -> Cost {
+        self.last_cost
+    }
+
     /// The last step decided from a valid input, if any.
     pub fn last_step(&self) -> Option<u16> {
         self.last_t
@@ -329,15 +451,18 @@ impl<M: Borrow<Mission>> Runtime<M> {
             .take(n)
             .filter(|node| node.state == NodeState::Incident)
             .count();
-        let cost = Cost::of(
-            n,
-            known_incidents,
-            self.mission().site.operation.edge_count(),
-            self.mission().site.spread.edge_count(),
-            MAX_CANDIDATES,
-        );
+        let cost = Cost::of(Sizes {
+            nodes: n,
+            incidents: known_incidents,
+            edges: self.mission().site.operation.edge_count(),
+            spread_edges: self.mission().site.spread.edge_count(),
+            candidates: MAX_CANDIDATES,
+            reports: input.perceived.len() + input.incidents.len(),
+            assignments: self.mission().assignments.len(),
+        });
+        self.last_cost = cost;
         probe.done(Part::Merge);
-        if cost.total() > self.options.budget {
+        if cost.instructions() > self.options.budget.instructions {
             return Err(self.safe(input, DecisionReason::OverBudget, changes));
         }
 

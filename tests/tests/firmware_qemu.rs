@@ -20,11 +20,11 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,897,427).
+/// slowdown or growth fails the test (measured: 1,897,659).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_080_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 779,500 (vehicle 0; the
-/// others less), factory 176,111, airport 127,013, plus at most 10%. They
+/// every vehicle), at most: measured storage 779,854 (vehicle 0; the
+/// others less), factory 176,335, airport 127,224, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 857_000),
@@ -32,11 +32,11 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 139_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 83,196 bytes).
+/// 86,660 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 123,096 bytes).
-const RAM_BUDGET: u64 = 132_000;
+/// (measured 115,228 bytes).
+const RAM_BUDGET: u64 = 126_000;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -86,12 +86,26 @@ struct Run {
     step_stack: u64,
     /// Mean ticks per decision in each part of the step, in step order.
     parts: Vec<(String, u64)>,
+    /// Decisions the cost model was checked on, and how many it did not
+    /// bound.
+    modelled: u32,
+    over_model: u32,
+    /// The largest measured / modelled instructions of a decision, per mille.
+    model_per_mille: u64,
+    /// With `samples`: per decision and part, (part, operations,
+    /// instructions).
+    samples: Vec<(String, u64, u64)>,
 }
 
 /// Runs the firmware in QEMU on `dir`'s mission and `inputs` for
 /// `vehicle`; returns whether it exited with success and what it printed.
 /// Fails the test after two minutes (the QEMU process is killed).
 fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
+    qemu_with(dir, vehicle, inputs, &[])
+}
+
+/// [`qemu`] with further command-line words for the firmware.
+fn qemu_with(dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (bool, String) {
     let input = dir.join(format!("v{vehicle}.in"));
     let output = dir.join(format!("v{vehicle}.firmware.out"));
     std::fs::write(&input, inputs).unwrap();
@@ -101,7 +115,10 @@ fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
         input.display().to_string(),
         output.display().to_string(),
         vehicle.to_string(),
-    ] {
+    ]
+    .into_iter()
+    .chain(extra.iter().map(|w| w.to_string()))
+    {
         assert!(!arg.contains(','), "QEMU's option syntax cannot take {arg}");
         config.push_str(",arg=");
         config.push_str(&arg);
@@ -120,6 +137,18 @@ fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
         .stderr(Stdio::piped())
         .spawn()
         .expect("qemu-system-arm is installed (apt-get install qemu-system-arm)");
+    // Read the output as it comes, so that a long report never fills the pipe.
+    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            if let Some(mut pipe) = pipe {
+                let _ = std::io::Read::read_to_string(&mut pipe, &mut text);
+            }
+            text
+        })
+    };
+    let stdout = drain(child.stdout.take().map(|p| Box::new(p) as _));
+    let stderr = drain(child.stderr.take().map(|p| Box::new(p) as _));
     let started = Instant::now();
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -132,16 +161,19 @@ fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    let out = child.wait_with_output().unwrap();
-    let text =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let text = stdout.join().unwrap_or_default() + &stderr.join().unwrap_or_default();
     (status.success(), text)
 }
 
 /// Runs the firmware as [`qemu`] does and returns its report and output
 /// frames; fails the test on a non-zero exit.
 fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
-    let (success, text) = qemu(dir, vehicle, inputs);
+    run_with(dir, vehicle, inputs, &[])
+}
+
+/// [`run`] with further command-line words for the firmware.
+fn run_with(dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (Run, Vec<u8>) {
+    let (success, text) = qemu_with(dir, vehicle, inputs, extra);
     assert!(success, "the firmware failed: {text}");
     let mut report = Run::default();
     for line in text.lines() {
@@ -165,6 +197,20 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
             }
             Some(&"ticks-per-million-instructions") => {
                 report.ticks_per_million = number("ticks-per-million-instructions").unwrap();
+            }
+            Some(&"cost-model") => {
+                report.modelled = number("decisions").unwrap() as u32;
+                report.over_model = number("over").unwrap() as u32;
+                report.model_per_mille = number("worst-per-mille").unwrap();
+            }
+            Some(&"cost-sample") => {
+                if let [_, name, ops, spent] = words[..] {
+                    report.samples.push((
+                        name.to_string(),
+                        ops.parse().unwrap(),
+                        spent.parse().unwrap(),
+                    ));
+                }
             }
             Some(&"ticks-per-part") => {
                 if let [_, name, ticks] = words[..] {
@@ -193,8 +239,15 @@ impl Run {
 
     /// The mean instructions per decision of each part, checked to account
     /// for the decision: the parts' sum is the mean decision, but for the
-    /// last clock read and the rounding of the means.
+    /// last clock read and the rounding of the means; and the runtime's
+    /// cost model checked to bound every decision.
     fn parts(&self) -> String {
+        assert_eq!(self.modelled, self.decided, "{self:?}");
+        assert_eq!(
+            self.over_model, 0,
+            "the cost model did not bound {} of {} decisions",
+            self.over_model, self.modelled
+        );
         let names: Vec<&str> = runtime::probe::Part::ALL.iter().map(|p| p.name()).collect();
         let got: Vec<&str> = self.parts.iter().map(|(n, _)| n.as_str()).collect();
         assert_eq!(got, names, "the firmware's parts: {self:?}");
@@ -204,11 +257,16 @@ impl Run {
             sum <= mean && sum + mean / 50 + 50 >= mean,
             "the parts ({sum} ticks) do not account for the decision ({mean}): {self:?}"
         );
-        self.parts
+        let parts = self
+            .parts
             .iter()
             .map(|(name, ticks)| format!("{name} {}", self.instructions(*ticks as u32)))
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", ");
+        format!(
+            "{parts}; the model bounds every decision, the closest at {:.1}% of its bound",
+            self.model_per_mille as f64 / 10.0
+        )
     }
 }
 
@@ -282,6 +340,112 @@ fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
     );
 }
 
+/// A budget stated in time, below what the policy's decisions cost: every
+/// step takes the safe rule (over budget), and each stays within the stated
+/// time (at QEMU's 31.25 instructions a microsecond under `-icount
+/// shift=5`, 31 taken).
+#[test]
+fn a_budget_in_time_below_a_decisions_cost_takes_the_safe_rule_within_it() {
+    let (recorded, dir) = recorded("storage", 4);
+    let micros = 10_000;
+    let budget = runtime::decision::Budget::from_micros(micros, 31);
+    let word = format!("budget={micros}@31");
+    let (report, _) = run_with(&dir, 0, &recorded.vehicles[0].inputs, &[&word]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(report.decided, 700, "{report:?}");
+    assert_eq!(
+        report.by_policy, 0,
+        "a decision fit a budget below its cost: {report:?}"
+    );
+    eprintln!("over budget by part: {}", report.parts());
+    let most = report.instructions(report.max_ticks);
+    eprintln!(
+        "budget {micros} us at 31 instructions a microsecond ({} instructions): every step over budget, the longest {most} instructions",
+        budget.instructions
+    );
+    assert!(
+        most <= u64::from(budget.instructions),
+        "an over-budget step took {most} instructions, over the stated {}",
+        budget.instructions
+    );
+}
+
+/// Calibrates the cost model: every decision of every vehicle of a
+/// recorded episode of each site, and the worst case at 224 nodes, by part;
+/// prints, per part, the least per-operation and per-node sixteenths (a
+/// grid over the per-node term) that bound every sample, and the same with a
+/// 20% margin, for `runtime::decision::SIXTEENTHS_PER_OP` and
+/// `SIXTEENTHS_PER_NODE`. Run with
+/// `cargo test -p edei-tests --test firmware_qemu -- --ignored calibrate --nocapture`.
+#[test]
+#[ignore]
+fn calibrate_the_cost_model() {
+    let mut samples: Vec<(String, u64, u64, u64)> = Vec::new();
+    let mut collect = |dir: &Path, nodes: u64, v: usize, inputs: &[u8], words: &[&str]| {
+        let (report, _) = run_with(dir, v, inputs, words);
+        for (part, ops, spent) in report.samples {
+            samples.push((part, nodes, ops, spent));
+        }
+    };
+    for site in ["storage", "factory", "airport"] {
+        let (recorded, dir) = recorded(site, 0);
+        let mission = Mission::from_bytes(&recorded.mission).unwrap();
+        let nodes = mission.site.node_count() as u64;
+        for (v, vehicle) in recorded.vehicles.iter().enumerate() {
+            collect(&dir, nodes, v, &vehicle.inputs, &["samples"]);
+        }
+        // Every step over a tiny budget: the safe rule's samples.
+        collect(
+            &dir,
+            nodes,
+            0,
+            &recorded.vehicles[0].inputs,
+            &["samples", "budget=1000"],
+        );
+        if site == "storage" {
+            let worst = worst_case(&mission, &recorded.vehicles[0].inputs, 0, 6).unwrap();
+            collect(&dir, nodes, 0, &worst, &["samples"]);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    for part in runtime::probe::Part::ALL {
+        let of: Vec<_> = samples.iter().filter(|s| s.0 == part.name()).collect();
+        // Least total prediction over a grid of per-node terms.
+        let most_per_node = of.iter().map(|s| s.3 * 16 / s.1.max(1)).max().unwrap_or(0);
+        let mut best: Option<(u64, u64, u64)> = None;
+        for step in 0..=200u64 {
+            let per_node = most_per_node * step / 200;
+            let per_op = of
+                .iter()
+                .map(|s| {
+                    let rest = (s.3 * 16).saturating_sub(per_node * s.1);
+                    if s.2 == 0 {
+                        if rest > 0 { u64::MAX } else { 0 }
+                    } else {
+                        rest.div_ceil(s.2)
+                    }
+                })
+                .max()
+                .unwrap_or(0);
+            if per_op == u64::MAX {
+                continue;
+            }
+            let total: u64 = of.iter().map(|s| per_op * s.2 + per_node * s.1).sum();
+            if best.is_none_or(|b| total < b.2) {
+                best = Some((per_op, per_node, total));
+            }
+        }
+        let (per_op, per_node, _) = best.unwrap_or((0, most_per_node, 0));
+        eprintln!(
+            "{:<10} samples {:>5}: sixteenths per op {per_op:>5} per node {per_node:>5}; with 20%: {:>5} {:>5}",
+            part.name(),
+            of.len(),
+            (per_op * 12).div_ceil(10),
+            (per_node * 12).div_ceil(10)
+        );
+    }
+}
+
 /// `(name, address, size, type, flags)` of every section of an ELF32 file.
 fn sections(elf: &[u8]) -> Vec<(String, u32, u64, u32, u32)> {
     let u16_at = |at: usize| u16::from_le_bytes([elf[at], elf[at + 1]]) as usize;
@@ -335,6 +499,8 @@ fn flash_and_ram_stay_within_their_budgets() {
     let (recorded, dir) = recorded("storage", 2);
     let (report, _) = run(&dir, 1, &recorded.vehicles[1].inputs);
     let _ = std::fs::remove_dir_all(&dir);
+    // An episode the cost model was not calibrated on: it bounds it too.
+    eprintln!("storage seed 2 vehicle 1 by part: {}", report.parts());
     let stack = report.boot_stack.max(report.step_stack);
     eprintln!(
         "flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {RAM_BUDGET})",

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use runtime::candidates::{GUARD_RISK, MAX_GUARDS};
-use runtime::decision::{Cost, Options, Prediction, Runtime};
+use runtime::decision::{Budget, Options, Prediction, Runtime};
 use runtime::message::{DecisionReason, VehicleInput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -16,7 +16,7 @@ use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 use sim_host::run::run_episode;
 use sim_host::{Episode, Scenario};
 
-fn options(budget: u32) -> Options {
+fn options(budget: Budget) -> Options {
     Options {
         budget,
         ..Options::deployed(0)
@@ -41,7 +41,7 @@ fn inputs(scenario: &Scenario, steps: u16) -> (Arc<Mission>, Vec<VehicleInput>) 
     (plan, out)
 }
 
-fn runtime(plan: &Arc<Mission>, budget: u32) -> Runtime<Arc<Mission>> {
+fn runtime(plan: &Arc<Mission>, budget: Budget) -> Runtime<Arc<Mission>> {
     Runtime::new(
         Arc::clone(plan),
         GruWeights::embedded().unwrap(),
@@ -53,8 +53,8 @@ fn runtime(plan: &Arc<Mission>, budget: u32) -> Runtime<Arc<Mission>> {
 fn same_inputs_same_outputs() {
     let scenario = resolve("factory").unwrap();
     let (plan, inputs) = inputs(&scenario, 120);
-    let mut a = runtime(&plan, Cost::worst_case().total());
-    let mut b = runtime(&plan, Cost::worst_case().total());
+    let mut a = runtime(&plan, Budget::worst_case());
+    let mut b = runtime(&plan, Budget::worst_case());
     let mut policy_steps = 0;
     for input in &inputs {
         let (x, y) = (a.step(input), b.step(input));
@@ -72,7 +72,7 @@ fn same_inputs_same_outputs() {
 fn stale_and_invalid_inputs_get_the_safe_rule() {
     let scenario = resolve("storage").unwrap();
     let (plan, inputs) = inputs(&scenario, 40);
-    let mut rt = runtime(&plan, Cost::worst_case().total());
+    let mut rt = runtime(&plan, Budget::worst_case());
     for input in &inputs[..30] {
         rt.step(input);
     }
@@ -101,19 +101,20 @@ fn stale_and_invalid_inputs_get_the_safe_rule() {
 fn over_budget_gets_the_greedy_rule() {
     let scenario = resolve("airport").unwrap();
     let (plan, inputs) = inputs(&scenario, 20);
-    let mut rt = runtime(&plan, 1000);
+    let budget = Budget { instructions: 1000 };
+    let mut rt = runtime(&plan, budget);
     let out = rt.step(&inputs[5]);
     assert_eq!(out.reason, DecisionReason::OverBudget);
     // The greedy rule still gives a target: the nearest open assignment or incident.
     assert!(out.decision.is_some());
-    assert!(Cost::of(31, 0, 54, 60, 32).total() > 1000);
+    assert!(rt.last_cost().instructions() > budget.instructions);
 }
 
 #[test]
 fn a_loaded_vehicle_keeps_delivering() {
     let scenario = resolve("storage").unwrap();
     let (plan, inputs) = inputs(&scenario, 3);
-    let mut rt = runtime(&plan, Cost::worst_case().total());
+    let mut rt = runtime(&plan, Budget::worst_case());
     let mut input = inputs[2].clone();
     input.position.load = 50;
     let delivery = runtime::world::Action {
@@ -177,7 +178,7 @@ fn guard_candidates_appear_only_with_a_prediction() {
     let guards = |prediction: Prediction| {
         let options = Options {
             prediction,
-            ..options(Cost::worst_case().total())
+            ..options(Budget::worst_case())
         };
         let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
         for earlier in &inputs[..29] {
@@ -287,12 +288,12 @@ fn a_vehicle_reports_the_incidents_it_sees_that_the_shared_set_lacks() {
             continue;
         };
         // As the simulator sends it, V^f already holds what the vehicle sees.
-        let mut fresh = runtime(&plan, Cost::worst_case().total());
+        let mut fresh = runtime(&plan, Budget::worst_case());
         assert!(fresh.step(input).changes.is_empty());
         // V^f lagging by the node the vehicle sees: that node is a change.
         let mut lagging = input.clone();
         lagging.incidents.retain(|r| r.node != seen.node);
-        let mut behind = runtime(&plan, Cost::worst_case().total());
+        let mut behind = runtime(&plan, Budget::worst_case());
         let output = behind.step(&lagging);
         assert!(
             output.changes.iter().any(|r| r == seen),
@@ -363,7 +364,7 @@ fn unseen_incidents_make_guard_candidates_at_their_possible_sites() {
     let offered = |prediction: Prediction| {
         let options = Options {
             prediction,
-            ..options(Cost::worst_case().total())
+            ..options(Budget::worst_case())
         };
         let mut rt = Runtime::new(Arc::clone(&plan), GruWeights::embedded().unwrap(), options);
         let Ok(prepared) = rt.prepare(&inputs[0]) else {
@@ -404,7 +405,7 @@ fn stepped(
 ) -> Runtime<Arc<Mission>> {
     let options = Options {
         prediction,
-        ..options(Cost::worst_case().total())
+        ..options(Budget::worst_case())
     };
     let mut rt = Runtime::new(Arc::clone(plan), GruWeights::embedded().unwrap(), options);
     for input in &inputs[..inputs.len() - 1] {
@@ -490,4 +491,31 @@ fn given_and_belief_predictions_feed_the_candidates_as_documented() {
             .iter()
             .all(|c| c.features[8] == 0.0 && c.features[9] == 0.0)
     );
+}
+
+/// The cost model grows with every size, the default budget is the cost at
+/// capacity, and a budget in time converts at the controller's rate
+/// (saturating).
+#[test]
+fn the_cost_model_grows_with_the_sizes_and_budgets_convert_from_time() {
+    use runtime::decision::{Cost, Sizes};
+    use runtime::probe::Part;
+    let small = Cost::of(Sizes {
+        nodes: 31,
+        incidents: 2,
+        edges: 54,
+        spread_edges: 60,
+        candidates: 32,
+        reports: 10,
+        assignments: 40,
+    });
+    let worst = Cost::worst_case();
+    assert!(small.instructions() < worst.instructions());
+    for part in Part::ALL {
+        assert!(small.part_instructions(part) <= worst.part_instructions(part));
+    }
+    assert!(worst.safe_instructions() < worst.instructions());
+    assert_eq!(Budget::worst_case().instructions, worst.instructions());
+    assert_eq!(Budget::from_micros(4_000, 31).instructions, 124_000);
+    assert_eq!(Budget::from_micros(u32::MAX, 200).instructions, u32::MAX);
 }
