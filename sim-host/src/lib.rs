@@ -10,6 +10,7 @@ pub mod builtin;
 pub mod calibrate;
 pub mod draws;
 pub mod episode;
+#[cfg(feature = "hil")]
 pub mod hil;
 pub mod metrics;
 pub mod paper;
