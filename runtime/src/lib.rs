@@ -11,7 +11,12 @@
 //!   G* and the superposed ignition probability P_j (Eq. Pj);
 //! * [`features`]: the node vulnerability F_xi (Eq. 5-1);
 //! * [`message`] and [`frame`]: what a vehicle receives and sends each step
-//!   (Algorithm 1), in versioned, sequenced, CRC-protected frames.
+//!   (Algorithm 1), in versioned, sequenced, CRC-protected frames;
+//! * [`predictor`], [`belief`], [`candidates`] and [`actor`]: the int8 GRU,
+//!   the team's belief about unseen incidents, the candidate rows and the
+//!   int8 actor that scores them;
+//! * [`decision`]: `Runtime::step`, the safe rule, the cost model and the
+//!   step's budget in time; [`probe`]: where a step's time goes.
 //!
 //! The host simulator and the trainer use these same types and functions;
 //! nothing here is copied elsewhere.
