@@ -16,7 +16,7 @@ use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
-use sim_host::policy::onboard::append_frame;
+use sim_host::link::append_frame;
 use sim_host::record::record;
 
 /// A clock that moves on 1,000 ticks each time it is read.

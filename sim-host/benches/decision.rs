@@ -11,8 +11,8 @@ use runtime::weights::GruWeights;
 use runtime::world::{NodeId, NodeState};
 use sim_host::Episode;
 use sim_host::builtin::resolve;
+use sim_host::link::{initial_incidents, mission, vehicle_input};
 use sim_host::policy::RuntimePolicy;
-use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 
 fn decision(c: &mut Criterion) {
     let scenario = resolve("storage").unwrap_or_else(|e| panic!("{e}"));

@@ -12,6 +12,7 @@ pub mod draws;
 pub mod episode;
 #[cfg(feature = "hil")]
 pub mod hil;
+pub mod link;
 pub mod metrics;
 pub mod paper;
 pub mod paths;

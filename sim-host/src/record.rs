@@ -12,8 +12,9 @@
 
 use std::path::Path;
 
+use crate::link::{append_frame, mission_file};
 use crate::policy::RuntimePolicy;
-use crate::policy::onboard::{Recording, append_frame, mission_file};
+use crate::policy::onboard::Recording;
 use crate::run::run_episode;
 use crate::scenario::Scenario;
 

@@ -12,7 +12,7 @@ use runtime::decision::{Options, Runtime};
 use runtime::weights::GruWeights;
 use sim_host::Episode;
 use sim_host::builtin::resolve;
-use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
+use sim_host::link::{initial_incidents, mission, vehicle_input};
 
 const MODELS: [ActorModel; 2] = [ActorModel::PMaddpg, ActorModel::Maddpg];
 

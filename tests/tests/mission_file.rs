@@ -11,7 +11,7 @@ use runtime::mission::{Mission, MissionError};
 use runtime::weights::GruWeights;
 use runtime::world::{NodeId, OperationEdge, OperationGraph};
 use sim_host::builtin::resolve;
-use sim_host::policy::onboard::append_frame;
+use sim_host::link::append_frame;
 use sim_host::record::record;
 
 fn recorded(site: &str, seed: u64) -> sim_host::record::Recorded {

@@ -10,9 +10,9 @@ use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use runtime::world::{ActionKind, NodeId};
 use sim_host::builtin::resolve;
+use sim_host::link::{initial_incidents, mission, vehicle_input};
 use sim_host::metrics::EpisodeMetrics;
 use sim_host::policy::RuntimePolicy;
-use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 use sim_host::run::run_episode;
 use sim_host::{Episode, Scenario};
 

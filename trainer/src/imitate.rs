@@ -25,8 +25,8 @@ use runtime::predictor::FloatGru;
 use runtime::weights::{GRU_GATES, GRU_HIDDEN, GruWeights, Provenance, WeightKind};
 use runtime::world::Action;
 use sim_host::Episode;
+use sim_host::link::{initial_incidents, mission, vehicle_input};
 use sim_host::paper::CONFIGURATIONS;
-use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
 use sim_host::policy::{AssignmentPolicy, Policy};
 use sim_host::scenario::Scenario;
 

@@ -13,7 +13,7 @@ use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
 use sim_host::episode::Observation;
-use sim_host::policy::onboard::{initial_incidents, mission, vehicle_input};
+use sim_host::link::{initial_incidents, mission, vehicle_input};
 
 /// One candidate's feature row.
 pub type Row = [f32; ACTOR_FEATURES];
