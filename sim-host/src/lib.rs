@@ -14,6 +14,7 @@ pub mod episode;
 pub mod hil;
 pub mod link;
 pub mod metrics;
+pub mod observation;
 pub mod paper;
 pub mod paths;
 pub mod policy;
@@ -24,5 +25,6 @@ pub mod report;
 pub mod run;
 pub mod scenario;
 
-pub use episode::{Episode, Event, EventKind, Observation};
+pub use episode::{Episode, Event, EventKind};
+pub use observation::Observation;
 pub use scenario::Scenario;

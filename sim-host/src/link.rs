@@ -11,7 +11,7 @@ use runtime::message::{
 use runtime::mission::Mission;
 use runtime::world::{Action, AssignmentStatus, NodeId, NodeState};
 
-use crate::episode::Observation;
+use crate::observation::Observation;
 use crate::scenario::Scenario;
 
 /// K of the episode `observation` belongs to, as a mission carries it

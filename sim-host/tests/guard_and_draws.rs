@@ -165,7 +165,7 @@ impl sim_host::policy::Policy for TrueP {
         self.given.push(p.to_vec());
     }
 
-    fn decide(&mut self, _: &sim_host::episode::Observation<'_>, _: &mut [Option<Action>]) {}
+    fn decide(&mut self, _: &sim_host::observation::Observation<'_>, _: &mut [Option<Action>]) {}
 }
 
 /// A policy that asks for the true P_j gets, before each decision, Eq. Pj on

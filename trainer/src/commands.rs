@@ -594,8 +594,8 @@ pub fn run_train_predictor(
     };
     let weights = float.quantize(
         provenance,
-        crate::imitate::THRESHOLD,
-        crate::imitate::ASSETS_SCALE,
+        crate::predictor::THRESHOLD,
+        crate::predictor::ASSETS_SCALE,
     );
     println!(
         "loss by epoch: {}",

@@ -31,13 +31,10 @@ use sim_host::policy::{AssignmentPolicy, Policy};
 use sim_host::scenario::Scenario;
 
 use crate::mlp::Mlp;
+use crate::predictor::{ASSETS_SCALE, THRESHOLD};
 use crate::{predictor, tflite};
 use rayon::prelude::*;
 
-/// Assets mapped to feature value 1 in the default weights.
-pub const ASSETS_SCALE: f32 = 200.0;
-/// Predicted probability above which a node joins T_{t+1}.
-pub const THRESHOLD: f32 = 0.1;
 use runtime::actor::ACTOR_SIZES;
 
 /// How the imitation fit is run.

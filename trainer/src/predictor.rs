@@ -27,10 +27,15 @@ use sim_host::policy::{AssignmentPolicy, Policy, RuntimePolicy};
 use sim_host::prediction::Samples;
 use sim_host::scenario::Scenario;
 
-use crate::imitate::ASSETS_SCALE;
 use crate::tensors::{tensor, values};
 
 const H: usize = GRU_HIDDEN;
+
+/// Assets mapped to feature value 1 in the weights the trainer writes.
+pub const ASSETS_SCALE: f32 = 200.0;
+/// Predicted probability above which a node joins T_{t+1}, in the weights
+/// the trainer writes.
+pub const THRESHOLD: f32 = 0.1;
 
 /// One episode's data: per node and step the feature row, the label and
 /// whether the step counts (the node is normal, in truth and in the view).

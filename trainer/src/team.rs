@@ -12,8 +12,8 @@ use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
-use sim_host::episode::Observation;
 use sim_host::link::{initial_incidents, mission, vehicle_input};
+use sim_host::observation::Observation;
 
 /// One candidate's feature row.
 pub type Row = [f32; ACTOR_FEATURES];

@@ -25,7 +25,11 @@ fn quantized(
         commit: heapless::String::new(),
         note: heapless::String::new(),
     };
-    float.quantize(provenance, 0.1, 200.0)
+    float.quantize(
+        provenance,
+        trainer::predictor::THRESHOLD,
+        trainer::predictor::ASSETS_SCALE,
+    )
 }
 
 #[test]

@@ -16,8 +16,8 @@ use runtime::world::Action;
 
 use super::serial::SerialLink;
 use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Service};
-use crate::episode::Observation;
 use crate::link::{initial_incidents, mission, mission_file, vehicle_input};
+use crate::observation::Observation;
 use crate::policy::Policy;
 
 /// How long a spawned vehicle may take to exit by itself once the

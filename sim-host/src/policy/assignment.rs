@@ -12,7 +12,7 @@ use runtime::candidates::GUARD_RISK;
 
 use super::belief::Belief;
 use super::{Policy, candidates};
-use crate::episode::Observation;
+use crate::observation::Observation;
 
 /// Assignment: each step the vehicles that are not busy at their target are
 /// matched to targets so that the summed weight is largest, one vehicle per

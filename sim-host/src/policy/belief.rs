@@ -5,8 +5,8 @@
 
 use runtime::belief::{Prior, View};
 
-use crate::episode::Observation;
 use crate::link::{incident_sites, initial_incidents};
+use crate::observation::Observation;
 
 /// The belief of one episode.
 #[derive(Clone, Debug, Default)]

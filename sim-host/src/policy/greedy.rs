@@ -4,7 +4,7 @@
 use runtime::world::{Action, ActionKind};
 
 use super::{Policy, candidates, still_valid};
-use crate::episode::Observation;
+use crate::observation::Observation;
 
 /// Greedy: a vehicle without a valid decision takes the nearest valid node (an
 /// open assignment or a known incident) that no teammate has taken (decisions

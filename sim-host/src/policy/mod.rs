@@ -15,7 +15,7 @@ pub use urgency::UrgencyPolicy;
 use runtime::actor::ActorModel;
 use runtime::world::{Action, ActionKind, NodeId};
 
-use crate::episode::Observation;
+use crate::observation::Observation;
 
 /// A team policy: each step it may change any vehicle's decision.
 ///

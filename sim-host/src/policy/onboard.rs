@@ -13,8 +13,8 @@ use runtime::weights::GruWeights;
 use runtime::world::Action;
 
 use super::Policy;
-use crate::episode::Observation;
 use crate::link::{append_frame, initial_incidents, mission, through_frames, vehicle_input};
+use crate::observation::Observation;
 
 /// One vehicle's runtime and the links to it.
 struct Vehicle {

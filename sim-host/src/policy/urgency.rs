@@ -6,7 +6,7 @@ use rand_chacha::rand_core::{Rng, SeedableRng};
 use runtime::world::{Action, ActionKind};
 
 use super::{Candidate, Policy, candidates, still_valid};
-use crate::episode::Observation;
+use crate::observation::Observation;
 
 /// Urgency: valid nodes are ranked three ways (deadline et ascending,
 /// severity f descending, distance d ascending). Each pair of rankings is a

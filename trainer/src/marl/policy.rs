@@ -5,7 +5,7 @@
 use runtime::decision::Prediction;
 use runtime::weights::GruWeights;
 use runtime::world::Action;
-use sim_host::episode::Observation;
+use sim_host::observation::Observation;
 use sim_host::policy::Policy;
 
 use crate::team::{Row, Team, best};
