@@ -46,7 +46,15 @@ impl IgnitionDraws {
     }
 }
 
-/// A uniform `f32` in `[0, 1)` from the top 24 bits of one draw.
-pub(crate) fn uniform_unit(rng: &mut ChaCha8Rng) -> f32 {
+/// A uniform `f32` in `[0, 1)` from the top 24 bits of one draw: the one
+/// uniform draw of the simulator and the trainer.
+///
+/// ```
+/// use rand_chacha::ChaCha8Rng;
+/// use rand_chacha::rand_core::SeedableRng;
+/// let u = sim_host::draws::uniform_unit(&mut ChaCha8Rng::seed_from_u64(1));
+/// assert!((0.0..1.0).contains(&u));
+/// ```
+pub fn uniform_unit(rng: &mut impl Rng) -> f32 {
     (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32
 }

@@ -89,7 +89,7 @@ fn predictor_rows(
 /// binary cross-entropy; returns the float model.
 pub fn fit_predictor(rows: &[([f32; FEATURES], f32)], seed: u64, iterations: usize) -> FloatGru {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    let mut uniform = move || sim_host::draws::uniform_unit(&mut rng) * 2.0 - 1.0;
     // Parameters: W_n (H x 4), b_n (H), c (H), b_c.
     let mut w: Vec<f32> = (0..GRU_HIDDEN * FEATURES).map(|_| uniform()).collect();
     let mut b = [0.0f32; GRU_HIDDEN];

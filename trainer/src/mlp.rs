@@ -4,7 +4,7 @@
 //! and is gradient-checked by a test.
 
 use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
+use rand_chacha::rand_core::SeedableRng;
 
 use crate::tflite::Dense;
 
@@ -57,7 +57,7 @@ impl Mlp {
     pub fn new(sizes: &[usize], seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut uniform = move |limit: f32| {
-            let u = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+            let u = sim_host::draws::uniform_unit(&mut rng);
             (2.0 * u - 1.0) * limit
         };
         let layers: Vec<Dense> = sizes

@@ -258,7 +258,7 @@ impl GruModel {
         let k = 1.0 / (H as f32).sqrt();
         let mut draw = |n: usize| -> Vec<f32> {
             (0..n)
-                .map(|_| ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * k)
+                .map(|_| (sim_host::draws::uniform_unit(&mut rng) * 2.0 - 1.0) * k)
                 .collect()
         };
         Self {

@@ -3,7 +3,7 @@
 //! network on held-out states.
 
 use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
+use rand_chacha::rand_core::SeedableRng;
 use runtime::actor::{
     ACTOR_MODEL, ACTOR_PROVENANCE, ACTOR_ROWS, Actor, ActorModel, MADDPG_ACTOR_MODEL,
     MADDPG_ACTOR_PROVENANCE,
@@ -42,7 +42,7 @@ fn compiled_follows(bytes: &[u8], compiled: ActorModel) {
     let model = tflite::read(bytes).unwrap();
     let actor = Actor::new(compiled);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    let mut uniform = move || sim_host::draws::uniform_unit(&mut rng) * 2.0 - 1.0;
     let (mut agree, mut total, mut worst) = (0, 0, 0.0f32);
     let out_scale = model.layers.last().unwrap().output_scale;
     for _ in 0..200 {
@@ -181,7 +181,7 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
 #[test]
 fn equalization_keeps_the_function() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let mut uniform = move || ((rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+    let mut uniform = move || sim_host::draws::uniform_unit(&mut rng) * 2.0 - 1.0;
     let sizes = [6usize, 5, 4, 1];
     let layers: Vec<tflite::Dense> = sizes
         .windows(2)
