@@ -100,11 +100,6 @@ pub struct Cost {
 }
 
 impl Cost {
-    /// The sum of the parts' operations.
-    pub fn total(&self) -> u32 {
-        self.ops.iter().fold(0u32, |a, b| a.saturating_add(*b))
-    }
-
     /// The operations of `part`.
     pub fn part(&self, part: Part) -> u32 {
         self.ops.get(part as usize).copied().unwrap_or(0)
@@ -367,18 +362,14 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 return safe;
             }
         };
-        let mut rows: Vec<[f32; ACTOR_FEATURES], MAX_CANDIDATES> = Vec::new();
-        for c in &prepared.candidates {
-            let _ = rows.push(c.features);
-        }
-        let scores = self.actor.scores(&rows);
+        let network = self.actor.network();
         let decision = prepared
             .candidates
             .iter()
-            .zip(scores.iter())
-            .fold(None::<(f32, Action)>, |best, (c, s)| match best {
-                Some((b, _)) if b >= *s => best,
-                _ => Some((*s, c.action)),
+            .map(|c| (network.score(&c.features), c.action))
+            .fold(None::<(f32, Action)>, |best, (s, action)| match best {
+                Some((b, _)) if b >= s => best,
+                _ => Some((s, action)),
             })
             .map(|(_, a)| a);
         let output = VehicleOutput {
