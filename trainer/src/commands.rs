@@ -31,11 +31,6 @@ pub struct TrainArgs {
     pub commit: String,
 }
 
-/// The algorithm of a command-line name.
-pub fn algo(name: &str) -> Result<Algo, String> {
-    Algo::of(name)
-}
-
 /// The runtime's embedded predictor weights.
 fn predictor() -> Result<GruWeights, String> {
     GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))

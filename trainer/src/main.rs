@@ -274,7 +274,7 @@ fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            let result = commands::algo(&algo).and_then(|algo| {
+            let result = Algo::of(&algo).and_then(|algo| {
                 let (agents, incidents) = (
                     agents.unwrap_or(site.default_team.0),
                     incidents.unwrap_or(site.default_team.1),
@@ -328,7 +328,7 @@ fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            let result = commands::algo(&algo).and_then(|algo| {
+            let result = Algo::of(&algo).and_then(|algo| {
                 let settings = trainer::dagger::Settings {
                     algo,
                     teacher: teacher.as_deref().map(Teacher::of).transpose()?,
