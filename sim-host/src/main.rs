@@ -314,17 +314,59 @@ fn main() -> ExitCode {
 /// `sim-host hil`: one episode over shared memory, then the same table or
 /// JSON as `run`, with each vehicle's faults and round trips.
 fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> {
-    let HilArgs {
-        run,
-        attach,
-        deadline_ms,
-        connect_s,
-        serial,
-    } = link;
-    let attach = attach || !serial.is_empty();
-    use sim_host::hil::{HilPolicy, HilSettings};
+    use sim_host::hil::HilPolicy;
     let (scenario, agents, incidents) = team.resolve()?;
-    let run = run.unwrap_or_else(|| {
+    let deadline_ms = link.deadline_ms;
+    let over_serial = !link.serial.is_empty();
+    let settings = hil_settings(link)?;
+    let run = settings.run.clone();
+    let mut policy = HilPolicy::new(settings);
+    let (metrics, _) =
+        sim_host::run::run_episode(&scenario, agents, incidents, &mut policy, seed, false);
+    if let Some(e) = policy.error() {
+        return Err(Failure(1, format!("hardware in the loop: {e}")));
+    }
+    let summary = Summary::of(
+        &scenario.name,
+        scenario.metrics,
+        agents,
+        incidents,
+        "runtime",
+        &[metrics],
+    );
+    let stats = policy.stats().to_vec();
+    let (steps, stepping) = policy.stepping();
+    policy.shut_down();
+    let link = LinkReport {
+        run,
+        deadline_ms,
+        steps,
+        steps_per_second: steps as f64 / stepping.as_secs_f64().max(1e-9),
+        over_serial,
+        stats,
+    };
+    if json {
+        hil_json(&summary, &link)
+    } else {
+        hil_text(&summary, &link, seed)
+    }
+}
+
+/// What a HIL run's link did, for the report.
+struct LinkReport {
+    run: String,
+    deadline_ms: u64,
+    steps: u64,
+    steps_per_second: f64,
+    over_serial: bool,
+    stats: Vec<sim_host::hil::VehicleStats>,
+}
+
+/// The HIL settings of the command line: a fresh run name unless one is
+/// given, and the vehicles spawned unless they attach (or are on serial).
+fn hil_settings(link: HilArgs) -> Result<sim_host::hil::HilSettings, Failure> {
+    let attach = link.attach || !link.serial.is_empty();
+    let run = link.run.unwrap_or_else(|| {
         let nanos = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.subsec_nanos());
@@ -335,33 +377,26 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
     } else {
         Some(std::env::current_exe().map_err(|e| Failure(1, e.to_string()))?)
     };
-    let over_serial = !serial.is_empty();
-    let settings = HilSettings {
-        run: run.clone(),
-        deadline: std::time::Duration::from_millis(deadline_ms),
+    Ok(sim_host::hil::HilSettings {
+        run,
+        deadline: std::time::Duration::from_millis(link.deadline_ms),
         spawn,
-        connect_timeout: std::time::Duration::from_secs(connect_s),
-        serial,
-    };
-    let mut policy = HilPolicy::new(settings);
-    let (metrics, _) =
-        sim_host::run::run_episode(&scenario, agents, incidents, &mut policy, seed, false);
-    if let Some(e) = policy.error() {
-        return Err(Failure(1, format!("hardware in the loop: {e}")));
+        connect_timeout: std::time::Duration::from_secs(link.connect_s),
+        serial: link.serial,
+    })
+}
+
+/// The HIL report as JSON: the summary as `run --json` serializes it (no
+/// round trip through parsed numbers), with the link's figures after.
+fn hil_json(summary: &Summary, link: &LinkReport) -> Result<(), Failure> {
+    #[derive(serde::Serialize)]
+    struct WithLink<'a> {
+        #[serde(flatten)]
+        summary: &'a Summary,
+        hil: serde_json::Value,
     }
-    let summaries = [Summary::of(
-        &scenario.name,
-        scenario.metrics,
-        agents,
-        incidents,
-        "runtime",
-        &[metrics],
-    )];
-    let stats = policy.stats().to_vec();
-    let (steps, stepping) = policy.stepping();
-    let steps_per_second = steps as f64 / stepping.as_secs_f64().max(1e-9);
-    policy.shut_down();
-    let vehicles: Vec<serde_json::Value> = stats
+    let vehicles: Vec<serde_json::Value> = link
+        .stats
         .iter()
         .enumerate()
         .map(|(v, s)| {
@@ -369,50 +404,42 @@ fn hil(team: Team, seed: u64, link: HilArgs, json: bool) -> Result<(), Failure> 
                 "bad_frames": s.bad_frames, "round_trip_us": {"median": s.quantile(0.5), "p99": s.quantile(0.99)}})
         })
         .collect();
-    if json {
-        // The summary is serialized as `run --json` serializes it (no
-        // round trip through parsed numbers), with the link's figures after.
-        #[derive(serde::Serialize)]
-        struct WithLink<'a> {
-            #[serde(flatten)]
-            summary: &'a Summary,
-            hil: serde_json::Value,
+    let hil = serde_json::json!({"run": link.run, "deadline_ms": link.deadline_ms, "steps": link.steps,
+        "steps_per_second": link.steps_per_second, "vehicles": vehicles});
+    let rows = [WithLink { summary, hil }];
+    outln!(
+        "{}",
+        serde_json::to_string_pretty(&rows)
+            .map_err(|e| Failure(1, format!("the JSON report: {e}")))?
+    );
+    Ok(())
+}
+
+/// The HIL report as a table and a line per vehicle.
+fn hil_text(summary: &Summary, link: &LinkReport, seed: u64) -> Result<(), Failure> {
+    out!("{}", report::table(std::slice::from_ref(summary)));
+    outln!(
+        "seed {seed}, run {}, deadline {} ms; {} lockstep steps at {:.0} steps/s; vehicles over {}:",
+        link.run,
+        link.deadline_ms,
+        link.steps,
+        link.steps_per_second,
+        if link.over_serial {
+            "serial links"
+        } else {
+            "shared memory"
         }
-        let hil = serde_json::json!({"run": run, "deadline_ms": deadline_ms, "steps": steps,
-            "steps_per_second": steps_per_second, "vehicles": vehicles});
-        let rows: Vec<WithLink<'_>> = summaries
-            .iter()
-            .map(|summary| WithLink {
-                summary,
-                hil: hil.clone(),
-            })
-            .collect();
+    );
+    for (v, s) in link.stats.iter().enumerate() {
         outln!(
-            "{}",
-            serde_json::to_string_pretty(&rows)
-                .map_err(|e| Failure(1, format!("the JSON report: {e}")))?
+            "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
+            s.answered,
+            s.missed,
+            s.late,
+            s.bad_frames,
+            s.quantile(0.5),
+            s.quantile(0.99)
         );
-    } else {
-        out!("{}", report::table(&summaries));
-        outln!(
-            "seed {seed}, run {run}, deadline {deadline_ms} ms; {steps} lockstep steps at {steps_per_second:.0} steps/s; vehicles over {}:",
-            if over_serial {
-                "serial links"
-            } else {
-                "shared memory"
-            }
-        );
-        for (v, s) in stats.iter().enumerate() {
-            outln!(
-                "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
-                s.answered,
-                s.missed,
-                s.late,
-                s.bad_frames,
-                s.quantile(0.5),
-                s.quantile(0.99)
-            );
-        }
     }
     Ok(())
 }
@@ -511,6 +538,28 @@ fn calibration(
     top: usize,
 ) -> Result<(), Failure> {
     let scenario = builtin::resolve(scenario).map_err(bad_input)?;
+    check_calibration(&scenario, grid)?;
+    let points = grid.points(&scenario).len() as u64;
+    let total = points
+        .saturating_mul(calibrate::EPISODES_PER_SEED)
+        .saturating_mul(seeds.end - seeds.start);
+    let progress = Progress::new(total, "calibrating", true);
+    let points = calibrate::search(&scenario, grid, seeds.clone(), &progress);
+    progress.finish();
+    if points.is_empty() {
+        return Err(bad_input(
+            "no point of the grid is a valid incident model (see `sim-host validate`)",
+        ));
+    }
+    for point in points.iter().take(top) {
+        print_calibration_point(point, &seeds)?;
+    }
+    Ok(())
+}
+
+/// A site the paper reports on, its configurations valid on it, and
+/// finite numbers in the grid.
+fn check_calibration(scenario: &Scenario, grid: &calibrate::Grid) -> Result<(), Failure> {
     let reported = sim_host::paper::CONFIGURATIONS
         .iter()
         .any(|&(a, k)| sim_host::paper::greedy(&scenario.name, a, k).is_some());
@@ -521,7 +570,7 @@ fn calibration(
         )));
     }
     for &(agents, incidents) in &sim_host::paper::CONFIGURATIONS {
-        check_team(&scenario, agents, incidents).map_err(|e| {
+        check_team(scenario, agents, incidents).map_err(|e| {
             bad_input(format!(
                 "the paper's configuration ({agents}, {incidents}): {e}"
             ))
@@ -539,63 +588,57 @@ fn calibration(
             return Err(bad_input(format!("{value} is not a finite number")));
         }
     }
-    let points = grid.points(&scenario).len() as u64;
-    let total = points
-        .saturating_mul(calibrate::EPISODES_PER_SEED)
-        .saturating_mul(seeds.end - seeds.start);
-    let progress = Progress::new(total, "calibrating", true);
-    let points = calibrate::search(&scenario, grid, seeds.clone(), &progress);
-    progress.finish();
-    if points.is_empty() {
-        return Err(bad_input(
-            "no point of the grid is a valid incident model (see `sim-host validate`)",
-        ));
-    }
-    let percent = |s: &Summary| -> String {
-        s.metrics
-            .iter()
-            .filter(|(n, _)| *n != "reward")
-            .map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    for point in points.iter().take(top) {
+    Ok(())
+}
+
+/// The rates of a summary as `metric 12.3%, ...` (reward left out).
+fn percent(s: &Summary) -> String {
+    s.metrics
+        .iter()
+        .filter(|(n, _)| *n != "reward")
+        .map(|(n, e)| format!("{n} {:.1}%", e.mean * 100.0))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// One point of the calibration: its loss, greedy against the paper, the
+/// rescue times, and the oracle against the paper's best.
+fn print_calibration_point(point: &calibrate::Point, seeds: &Range<u64>) -> Result<(), Failure> {
+    outln!(
+        "{}: loss {:.5} = greedy {:.5} + oracle {:.5} (seeds {}..{})",
+        point.params.flags(),
+        point.loss(),
+        point.greedy_loss,
+        point.reference_loss,
+        seeds.start,
+        seeds.end
+    );
+    for s in &point.greedy {
+        let paper = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents);
         outln!(
-            "{}: loss {:.5} = greedy {:.5} + oracle {:.5} (seeds {}..{})",
-            point.params.flags(),
-            point.loss(),
-            point.greedy_loss,
-            point.reference_loss,
-            seeds.start,
-            seeds.end
-        );
-        for s in &point.greedy {
-            let paper = sim_host::paper::greedy(&s.scenario, s.agents, s.incidents);
-            outln!(
-                "  greedy ({}, {}): ours {} | paper greedy {}",
-                s.agents,
-                s.incidents,
-                percent(s),
-                figures(paper.unwrap_or(&[]))
-            );
-        }
-        let r = &point.reference;
-        let best = sim_host::paper::best(&r.scenario);
-        let rescue = point.rescue;
-        outln!(
-            "  incidents found at severity {:.1} (median, greedy 4/8): one vehicle needs {} steps, two {}",
-            rescue.found_at,
-            rescue.one,
-            rescue.two
-        );
-        outln!(
-            "  oracle, full information ({}, {}): {} | paper best {}",
-            r.agents,
-            r.incidents,
-            percent(r),
-            figures(best.as_ref().map_or(&[][..], |b| &b[..]))
+            "  greedy ({}, {}): ours {} | paper greedy {}",
+            s.agents,
+            s.incidents,
+            percent(s),
+            figures(paper.unwrap_or(&[]))
         );
     }
+    let r = &point.reference;
+    let best = sim_host::paper::best(&r.scenario);
+    let rescue = point.rescue;
+    outln!(
+        "  incidents found at severity {:.1} (median, greedy 4/8): one vehicle needs {} steps, two {}",
+        rescue.found_at,
+        rescue.one,
+        rescue.two
+    );
+    outln!(
+        "  oracle, full information ({}, {}): {} | paper best {}",
+        r.agents,
+        r.incidents,
+        percent(r),
+        figures(best.as_ref().map_or(&[][..], |b| &b[..]))
+    );
     Ok(())
 }
 
@@ -608,203 +651,34 @@ fn execute(command: Command) -> Result<(), Failure> {
             paired_with,
             json,
         } => run(team, policy, seeds, paired_with, json),
-        Command::Scenarios => {
-            for (name, text) in builtin::BUILTIN {
-                let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))
-                    .map_err(|e| Failure(1, e.to_string()))?;
-                outln!(
-                    "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
-                    s.site.height,
-                    s.site.width,
-                    s.site.node_count(),
-                    s.steps,
-                    s.default_team.0,
-                    s.default_team.1,
-                    s.description
-                );
-            }
-            Ok(())
-        }
-        Command::Validate { file } => {
-            let s = sim_host::scenario::load_file(&file).map_err(bad_input)?;
-            outln!(
-                "{}: ok ({} nodes, {} lanes, {} spread edges, {} assignments for {} vehicles)",
-                file.display(),
-                s.site.node_count(),
-                s.site.operation.edge_count(),
-                s.site.spread.edge_count(),
-                s.assignment_sequence(s.default_team.0).len(),
-                s.default_team.0
-            );
-            Ok(())
-        }
+        Command::Scenarios => scenarios(),
+        Command::Validate { file } => validate(&file),
         Command::Render {
             team,
             seed,
-            policy: name,
+            policy,
             frames,
             out,
-        } => {
-            let (scenario, agents, incidents) = team.resolve()?;
-            let mut policy = policy::by_name(&name).map_err(bad_input)?;
-            let (svg, metrics) =
-                render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);
-            std::fs::write(&out, svg)
-                .map_err(|e| Failure(1, format!("cannot write {}: {e}", out.display())))?;
-            let values: Vec<String> = metrics
-                .values
-                .iter()
-                .map(|(n, v)| format!("{n}={v:.4}"))
-                .collect();
-            outln!("wrote {} ({})", out.display(), values.join(", "));
-            Ok(())
-        }
+        } => render_strip(team, seed, &policy, frames, &out),
         Command::Hil {
             team,
             seed,
             link,
             json,
         } => hil(team, seed, link, json),
-        Command::Vehicle { run, id, delay_ms } => {
-            if usize::from(id) >= runtime::world::MAX_VEHICLES {
-                return Err(bad_input(format!(
-                    "vehicle id {id}: a run has vehicles 0..{} at most",
-                    runtime::world::MAX_VEHICLES
-                )));
-            }
-            let delay = std::time::Duration::from_millis(delay_ms);
-            let report = sim_host::hil::vehicle::run(&run, id, delay).map_err(|e| Failure(1, e))?;
-            eprintln!(
-                "vehicle {id}: decided {}, missed {}, bad frames {}",
-                report.decided, report.missed, report.bad_frames
-            );
-            Ok(())
-        }
+        Command::Vehicle { run, id, delay_ms } => vehicle(&run, id, delay_ms),
         Command::Record {
             team,
             seed,
             out,
             worst_case,
-        } => {
-            let (scenario, agents, incidents) = team.resolve()?;
-            let recorded = sim_host::record::record(&scenario, agents, incidents, seed)
-                .map_err(|e| Failure(1, e))?;
-            recorded.write(&out).map_err(|e| Failure(1, e))?;
-            if let Some(frames) = worst_case {
-                let mission = runtime::mission::Mission::from_bytes(&recorded.mission)
-                    .map_err(|e| Failure(1, e.to_string()))?;
-                for (v, vehicle) in recorded.vehicles.iter().enumerate() {
-                    let stream = sim_host::record::worst_case(&mission, &vehicle.inputs, v, frames)
-                        .map_err(|e| Failure(1, e))?;
-                    let path = out.join(format!("v{v}.worst"));
-                    std::fs::write(&path, stream)
-                        .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;
-                }
-            }
-            let frames: usize = recorded
-                .vehicles
-                .iter()
-                .map(|v| v.inputs.iter().filter(|b| **b == 0).count())
-                .sum();
-            outln!(
-                "recorded {} seed {seed}: {agents} vehicles, {frames} input frames, mission {} bytes, in {}",
-                scenario.name,
-                recorded.mission.len(),
-                out.display()
-            );
-            Ok(())
-        }
+        } => record(team, seed, &out, worst_case),
         Command::Predictions {
             team,
             seeds,
             weights,
             json,
-        } => {
-            let (scenario, agents, incidents) = team.resolve()?;
-            let weights = match weights {
-                None => runtime::weights::GruWeights::embedded()
-                    .map_err(|e| Failure(1, format!("the embedded predictor weights: {e}")))?,
-                Some(path) => {
-                    let bytes = std::fs::read(&path)
-                        .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
-                    runtime::weights::GruWeights::from_bytes(&bytes)
-                        .map_err(|e| Failure(2, format!("{}: {e}", path.display())))?
-                }
-            };
-            let threshold = weights.threshold;
-            let progress = Progress::new(seeds.end - seeds.start, "predicting", true);
-            let parts: Vec<_> = seeds
-                .clone()
-                .into_par_iter()
-                .map(|seed| {
-                    let mut policy = sim_host::policy::RuntimePolicy::new(weights.clone(), true);
-                    let samples = prediction::collect(
-                        &scenario,
-                        agents,
-                        incidents,
-                        seed..seed + 1,
-                        &mut policy,
-                    );
-                    progress.tick();
-                    samples
-                })
-                .collect();
-            progress.finish();
-            let mut all = prediction::PredictionSamples::default();
-            for part in parts {
-                all.runtime.extend(part.runtime);
-                all.view.extend(part.view);
-                all.oracle.extend(part.oracle);
-            }
-            let rows = [
-                ("runtime GRU", &all.runtime),
-                ("P_j from the team's view", &all.view),
-                ("P_j from the true state", &all.oracle),
-            ];
-            if json {
-                let values: Vec<serde_json::Value> = rows
-                    .iter()
-                    .map(|(name, s)| {
-                        let score = s.score(threshold);
-                        serde_json::json!({"predictor": name, "samples": s.len(), "ignitions": s.positives(),
-                            "threshold": threshold, "precision": score.precision, "recall": score.recall, "auc": score.auc})
-                    })
-                    .collect();
-                outln!(
-                    "{}",
-                    serde_json::to_string_pretty(&values).unwrap_or_default()
-                );
-            } else {
-                outln!(
-                    "{} with {agents} agents, {incidents} initial incidents, seeds {}..{}: predicted incident at t+1 (threshold {threshold})",
-                    scenario.name,
-                    seeds.start,
-                    seeds.end
-                );
-                outln!(
-                    "{:<26} {:>9} {:>9} {:>10} {:>8} {:>7}",
-                    "predictor",
-                    "samples",
-                    "ignited",
-                    "precision",
-                    "recall",
-                    "AUC"
-                );
-                for (name, s) in rows {
-                    let score = s.score(threshold);
-                    outln!(
-                        "{name:<26} {:>9} {:>9} {:>10.3} {:>8.3} {:>7.3}",
-                        s.len(),
-                        s.positives(),
-                        score.precision,
-                        score.recall,
-                        score.auc
-                    );
-                }
-                outln!("{}", sim_host::policy::onboard::provenance_line());
-            }
-            Ok(())
-        }
+        } => predictions(team, seeds, weights, json),
         Command::Calibrate {
             scenario,
             severity,
@@ -827,4 +701,232 @@ fn execute(command: Command) -> Result<(), Failure> {
             calibration(&scenario, &grid, seeds, top)
         }
     }
+}
+
+/// `sim-host scenarios`: one line per built-in site.
+fn scenarios() -> Result<(), Failure> {
+    for (name, text) in builtin::BUILTIN {
+        let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))
+            .map_err(|e| Failure(1, e.to_string()))?;
+        outln!(
+            "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
+            s.site.height,
+            s.site.width,
+            s.site.node_count(),
+            s.steps,
+            s.default_team.0,
+            s.default_team.1,
+            s.description
+        );
+    }
+    Ok(())
+}
+
+/// `sim-host validate FILE`.
+fn validate(file: &std::path::Path) -> Result<(), Failure> {
+    let s = sim_host::scenario::load_file(file).map_err(bad_input)?;
+    outln!(
+        "{}: ok ({} nodes, {} lanes, {} spread edges, {} assignments for {} vehicles)",
+        file.display(),
+        s.site.node_count(),
+        s.site.operation.edge_count(),
+        s.site.spread.edge_count(),
+        s.assignment_sequence(s.default_team.0).len(),
+        s.default_team.0
+    );
+    Ok(())
+}
+
+/// `sim-host render`: one episode as an SVG strip.
+fn render_strip(
+    team: Team,
+    seed: u64,
+    name: &str,
+    frames: usize,
+    out: &std::path::Path,
+) -> Result<(), Failure> {
+    let (scenario, agents, incidents) = team.resolve()?;
+    let mut policy = policy::by_name(name).map_err(bad_input)?;
+    let (svg, metrics) =
+        render::render_episode(&scenario, agents, incidents, policy.as_mut(), seed, frames);
+    std::fs::write(out, svg)
+        .map_err(|e| Failure(1, format!("cannot write {}: {e}", out.display())))?;
+    let values: Vec<String> = metrics
+        .values
+        .iter()
+        .map(|(n, v)| format!("{n}={v:.4}"))
+        .collect();
+    outln!("wrote {} ({})", out.display(), values.join(", "));
+    Ok(())
+}
+
+/// `sim-host vehicle`: one vehicle of a HIL run, until the simulator is gone.
+fn vehicle(run: &str, id: u8, delay_ms: u64) -> Result<(), Failure> {
+    if usize::from(id) >= runtime::world::MAX_VEHICLES {
+        return Err(bad_input(format!(
+            "vehicle id {id}: a run has vehicles 0..{} at most",
+            runtime::world::MAX_VEHICLES
+        )));
+    }
+    let delay = std::time::Duration::from_millis(delay_ms);
+    let report = sim_host::hil::vehicle::run(run, id, delay).map_err(|e| Failure(1, e))?;
+    eprintln!(
+        "vehicle {id}: decided {}, missed {}, bad frames {}",
+        report.decided, report.missed, report.bad_frames
+    );
+    Ok(())
+}
+
+/// `sim-host record`: the mission file and every vehicle's frames (and,
+/// with `--worst-case`, a worst-case input stream per vehicle).
+fn record(
+    team: Team,
+    seed: u64,
+    out: &std::path::Path,
+    worst_case: Option<u16>,
+) -> Result<(), Failure> {
+    let (scenario, agents, incidents) = team.resolve()?;
+    let recorded =
+        sim_host::record::record(&scenario, agents, incidents, seed).map_err(|e| Failure(1, e))?;
+    recorded.write(out).map_err(|e| Failure(1, e))?;
+    if let Some(frames) = worst_case {
+        write_worst_cases(&recorded, out, frames)?;
+    }
+    let frames: usize = recorded
+        .vehicles
+        .iter()
+        .map(|v| v.inputs.iter().filter(|b| **b == 0).count())
+        .sum();
+    outln!(
+        "recorded {} seed {seed}: {agents} vehicles, {frames} input frames, mission {} bytes, in {}",
+        scenario.name,
+        recorded.mission.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// `v{N}.worst`: each vehicle's worst-case input stream of `frames` frames.
+fn write_worst_cases(
+    recorded: &sim_host::record::Recorded,
+    out: &std::path::Path,
+    frames: u16,
+) -> Result<(), Failure> {
+    let mission = runtime::mission::Mission::from_bytes(&recorded.mission)
+        .map_err(|e| Failure(1, e.to_string()))?;
+    for (v, vehicle) in recorded.vehicles.iter().enumerate() {
+        let stream = sim_host::record::worst_case(&mission, &vehicle.inputs, v, frames)
+            .map_err(|e| Failure(1, e))?;
+        let path = out.join(format!("v{v}.worst"));
+        std::fs::write(&path, stream)
+            .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+/// The GRU weights of `--weights`, or the embedded ones.
+fn predictor_weights(path: Option<PathBuf>) -> Result<runtime::weights::GruWeights, Failure> {
+    match path {
+        None => runtime::weights::GruWeights::embedded()
+            .map_err(|e| Failure(1, format!("the embedded predictor weights: {e}"))),
+        Some(path) => {
+            let bytes =
+                std::fs::read(&path).map_err(|e| Failure(2, format!("{}: {e}", path.display())))?;
+            runtime::weights::GruWeights::from_bytes(&bytes)
+                .map_err(|e| Failure(2, format!("{}: {e}", path.display())))
+        }
+    }
+}
+
+/// `sim-host predictions`: the runtime's GRU, and P_j from the team's view
+/// and from the true state, scored against what ignites.
+fn predictions(
+    team: Team,
+    seeds: Range<u64>,
+    weights: Option<PathBuf>,
+    json: bool,
+) -> Result<(), Failure> {
+    let (scenario, agents, incidents) = team.resolve()?;
+    let weights = predictor_weights(weights)?;
+    let threshold = weights.threshold;
+    let progress = Progress::new(seeds.end - seeds.start, "predicting", true);
+    let parts: Vec<_> = seeds
+        .clone()
+        .into_par_iter()
+        .map(|seed| {
+            let mut policy = sim_host::policy::RuntimePolicy::new(weights.clone(), true);
+            let samples =
+                prediction::collect(&scenario, agents, incidents, seed..seed + 1, &mut policy);
+            progress.tick();
+            samples
+        })
+        .collect();
+    progress.finish();
+    let mut all = prediction::PredictionSamples::default();
+    for part in parts {
+        all.runtime.extend(part.runtime);
+        all.view.extend(part.view);
+        all.oracle.extend(part.oracle);
+    }
+    let rows = [
+        ("runtime GRU", &all.runtime),
+        ("P_j from the team's view", &all.view),
+        ("P_j from the true state", &all.oracle),
+    ];
+    if json {
+        return prediction_json(&rows, threshold);
+    }
+    outln!(
+        "{} with {agents} agents, {incidents} initial incidents, seeds {}..{}: predicted incident at t+1 (threshold {threshold})",
+        scenario.name,
+        seeds.start,
+        seeds.end
+    );
+    prediction_table(&rows, threshold)?;
+    outln!("{}", sim_host::policy::onboard::provenance_line());
+    Ok(())
+}
+
+type PredictionRow<'a> = (&'a str, &'a prediction::Samples);
+
+/// The prediction scores as JSON.
+fn prediction_json(rows: &[PredictionRow<'_>], threshold: f32) -> Result<(), Failure> {
+    let values: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|(name, s)| {
+            let score = s.score(threshold);
+            serde_json::json!({"predictor": name, "samples": s.len(), "ignitions": s.positives(),
+                "threshold": threshold, "precision": score.precision, "recall": score.recall, "auc": score.auc})
+        })
+        .collect();
+    outln!(
+        "{}",
+        serde_json::to_string_pretty(&values).unwrap_or_default()
+    );
+    Ok(())
+}
+
+/// The prediction scores as a table.
+fn prediction_table(rows: &[PredictionRow<'_>], threshold: f32) -> Result<(), Failure> {
+    outln!(
+        "{:<26} {:>9} {:>9} {:>10} {:>8} {:>7}",
+        "predictor",
+        "samples",
+        "ignited",
+        "precision",
+        "recall",
+        "AUC"
+    );
+    for (name, s) in rows {
+        let score = s.score(threshold);
+        outln!(
+            "{name:<26} {:>9} {:>9} {:>10.3} {:>8.3} {:>7.3}",
+            s.len(),
+            s.positives(),
+            score.precision,
+            score.recall,
+            score.auc
+        );
+    }
+    Ok(())
 }

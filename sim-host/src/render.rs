@@ -2,7 +2,7 @@
 //! nodes coloured by state, the spread edges of burning nodes, pending
 //! assignments and the vehicles' paths since the previous frame.
 
-use runtime::world::{ActionKind, AssignmentStatus, Cell, NodeState};
+use runtime::world::{ActionKind, AssignmentStatus, Cell, NodeState, Site};
 use svg::Document;
 use svg::node::element::{Circle, Group, Line, Polyline, Rectangle, Text, Title};
 
@@ -101,6 +101,64 @@ fn severity_colour(severity: f32, tau: f32) -> String {
     format!("rgb({:.0},{:.0},0)", r, g)
 }
 
+/// Where things go on the strip: frame size and the space around frames.
+struct Layout {
+    cell_px: f64,
+    frame_w: f64,
+    frame_h: f64,
+    columns: usize,
+    width: f64,
+    height: f64,
+}
+
+const GAP: f64 = 16.0;
+const TITLE_H: f64 = 22.0;
+const HEADER_H: f64 = 44.0;
+const LEGEND_H: f64 = 36.0;
+
+impl Layout {
+    fn new(site: &Site, frames: usize) -> Layout {
+        let cell_px = (420.0 / f64::from(site.width)).clamp(8.0, 24.0);
+        let frame_w = f64::from(site.width) * cell_px;
+        let frame_h = f64::from(site.height) * cell_px;
+        let columns = frames.min(3);
+        let rows = frames.div_ceil(columns);
+        Layout {
+            cell_px,
+            frame_w,
+            frame_h,
+            columns,
+            width: columns as f64 * (frame_w + GAP) + GAP,
+            height: HEADER_H + rows as f64 * (frame_h + TITLE_H + GAP) + LEGEND_H,
+        }
+    }
+
+    /// The top left corner of the `k`-th frame's title.
+    fn origin(&self, k: usize) -> (f64, f64) {
+        (
+            GAP + (k % self.columns) as f64 * (self.frame_w + GAP),
+            HEADER_H + (k / self.columns) as f64 * (self.frame_h + TITLE_H + GAP),
+        )
+    }
+
+    fn centre(&self, c: Cell) -> (f64, f64) {
+        (
+            (f64::from(c.x) + 0.5) * self.cell_px,
+            (f64::from(c.y) + 0.5) * self.cell_px,
+        )
+    }
+
+    fn points(&self, cells: &mut dyn Iterator<Item = Cell>) -> String {
+        let pairs: Vec<String> = cells
+            .map(|c| {
+                let (x, y) = self.centre(c);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect();
+        pairs.join(" ")
+    }
+}
+
 fn draw(
     scenario: &Scenario,
     history: &[Frame],
@@ -109,34 +167,36 @@ fn draw(
     seed: u64,
     metrics: &EpisodeMetrics,
 ) -> String {
-    let site = &scenario.site;
-    let cell_px = (420.0 / f64::from(site.width)).clamp(8.0, 24.0);
-    let frame_w = f64::from(site.width) * cell_px;
-    let frame_h = f64::from(site.height) * cell_px;
-    let columns = picks.len().min(3);
-    let rows = picks.len().div_ceil(columns);
-    let gap = 16.0;
-    let title_h = 22.0;
-    let header = 44.0;
-    let legend_h = 36.0;
-    let width = columns as f64 * (frame_w + gap) + gap;
-    let height = header + rows as f64 * (frame_h + title_h + gap) + legend_h;
-    let centre = |c: Cell| {
-        (
-            (f64::from(c.x) + 0.5) * cell_px,
-            (f64::from(c.y) + 0.5) * cell_px,
-        )
-    };
-    let points = |cells: &mut dyn Iterator<Item = Cell>| -> String {
-        let pairs: Vec<String> = cells
-            .map(|c| {
-                let (x, y) = centre(c);
-                format!("{x:.1},{y:.1}")
-            })
-            .collect();
-        pairs.join(" ")
-    };
+    let layout = Layout::new(&scenario.site, picks.len());
+    let title = format!(
+        "{}: {} vehicles, policy {policy}, seed {seed}",
+        scenario.name,
+        history[0].vehicles.len()
+    );
+    let mut doc = header(&layout, &title, metrics);
+    for (k, &index) in picks.iter().enumerate() {
+        let frame = &history[index];
+        let (x0, y0) = layout.origin(k);
+        let since = if k == 0 { 0 } else { picks[k - 1] };
+        let mut g = Group::new().set("transform", format!("translate({x0},{})", y0 + TITLE_H));
+        g = g.add(
+            Rectangle::new()
+                .set("width", layout.frame_w)
+                .set("height", layout.frame_h)
+                .set("fill", "#fafafa")
+                .set("stroke", "#999"),
+        );
+        g = draw_lanes(g, &layout, &scenario.site);
+        g = draw_spread(g, &layout, &scenario.site, frame);
+        g = draw_nodes(g, &layout, scenario, frame);
+        g = draw_vehicles(g, &layout, &history[since..=index]);
+        doc = doc.add(frame_title(frame, x0, y0)).add(g);
+    }
+    doc.add(legend(&layout)).to_string()
+}
 
+/// The page, its title and the episode's metrics.
+fn header(layout: &Layout, title: &str, metrics: &EpisodeMetrics) -> Document {
     let summary: Vec<String> = metrics
         .values
         .iter()
@@ -148,223 +208,206 @@ fn draw(
             }
         })
         .collect();
-    let mut doc = Document::new()
-        .set("viewBox", (0, 0, width, height))
-        .set("width", width)
-        .set("height", height)
+    Document::new()
+        .set("viewBox", (0, 0, layout.width, layout.height))
+        .set("width", layout.width)
+        .set("height", layout.height)
         .set("font-family", "sans-serif")
         .add(
             Rectangle::new()
-                .set("width", width)
-                .set("height", height)
+                .set("width", layout.width)
+                .set("height", layout.height)
                 .set("fill", "white"),
         )
         .add(
-            Text::new(format!(
-                "{}: {} vehicles, policy {policy}, seed {seed}",
-                scenario.name,
-                history[0].vehicles.len()
-            ))
-            .set("x", gap)
-            .set("y", 18)
-            .set("font-size", 15),
+            Text::new(title)
+                .set("x", GAP)
+                .set("y", 18)
+                .set("font-size", 15),
         )
         .add(
             Text::new(summary.join("   "))
-                .set("x", gap)
+                .set("x", GAP)
                 .set("y", 36)
                 .set("font-size", 12),
-        );
+        )
+}
 
-    for (k, &index) in picks.iter().enumerate() {
-        let frame = &history[index];
-        let x0 = gap + (k % columns) as f64 * (frame_w + gap);
-        let y0 = header + (k / columns) as f64 * (frame_h + title_h + gap);
-        let mut g = Group::new().set("transform", format!("translate({x0},{})", y0 + title_h));
-        g = g.add(
-            Rectangle::new()
-                .set("width", frame_w)
-                .set("height", frame_h)
-                .set("fill", "#fafafa")
-                .set("stroke", "#999"),
-        );
-        // Lanes of G, L-shaped as vehicles drive them.
-        for a in site.node_ids() {
-            for &(b, _) in site.operation.neighbours(a) {
-                if b < a {
-                    continue;
-                }
-                let (ca, cb) = (site.nodes[a.index()].cell, site.nodes[b.index()].cell);
-                let corner = Cell::new(cb.x, ca.y);
-                g = g.add(
-                    Polyline::new()
-                        .set("points", points(&mut [ca, corner, cb].into_iter()))
-                        .set("fill", "none")
-                        .set("stroke", "#d0d0d0")
-                        .set("stroke-width", 1),
-                );
-            }
-        }
-        // Spread edges out of burning nodes.
-        for a in site.node_ids() {
-            if frame.states[a.index()].0 != NodeState::Incident {
+/// A frame's step and counts of burning and scrapped nodes.
+fn frame_title(frame: &Frame, x0: f64, y0: f64) -> Text {
+    let count = |state| frame.states.iter().filter(|s| s.0 == state).count();
+    Text::new(format!(
+        "t = {}   on incident {}, scrapped {}",
+        frame.t,
+        count(NodeState::Incident),
+        count(NodeState::Scrapped)
+    ))
+    .set("x", x0)
+    .set("y", y0 + 15.0)
+    .set("font-size", 13)
+}
+
+/// Lanes of G, L-shaped as vehicles drive them.
+fn draw_lanes(mut g: Group, layout: &Layout, site: &Site) -> Group {
+    for a in site.node_ids() {
+        for &(b, _) in site.operation.neighbours(a) {
+            if b < a {
                 continue;
             }
-            for &(b, coupling) in site.spread.out_edges(a) {
-                if frame.states[b.index()].0 != NodeState::Normal {
-                    continue;
-                }
-                let (x1, y1) = centre(site.nodes[a.index()].cell);
-                let (x2, y2) = centre(site.nodes[b.index()].cell);
-                g = g.add(
-                    Line::new()
-                        .set("x1", x1)
-                        .set("y1", y1)
-                        .set("x2", x2)
-                        .set("y2", y2)
-                        .set("stroke", "#e4572e")
-                        .set("stroke-opacity", 0.25 + 0.5 * f64::from(coupling))
-                        .set("stroke-width", 1.5),
-                );
-            }
-        }
-        // Nodes.
-        for id in site.node_ids() {
-            let node = &site.nodes[id.index()];
-            let (state, severity) = frame.states[id.index()];
-            let (x, y) = centre(node.cell);
-            let fill = match state {
-                NodeState::Normal => {
-                    AREA_COLOURS[usize::from(node.area) % AREA_COLOURS.len()].to_string()
-                }
-                NodeState::Incident => severity_colour(severity, scenario.incident.tau),
-                NodeState::Scrapped => "#333333".to_string(),
-            };
-            let stroke = if frame.pending[id.index()] {
-                "#000"
-            } else {
-                "#888"
-            };
-            let label = format!(
-                "node {} ({}) {:?} f={severity:.1}",
-                id.0,
-                scenario
-                    .areas
-                    .get(usize::from(node.area))
-                    .map_or("?", String::as_str),
-                state
+            let (ca, cb) = (site.nodes[a.index()].cell, site.nodes[b.index()].cell);
+            let corner = Cell::new(cb.x, ca.y);
+            g = g.add(
+                Polyline::new()
+                    .set("points", layout.points(&mut [ca, corner, cb].into_iter()))
+                    .set("fill", "none")
+                    .set("stroke", "#d0d0d0")
+                    .set("stroke-width", 1),
             );
+        }
+    }
+    g
+}
+
+/// Spread edges out of burning nodes into normal ones.
+fn draw_spread(mut g: Group, layout: &Layout, site: &Site, frame: &Frame) -> Group {
+    for a in site.node_ids() {
+        if frame.states[a.index()].0 != NodeState::Incident {
+            continue;
+        }
+        for &(b, coupling) in site.spread.out_edges(a) {
+            if frame.states[b.index()].0 != NodeState::Normal {
+                continue;
+            }
+            let (x1, y1) = layout.centre(site.nodes[a.index()].cell);
+            let (x2, y2) = layout.centre(site.nodes[b.index()].cell);
+            g = g.add(
+                Line::new()
+                    .set("x1", x1)
+                    .set("y1", y1)
+                    .set("x2", x2)
+                    .set("y2", y2)
+                    .set("stroke", "#e4572e")
+                    .set("stroke-opacity", 0.25 + 0.5 * f64::from(coupling))
+                    .set("stroke-width", 1.5),
+            );
+        }
+    }
+    g
+}
+
+/// Nodes, coloured by state (and area), ringed when an assignment is open.
+fn draw_nodes(mut g: Group, layout: &Layout, scenario: &Scenario, frame: &Frame) -> Group {
+    for id in scenario.site.node_ids() {
+        let node = &scenario.site.nodes[id.index()];
+        let (state, severity) = frame.states[id.index()];
+        let (x, y) = layout.centre(node.cell);
+        let fill = match state {
+            NodeState::Normal => {
+                AREA_COLOURS[usize::from(node.area) % AREA_COLOURS.len()].to_string()
+            }
+            NodeState::Incident => severity_colour(severity, scenario.incident.tau),
+            NodeState::Scrapped => "#333333".to_string(),
+        };
+        let pending = frame.pending[id.index()];
+        let label = format!(
+            "node {} ({}) {:?} f={severity:.1}",
+            id.0,
+            scenario
+                .areas
+                .get(usize::from(node.area))
+                .map_or("?", String::as_str),
+            state
+        );
+        g = g.add(
+            Circle::new()
+                .set("cx", x)
+                .set("cy", y)
+                .set("r", layout.cell_px * 0.38)
+                .set("fill", fill)
+                .set("stroke", if pending { "#000" } else { "#888" })
+                .set("stroke-width", if pending { 1.6 } else { 0.6 })
+                .add(Title::new(label)),
+        );
+    }
+    g
+}
+
+/// Vehicle paths over `frames` (since the previous frame drawn), and where
+/// each vehicle is at the last of them.
+fn draw_vehicles(mut g: Group, layout: &Layout, frames: &[Frame]) -> Group {
+    let Some(frame) = frames.last() else {
+        return g;
+    };
+    for v in 0..frame.vehicles.len() {
+        let colour = VEHICLE_COLOURS[v % VEHICLE_COLOURS.len()];
+        let mut trail = frames.iter().map(|f| f.vehicles[v]);
+        g = g.add(
+            Polyline::new()
+                .set("points", layout.points(&mut trail))
+                .set("fill", "none")
+                .set("stroke", colour)
+                .set("stroke-opacity", 0.55)
+                .set("stroke-width", 2),
+        );
+        let (x, y) = layout.centre(frame.vehicles[v]);
+        let half = layout.cell_px * 0.42;
+        g = g.add(
+            Rectangle::new()
+                .set("x", x - half)
+                .set("y", y - half)
+                .set("width", 2.0 * half)
+                .set("height", 2.0 * half)
+                .set("fill", colour)
+                .set("stroke", "white")
+                .set("stroke-width", 1)
+                .add(Title::new(format!("vehicle {v}"))),
+        );
+        if frame.guarding[v] {
+            // A guarding vehicle: a ring around its square.
             g = g.add(
                 Circle::new()
                     .set("cx", x)
                     .set("cy", y)
-                    .set("r", cell_px * 0.38)
-                    .set("fill", fill)
-                    .set("stroke", stroke)
-                    .set(
-                        "stroke-width",
-                        if frame.pending[id.index()] { 1.6 } else { 0.6 },
-                    )
-                    .add(Title::new(label)),
-            );
-        }
-        // Vehicle paths since the previous frame, and positions.
-        let since = if k == 0 { 0 } else { picks[k - 1] };
-        for v in 0..frame.vehicles.len() {
-            let colour = VEHICLE_COLOURS[v % VEHICLE_COLOURS.len()];
-            let mut trail = history[since..=index].iter().map(|f| f.vehicles[v]);
-            g = g.add(
-                Polyline::new()
-                    .set("points", points(&mut trail))
+                    .set("r", layout.cell_px * 0.75)
                     .set("fill", "none")
                     .set("stroke", colour)
-                    .set("stroke-opacity", 0.55)
-                    .set("stroke-width", 2),
+                    .set("stroke-width", 2)
+                    .set("stroke-dasharray", "3,2")
+                    .add(Title::new(format!("vehicle {v} guarding"))),
             );
-            let (x, y) = centre(frame.vehicles[v]);
-            let half = cell_px * 0.42;
-            g = g.add(
-                Rectangle::new()
-                    .set("x", x - half)
-                    .set("y", y - half)
-                    .set("width", 2.0 * half)
-                    .set("height", 2.0 * half)
-                    .set("fill", colour)
-                    .set("stroke", "white")
-                    .set("stroke-width", 1)
-                    .add(Title::new(format!("vehicle {v}"))),
-            );
-            if frame.guarding[v] {
-                // A guarding vehicle: a ring around its square.
-                g = g.add(
-                    Circle::new()
-                        .set("cx", x)
-                        .set("cy", y)
-                        .set("r", cell_px * 0.75)
-                        .set("fill", "none")
-                        .set("stroke", colour)
-                        .set("stroke-width", 2)
-                        .set("stroke-dasharray", "3,2")
-                        .add(Title::new(format!("vehicle {v} guarding"))),
-                );
-            }
         }
-        let burning = frame
-            .states
-            .iter()
-            .filter(|s| s.0 == NodeState::Incident)
-            .count();
-        let scrapped = frame
-            .states
-            .iter()
-            .filter(|s| s.0 == NodeState::Scrapped)
-            .count();
-        doc = doc
-            .add(
-                Text::new(format!(
-                    "t = {}   on incident {burning}, scrapped {scrapped}",
-                    frame.t
-                ))
-                .set("x", x0)
-                .set("y", y0 + 15.0)
-                .set("font-size", 13),
-            )
-            .add(g);
     }
-    // Legend.
-    let ly = height - legend_h + 14.0;
+    g
+}
+
+/// The legend under the frames.
+fn legend(layout: &Layout) -> Group {
+    let ly = layout.height - LEGEND_H + 14.0;
     let mut legend = Group::new().set("font-size", 12);
-    let mut lx = gap;
-    let swatch = |fill: &str, stroke: &str, x: f64| {
-        Circle::new()
-            .set("cx", x)
-            .set("cy", ly)
-            .set("r", 6)
-            .set("fill", fill.to_string())
-            .set("stroke", stroke.to_string())
-    };
+    let mut lx = GAP;
     for (fill, stroke, text) in [
         (AREA_COLOURS[0], "#888", "normal (tint = area)"),
-        ("#000000", "#000", ""),
         ("rgb(255,200,0)", "#888", "incident, low"),
         ("rgb(180,0,0)", "#888", "incident, near tau"),
         ("#333333", "#888", "scrapped"),
         ("white", "#000", "open assignment (black ring)"),
     ] {
-        if text.is_empty() {
-            continue;
-        }
-        legend = legend.add(swatch(fill, stroke, lx + 6.0));
+        legend = legend.add(
+            Circle::new()
+                .set("cx", lx + 6.0)
+                .set("cy", ly)
+                .set("r", 6)
+                .set("fill", fill)
+                .set("stroke", stroke),
+        );
         legend = legend.add(Text::new(text).set("x", lx + 16.0).set("y", ly + 4.0));
         lx += 30.0 + 7.0 * text.len() as f64;
     }
-    legend = legend.add(
+    legend.add(
         Text::new(
             "squares: vehicles (dashed ring: guarding a predicted node), coloured lines: their paths since the previous frame; red lines: spread edges of burning nodes",
         )
-        .set("x", gap)
+        .set("x", GAP)
         .set("y", ly + 20.0),
-    );
-    doc = doc.add(legend);
-    doc.to_string()
+    )
 }

@@ -633,6 +633,13 @@ impl Builder<'_> {
                 }
             }
         }
+        self.check_counts(raw)?;
+        self.check_total_assets(raw)
+    }
+
+    /// Areas (an area index is a byte) and the nodes the lattices and the
+    /// node entries would make.
+    fn check_counts(&self, raw: &ScenarioFile) -> Result<(), ScenarioError> {
         if raw.areas.len() > usize::from(u8::MAX) + 1 {
             return Err(self.error(
                 None,
@@ -660,6 +667,11 @@ impl Builder<'_> {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The site's total assets fit a u32 wherever salvage carries them.
+    fn check_total_assets(&self, raw: &ScenarioFile) -> Result<(), ScenarioError> {
         let area_assets = |name: &str| {
             raw.areas
                 .iter()
@@ -695,488 +707,24 @@ impl Builder<'_> {
     }
 
     fn build(&self, raw: ScenarioFile) -> Result<Scenario, ScenarioError> {
-        let width = *raw.grid.width.get_ref();
-        let height = *raw.grid.height.get_ref();
-        for (name, side) in [
-            ("grid.width", &raw.grid.width),
-            ("grid.height", &raw.grid.height),
-        ] {
-            if *side.get_ref() == 0 || *side.get_ref() > MAX_GRID_SIDE {
-                return Err(self.error(
-                    Some(side.span()),
-                    name,
-                    format!("must be between 1 and {MAX_GRID_SIDE} cells"),
-                ));
-            }
-        }
-        if *raw.steps.get_ref() == 0 {
-            return Err(self.error(Some(raw.steps.span()), "steps", "must be at least 1"));
-        }
+        self.check_grid(&raw)?;
         self.check_sizes(&raw)?;
-
-        // Categories.
-        let mut category_names: Vec<String> = Vec::new();
-        let mut categories = Vec::new();
-        for (i, c) in raw.categories.iter().enumerate() {
-            let field = format!("category[{i}]");
-            if category_names.contains(c.name.get_ref()) {
-                return Err(self.error(
-                    Some(c.name.span()),
-                    format!("{field}.name"),
-                    "duplicate category name",
-                ));
-            }
-            self.check_name(
-                c.name.get_ref(),
-                Some(c.name.span()),
-                &format!("{field}.name"),
-            )?;
-            let flammability = *c.flammability.get_ref();
-            if !(0.0..=1.0).contains(&flammability) {
-                return Err(self.error(
-                    Some(c.flammability.span()),
-                    format!("{field}.flammability"),
-                    "must lie in [0, 1]",
-                ));
-            }
-            category_names.push(c.name.get_ref().clone());
-            categories.push(AssetCategory { flammability });
-        }
-        if categories.is_empty() {
-            return Err(self.error(None, "category", "at least one [[category]] is needed"));
-        }
-        let category_index = |name: &Spanned<String>, field: &str| {
-            self.lookup(&category_names, "category", name, field)
-        };
-
-        // Areas and nodes: lattice nodes first, area by area, then explicit nodes.
-        let mut area_names: Vec<String> = Vec::new();
-        for (i, a) in raw.areas.iter().enumerate() {
-            self.check_name(
-                a.name.get_ref(),
-                Some(a.name.span()),
-                &format!("area[{i}].name"),
-            )?;
-            if area_names.contains(a.name.get_ref()) {
-                return Err(self.error(
-                    Some(a.name.span()),
-                    format!("area[{i}].name"),
-                    "duplicate area name",
-                ));
-            }
-            area_names.push(a.name.get_ref().clone());
-        }
-        let area_index =
-            |name: &Spanned<String>, field: &str| self.lookup(&area_names, "area", name, field);
-        let mut nodes: Vec<Node> = Vec::new();
-        // Where each node was defined, for error messages.
-        let mut node_spans: Vec<(Range<usize>, String)> = Vec::new();
-        let place =
-            |x: u16, y: u16, span: &Range<usize>, field: &str| -> Result<Cell, ScenarioError> {
-                if x >= width || y >= height {
-                    return Err(self.error(
-                        Some(span.clone()),
-                        field,
-                        format!("cell ({x}, {y}) is outside the {width} x {height} grid"),
-                    ));
-                }
-                Ok(Cell::new(x as u8, y as u8))
-            };
-        for (i, a) in raw.areas.iter().enumerate() {
-            let field = format!("area[{i}].lattice");
-            let Some(lattice) = &a.lattice else { continue };
-            let category = category_index(&a.category, &format!("area[{i}].category"))?;
-            for &y in &lattice.get_ref().ys {
-                for &x in &lattice.get_ref().xs {
-                    let cell = place(x, y, &lattice.span(), &field)?;
-                    nodes.push(Node {
-                        cell,
-                        area: i as u8,
-                        category,
-                        assets: a.assets,
-                        ..Node::default()
-                    });
-                    node_spans.push((lattice.span(), field.clone()));
-                }
-            }
-        }
-        for (i, n) in raw.nodes.iter().enumerate() {
-            let field = format!("node[{i}]");
-            let area = area_index(&n.area, &format!("{field}.area"))?;
-            let area_spec = raw.areas.get(usize::from(area));
-            let category = match &n.category {
-                Some(c) => category_index(c, &format!("{field}.category"))?,
-                None => match area_spec {
-                    Some(a) => category_index(&a.category, &format!("{field}.area"))?,
-                    None => 0,
-                },
-            };
-            let [x, y] = *n.at.get_ref();
-            let cell = place(x, y, &n.at.span(), &format!("{field}.at"))?;
-            let assets = n.assets.or(area_spec.map(|a| a.assets)).unwrap_or(0);
-            nodes.push(Node {
-                cell,
-                area,
-                category,
-                assets,
-                ..Node::default()
-            });
-            node_spans.push((n.at.span(), format!("{field}.at")));
-        }
-        if nodes.is_empty() {
-            return Err(self.error(
-                None,
-                "node",
-                "the site has no nodes (give [[node]] entries or an area lattice)",
-            ));
-        }
-        if nodes.len() > runtime::world::MAX_NODES {
-            return Err(self.error(
-                None,
-                "node",
-                format!(
-                    "{} nodes, more than the {} a site may have",
-                    nodes.len(),
-                    runtime::world::MAX_NODES
-                ),
-            ));
-        }
-        for (j, node) in nodes.iter().enumerate() {
-            if let Some(i) = nodes
-                .iter()
-                .take(j)
-                .position(|other| other.cell == node.cell)
-            {
-                let (span, field) = node_spans.get(j).cloned().unwrap_or_default();
-                return Err(self.error(
-                    Some(span),
-                    field,
-                    format!(
-                        "node {j} is on cell ({}, {}), already taken by node {i}",
-                        node.cell.x, node.cell.y
-                    ),
-                ));
-            }
-        }
-        let node_count = nodes.len();
-        let node_id =
-            |raw_id: u16, span: Range<usize>, field: &str| -> Result<NodeId, ScenarioError> {
-                if usize::from(raw_id) < node_count {
-                    Ok(NodeId(raw_id))
-                } else {
-                    Err(self.error(
-                        Some(span),
-                        field,
-                        format!("unknown node id {raw_id} (the site has nodes 0..{node_count})"),
-                    ))
-                }
-            };
-
-        // Operation graph G.
-        let mut lanes: Vec<OperationEdge> = Vec::new();
-        let add_lane = |a: NodeId, b: NodeId, lanes: &mut Vec<OperationEdge>| {
-            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-            if !lanes.iter().any(|l| l.a == lo && l.b == hi) {
-                let length = nodes[lo.index()].cell.manhattan(nodes[hi.index()].cell);
-                lanes.push(OperationEdge {
-                    a: lo,
-                    b: hi,
-                    length,
-                });
-            }
-        };
-        if let Some(gap) = raw.operation_graph.link_gap {
-            for (i, node) in nodes.iter().enumerate() {
-                let right = nodes
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, o)| o.cell.y == node.cell.y && o.cell.x > node.cell.x)
-                    .min_by_key(|(_, o)| o.cell.x);
-                let below = nodes
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, o)| o.cell.x == node.cell.x && o.cell.y > node.cell.y)
-                    .min_by_key(|(_, o)| o.cell.y);
-                for (j, other) in right.into_iter().chain(below) {
-                    if node.cell.manhattan(other.cell) <= gap {
-                        add_lane(NodeId(i as u16), NodeId(j as u16), &mut lanes);
-                    }
-                }
-            }
-        }
-        for (k, e) in raw.operation_graph.edges.iter().enumerate() {
-            let field = format!("operation_graph.edges[{k}]");
-            let [a, b] = *e.get_ref();
-            let a = node_id(a, e.span(), &field)?;
-            let b = node_id(b, e.span(), &field)?;
-            if a == b {
-                return Err(self.error(
-                    Some(e.span()),
-                    field,
-                    "a lane must join two different nodes",
-                ));
-            }
-            add_lane(a, b, &mut lanes);
-        }
-
-        // Spread graph G'.
-        let mut spread: Vec<SpreadEdge> = Vec::new();
-        if let Some(radius) = raw.spread_graph.radius {
-            let base = raw.spread_graph.coupling;
-            if !(base > 0.0 && base <= 1.0) {
-                return Err(self.error(None, "spread_graph.coupling", "must lie in (0, 1]"));
-            }
-            for (i, a) in nodes.iter().enumerate() {
-                for (j, b) in nodes.iter().enumerate() {
-                    let d = a.cell.manhattan(b.cell);
-                    if i != j && a.area == b.area && d <= radius {
-                        spread.push(SpreadEdge {
-                            from: NodeId(i as u16),
-                            to: NodeId(j as u16),
-                            coupling: base / f32::from(d),
-                        });
-                    }
-                }
-            }
-        }
-        for (k, e) in raw.spread_graph.edges.iter().enumerate() {
-            let field = format!("spread_graph.edges[{k}]");
-            let spec = e.get_ref();
-            let from = node_id(spec.from, e.span(), &field)?;
-            let to = node_id(spec.to, e.span(), &field)?;
-            if from == to {
-                return Err(self.error(
-                    Some(e.span()),
-                    field,
-                    "a spread edge must join two different nodes",
-                ));
-            }
-            if !(spec.coupling > 0.0 && spec.coupling <= 1.0) {
-                return Err(self.error(
-                    Some(e.span()),
-                    format!("{field}.coupling"),
-                    "must lie in (0, 1]",
-                ));
-            }
-            spread.push(SpreadEdge {
-                from,
-                to,
-                coupling: spec.coupling,
-            });
-            if spec.both_ways {
-                spread.push(SpreadEdge {
-                    from: to,
-                    to: from,
-                    coupling: spec.coupling,
-                });
-            }
-        }
-
+        let (category_names, categories) = self.categories(&raw.categories)?;
+        let area_names = self.area_names(&raw.areas)?;
+        let (nodes, node_spans) = self.nodes(&raw, &category_names, &area_names)?;
+        let lanes = self.lanes(&raw.operation_graph, &nodes)?;
+        let spread = self.spread(&raw.spread_graph, &nodes)?;
+        let (width, height) = (*raw.grid.width.get_ref(), *raw.grid.height.get_ref());
         let site = Site::new(width, height, &nodes, &categories, &lanes, &spread)
             .map_err(|e| self.error(None, "", format!("the site cannot be built: {e}")))?;
-
-        // G must be connected: every node reachable from node 0.
         let paths = Paths::new(&site);
-        if let Some(lonely) = site
-            .node_ids()
-            .find(|n| paths.distance(NodeId(0), *n).is_none())
-        {
-            let (span, field) = node_spans.get(lonely.index()).cloned().unwrap_or_default();
-            return Err(self.error(
-                Some(span),
-                format!("operation_graph ({field})"),
-                format!(
-                    "the operation graph is disconnected: node {} at ({}, {}) cannot be reached from node 0",
-                    lonely.0,
-                    nodes[lonely.index()].cell.x,
-                    nodes[lonely.index()].cell.y
-                ),
-            ));
-        }
-
-        // Primary assignments.
-        let spec = &raw.assignments;
-        let service_steps = *spec.service_steps.get_ref();
-        if service_steps == 0 {
-            return Err(self.error(
-                Some(spec.service_steps.span()),
-                "assignments.service_steps",
-                "must be at least 1",
-            ));
-        }
-        let assignments = match (&spec.nodes, &spec.sequence) {
-            (Some(_), Some(sequence)) => {
-                return Err(self.error(
-                    Some(sequence.span()),
-                    "assignments.sequence",
-                    "give either `nodes` (a rule) or `sequence` (a fixed list), not both",
-                ));
-            }
-            (None, None) => {
-                return Err(self.error(
-                    None,
-                    "assignments",
-                    "give `nodes` (with per_vehicle, first_deadline, interval) or `sequence`",
-                ));
-            }
-            (Some(list), None) => {
-                let mut ids = Vec::new();
-                for &raw_id in list.get_ref() {
-                    ids.push(node_id(raw_id, list.span(), "assignments.nodes")?);
-                }
-                if ids.is_empty() {
-                    return Err(self.error(
-                        Some(list.span()),
-                        "assignments.nodes",
-                        "needs at least one node",
-                    ));
-                }
-                let need = |value: Option<u16>, name: &str| {
-                    value.ok_or_else(|| {
-                        self.error(
-                            None,
-                            format!("assignments.{name}"),
-                            "missing: the `nodes` rule needs it",
-                        )
-                    })
-                };
-                let per_vehicle = need(spec.per_vehicle, "per_vehicle")?;
-                let stride = spec.stride.unwrap_or(1);
-                if stride == 0 {
-                    return Err(self.error(None, "assignments.stride", "must be at least 1"));
-                }
-                AssignmentPlan::Rule {
-                    nodes: ids,
-                    per_vehicle,
-                    first_deadline: need(spec.first_deadline, "first_deadline")?,
-                    interval: need(spec.interval, "interval")?,
-                    stride,
-                    window: spec.window,
-                }
-            }
-            (None, Some(sequence)) => {
-                let mut list = Vec::new();
-                for (k, a) in sequence.get_ref().iter().enumerate() {
-                    let node = node_id(
-                        a.node,
-                        sequence.span(),
-                        &format!("assignments.sequence[{k}].node"),
-                    )?;
-                    let value = a.value.unwrap_or(nodes[node.index()].assets);
-                    if a.release > a.deadline {
-                        return Err(self.error(
-                            Some(sequence.span()),
-                            format!("assignments.sequence[{k}].release"),
-                            "a task cannot be released after its deadline",
-                        ));
-                    }
-                    list.push(Assignment {
-                        node,
-                        release: a.release,
-                        deadline: a.deadline,
-                        value,
-                    });
-                }
-                if list.len() > MAX_ASSIGNMENTS {
-                    return Err(self.error(
-                        Some(sequence.span()),
-                        "assignments.sequence",
-                        format!("more than {MAX_ASSIGNMENTS} assignments"),
-                    ));
-                }
-                AssignmentPlan::Fixed(list)
-            }
-        };
-
-        // Vehicles.
-        let start_area = area_index(&raw.vehicles.start_area, "vehicles.start_area")?;
-        let start_nodes: Vec<NodeId> = site
-            .node_ids()
-            .filter(|n| nodes[n.index()].area == start_area)
-            .collect();
-        if start_nodes.is_empty() {
-            return Err(self.error(
-                Some(raw.vehicles.start_area.span()),
-                "vehicles.start_area",
-                "the area has no nodes",
-            ));
-        }
-        if raw.vehicles.carry_capacity == 0 {
-            return Err(self.error(None, "vehicles.carry_capacity", "must be at least 1"));
-        }
-
-        // Incidents.
-        let inc = raw.incident.get_ref();
-        let incident = IncidentParams {
-            initial_severity: inc.initial_severity,
-            growth: inc.growth,
-            tau: inc.tau,
-            spread_rate: inc.spread_rate,
-            rescue_rate: inc.rescue_rate,
-            extinguish_below: inc.extinguish_below,
-        };
-        incident
-            .validate()
-            .map_err(|m| self.error(Some(raw.incident.span()), "incident", m))?;
-        let incident_candidates: Vec<NodeId> = match &inc.initial_areas {
-            None => site
-                .node_ids()
-                .filter(|n| nodes[n.index()].area != start_area)
-                .collect(),
-            Some(names) => {
-                let mut allowed = Vec::new();
-                for name in names.get_ref() {
-                    let index = area_names.iter().position(|a| a == name).ok_or_else(|| {
-                        self.error(
-                            Some(names.span()),
-                            "incident.initial_areas",
-                            format!("unknown area `{name}`"),
-                        )
-                    })?;
-                    allowed.push(index as u8);
-                }
-                site.node_ids()
-                    .filter(|n| allowed.contains(&nodes[n.index()].area))
-                    .collect()
-            }
-        };
-        if incident_candidates.is_empty() {
-            return Err(self.error(
-                None,
-                "incident.initial_areas",
-                "no node may hold an initial incident",
-            ));
-        }
-
-        let metrics = raw.metrics.kind;
-        let segments = match (&raw.metrics.segments, metrics) {
-            (Some(s), _) if *s.get_ref() == 0 => {
-                return Err(self.error(Some(s.span()), "metrics.segments", "must be at least 1"));
-            }
-            (Some(s), _) => *s.get_ref(),
-            (None, MetricKind::Factory) => {
-                return Err(self.error(
-                    None,
-                    "metrics.segments",
-                    "the factory metric TP needs the number of flow-line segments k",
-                ));
-            }
-            (None, _) => 1,
-        };
-
-        let smoke_radius = match &raw.smoke_radius {
-            None => 0.0,
-            Some(r) if r.get_ref().is_finite() && (0.0..=1000.0).contains(r.get_ref()) => {
-                *r.get_ref()
-            }
-            Some(r) => {
-                return Err(self.error(
-                    Some(r.span()),
-                    "smoke_radius",
-                    "must be a number in [0, 1000] (cells at severity tau)",
-                ));
-            }
-        };
+        self.check_connected(&site, &paths, &nodes, &node_spans)?;
+        let (service_steps, assignments) = self.assignments(&raw.assignments, &nodes)?;
+        let (start_area, start_nodes) = self.vehicles(&raw.vehicles, &area_names, &site, &nodes)?;
+        let (incident, incident_candidates) =
+            self.incidents(&raw.incident, &area_names, start_area, &site, &nodes)?;
+        let segments = self.segments(&raw.metrics)?;
+        let smoke_radius = self.smoke_radius(raw.smoke_radius.as_ref())?;
         let defaults = (raw.defaults.agents, raw.defaults.incidents);
         let scenario = Scenario {
             name: raw.name,
@@ -1196,27 +744,639 @@ impl Builder<'_> {
             incident,
             incident_candidates,
             reward: raw.reward.unwrap_or_default(),
-            metrics,
+            metrics: raw.metrics.kind,
             segments,
             default_team: defaults,
         };
-        if metrics == MetricKind::Airport {
-            let bags = scenario.assignment_sequence(defaults.0.max(1));
-            if let Some(a) = bags.iter().find(|a| a.value == 0 || a.value > 2) {
-                return Err(self.error(
-                    None,
-                    "assignments",
-                    format!(
-                        "airport tasks carry 1 or 2 bags (the node's assets), but node {} gives {} (TE would leave [0, 1])",
-                        a.node.0, a.value
-                    ),
-                ));
-            }
-        }
+        self.check_airport_tasks(&scenario)?;
         check_team(&scenario, defaults.0, defaults.1)
             .map_err(|m| self.error(None, "defaults", m))?;
         Ok(scenario)
     }
+
+    /// `[grid]` sides and `steps`.
+    fn check_grid(&self, raw: &ScenarioFile) -> Result<(), ScenarioError> {
+        for (name, side) in [
+            ("grid.width", &raw.grid.width),
+            ("grid.height", &raw.grid.height),
+        ] {
+            if *side.get_ref() == 0 || *side.get_ref() > MAX_GRID_SIDE {
+                return Err(self.error(
+                    Some(side.span()),
+                    name,
+                    format!("must be between 1 and {MAX_GRID_SIDE} cells"),
+                ));
+            }
+        }
+        if *raw.steps.get_ref() == 0 {
+            return Err(self.error(Some(raw.steps.span()), "steps", "must be at least 1"));
+        }
+        Ok(())
+    }
+
+    /// `[[category]]`: the names (for lookups) and the categories.
+    fn categories(
+        &self,
+        specs: &[CategorySpec],
+    ) -> Result<(Vec<String>, Vec<AssetCategory>), ScenarioError> {
+        let mut names: Vec<String> = Vec::new();
+        let mut categories = Vec::new();
+        for (i, c) in specs.iter().enumerate() {
+            let field = format!("category[{i}]");
+            if names.contains(c.name.get_ref()) {
+                return Err(self.error(
+                    Some(c.name.span()),
+                    format!("{field}.name"),
+                    "duplicate category name",
+                ));
+            }
+            self.check_name(
+                c.name.get_ref(),
+                Some(c.name.span()),
+                &format!("{field}.name"),
+            )?;
+            let flammability = *c.flammability.get_ref();
+            if !(0.0..=1.0).contains(&flammability) {
+                return Err(self.error(
+                    Some(c.flammability.span()),
+                    format!("{field}.flammability"),
+                    "must lie in [0, 1]",
+                ));
+            }
+            names.push(c.name.get_ref().clone());
+            categories.push(AssetCategory { flammability });
+        }
+        if categories.is_empty() {
+            return Err(self.error(None, "category", "at least one [[category]] is needed"));
+        }
+        Ok((names, categories))
+    }
+
+    /// The `[[area]]` names, in order (an area's index is its position).
+    fn area_names(&self, areas: &[AreaSpec]) -> Result<Vec<String>, ScenarioError> {
+        let mut names: Vec<String> = Vec::new();
+        for (i, a) in areas.iter().enumerate() {
+            self.check_name(
+                a.name.get_ref(),
+                Some(a.name.span()),
+                &format!("area[{i}].name"),
+            )?;
+            if names.contains(a.name.get_ref()) {
+                return Err(self.error(
+                    Some(a.name.span()),
+                    format!("area[{i}].name"),
+                    "duplicate area name",
+                ));
+            }
+            names.push(a.name.get_ref().clone());
+        }
+        Ok(names)
+    }
+
+    /// The cell at `(x, y)`, if it is on the grid.
+    fn place(
+        &self,
+        grid: &GridSpec,
+        (x, y): (u16, u16),
+        span: &Range<usize>,
+        field: &str,
+    ) -> Result<Cell, ScenarioError> {
+        let (width, height) = (*grid.width.get_ref(), *grid.height.get_ref());
+        if x >= width || y >= height {
+            return Err(self.error(
+                Some(span.clone()),
+                field,
+                format!("cell ({x}, {y}) is outside the {width} x {height} grid"),
+            ));
+        }
+        Ok(Cell::new(x as u8, y as u8))
+    }
+
+    /// The nodes: lattice nodes first, area by area, then the `[[node]]`
+    /// entries; with where each was defined, for error messages.
+    fn nodes(
+        &self,
+        raw: &ScenarioFile,
+        category_names: &[String],
+        area_names: &[String],
+    ) -> Result<(Vec<Node>, NodeSpans), ScenarioError> {
+        let mut nodes: Vec<Node> = Vec::new();
+        let mut spans: NodeSpans = Vec::new();
+        for (i, a) in raw.areas.iter().enumerate() {
+            let field = format!("area[{i}].lattice");
+            let Some(lattice) = &a.lattice else { continue };
+            let category = self.lookup(
+                category_names,
+                "category",
+                &a.category,
+                &format!("area[{i}].category"),
+            )?;
+            for &y in &lattice.get_ref().ys {
+                for &x in &lattice.get_ref().xs {
+                    let cell = self.place(&raw.grid, (x, y), &lattice.span(), &field)?;
+                    nodes.push(Node {
+                        cell,
+                        area: i as u8,
+                        category,
+                        assets: a.assets,
+                        ..Node::default()
+                    });
+                    spans.push((lattice.span(), field.clone()));
+                }
+            }
+        }
+        for (i, n) in raw.nodes.iter().enumerate() {
+            let field = format!("node[{i}]");
+            let area = self.lookup(area_names, "area", &n.area, &format!("{field}.area"))?;
+            let area_spec = raw.areas.get(usize::from(area));
+            let category = match (&n.category, area_spec) {
+                (Some(c), _) => {
+                    self.lookup(category_names, "category", c, &format!("{field}.category"))?
+                }
+                (None, Some(a)) => self.lookup(
+                    category_names,
+                    "category",
+                    &a.category,
+                    &format!("{field}.area"),
+                )?,
+                (None, None) => 0,
+            };
+            let [x, y] = *n.at.get_ref();
+            let cell = self.place(&raw.grid, (x, y), &n.at.span(), &format!("{field}.at"))?;
+            let assets = n.assets.or(area_spec.map(|a| a.assets)).unwrap_or(0);
+            nodes.push(Node {
+                cell,
+                area,
+                category,
+                assets,
+                ..Node::default()
+            });
+            spans.push((n.at.span(), format!("{field}.at")));
+        }
+        self.check_node_count(&nodes)?;
+        self.check_distinct_cells(&nodes, &spans)?;
+        Ok((nodes, spans))
+    }
+
+    /// At least one node, at most `MAX_NODES`.
+    fn check_node_count(&self, nodes: &[Node]) -> Result<(), ScenarioError> {
+        if nodes.is_empty() {
+            return Err(self.error(
+                None,
+                "node",
+                "the site has no nodes (give [[node]] entries or an area lattice)",
+            ));
+        }
+        if nodes.len() > runtime::world::MAX_NODES {
+            return Err(self.error(
+                None,
+                "node",
+                format!(
+                    "{} nodes, more than the {} a site may have",
+                    nodes.len(),
+                    runtime::world::MAX_NODES
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// No two nodes on one cell.
+    fn check_distinct_cells(&self, nodes: &[Node], spans: &NodeSpans) -> Result<(), ScenarioError> {
+        for (j, node) in nodes.iter().enumerate() {
+            if let Some(i) = nodes
+                .iter()
+                .take(j)
+                .position(|other| other.cell == node.cell)
+            {
+                let (span, field) = spans.get(j).cloned().unwrap_or_default();
+                return Err(self.error(
+                    Some(span),
+                    field,
+                    format!(
+                        "node {j} is on cell ({}, {}), already taken by node {i}",
+                        node.cell.x, node.cell.y
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The node `raw_id` of a site of `count` nodes.
+    fn node_id(
+        &self,
+        count: usize,
+        raw_id: u16,
+        span: Range<usize>,
+        field: &str,
+    ) -> Result<NodeId, ScenarioError> {
+        if usize::from(raw_id) < count {
+            Ok(NodeId(raw_id))
+        } else {
+            Err(self.error(
+                Some(span),
+                field,
+                format!("unknown node id {raw_id} (the site has nodes 0..{count})"),
+            ))
+        }
+    }
+
+    /// The operation graph G: the lattice rule's lanes, then the listed ones.
+    fn lanes(
+        &self,
+        spec: &OperationSpec,
+        nodes: &[Node],
+    ) -> Result<Vec<OperationEdge>, ScenarioError> {
+        let mut lanes: Vec<OperationEdge> = Vec::new();
+        let mut add_lane = |a: NodeId, b: NodeId| {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            if !lanes.iter().any(|l| l.a == lo && l.b == hi) {
+                let length = nodes[lo.index()].cell.manhattan(nodes[hi.index()].cell);
+                lanes.push(OperationEdge {
+                    a: lo,
+                    b: hi,
+                    length,
+                });
+            }
+        };
+        if let Some(gap) = spec.link_gap {
+            for (i, j) in lattice_neighbours(nodes, gap) {
+                add_lane(i, j);
+            }
+        }
+        for (k, e) in spec.edges.iter().enumerate() {
+            let field = format!("operation_graph.edges[{k}]");
+            let [a, b] = *e.get_ref();
+            let a = self.node_id(nodes.len(), a, e.span(), &field)?;
+            let b = self.node_id(nodes.len(), b, e.span(), &field)?;
+            if a == b {
+                return Err(self.error(
+                    Some(e.span()),
+                    field,
+                    "a lane must join two different nodes",
+                ));
+            }
+            add_lane(a, b);
+        }
+        Ok(lanes)
+    }
+
+    /// The spread graph G': the radius rule's edges, then the listed ones.
+    fn spread(&self, spec: &SpreadSpec, nodes: &[Node]) -> Result<Vec<SpreadEdge>, ScenarioError> {
+        let mut spread: Vec<SpreadEdge> = Vec::new();
+        if let Some(radius) = spec.radius {
+            let base = spec.coupling;
+            if !(base > 0.0 && base <= 1.0) {
+                return Err(self.error(None, "spread_graph.coupling", "must lie in (0, 1]"));
+            }
+            for (i, a) in nodes.iter().enumerate() {
+                for (j, b) in nodes.iter().enumerate() {
+                    let d = a.cell.manhattan(b.cell);
+                    if i != j && a.area == b.area && d <= radius {
+                        spread.push(SpreadEdge {
+                            from: NodeId(i as u16),
+                            to: NodeId(j as u16),
+                            coupling: base / f32::from(d),
+                        });
+                    }
+                }
+            }
+        }
+        for (k, e) in spec.edges.iter().enumerate() {
+            let field = format!("spread_graph.edges[{k}]");
+            let edge = e.get_ref();
+            let from = self.node_id(nodes.len(), edge.from, e.span(), &field)?;
+            let to = self.node_id(nodes.len(), edge.to, e.span(), &field)?;
+            if from == to {
+                return Err(self.error(
+                    Some(e.span()),
+                    field,
+                    "a spread edge must join two different nodes",
+                ));
+            }
+            if !(edge.coupling > 0.0 && edge.coupling <= 1.0) {
+                return Err(self.error(
+                    Some(e.span()),
+                    format!("{field}.coupling"),
+                    "must lie in (0, 1]",
+                ));
+            }
+            let coupling = edge.coupling;
+            spread.push(SpreadEdge { from, to, coupling });
+            if edge.both_ways {
+                spread.push(SpreadEdge {
+                    from: to,
+                    to: from,
+                    coupling,
+                });
+            }
+        }
+        Ok(spread)
+    }
+
+    /// G must be connected: every node reachable from node 0.
+    fn check_connected(
+        &self,
+        site: &Site,
+        paths: &Paths,
+        nodes: &[Node],
+        spans: &NodeSpans,
+    ) -> Result<(), ScenarioError> {
+        let Some(lonely) = site
+            .node_ids()
+            .find(|n| paths.distance(NodeId(0), *n).is_none())
+        else {
+            return Ok(());
+        };
+        let (span, field) = spans.get(lonely.index()).cloned().unwrap_or_default();
+        Err(self.error(
+            Some(span),
+            format!("operation_graph ({field})"),
+            format!(
+                "the operation graph is disconnected: node {} at ({}, {}) cannot be reached from node 0",
+                lonely.0,
+                nodes[lonely.index()].cell.x,
+                nodes[lonely.index()].cell.y
+            ),
+        ))
+    }
+
+    /// `[assignments]`: the service time and the plan (a rule or a list).
+    fn assignments(
+        &self,
+        spec: &AssignmentSpec,
+        nodes: &[Node],
+    ) -> Result<(u16, AssignmentPlan), ScenarioError> {
+        let service_steps = *spec.service_steps.get_ref();
+        if service_steps == 0 {
+            return Err(self.error(
+                Some(spec.service_steps.span()),
+                "assignments.service_steps",
+                "must be at least 1",
+            ));
+        }
+        let plan = match (&spec.nodes, &spec.sequence) {
+            (Some(_), Some(sequence)) => {
+                return Err(self.error(
+                    Some(sequence.span()),
+                    "assignments.sequence",
+                    "give either `nodes` (a rule) or `sequence` (a fixed list), not both",
+                ));
+            }
+            (None, None) => {
+                return Err(self.error(
+                    None,
+                    "assignments",
+                    "give `nodes` (with per_vehicle, first_deadline, interval) or `sequence`",
+                ));
+            }
+            (Some(list), None) => self.assignment_rule(spec, list, nodes.len())?,
+            (None, Some(sequence)) => self.assignment_list(sequence, nodes)?,
+        };
+        Ok((service_steps, plan))
+    }
+
+    /// The `nodes` rule of `[assignments]`.
+    fn assignment_rule(
+        &self,
+        spec: &AssignmentSpec,
+        list: &Spanned<Vec<u16>>,
+        node_count: usize,
+    ) -> Result<AssignmentPlan, ScenarioError> {
+        let mut ids = Vec::new();
+        for &raw_id in list.get_ref() {
+            ids.push(self.node_id(node_count, raw_id, list.span(), "assignments.nodes")?);
+        }
+        if ids.is_empty() {
+            return Err(self.error(
+                Some(list.span()),
+                "assignments.nodes",
+                "needs at least one node",
+            ));
+        }
+        let need = |value: Option<u16>, name: &str| {
+            value.ok_or_else(|| {
+                self.error(
+                    None,
+                    format!("assignments.{name}"),
+                    "missing: the `nodes` rule needs it",
+                )
+            })
+        };
+        let per_vehicle = need(spec.per_vehicle, "per_vehicle")?;
+        let stride = spec.stride.unwrap_or(1);
+        if stride == 0 {
+            return Err(self.error(None, "assignments.stride", "must be at least 1"));
+        }
+        Ok(AssignmentPlan::Rule {
+            nodes: ids,
+            per_vehicle,
+            first_deadline: need(spec.first_deadline, "first_deadline")?,
+            interval: need(spec.interval, "interval")?,
+            stride,
+            window: spec.window,
+        })
+    }
+
+    /// The `sequence` list of `[assignments]`.
+    fn assignment_list(
+        &self,
+        sequence: &Spanned<Vec<FixedAssignmentSpec>>,
+        nodes: &[Node],
+    ) -> Result<AssignmentPlan, ScenarioError> {
+        let mut list = Vec::new();
+        for (k, a) in sequence.get_ref().iter().enumerate() {
+            let node = self.node_id(
+                nodes.len(),
+                a.node,
+                sequence.span(),
+                &format!("assignments.sequence[{k}].node"),
+            )?;
+            let value = a.value.unwrap_or(nodes[node.index()].assets);
+            if a.release > a.deadline {
+                return Err(self.error(
+                    Some(sequence.span()),
+                    format!("assignments.sequence[{k}].release"),
+                    "a task cannot be released after its deadline",
+                ));
+            }
+            list.push(Assignment {
+                node,
+                release: a.release,
+                deadline: a.deadline,
+                value,
+            });
+        }
+        if list.len() > MAX_ASSIGNMENTS {
+            return Err(self.error(
+                Some(sequence.span()),
+                "assignments.sequence",
+                format!("more than {MAX_ASSIGNMENTS} assignments"),
+            ));
+        }
+        Ok(AssignmentPlan::Fixed(list))
+    }
+
+    /// `[vehicles]`: the start area and its nodes.
+    fn vehicles(
+        &self,
+        spec: &VehicleSpec,
+        area_names: &[String],
+        site: &Site,
+        nodes: &[Node],
+    ) -> Result<(u8, Vec<NodeId>), ScenarioError> {
+        let start_area =
+            self.lookup(area_names, "area", &spec.start_area, "vehicles.start_area")?;
+        let start_nodes: Vec<NodeId> = site
+            .node_ids()
+            .filter(|n| nodes[n.index()].area == start_area)
+            .collect();
+        if start_nodes.is_empty() {
+            return Err(self.error(
+                Some(spec.start_area.span()),
+                "vehicles.start_area",
+                "the area has no nodes",
+            ));
+        }
+        if spec.carry_capacity == 0 {
+            return Err(self.error(None, "vehicles.carry_capacity", "must be at least 1"));
+        }
+        Ok((start_area, start_nodes))
+    }
+
+    /// `[incident]`: the spread's parameters and the nodes an initial
+    /// incident may start on.
+    fn incidents(
+        &self,
+        spec: &Spanned<IncidentSpec>,
+        area_names: &[String],
+        start_area: u8,
+        site: &Site,
+        nodes: &[Node],
+    ) -> Result<(IncidentParams, Vec<NodeId>), ScenarioError> {
+        let inc = spec.get_ref();
+        let incident = IncidentParams {
+            initial_severity: inc.initial_severity,
+            growth: inc.growth,
+            tau: inc.tau,
+            spread_rate: inc.spread_rate,
+            rescue_rate: inc.rescue_rate,
+            extinguish_below: inc.extinguish_below,
+        };
+        incident
+            .validate()
+            .map_err(|m| self.error(Some(spec.span()), "incident", m))?;
+        let allowed: Vec<u8> = match &inc.initial_areas {
+            None => (0..area_names.len())
+                .map(|a| a as u8)
+                .filter(|a| *a != start_area)
+                .collect(),
+            Some(names) => {
+                let mut allowed = Vec::new();
+                for name in names.get_ref() {
+                    let index = area_names.iter().position(|a| a == name).ok_or_else(|| {
+                        self.error(
+                            Some(names.span()),
+                            "incident.initial_areas",
+                            format!("unknown area `{name}`"),
+                        )
+                    })?;
+                    allowed.push(index as u8);
+                }
+                allowed
+            }
+        };
+        let candidates: Vec<NodeId> = site
+            .node_ids()
+            .filter(|n| allowed.contains(&nodes[n.index()].area))
+            .collect();
+        if candidates.is_empty() {
+            return Err(self.error(
+                None,
+                "incident.initial_areas",
+                "no node may hold an initial incident",
+            ));
+        }
+        Ok((incident, candidates))
+    }
+
+    /// `metrics.segments`: the factory's k, 1 elsewhere by default.
+    fn segments(&self, spec: &MetricsSpec) -> Result<u16, ScenarioError> {
+        match (&spec.segments, spec.kind) {
+            (Some(s), _) if *s.get_ref() == 0 => {
+                Err(self.error(Some(s.span()), "metrics.segments", "must be at least 1"))
+            }
+            (Some(s), _) => Ok(*s.get_ref()),
+            (None, MetricKind::Factory) => Err(self.error(
+                None,
+                "metrics.segments",
+                "the factory metric TP needs the number of flow-line segments k",
+            )),
+            (None, _) => Ok(1),
+        }
+    }
+
+    /// `smoke_radius`: 0 when absent.
+    fn smoke_radius(&self, spec: Option<&Spanned<f32>>) -> Result<f32, ScenarioError> {
+        match spec {
+            None => Ok(0.0),
+            Some(r) if r.get_ref().is_finite() && (0.0..=1000.0).contains(r.get_ref()) => {
+                Ok(*r.get_ref())
+            }
+            Some(r) => Err(self.error(
+                Some(r.span()),
+                "smoke_radius",
+                "must be a number in [0, 1000] (cells at severity tau)",
+            )),
+        }
+    }
+
+    /// An airport task carries 1 or 2 bags, or TE would leave [0, 1].
+    fn check_airport_tasks(&self, scenario: &Scenario) -> Result<(), ScenarioError> {
+        if scenario.metrics != MetricKind::Airport {
+            return Ok(());
+        }
+        let bags = scenario.assignment_sequence(scenario.default_team.0.max(1));
+        match bags.iter().find(|a| a.value == 0 || a.value > 2) {
+            None => Ok(()),
+            Some(a) => Err(self.error(
+                None,
+                "assignments",
+                format!(
+                    "airport tasks carry 1 or 2 bags (the node's assets), but node {} gives {} (TE would leave [0, 1])",
+                    a.node.0, a.value
+                ),
+            )),
+        }
+    }
+}
+
+/// Where each node was defined (span and field), for error messages.
+type NodeSpans = Vec<(Range<usize>, String)>;
+
+/// The lattice rule of G: each node to the nearest node straight right of
+/// it and straight below it, if within `gap` cells.
+fn lattice_neighbours(nodes: &[Node], gap: u16) -> Vec<(NodeId, NodeId)> {
+    let mut out = Vec::new();
+    for (i, node) in nodes.iter().enumerate() {
+        let right = nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.cell.y == node.cell.y && o.cell.x > node.cell.x)
+            .min_by_key(|(_, o)| o.cell.x);
+        let below = nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.cell.x == node.cell.x && o.cell.y > node.cell.y)
+            .min_by_key(|(_, o)| o.cell.y);
+        for (j, other) in right.into_iter().chain(below) {
+            if node.cell.manhattan(other.cell) <= gap {
+                out.push((NodeId(i as u16), NodeId(j as u16)));
+            }
+        }
+    }
+    out
 }
 
 /// Checks that a team of `agents` vehicles with `incidents` initial incidents
