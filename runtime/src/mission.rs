@@ -56,6 +56,35 @@ pub const MISSION_FORMAT_VERSION: u16 = 2;
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
+/// The longest mission file this runtime's capacities allow: every list at
+/// its capacity ([`MAX_NODES`], [`MAX_OPERATION_EDGES`],
+/// [`MAX_SPREAD_EDGES`], [`MAX_ASSIGNMENTS`], [`MAX_CATEGORIES`]) and every
+/// integer at its longest postcard varint (3 bytes for a u16, 5 for a u32).
+/// A buffer of this many bytes holds any mission file
+/// [`Mission::to_bytes`] writes.
+///
+/// ```
+/// use runtime::mission::MAX_FILE_LEN;
+/// assert_eq!(MAX_FILE_LEN, 41_070);
+/// ```
+pub const MAX_FILE_LEN: usize = {
+    const U8: usize = 1;
+    const U16: usize = 3;
+    const U32: usize = 5;
+    const F32: usize = 4;
+    const STATE: usize = 1;
+    let header = U32 + U16 + 4 * U16 + U32 + U16 + 6 * F32;
+    let categories = U8 + MAX_CATEGORIES * F32;
+    let nodes = U16 + MAX_NODES * (4 * U8 + U32 + F32 + STATE);
+    let lanes = U16 + MAX_OPERATION_EDGES * 3 * U16;
+    let spread = U16 + MAX_SPREAD_EDGES * (2 * U16 + F32);
+    let assignments = U16 + MAX_ASSIGNMENTS * (3 * U16 + U32);
+    let rules = 2 * U16;
+    let sites = U16 + MAX_NODES * U16;
+    let crc = 4;
+    header + categories + nodes + lanes + spread + assignments + rules + sites + crc
+};
+
 /// Everything about a site and an episode that does not change while it
 /// runs. The simulator builds it from a scenario; a vehicle holds it.
 #[derive(Clone, Debug)]

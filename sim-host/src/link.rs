@@ -57,11 +57,9 @@ pub fn mission(
 }
 
 /// `mission` as a mission file (`runtime::mission`), as a vehicle is sent it.
-pub fn mission_file(mission: &Mission) -> Result<Vec<u8>, String> {
-    let mut bytes = vec![0u8; 64 * 1024];
-    let n = mission
-        .to_bytes(&mut bytes)
-        .map_err(|e| format!("mission file: {e}"))?;
+pub fn mission_file(mission: &Mission) -> Result<Vec<u8>, runtime::mission::MissionError> {
+    let mut bytes = vec![0u8; runtime::mission::MAX_FILE_LEN];
+    let n = mission.to_bytes(&mut bytes)?;
     bytes.truncate(n);
     Ok(bytes)
 }

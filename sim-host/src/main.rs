@@ -276,6 +276,11 @@ fn bad_input(message: impl ToString) -> Failure {
     Failure(2, message.to_string())
 }
 
+/// A failure that is not the input's (exit code 1).
+fn failed(error: impl ToString) -> Failure {
+    Failure(1, error.to_string())
+}
+
 /// The policies of the main job, in table order: the baselines, the
 /// full-information reference, and the shipped MADDPG and P-MADDPG actors
 /// running through the runtime.
@@ -375,7 +380,7 @@ fn hil_settings(link: HilArgs) -> Result<sim_host::hil::HilSettings, Failure> {
     let spawn = if attach {
         None
     } else {
-        Some(std::env::current_exe().map_err(|e| Failure(1, e.to_string()))?)
+        Some(std::env::current_exe().map_err(failed)?)
     };
     Ok(sim_host::hil::HilSettings {
         run,
@@ -706,8 +711,7 @@ fn execute(command: Command) -> Result<(), Failure> {
 /// `sim-host scenarios`: one line per built-in site.
 fn scenarios() -> Result<(), Failure> {
     for (name, text) in builtin::BUILTIN {
-        let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}"))
-            .map_err(|e| Failure(1, e.to_string()))?;
+        let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}")).map_err(failed)?;
         outln!(
             "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
             s.site.height,
@@ -769,7 +773,7 @@ fn vehicle(run: &str, id: u8, delay_ms: u64) -> Result<(), Failure> {
         )));
     }
     let delay = std::time::Duration::from_millis(delay_ms);
-    let report = sim_host::hil::vehicle::run(run, id, delay).map_err(|e| Failure(1, e))?;
+    let report = sim_host::hil::vehicle::run(run, id, delay).map_err(failed)?;
     eprintln!(
         "vehicle {id}: decided {}, missed {}, bad frames {}",
         report.decided, report.missed, report.bad_frames
@@ -786,9 +790,8 @@ fn record(
     worst_case: Option<u16>,
 ) -> Result<(), Failure> {
     let (scenario, agents, incidents) = team.resolve()?;
-    let recorded =
-        sim_host::record::record(&scenario, agents, incidents, seed).map_err(|e| Failure(1, e))?;
-    recorded.write(out).map_err(|e| Failure(1, e))?;
+    let recorded = sim_host::record::record(&scenario, agents, incidents, seed).map_err(failed)?;
+    recorded.write(out).map_err(failed)?;
     if let Some(frames) = worst_case {
         write_worst_cases(&recorded, out, frames)?;
     }
@@ -812,11 +815,10 @@ fn write_worst_cases(
     out: &std::path::Path,
     frames: u16,
 ) -> Result<(), Failure> {
-    let mission = runtime::mission::Mission::from_bytes(&recorded.mission)
-        .map_err(|e| Failure(1, e.to_string()))?;
+    let mission = runtime::mission::Mission::from_bytes(&recorded.mission).map_err(failed)?;
     for (v, vehicle) in recorded.vehicles.iter().enumerate() {
-        let stream = sim_host::record::worst_case(&mission, &vehicle.inputs, v, frames)
-            .map_err(|e| Failure(1, e))?;
+        let stream =
+            sim_host::record::worst_case(&mission, &vehicle.inputs, v, frames).map_err(failed)?;
         let path = out.join(format!("v{v}.worst"));
         std::fs::write(&path, stream)
             .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;

@@ -18,6 +18,41 @@ use crate::policy::onboard::Recording;
 use crate::run::run_episode;
 use crate::scenario::Scenario;
 
+/// Why an episode could not be recorded, written, or made into a
+/// worst-case stream.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The runtime's predictor weights compiled in were refused.
+    #[error("the embedded predictor weights: {0}")]
+    Weights(#[from] runtime::weights::WeightError),
+    /// The episode ended before its first step.
+    #[error("the episode ended before the vehicles got their mission")]
+    NoMission,
+    /// The mission could not be written as a mission file.
+    #[error("mission file: {0}")]
+    MissionFile(#[from] runtime::mission::MissionError),
+    /// A file of the recording could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file or folder.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The recorded stream has no input frame to start from.
+    #[error("no recorded input frame")]
+    NoInputFrame,
+    /// The first recorded frame does not decode.
+    #[error("the first recorded frame: {0}")]
+    FirstFrame(runtime::frame::FrameError),
+    /// The recorded position is not a node of the mission's site.
+    #[error("the recorded position is off the site")]
+    OffSite,
+    /// A worst-case frame could not be encoded.
+    #[error("worst-case frame: {0}")]
+    Frame(runtime::frame::FrameError),
+}
+
 /// One recorded episode.
 #[derive(Clone, Debug)]
 pub struct Recorded {
@@ -34,13 +69,11 @@ pub fn record(
     agents: usize,
     incidents: usize,
     seed: u64,
-) -> Result<Recorded, String> {
+) -> Result<Recorded, RecordError> {
     let mut policy = RuntimePolicy::embedded(true)?.recorded();
     // `run_episode` resets the policy first, so the recording is of this episode only.
     let _ = run_episode(scenario, agents, incidents, &mut policy, seed, false);
-    let mission = policy
-        .mission()
-        .ok_or("the episode ended before the vehicles got their mission")?;
+    let mission = policy.mission().ok_or(RecordError::NoMission)?;
     let mission = mission_file(mission)?;
     let vehicles = (0..agents)
         .map(|v| policy.recording(v).cloned().unwrap_or_default())
@@ -51,8 +84,11 @@ pub fn record(
 impl Recorded {
     /// Writes `mission.bin`, `v<i>.in` and `v<i>.out` into `dir` (created
     /// if needed).
-    pub fn write(&self, dir: &Path) -> Result<(), String> {
-        let fail = |path: &Path, e: std::io::Error| format!("{}: {e}", path.display());
+    pub fn write(&self, dir: &Path) -> Result<(), RecordError> {
+        let fail = |path: &Path, source| RecordError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
         std::fs::create_dir_all(dir).map_err(|e| fail(dir, e))?;
         let path = dir.join("mission.bin");
         std::fs::write(&path, &self.mission).map_err(|e| fail(&path, e))?;
@@ -79,7 +115,7 @@ pub fn worst_case(
     inputs: &[u8],
     vehicle: usize,
     frames: u16,
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, RecordError> {
     use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
     use runtime::message::{AssignmentSet, MAX_PERCEIVED, NodeReport, VehicleInput};
     use runtime::world::{NodeId, NodeState};
@@ -87,15 +123,15 @@ pub fn worst_case(
     let first = inputs
         .split_inclusive(|b| *b == 0)
         .next()
-        .ok_or("no recorded input frame")?;
+        .ok_or(RecordError::NoInputFrame)?;
     let mut scratch = vec![0u8; MAX_FRAME];
     let (template, _) = Receiver::new(FrameKind::Input, vehicle as u8)
         .receive_cobs::<VehicleInput>(first, &mut scratch)
-        .map_err(|e| format!("the first recorded frame: {e}"))?;
+        .map_err(RecordError::FirstFrame)?;
     let site = &mission.site;
     let here = site
         .node(template.position.at)
-        .ok_or("the recorded position is off the site")?
+        .ok_or(RecordError::OffSite)?
         .cell;
     let mut nearest: Vec<usize> = (0..site.node_count()).collect();
     nearest.sort_by_key(|&i| (site.nodes[i].cell.manhattan(here), i));
@@ -121,7 +157,7 @@ pub fn worst_case(
             .map(|&i| report(i))
             .collect();
         append_frame(FrameKind::Input, vehicle, u32::from(t), &input, &mut stream)
-            .map_err(|e| format!("worst-case frame: {e}"))?;
+            .map_err(RecordError::Frame)?;
     }
     Ok(stream)
 }

@@ -41,7 +41,7 @@ pub fn run_seeds(
     name: &str,
     seeds: Range<u64>,
     progress: &Progress,
-) -> Result<Vec<EpisodeMetrics>, String> {
+) -> Result<Vec<EpisodeMetrics>, policy::PolicyError> {
     policy::by_name(name)?;
     let make = || policy::by_name(name).unwrap_or_else(|_| unreachable!("checked above"));
     Ok(run_seeds_of(

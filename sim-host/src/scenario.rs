@@ -750,7 +750,7 @@ impl Builder<'_> {
         };
         self.check_airport_tasks(&scenario)?;
         check_team(&scenario, defaults.0, defaults.1)
-            .map_err(|m| self.error(None, "defaults", m))?;
+            .map_err(|e| self.error(None, "defaults", e.to_string()))?;
         Ok(scenario)
     }
 
@@ -1379,31 +1379,68 @@ fn lattice_neighbours(nodes: &[Node], gap: u16) -> Vec<(NodeId, NodeId)> {
     out
 }
 
+/// Why a team cannot run on a scenario ([`check_team`]).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TeamError {
+    /// No vehicle, or more than a mission holds.
+    #[error("agents must be between 1 and {max}, not {agents}")]
+    Agents {
+        /// Vehicles asked for.
+        agents: usize,
+        /// [`runtime::world::MAX_VEHICLES`].
+        max: usize,
+    },
+    /// More initial incidents than nodes that may hold one.
+    #[error("{incidents} initial incidents asked for, but only {sites} nodes may hold one")]
+    Incidents {
+        /// Initial incidents asked for.
+        incidents: usize,
+        /// Nodes that may hold one.
+        sites: usize,
+    },
+    /// The assignment rule makes more assignments than a mission holds.
+    #[error(
+        "{agents} vehicles with {per_vehicle} tasks each make {total} assignments, more than the {max} a mission holds"
+    )]
+    Assignments {
+        /// Vehicles asked for.
+        agents: usize,
+        /// Tasks per vehicle of the rule.
+        per_vehicle: u16,
+        /// Assignments they make.
+        total: usize,
+        /// [`MAX_ASSIGNMENTS`].
+        max: usize,
+    },
+    /// No primary assignment for this team.
+    #[error("the primary assignment sequence is empty")]
+    NoAssignments,
+}
+
 /// Checks that a team of `agents` vehicles with `incidents` initial incidents
 /// can run on the scenario.
-pub fn check_team(scenario: &Scenario, agents: usize, incidents: usize) -> Result<(), String> {
-    if agents == 0 || agents > runtime::world::MAX_VEHICLES {
-        return Err(format!(
-            "agents must be between 1 and {}, not {agents}",
-            runtime::world::MAX_VEHICLES
-        ));
+pub fn check_team(scenario: &Scenario, agents: usize, incidents: usize) -> Result<(), TeamError> {
+    let max = runtime::world::MAX_VEHICLES;
+    if agents == 0 || agents > max {
+        return Err(TeamError::Agents { agents, max });
     }
-    if incidents > scenario.incident_candidates.len() {
-        return Err(format!(
-            "{incidents} initial incidents asked for, but only {} nodes may hold one",
-            scenario.incident_candidates.len()
-        ));
+    let sites = scenario.incident_candidates.len();
+    if incidents > sites {
+        return Err(TeamError::Incidents { incidents, sites });
     }
     if let AssignmentPlan::Rule { per_vehicle, .. } = &scenario.assignments {
         let total = usize::from(*per_vehicle) * agents;
         if total > MAX_ASSIGNMENTS {
-            return Err(format!(
-                "{agents} vehicles with {per_vehicle} tasks each make {total} assignments, more than the {MAX_ASSIGNMENTS} a mission holds"
-            ));
+            return Err(TeamError::Assignments {
+                agents,
+                per_vehicle: *per_vehicle,
+                total,
+                max: MAX_ASSIGNMENTS,
+            });
         }
     }
     if scenario.assignment_sequence(agents).is_empty() {
-        return Err("the primary assignment sequence is empty".to_string());
+        return Err(TeamError::NoAssignments);
     }
     Ok(())
 }

@@ -255,7 +255,7 @@ fn a_late_vehicle_gets_the_safe_state_for_each_late_step_and_is_counted() {
         })
         .collect();
     let _ = sim_host::run::run_episode(&scenario, 2, 4, &mut policy, 6, false);
-    let error = policy.error().map(str::to_string);
+    let error = policy.error().map(ToString::to_string);
     let stats = policy.stats().to_vec();
     policy.shut_down();
     for child in &mut vehicles {

@@ -581,7 +581,7 @@ fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
         serial: vec![address],
     });
     let (over_uart, _) = run_episode(&scenario, agents, incidents, &mut policy, seed, false);
-    let error = policy.error().map(str::to_string);
+    let error = policy.error().map(ToString::to_string);
     let stats = policy.stats().to_vec();
     policy.shut_down();
     let _ = qemu.kill();

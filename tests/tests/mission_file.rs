@@ -155,9 +155,45 @@ fn damaged_mission_files_get_typed_errors() {
     );
 }
 
+/// Every list at its capacity and every number at its largest: the file
+/// still fits `MAX_FILE_LEN`, the bound a buffer for any mission is sized by.
+#[test]
+fn a_mission_at_capacity_fits_max_file_len() {
+    use runtime::mission::MAX_FILE_LEN;
+    use runtime::world::{AssetCategory, Assignment, NodeId};
+    let rec = recorded("storage", 4);
+    let mut m = Mission::from_bytes(&rec.mission).unwrap();
+    while m
+        .site
+        .categories
+        .push(AssetCategory { flammability: 1.0 })
+        .is_ok()
+    {}
+    for node in m.site.nodes.iter_mut() {
+        node.assets = u32::MAX;
+    }
+    m.assignments.clear();
+    while m
+        .assignments
+        .push(Assignment {
+            node: NodeId(m.site.nodes.len() as u16 - 1),
+            release: u16::MAX,
+            deadline: u16::MAX,
+            value: u32::MAX,
+        })
+        .is_ok()
+    {}
+    m.steps = u16::MAX;
+    m.carry_capacity = u32::MAX;
+    let mut bytes = vec![0u8; MAX_FILE_LEN];
+    let n = m.to_bytes(&mut bytes).expect("a mission at capacity fits");
+    assert!(n <= MAX_FILE_LEN);
+    assert!(n > rec.mission.len(), "the lists grew");
+}
+
 /// `mission` as a mission file, decoded again: what a vehicle would get.
 fn round_trip(mission: &Mission) -> Result<Mission, MissionError> {
-    let mut bytes = vec![0u8; 64 * 1024];
+    let mut bytes = vec![0u8; runtime::mission::MAX_FILE_LEN];
     let n = mission.to_bytes(&mut bytes).expect("the mission encodes");
     Mission::from_bytes(&bytes[..n])
 }

@@ -422,7 +422,8 @@ pub fn run_eval(
                 name,
                 0..seeds,
                 &Progress::silent(),
-            )?;
+            )
+            .map_err(|e| e.to_string())?;
             summaries.push(summary(name, &metrics));
             episodes.push((name, metrics));
         }

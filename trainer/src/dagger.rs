@@ -102,7 +102,8 @@ fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
             name,
             seeds,
             &Progress::silent(),
-        )?;
+        )
+        .map_err(|e| e.to_string())?;
         total += mean(runs.iter().filter_map(|m| m.get("reward")));
     }
     Ok(total / CONFIGURATIONS.len() as f64)

@@ -129,7 +129,9 @@ pub fn rollout_with(
     recording: Recording,
 ) -> Result<Sequence, String> {
     let mut driver = if recording.runtime {
-        Driver::Runtime(Box::new(RuntimePolicy::embedded(true)?))
+        Driver::Runtime(Box::new(
+            RuntimePolicy::embedded(true).map_err(|e| e.to_string())?,
+        ))
     } else {
         Driver::Assignment(AssignmentPolicy::plain())
     };

@@ -11,7 +11,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use runtime::mission::{Mission, MissionError};
+use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
@@ -28,7 +28,7 @@ fn round_trip(bytes: &[u8]) {
         Err(MissionError::BufferTooSmall) => panic!("from_bytes cannot run out of buffer"),
         Err(_) => return,
     };
-    let mut out = vec![0u8; 64 * 1024];
+    let mut out = vec![0u8; MAX_FILE_LEN];
     let n = mission
         .to_bytes(&mut out)
         .expect("a read mission writes back");
@@ -36,7 +36,7 @@ fn round_trip(bytes: &[u8]) {
         .get(..n)
         .expect("to_bytes returns a length within `out`");
     let again = Mission::from_bytes(written).expect("a written mission reads");
-    let mut twice = vec![0u8; 64 * 1024];
+    let mut twice = vec![0u8; MAX_FILE_LEN];
     let m = again.to_bytes(&mut twice).expect("it writes back again");
     assert_eq!(
         twice.get(..m),

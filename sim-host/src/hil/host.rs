@@ -14,8 +14,9 @@ use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, decode_cobs, enc
 use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::world::Action;
 
+use super::HilError;
 use super::serial::SerialLink;
-use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Service};
+use super::transport::{self, Link, MissionPacket, PACKET_BYTES, Service};
 use crate::link::{initial_incidents, mission, mission_file, vehicle_input};
 use crate::observation::Observation;
 use crate::policy::Policy;
@@ -49,21 +50,21 @@ enum VehicleLink {
 }
 
 impl VehicleLink {
-    fn send(&mut self, frame: &[u8]) -> Result<(), Error> {
+    fn send(&mut self, frame: &[u8]) -> Result<(), HilError> {
         match self {
             Self::Shared(link) => link.send(frame),
             Self::Serial(link) => link.send(frame),
         }
     }
 
-    fn receive(&mut self, out: &mut [u8]) -> Result<Option<usize>, Error> {
+    fn receive(&mut self, out: &mut [u8]) -> Result<Option<usize>, HilError> {
         match self {
             Self::Shared(link) => link.receive(out),
             Self::Serial(link) => link.receive(out),
         }
     }
 
-    fn wait(&mut self, timeout: Duration) -> Result<(), Error> {
+    fn wait(&mut self, timeout: Duration) -> Result<(), HilError> {
         match self {
             Self::Shared(link) => link.wait(timeout),
             Self::Serial(link) => link.wait(timeout),
@@ -106,7 +107,7 @@ pub struct HilPolicy {
     children: Vec<Child>,
     last: Vec<Option<VehicleOutput>>,
     stats: Vec<VehicleStats>,
-    error: Option<Error>,
+    error: Option<HilError>,
     steps: u64,
     stepping: Duration,
     /// Frame buffers, made once: a frame received, a raw frame, a frame to send.
@@ -146,8 +147,8 @@ impl HilPolicy {
     }
 
     /// The first error of the transport, if any (the run then had no vehicles).
-    pub fn error(&self) -> Option<&str> {
-        self.error.as_deref()
+    pub fn error(&self) -> Option<&HilError> {
+        self.error.as_ref()
     }
 
     /// The spawned vehicle processes (for tests that kill one).
@@ -155,14 +156,14 @@ impl HilPolicy {
         &mut self.children
     }
 
-    fn start(&mut self, observation: &Observation<'_>) -> Result<(), Error> {
+    fn start(&mut self, observation: &Observation<'_>) -> Result<(), HilError> {
         let agents = observation.agents();
         if !self.settings.serial.is_empty() {
             if self.settings.serial.len() != agents {
-                return Err(format!(
-                    "{} serial links for {agents} vehicles",
-                    self.settings.serial.len()
-                ));
+                return Err(HilError::SerialCount {
+                    links: self.settings.serial.len(),
+                    agents,
+                });
             }
             self.links = self
                 .settings
@@ -186,14 +187,18 @@ impl HilPolicy {
             observation.scenario,
             observation.assignments,
             initial_incidents(observation),
-        ))?;
+        ))
+        .map_err(HilError::MissionFile)?;
         let missions =
             transport::pubsub::<MissionPacket>(&node, &format!("edei/{run}/mission"), 1)?;
         let publisher = missions
             .publisher_builder()
             .max_loaned_samples(1)
             .create()
-            .map_err(|e| format!("mission publisher: {e:?}"))?;
+            .map_err(|e| HilError::Ipc {
+                what: "mission publisher".to_string(),
+                detail: format!("{e:?}"),
+            })?;
         transport::publish(&publisher, &file)?;
         let links: Vec<Link> = (0..agents)
             .map(|v| Link::simulator(&node, &run, v))
@@ -205,7 +210,7 @@ impl HilPolicy {
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())
                     .spawn()
-                    .map_err(|e| format!("starting vehicle {v}: {e}"))?;
+                    .map_err(|source| HilError::Spawn { vehicle: v, source })?;
                 self.children.push(child);
             }
         }
@@ -216,10 +221,10 @@ impl HilPolicy {
             let _ = publisher.update_connections();
             if started.elapsed() > self.settings.connect_timeout {
                 let missing: Vec<usize> = (0..agents).filter(|v| !links[*v].connected()).collect();
-                return Err(format!(
-                    "vehicles {missing:?} did not connect within {:?}",
-                    self.settings.connect_timeout
-                ));
+                return Err(HilError::NotConnected {
+                    missing,
+                    waited: self.settings.connect_timeout,
+                });
             }
             std::thread::sleep(Duration::from_millis(1));
         }

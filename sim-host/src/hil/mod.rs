@@ -5,11 +5,14 @@
 //! * [`transport`]: the services of a run and their payloads;
 //! * [`serial`]: the same frames over a byte stream (the serial bridge);
 //! * [`host`]: the simulator's side, a [`crate::policy::Policy`];
-//! * [`vehicle`]: a vehicle process (the firmware's controller on the link).
+//! * [`vehicle`]: a vehicle process (the firmware's controller on the link);
+//! * [`HilError`]: what can go wrong, at either end.
 
+mod error;
 pub mod host;
 pub mod serial;
 pub mod transport;
 pub mod vehicle;
 
+pub use error::HilError;
 pub use host::{HilPolicy, HilSettings, VehicleStats};

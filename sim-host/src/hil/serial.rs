@@ -6,7 +6,7 @@ use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
-use super::transport::Error;
+use super::HilError;
 
 /// One vehicle's byte stream.
 pub struct SerialLink {
@@ -19,13 +19,18 @@ impl SerialLink {
     /// nothing listens there yet (an emulator may still be starting). An
     /// address that is not `HOST:PORT`, or whose host does not resolve, is
     /// refused at once.
-    pub fn connect(address: &str, timeout: Duration) -> Result<Self, Error> {
+    pub fn connect(address: &str, timeout: Duration) -> Result<Self, HilError> {
         let targets: Vec<SocketAddr> = address
             .to_socket_addrs()
-            .map_err(|e| format!("serial link `{address}` is not HOST:PORT: {e}"))?
+            .map_err(|source| HilError::SerialAddress {
+                address: address.to_string(),
+                source,
+            })?
             .collect();
         if targets.is_empty() {
-            return Err(format!("serial link `{address}`: no address to connect to"));
+            return Err(HilError::NoAddress {
+                address: address.to_string(),
+            });
         }
         let started = Instant::now();
         loop {
@@ -37,8 +42,11 @@ impl SerialLink {
                         pending: Vec::new(),
                     });
                 }
-                Err(e) if started.elapsed() > timeout => {
-                    return Err(format!("serial link {address}: {e}"));
+                Err(source) if started.elapsed() > timeout => {
+                    return Err(HilError::Connect {
+                        address: address.to_string(),
+                        source,
+                    });
                 }
                 Err(_) => std::thread::sleep(Duration::from_millis(20)),
             }
@@ -46,20 +54,23 @@ impl SerialLink {
     }
 
     /// Sends one COBS frame.
-    pub fn send(&mut self, frame: &[u8]) -> Result<(), Error> {
+    pub fn send(&mut self, frame: &[u8]) -> Result<(), HilError> {
         self.stream
             .write_all(frame)
-            .map_err(|e| format!("serial send: {e}"))
+            .map_err(|source| HilError::Serial {
+                what: "send",
+                source,
+            })
     }
 
     /// The next whole frame received (with its 0x00), copied into `out`.
-    pub fn receive(&mut self, out: &mut [u8]) -> Result<Option<usize>, Error> {
+    pub fn receive(&mut self, out: &mut [u8]) -> Result<Option<usize>, HilError> {
         self.fill(None)?;
         Ok(self.take(out))
     }
 
     /// Waits for bytes, at most `timeout`.
-    pub fn wait(&mut self, timeout: Duration) -> Result<(), Error> {
+    pub fn wait(&mut self, timeout: Duration) -> Result<(), HilError> {
         if self.pending.contains(&0) {
             return Ok(());
         }
@@ -76,7 +87,7 @@ impl SerialLink {
 
     /// Reads what is there (`None`: without waiting), or waits up to the
     /// timeout for the first bytes.
-    fn fill(&mut self, timeout: Option<Duration>) -> Result<(), Error> {
+    fn fill(&mut self, timeout: Option<Duration>) -> Result<(), HilError> {
         let mut chunk = [0u8; 4096];
         match timeout {
             None => self.stream.set_nonblocking(true),
@@ -85,10 +96,13 @@ impl SerialLink {
                 .set_nonblocking(false)
                 .and_then(|()| self.stream.set_read_timeout(Some(t))),
         }
-        .map_err(|e| format!("serial link: {e}"))?;
+        .map_err(|source| HilError::Serial {
+            what: "link",
+            source,
+        })?;
         loop {
             match self.stream.read(&mut chunk) {
-                Ok(0) => return Err("serial link closed".to_string()),
+                Ok(0) => return Err(HilError::SerialClosed),
                 Ok(n) => {
                     self.pending.extend_from_slice(&chunk[..n]);
                     if timeout.is_some() {
@@ -103,7 +117,12 @@ impl SerialLink {
                 {
                     return Ok(());
                 }
-                Err(e) => return Err(format!("serial link: {e}")),
+                Err(source) => {
+                    return Err(HilError::Serial {
+                        what: "link",
+                        source,
+                    });
+                }
             }
         }
     }

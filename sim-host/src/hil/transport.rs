@@ -24,14 +24,19 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use runtime::frame::MAX_ENCODED;
 
+use super::HilError;
+
 /// The iceoryx2 service flavour: shared memory between processes (the
 /// thread-safe one, as a policy may move between threads).
 pub type Service = ipc_threadsafe::Service;
 
 /// Bytes a [`Packet`] holds: one COBS-encoded frame.
 pub const PACKET_BYTES: usize = MAX_ENCODED;
-/// Bytes a [`MissionPacket`] holds: a mission file of the largest site.
+/// Bytes a [`MissionPacket`] holds: any mission file (at most
+/// [`runtime::mission::MAX_FILE_LEN`]). A wire layout constant: changing it
+/// changes the packet's type.
 pub const MISSION_BYTES: usize = 48 * 1024;
+const _: () = assert!(runtime::mission::MAX_FILE_LEN <= MISSION_BYTES);
 
 /// One frame on the wire. The type name changes whenever the layout does.
 #[repr(C)]
@@ -96,13 +101,12 @@ bytes_payload!(MissionPacket, MISSION_BYTES);
 pub fn publish<T: Payload>(
     publisher: &Publisher<Service, T, ()>,
     bytes: &[u8],
-) -> Result<(), Error> {
+) -> Result<(), HilError> {
     if bytes.len() > T::CAPACITY {
-        return Err(format!(
-            "{} bytes do not fit a sample of {}",
-            bytes.len(),
-            T::CAPACITY
-        ));
+        return Err(HilError::TooLarge {
+            len: bytes.len(),
+            capacity: T::CAPACITY,
+        });
     }
     let mut sample = publisher.loan_uninit().map_err(|e| err("loan")(&e))?;
     // SAFETY: the payload is zeroed whole, then filled, before `assume_init`.
@@ -116,34 +120,26 @@ pub fn publish<T: Payload>(
     Ok(())
 }
 
-/// Any failure of the transport, as text (iceoryx2's errors are many types).
-pub type Error = String;
-
-fn err(what: &str) -> impl Fn(&dyn core::fmt::Debug) -> Error + '_ {
+fn err(what: &str) -> impl Fn(&dyn core::fmt::Debug) -> HilError + '_ {
     move |e| {
-        let text = format!("{e:?}");
-        if text.contains("HangsInCreation") {
-            half_made(what, &text)
+        let detail = format!("{e:?}");
+        if detail.contains("HangsInCreation") {
+            HilError::HalfMade {
+                service: what.to_string(),
+                detail,
+                root: Config::global_config().global.root_path().to_string(),
+            }
         } else {
-            format!("{what}: {text}")
+            HilError::Ipc {
+                what: what.to_string(),
+                detail,
+            }
         }
     }
 }
 
-/// The error for a service a killed process left half-created: what it
-/// is, and the way out.
-fn half_made(name: &str, text: &str) -> Error {
-    let root = Config::global_config().global.root_path().to_string();
-    format!(
-        "{name}: {text}: the service was left half-created by a process killed while it was \
-         creating it, and iceoryx2 0.10 cannot remove such a service (upstream issue 1584). \
-         Start the run with another --run id; or, with no run active on this machine, remove \
-         iceoryx2's files under {root} and /dev/shm"
-    )
-}
-
 /// A process's iceoryx2 node, without iceoryx2's own signal handlers.
-pub fn node(name: &str) -> Result<Node<Service>, Error> {
+pub fn node(name: &str) -> Result<Node<Service>, HilError> {
     NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| err("node name")(&e))?)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -224,7 +220,7 @@ pub fn pubsub<T: Payload>(
     node: &Node<Service>,
     name: &str,
     history: usize,
-) -> Result<publish_subscribe::PortFactory<Service, T, ()>, Error> {
+) -> Result<publish_subscribe::PortFactory<Service, T, ()>, HilError> {
     let builder = node
         .service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
         .publish_subscribe::<T>()
@@ -240,7 +236,7 @@ pub fn pubsub<T: Payload>(
 
 /// Opens or creates an event service with the run's settings (room for
 /// [`OBSERVERS`] more listeners).
-pub fn events(node: &Node<Service>, name: &str) -> Result<event::PortFactory<Service>, Error> {
+pub fn events(node: &Node<Service>, name: &str) -> Result<event::PortFactory<Service>, HilError> {
     node.service_builder(&ServiceName::new(name).map_err(|e| err(name)(&e))?)
         .event()
         .max_notifiers(2)
@@ -271,12 +267,12 @@ pub struct Link {
 
 impl Link {
     /// The simulator's end (sends on `in`, receives on `out`).
-    pub fn simulator(node: &Node<Service>, run: &str, v: usize) -> Result<Self, Error> {
+    pub fn simulator(node: &Node<Service>, run: &str, v: usize) -> Result<Self, HilError> {
         Self::open(node, run, v, true)
     }
 
     /// The vehicle's end (receives on `in`, sends on `out`).
-    pub fn vehicle(node: &Node<Service>, run: &str, v: usize) -> Result<Self, Error> {
+    pub fn vehicle(node: &Node<Service>, run: &str, v: usize) -> Result<Self, HilError> {
         Self::open(node, run, v, false)
     }
 
@@ -285,7 +281,7 @@ impl Link {
         run: &str,
         v: usize,
         simulator_side: bool,
-    ) -> Result<Self, Error> {
+    ) -> Result<Self, HilError> {
         let service_names = names(run, v);
         let [input_name, output_name, wake_in_name, wake_out_name] = &service_names;
         let input = pubsub::<Packet>(node, input_name, 0)?;
@@ -353,14 +349,14 @@ impl Link {
     }
 
     /// Sends one frame and wakes the other end.
-    pub fn send(&self, frame: &[u8]) -> Result<(), Error> {
+    pub fn send(&self, frame: &[u8]) -> Result<(), HilError> {
         publish(&self.publisher, frame)?;
         self.notifier.notify().map_err(|e| err("notify")(&e))?;
         Ok(())
     }
 
     /// The next frame waiting, copied into `out`; its length.
-    pub fn receive(&self, out: &mut [u8]) -> Result<Option<usize>, Error> {
+    pub fn receive(&self, out: &mut [u8]) -> Result<Option<usize>, HilError> {
         let Some(sample) = self.subscriber.receive().map_err(|e| err("receive")(&e))? else {
             return Ok(None);
         };
@@ -371,7 +367,7 @@ impl Link {
     }
 
     /// Waits for a wake-up, at most `timeout`; consumes every wake-up waiting.
-    pub fn wait(&self, timeout: Duration) -> Result<(), Error> {
+    pub fn wait(&self, timeout: Duration) -> Result<(), HilError> {
         self.listener
             .timed_wait(|_| {}, timeout)
             .map(|_| ())

@@ -16,7 +16,8 @@ use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
-use super::transport::{self, Error, Link, MissionPacket, PACKET_BYTES, Payload};
+use super::HilError;
+use super::transport::{self, Link, MissionPacket, PACKET_BYTES, Payload};
 
 /// How long a vehicle waits for its run's mission.
 pub const MISSION_WAIT: Duration = Duration::from_secs(30);
@@ -115,7 +116,7 @@ pub struct VehicleReport {
 
 /// Runs vehicle `id` of run `run` until the simulator is gone. `delay`
 /// holds every answer back that long (a fault to inject: a slow vehicle).
-pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
+pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError> {
     let node = transport::node(&transport::node_name(&format!("vehicle-{id}"), run))?;
     let mission_name = format!("edei/{run}/mission");
     // A mission service that exists already was made by the run's
@@ -125,19 +126,22 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
     let subscriber = missions
         .subscriber_builder()
         .create()
-        .map_err(|e| format!("mission subscriber: {e:?}"))?;
+        .map_err(|e| HilError::Ipc {
+            what: "mission subscriber".to_string(),
+            detail: format!("{e:?}"),
+        })?;
     let started = Instant::now();
     // A vehicle may start before its simulator (attached runs); once a
     // simulator has been there, [`ORPHAN_WAIT`] without one ends the wait.
     let mut seen_simulator = made_by_simulator;
     let mut alone_since: Option<Instant> = None;
     let mission = loop {
-        if let Some(sample) = subscriber
-            .receive()
-            .map_err(|e| format!("mission: {e:?}"))?
-        {
+        if let Some(sample) = subscriber.receive().map_err(|e| HilError::Ipc {
+            what: "mission".to_string(),
+            detail: format!("{e:?}"),
+        })? {
             break Mission::from_bytes(sample.payload().used())
-                .map_err(|e| format!("the run's mission file: {e}"))?;
+                .map_err(HilError::ReceivedMission)?;
         }
         let _ = missions.try_cleanup_dead_nodes();
         if missions.dynamic_config().number_of_publishers() > 0 {
@@ -146,18 +150,20 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, Error> {
         } else if seen_simulator
             && alone_since.get_or_insert_with(Instant::now).elapsed() > ORPHAN_WAIT
         {
-            return Err(format!(
-                "the simulator of run {run} went away before it sent the mission"
-            ));
+            return Err(HilError::SimulatorGone {
+                run: run.to_string(),
+            });
         }
         if started.elapsed() > MISSION_WAIT {
-            return Err(format!("no mission for run {run} within {MISSION_WAIT:?}"));
+            return Err(HilError::NoMission {
+                run: run.to_string(),
+                waited: MISSION_WAIT,
+            });
         }
         std::thread::sleep(Duration::from_millis(2));
     };
     let link = Rc::new(Link::vehicle(&node, run, usize::from(id))?);
-    let weights =
-        GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))?;
+    let weights = GruWeights::embedded().map_err(HilError::Weights)?;
     let options = Options::deployed(id);
     let settings = Settings {
         step_ticks: VEHICLE_DEADLINE.as_micros() as u32,

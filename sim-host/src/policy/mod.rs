@@ -77,7 +77,7 @@ pub struct PolicyEntry {
     pub kind: PolicyKind,
     /// One line of help.
     pub help: &'static str,
-    make: fn() -> Result<Box<dyn Policy>, String>,
+    make: fn() -> Result<Box<dyn Policy>, PolicyError>,
 }
 
 /// Every policy by name, in the order the comparison prints them: the one
@@ -169,18 +169,30 @@ pub fn entry(name: &str) -> Option<&'static PolicyEntry> {
     POLICIES.iter().find(|e| e.name == name)
 }
 
+/// Why a policy could not be made ([`by_name`]).
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// No registered policy has the name.
+    #[error("unknown policy `{name}` (known: {})", known.join(", "))]
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The registered names, in table order.
+        known: Vec<&'static str>,
+    },
+    /// The runtime's predictor weights compiled in were refused.
+    #[error("the embedded predictor weights: {0}")]
+    Weights(#[from] runtime::weights::WeightError),
+}
+
 /// A fresh policy by name.
-pub fn by_name(name: &str) -> Result<Box<dyn Policy>, String> {
+pub fn by_name(name: &str) -> Result<Box<dyn Policy>, PolicyError> {
     match entry(name) {
         Some(e) => (e.make)(),
-        None => Err(format!(
-            "unknown policy `{name}` (known: {})",
-            POLICIES
-                .iter()
-                .map(|e| e.name)
-                .collect::<Vec<_>>()
-                .join(", ")
-        )),
+        None => Err(PolicyError::Unknown {
+            name: name.to_string(),
+            known: POLICIES.iter().map(|e| e.name).collect(),
+        }),
     }
 }
 

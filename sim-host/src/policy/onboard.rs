@@ -95,9 +95,8 @@ impl RuntimePolicy {
     }
 
     /// The runtime with its embedded default weights.
-    pub fn embedded(use_prediction: bool) -> Result<Self, String> {
-        let weights =
-            GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))?;
+    pub fn embedded(use_prediction: bool) -> Result<Self, runtime::weights::WeightError> {
+        let weights = GruWeights::embedded()?;
         Ok(Self::new(weights, use_prediction))
     }
 
