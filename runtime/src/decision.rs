@@ -280,6 +280,44 @@ pub struct Prepared {
 /// A vehicle's decision runtime: the mission, the predictor, the actor, and
 /// the view of the site the vehicle has built. `M` is how the mission is
 /// held: `&'static Mission` on a controller, a shared pointer on a host.
+///
+/// # Example: one step, from a mission file and an input frame
+///
+/// ```
+/// use runtime::decision::{Options, Runtime};
+/// use runtime::frame::{self, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver};
+/// use runtime::message::{AssignmentSet, Position, VehicleInput};
+/// use runtime::mission::Mission;
+/// use runtime::weights::GruWeights;
+///
+/// // The mission file a vehicle holds (here: the airport) and the weights.
+/// let mission = Mission::from_bytes(include_bytes!("../fuzz/seeds/mission_decode/airport.bin"))?;
+/// let weights = GruWeights::embedded()?;
+/// let mut runtime = Runtime::new(&mission, weights, Options::deployed(0));
+///
+/// // The host sends step 0's input to vehicle 0 as a COBS frame ...
+/// let start = mission.site.node_ids().next().unwrap();
+/// let input = VehicleInput {
+///     t: 0,
+///     position: Position { at: start, heading: None, travelled: 0, load: 0, work_done: 0, current: None },
+///     perceived: Default::default(),
+///     incidents: Default::default(),
+///     teammates: Default::default(),
+///     finished: AssignmentSet::default(),
+/// };
+/// let (mut scratch, mut wire) = ([0u8; MAX_FRAME], [0u8; MAX_ENCODED]);
+/// let header = Header { kind: FrameKind::Input, vehicle: 0, seq: 0 };
+/// let n = frame::encode_cobs(header, &input, &mut scratch, &mut wire)?;
+///
+/// // ... the vehicle checks and decodes it, and decides.
+/// let mut receiver = Receiver::new(FrameKind::Input, 0);
+/// let (received, lost) = receiver.receive_cobs::<VehicleInput>(&wire[..n], &mut scratch)?;
+/// assert_eq!((&received, lost), (&input, 0));
+/// let output = runtime.step(&received);
+/// assert_eq!(output.t, 0);
+/// assert!(output.decision.is_some(), "an open assignment to serve");
+/// # Ok::<(), Box<dyn core::error::Error>>(())
+/// ```
 #[derive(Clone)]
 pub struct Runtime<M: Borrow<Mission>> {
     mission: M,

@@ -191,6 +191,17 @@ impl GruWeights {
     }
 
     /// Reads and checks a weight file.
+    ///
+    /// ```
+    /// use runtime::weights::{DEFAULT_GRU, GruWeights, WeightError};
+    /// let weights = GruWeights::from_bytes(DEFAULT_GRU)?;
+    /// assert!(weights.threshold > 0.0 && weights.threshold < 1.0);
+    /// // A file changed in transit fails its CRC.
+    /// let mut bad = DEFAULT_GRU.to_vec();
+    /// bad[20] ^= 1;
+    /// assert!(matches!(GruWeights::from_bytes(&bad), Err(WeightError::BadChecksum)));
+    /// # Ok::<(), WeightError>(())
+    /// ```
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, WeightError> {
         let split = bytes.len().checked_sub(4).ok_or(WeightError::Truncated)?;
         let (body, crc) = bytes.split_at(split);

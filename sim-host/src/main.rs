@@ -710,8 +710,9 @@ fn execute(command: Command) -> Result<(), Failure> {
 
 /// `sim-host scenarios`: one line per built-in site.
 fn scenarios() -> Result<(), Failure> {
-    for (name, text) in builtin::BUILTIN {
-        let s = sim_host::scenario::parse_str(text, &format!("builtin:{name}")).map_err(failed)?;
+    for site in builtin::SITES {
+        let name = site.name;
+        let s = site.scenario().map_err(failed)?;
         outln!(
             "{name:<8} {}x{} grid, {} nodes, {} steps, default {} agents / {} incidents: {}",
             s.site.height,

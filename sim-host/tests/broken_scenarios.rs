@@ -1,15 +1,15 @@
 //! Broken scenario files get a located, named error and never a panic.
 
 use proptest::prelude::*;
-use sim_host::builtin::BUILTIN;
+use sim_host::builtin::SITES;
 use sim_host::scenario::{ScenarioError, parse_bytes, parse_str};
 
 fn storage() -> &'static str {
-    BUILTIN[0].1
+    SITES[0].text
 }
 
 fn factory() -> &'static str {
-    BUILTIN[1].1
+    SITES[1].text
 }
 
 fn error_of(text: &str) -> ScenarioError {
@@ -21,9 +21,9 @@ fn error_of(text: &str) -> ScenarioError {
 
 #[test]
 fn shipped_sites_are_valid() {
-    for (name, text) in BUILTIN {
-        let scenario = parse_str(text, name).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(&scenario.name, name);
+    for site in SITES {
+        let scenario = parse_str(site.text, site.name).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(scenario.name, site.name);
     }
 }
 
@@ -49,7 +49,7 @@ fn a_missing_section_is_named_as_a_section() {
 
 #[test]
 fn a_bad_value_in_an_inline_table_names_its_field() {
-    let text = BUILTIN[2].1.replacen("at = [2, 1]", "at = [-1, 0]", 1);
+    let text = SITES[2].text.replacen("at = [2, 1]", "at = [-1, 0]", 1);
     let e = error_of(&text);
     assert_eq!(e.field, "node[0].at", "{e}");
     assert!(e.position.is_some(), "{e}");
@@ -206,8 +206,8 @@ proptest! {
     /// Any mutation of a shipped file is either still a valid scenario or a
     /// located error with a message; parsing never panics.
     #[test]
-    fn mutated_files_never_panic(site in 0usize..3, mutations in proptest::collection::vec(mutation(), 1..4)) {
-        let mut bytes = BUILTIN[site].1.as_bytes().to_vec();
+    fn mutated_files_never_panic(site in 0..SITES.len(), mutations in proptest::collection::vec(mutation(), 1..4)) {
+        let mut bytes = SITES[site].text.as_bytes().to_vec();
         for m in &mutations {
             let text = String::from_utf8_lossy(&bytes).into_owned();
             bytes = apply(&text, m);

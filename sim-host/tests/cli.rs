@@ -171,12 +171,7 @@ fn scenarios_lists_the_three_sites() {
 }
 
 fn sim_host_builtin(name: &str) -> String {
-    sim_host::builtin::BUILTIN
-        .iter()
-        .find(|(n, _)| *n == name)
-        .unwrap()
-        .1
-        .to_string()
+    sim_host::builtin::find(name).unwrap().text.to_string()
 }
 
 #[test]
@@ -380,8 +375,8 @@ fn a_closed_pipe_is_an_error_not_a_panic() {
 #[test]
 fn calibrate_and_vehicle_refuse_what_they_cannot_do() {
     let renamed =
-        sim_host::builtin::BUILTIN[2]
-            .1
+        sim_host::builtin::SITES[2]
+            .text
             .replacen("name = \"airport\"", "name = \"harbour\"", 1);
     let file = temp_file("harbour.toml", renamed.as_bytes());
     let out = sim_host(&[
@@ -393,12 +388,12 @@ fn calibrate_and_vehicle_refuse_what_they_cannot_do() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("reports no figures"));
-    let few = sim_host::builtin::BUILTIN[2].1.replacen(
+    let few = sim_host::builtin::SITES[2].text.replacen(
         "initial_areas = [\"checkin\", \"security\", \"sorting\", \"cargo\", \"buildup\"]",
         "initial_areas = [\"checkin\"]",
         1,
     );
-    assert_ne!(few, sim_host::builtin::BUILTIN[2].1);
+    assert_ne!(few, sim_host::builtin::SITES[2].text);
     let file = temp_file("few.toml", few.as_bytes());
     let out = sim_host(&[
         "calibrate",
@@ -423,10 +418,11 @@ fn calibrate_and_vehicle_refuse_what_they_cannot_do() {
 /// cut without a word; such a team is refused now.
 #[test]
 fn a_team_with_too_many_assignments_is_refused() {
-    let text = sim_host::builtin::BUILTIN[0]
-        .1
-        .replacen("per_vehicle = 21", "per_vehicle = 200", 1);
-    assert_ne!(text, sim_host::builtin::BUILTIN[0].1);
+    let text =
+        sim_host::builtin::SITES[0]
+            .text
+            .replacen("per_vehicle = 21", "per_vehicle = 200", 1);
+    assert_ne!(text, sim_host::builtin::SITES[0].text);
     let file = temp_file("busy.toml", text.as_bytes());
     let path = file.to_str().unwrap();
     let out = sim_host(&[

@@ -8,7 +8,7 @@ use sim_host::run::{Progress, run_episode, run_seeds};
 
 #[test]
 fn same_seed_same_trace_and_metrics() {
-    for site in ["storage", "factory", "airport"] {
+    for site in sim_host::builtin::names() {
         let scenario = resolve(site).unwrap();
         let (agents, incidents) = scenario.default_team;
         for name in host_policies() {

@@ -4,17 +4,14 @@
 use proptest::prelude::*;
 use runtime::spread::ignition_probabilities;
 use runtime::world::{AssignmentStatus, NodeState};
-use sim_host::builtin::resolve;
 use sim_host::metrics::EpisodeMetrics;
 use sim_host::policy::{by_name, host_policies};
 use sim_host::{Episode, EventKind, Scenario};
 
-const SITES: [&str; 3] = ["storage", "factory", "airport"];
-
 fn scenarios() -> &'static [Scenario] {
     use std::sync::OnceLock;
     static CACHE: OnceLock<Vec<Scenario>> = OnceLock::new();
-    CACHE.get_or_init(|| SITES.iter().map(|s| resolve(s).unwrap()).collect())
+    CACHE.get_or_init(|| sim_host::builtin::all().unwrap())
 }
 
 /// Runs one episode (at most `limit` steps) and checks every invariant after
@@ -174,11 +171,7 @@ fn factory_with_large_assets() -> &'static Scenario {
     use std::sync::OnceLock;
     static CACHE: OnceLock<Scenario> = OnceLock::new();
     CACHE.get_or_init(|| {
-        let text = sim_host::builtin::BUILTIN
-            .iter()
-            .find(|(name, _)| *name == "factory")
-            .unwrap()
-            .1;
+        let text = sim_host::builtin::find("factory").unwrap().text;
         let large: String = text
             .lines()
             .map(|l| {

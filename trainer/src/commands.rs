@@ -535,14 +535,15 @@ pub fn run_train_predictor(
     let scenarios = sites().map_err(|e| e.to_string())?;
     let mut training = Vec::new();
     let mut held = Vec::new();
-    for (s, scenario) in scenarios.iter().enumerate() {
+    for scenario in &scenarios {
+        let s = crate::seeds::site_slot(scenario);
         for (c, &(agents, incidents)) in sim_host::paper::CONFIGURATIONS.iter().enumerate() {
             for e in 0..episodes {
                 training.push(predictor::rollout_with(
                     scenario,
                     agents,
                     incidents,
-                    crate::seeds::PREDICTOR_TRAINING + (s as u64 * 10 + c as u64) * 1000 + e,
+                    crate::seeds::PREDICTOR_TRAINING + (s * 10 + c as u64) * 1000 + e,
                     recording,
                 )?);
             }
@@ -553,7 +554,7 @@ pub fn run_train_predictor(
                 scenario,
                 agents,
                 incidents,
-                crate::seeds::PREDICTOR_HELD_OUT + s as u64 * 1000 + e,
+                crate::seeds::PREDICTOR_HELD_OUT + s * 1000 + e,
                 recording,
             )?);
         }
@@ -643,10 +644,7 @@ pub fn run_train_predictor(
     Ok(())
 }
 
-/// The three built-in sites.
+/// Every built-in site (`sim_host::builtin::SITES`).
 pub fn sites() -> Result<Vec<sim_host::Scenario>, sim_host::scenario::ScenarioError> {
-    ["storage", "factory", "airport"]
-        .iter()
-        .map(|s| sim_host::builtin::resolve(s))
-        .collect()
+    sim_host::builtin::all()
 }

@@ -62,10 +62,11 @@ fn predictor_rows(
     stride: usize,
 ) -> Vec<([f32; FEATURES], f32)> {
     let mut rows = Vec::new();
-    for (s, scenario) in scenarios.iter().enumerate() {
+    for scenario in scenarios {
+        let s = crate::seeds::site_slot(scenario);
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
-                let seed = crate::seeds::IMITATION + (s as u64 * 100 + c as u64 * 10) * 1000 + e;
+                let seed = crate::seeds::IMITATION + (s * 100 + c as u64 * 10) * 1000 + e;
                 let sequence = predictor::rollout(scenario, agents, incidents, seed);
                 for t in (0..sequence.steps).step_by(stride) {
                     for i in 0..sequence.nodes {
@@ -176,11 +177,11 @@ fn choice_samples(
     weights: &GruWeights,
 ) -> Vec<ChoiceSample> {
     let mut samples = Vec::new();
-    for (s, scenario) in scenarios.iter().enumerate() {
+    for scenario in scenarios {
+        let s = crate::seeds::site_slot(scenario);
         for (c, &(agents, incidents)) in CONFIGURATIONS.iter().enumerate() {
             for e in 0..settings.episodes {
-                let seed =
-                    crate::seeds::IMITATION + (s as u64 * 100 + c as u64 * 10) * 1000 + 500 + e;
+                let seed = crate::seeds::IMITATION + (s * 100 + c as u64 * 10) * 1000 + 500 + e;
                 let mut teacher = AssignmentPolicy::guarding();
                 let mut episode = Episode::new(scenario, agents, incidents, seed, false);
                 let plan = Arc::new(mission(

@@ -31,6 +31,31 @@ pub const INT8_AGREEMENT: u64 = 8_000_000;
 /// Validation episodes the best actor and the teacher are chosen on.
 pub const VALIDATION: u64 = 9_000_000;
 
+/// The site's slot in the per-site ranges above ("site" in the table): the
+/// built-in site's fixed `seed_slot` (`sim_host::builtin::SITES`), so a
+/// site's data do not depend on which other sites there are or their
+/// order; for a scenario file, a slot derived from its name (FNV-1a).
+///
+/// ```
+/// let factory = sim_host::builtin::resolve("factory").unwrap();
+/// assert_eq!(trainer::seeds::site_slot(&factory), 1);
+/// ```
+pub fn site_slot(scenario: &sim_host::Scenario) -> u64 {
+    use sim_host::builtin::{SEED_SLOTS, find};
+    match find(&scenario.name) {
+        Some(site) => site.seed_slot,
+        None => {
+            let hash = scenario
+                .name
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                });
+            hash % SEED_SLOTS
+        }
+    }
+}
+
 /// Most DAgger iterations (after the teacher's own) a warm start may run.
 pub const DAGGER_MAX_ITERATIONS: usize = 99;
 /// Most DAgger episodes per team size and iteration.
