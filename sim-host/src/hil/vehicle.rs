@@ -17,7 +17,8 @@ use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 
 use super::HilError;
-use super::transport::{self, Link, MissionPacket, PACKET_BYTES, Payload};
+use super::transport::{self, Link, MissionPacket, PACKET_BYTES, Payload, Service};
+use iceoryx2::prelude::Node;
 
 /// How long a vehicle waits for its run's mission.
 pub const MISSION_WAIT: Duration = Duration::from_secs(30);
@@ -118,50 +119,7 @@ pub struct VehicleReport {
 /// holds every answer back that long (a fault to inject: a slow vehicle).
 pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError> {
     let node = transport::node(&transport::node_name(&format!("vehicle-{id}"), run))?;
-    let mission_name = format!("edei/{run}/mission");
-    // A mission service that exists already was made by the run's
-    // simulator (a vehicle that comes first makes it itself).
-    let made_by_simulator = transport::exists(&mission_name);
-    let missions = transport::pubsub::<MissionPacket>(&node, &mission_name, 1)?;
-    let subscriber = missions
-        .subscriber_builder()
-        .create()
-        .map_err(|e| HilError::Ipc {
-            what: "mission subscriber".to_string(),
-            detail: format!("{e:?}"),
-        })?;
-    let started = Instant::now();
-    // A vehicle may start before its simulator (attached runs); once a
-    // simulator has been there, [`ORPHAN_WAIT`] without one ends the wait.
-    let mut seen_simulator = made_by_simulator;
-    let mut alone_since: Option<Instant> = None;
-    let mission = loop {
-        if let Some(sample) = subscriber.receive().map_err(|e| HilError::Ipc {
-            what: "mission".to_string(),
-            detail: format!("{e:?}"),
-        })? {
-            break Mission::from_bytes(sample.payload().used())
-                .map_err(HilError::ReceivedMission)?;
-        }
-        let _ = missions.try_cleanup_dead_nodes();
-        if missions.dynamic_config().number_of_publishers() > 0 {
-            seen_simulator = true;
-            alone_since = None;
-        } else if seen_simulator
-            && alone_since.get_or_insert_with(Instant::now).elapsed() > ORPHAN_WAIT
-        {
-            return Err(HilError::SimulatorGone {
-                run: run.to_string(),
-            });
-        }
-        if started.elapsed() > MISSION_WAIT {
-            return Err(HilError::NoMission {
-                run: run.to_string(),
-                waited: MISSION_WAIT,
-            });
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
+    let mission = wait_for_mission(&node, run)?;
     let link = Rc::new(Link::vehicle(&node, run, usize::from(id))?);
     let weights = GruWeights::embedded().map_err(HilError::Weights)?;
     let options = Options::deployed(id);
@@ -185,7 +143,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         WakeUp(Rc::clone(&link)),
     );
     let mut buffers = Box::new(Buffers::new());
-    let mut controller = Controller::new(&mission, weights, options, settings, board, &mut buffers);
+    let mut controller = Controller::new(&*mission, weights, options, settings, board, &mut buffers);
     loop {
         match controller.step() {
             Ok(Step::Decided { .. }) => {}
@@ -204,4 +162,53 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         missed: c.missed,
         bad_frames: c.bad_frames,
     })
+}
+
+/// The mission of run `run`, from its mission service (which keeps it for
+/// late joiners), waiting up to [`MISSION_WAIT`] for it. A vehicle may
+/// start before its simulator (attached runs); once a simulator has been
+/// there, [`ORPHAN_WAIT`] without one ends the wait.
+pub fn wait_for_mission(node: &Node<Service>, run: &str) -> Result<Box<Mission>, HilError> {
+    let mission_name = format!("edei/{run}/mission");
+    // A mission service that exists already was made by the run's
+    // simulator (a vehicle that comes first makes it itself).
+    let mut seen_simulator = transport::exists(&mission_name);
+    let missions = transport::pubsub::<MissionPacket>(node, &mission_name, 1)?;
+    let subscriber = missions
+        .subscriber_builder()
+        .create()
+        .map_err(|e| HilError::Ipc {
+            what: "mission subscriber".to_string(),
+            detail: format!("{e:?}"),
+        })?;
+    let started = Instant::now();
+    let mut alone_since: Option<Instant> = None;
+    loop {
+        if let Some(sample) = subscriber.receive().map_err(|e| HilError::Ipc {
+            what: "mission".to_string(),
+            detail: format!("{e:?}"),
+        })? {
+            let mission =
+                Mission::from_bytes(sample.payload().used()).map_err(HilError::ReceivedMission)?;
+            return Ok(Box::new(mission));
+        }
+        let _ = missions.try_cleanup_dead_nodes();
+        if missions.dynamic_config().number_of_publishers() > 0 {
+            seen_simulator = true;
+            alone_since = None;
+        } else if seen_simulator
+            && alone_since.get_or_insert_with(Instant::now).elapsed() > ORPHAN_WAIT
+        {
+            return Err(HilError::SimulatorGone {
+                run: run.to_string(),
+            });
+        }
+        if started.elapsed() > MISSION_WAIT {
+            return Err(HilError::NoMission {
+                run: run.to_string(),
+                waited: MISSION_WAIT,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
 }
