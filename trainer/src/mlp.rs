@@ -9,6 +9,14 @@ use rand_chacha::rand_core::SeedableRng;
 use crate::tflite::Dense;
 
 /// Adam state of one parameter vector.
+///
+/// The trainer's other fits use burn's `AdamConfig`; this one stays
+/// because the imitation and DAgger fits work on plain `Vec<f32>` layers
+/// with hand-written gradients, and burn's Adam computes the same update
+/// in another order (the bias corrections folded into one factor, epsilon
+/// scaled by `sqrt(1 - beta2^t)`) and with another default epsilon (1e-5,
+/// here 1e-8): with it the fitted weights, and so the shipped imitation and
+/// warm-start actors, would no longer be bit for bit the same.
 #[derive(Clone, Debug)]
 struct Moments {
     m: Vec<f32>,
@@ -164,7 +172,6 @@ impl Mlp {
         -(exp[label] / total).ln() + CENTRE_WEIGHT * mean * mean
     }
 
-    /// One Adam step with gradients averaged over `count` samples.
     /// Shrinks every weight (not the biases) by the factor `1 - rate`
     /// (decoupled weight decay, as AdamW applies it).
     pub fn decay(&mut self, rate: f32) {
@@ -173,6 +180,7 @@ impl Mlp {
         }
     }
 
+    /// One Adam step with gradients averaged over `count` samples.
     pub fn apply(&mut self, grads: &Gradients, count: usize, lr: f32) {
         self.steps += 1;
         let scale = 1.0 / count.max(1) as f32;
