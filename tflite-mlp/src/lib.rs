@@ -283,144 +283,228 @@ fn tensor<'a>(
     )
 }
 
-/// Why a model could not be written.
-#[derive(Debug, PartialEq, Eq)]
-pub struct ShapeError(pub String);
-
-impl std::fmt::Display for ShapeError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "cannot write the model: {}", self.0)
-    }
+/// Why a model could not be written: its layers do not chain or do not
+/// hold the values their sizes say.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ShapeError {
+    /// The model has no layer.
+    #[error("cannot write the model: no layers")]
+    NoLayers,
+    /// A layer's outputs are not the next layer's inputs.
+    #[error("cannot write the model: layer {layer} gives {outputs} outputs, layer {next} takes {inputs}", next = layer + 1)]
+    Chain {
+        /// The earlier layer.
+        layer: usize,
+        /// Its outputs.
+        outputs: usize,
+        /// The next layer's inputs.
+        inputs: usize,
+    },
+    /// A layer's weights or bias have another length than its sizes give.
+    #[error(
+        "cannot write the model: layer {layer}: {part} of the wrong length ({actual} values, {expected} expected)"
+    )]
+    Length {
+        /// The layer.
+        layer: usize,
+        /// `weights` or `bias`.
+        part: &'static str,
+        /// The length its sizes give.
+        expected: usize,
+        /// The length it has.
+        actual: usize,
+    },
 }
 
-impl std::error::Error for ShapeError {}
+/// Why bytes could not be read as a model [`write()`] makes.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ReadError {
+    /// The flatbuffers verifier refused the bytes.
+    #[error("not a TFLite file: {0}")]
+    NotTflite(#[from] flatbuffers::InvalidFlatbuffer),
+    /// A TFLite file, but not of the kind this writer makes; says what is
+    /// missing or other.
+    #[error("not a model this writer makes: {0}")]
+    Unsupported(&'static str),
+}
 
-/// The model as TFLite flatbuffer bytes.
-pub fn write(model: &QuantizedMlp, description: &str) -> Result<Vec<u8>, ShapeError> {
+/// Checks that the layers chain and hold the values their sizes say.
+fn check_shapes(model: &QuantizedMlp) -> Result<(), ShapeError> {
     if model.layers.is_empty() {
-        return Err(ShapeError("no layers".into()));
+        return Err(ShapeError::NoLayers);
     }
-    for (i, (a, b)) in model
-        .layers
-        .iter()
-        .zip(model.layers.iter().skip(1))
-        .enumerate()
-    {
+    for (layer, (a, b)) in model.layers.iter().zip(&model.layers[1..]).enumerate() {
         if a.outputs != b.inputs {
-            return Err(ShapeError(format!(
-                "layer {i} gives {} outputs, layer {} takes {}",
-                a.outputs,
-                i + 1,
-                b.inputs
-            )));
+            return Err(ShapeError::Chain {
+                layer,
+                outputs: a.outputs,
+                inputs: b.inputs,
+            });
         }
     }
-    for (i, l) in model.layers.iter().enumerate() {
-        if l.weights.len() != l.inputs * l.outputs || l.bias.len() != l.outputs {
-            return Err(ShapeError(format!(
-                "layer {i}: weights or bias of the wrong length"
-            )));
+    for (layer, l) in model.layers.iter().enumerate() {
+        for (part, expected, actual) in [
+            ("weights", l.inputs * l.outputs, l.weights.len()),
+            ("bias", l.outputs, l.bias.len()),
+        ] {
+            if actual != expected {
+                return Err(ShapeError::Length {
+                    layer,
+                    part,
+                    expected,
+                    actual,
+                });
+            }
         }
     }
-    let mut fbb = FlatBufferBuilder::with_capacity(4096);
-    let batch = model.batch as i32;
-    let mut buffers = vec![tfl::Buffer::create(
-        &mut fbb,
-        &tfl::BufferArgs { data: None },
-    )];
+    Ok(())
+}
+
+/// Buffer 0 (empty: the activations point at it), then each layer's
+/// weights and bias, little endian.
+fn buffers<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    model: &QuantizedMlp,
+) -> Vec<WIPOffset<tfl::Buffer<'a>>> {
+    let mut buffers = vec![tfl::Buffer::create(fbb, &tfl::BufferArgs { data: None })];
     for l in &model.layers {
         let bytes: Vec<u8> = l.weights.iter().map(|&v| v as u8).collect();
         let data = fbb.create_vector(&bytes);
         buffers.push(tfl::Buffer::create(
-            &mut fbb,
+            fbb,
             &tfl::BufferArgs { data: Some(data) },
         ));
         let bytes: Vec<u8> = l.bias.iter().flat_map(|v| v.to_le_bytes()).collect();
         let data = fbb.create_vector(&bytes);
         buffers.push(tfl::Buffer::create(
-            &mut fbb,
+            fbb,
             &tfl::BufferArgs { data: Some(data) },
         ));
     }
-    let first = &model.layers[0];
-    let mut tensors = vec![tensor(
-        &mut fbb,
+    buffers
+}
+
+/// The tensors and operators of a model's subgraph, and the index of the
+/// output tensor.
+struct Graph<'a> {
+    tensors: Vec<WIPOffset<tfl::Tensor<'a>>>,
+    operators: Vec<WIPOffset<tfl::Operator<'a>>>,
+    output: i32,
+}
+
+/// Layer `i`'s three tensors (weights, bias, output) added to `tensors`,
+/// and their indices; `scale_in` is the scale of the layer's input.
+fn push_layer_tensors<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    tensors: &mut Vec<WIPOffset<tfl::Tensor<'a>>>,
+    (i, l): (usize, &QuantizedDense),
+    batch: i32,
+    scale_in: f32,
+) -> [i32; 3] {
+    let first = tensors.len() as i32;
+    let buffer = 1 + 2 * i as u32;
+    tensors.push(tensor(
+        fbb,
+        &format!("fc{i}/weights"),
+        &[l.outputs as i32, l.inputs as i32],
+        tfl::TensorType::INT8,
+        buffer,
+        (l.weight_scale, 0),
+    ));
+    tensors.push(tensor(
+        fbb,
+        &format!("fc{i}/bias"),
+        &[l.outputs as i32],
+        tfl::TensorType::INT32,
+        buffer + 1,
+        (scale_in * l.weight_scale, 0),
+    ));
+    tensors.push(tensor(
+        fbb,
+        &format!("fc{i}/out"),
+        &[batch, l.outputs as i32],
+        tfl::TensorType::INT8,
+        0,
+        (l.output_scale, i64::from(l.output_zero_point)),
+    ));
+    [first, first + 1, first + 2]
+}
+
+/// The FULLY_CONNECTED operator of layer `l` from tensors (activation,
+/// weights, bias) to tensor `output`.
+fn fully_connected<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    l: &QuantizedDense,
+    inputs: [i32; 3],
+    output: i32,
+) -> WIPOffset<tfl::Operator<'a>> {
+    let options = tfl::FullyConnectedOptions::create(
+        fbb,
+        &tfl::FullyConnectedOptionsArgs {
+            fused_activation_function: if l.relu {
+                tfl::ActivationFunctionType::RELU
+            } else {
+                tfl::ActivationFunctionType::NONE
+            },
+            weights_format: tfl::FullyConnectedOptionsWeightsFormat::DEFAULT,
+            keep_num_dims: false,
+            asymmetric_quantize_inputs: false,
+        },
+    );
+    let inputs = fbb.create_vector(&inputs);
+    let outputs = fbb.create_vector(&[output]);
+    tfl::Operator::create(
+        fbb,
+        &tfl::OperatorArgs {
+            opcode_index: 0,
+            inputs: Some(inputs),
+            outputs: Some(outputs),
+            builtin_options_type: tfl::BuiltinOptions::FullyConnectedOptions,
+            builtin_options: Some(options.as_union_value()),
+            ..Default::default()
+        },
+    )
+}
+
+/// The input tensor, then every layer's tensors and operator.
+fn graph<'a>(fbb: &mut FlatBufferBuilder<'a>, model: &QuantizedMlp) -> Graph<'a> {
+    let batch = model.batch as i32;
+    let input = tensor(
+        fbb,
         "input",
-        &[batch, first.inputs as i32],
+        &[batch, model.layers[0].inputs as i32],
         tfl::TensorType::INT8,
         0,
         (model.input_scale, i64::from(model.input_zero_point)),
-    )];
-    let mut operators = Vec::new();
-    let mut activation = 0i32;
+    );
+    let mut graph = Graph {
+        tensors: vec![input],
+        operators: Vec::new(),
+        output: 0,
+    };
     let mut scale_in = model.input_scale;
     for (i, l) in model.layers.iter().enumerate() {
-        let (w, b, o) = (
-            tensors.len() as i32,
-            tensors.len() as i32 + 1,
-            tensors.len() as i32 + 2,
-        );
-        let buffer = 1 + 2 * i as u32;
-        tensors.push(tensor(
-            &mut fbb,
-            &format!("fc{i}/weights"),
-            &[l.outputs as i32, l.inputs as i32],
-            tfl::TensorType::INT8,
-            buffer,
-            (l.weight_scale, 0),
-        ));
-        tensors.push(tensor(
-            &mut fbb,
-            &format!("fc{i}/bias"),
-            &[l.outputs as i32],
-            tfl::TensorType::INT32,
-            buffer + 1,
-            (scale_in * l.weight_scale, 0),
-        ));
-        tensors.push(tensor(
-            &mut fbb,
-            &format!("fc{i}/out"),
-            &[batch, l.outputs as i32],
-            tfl::TensorType::INT8,
-            0,
-            (l.output_scale, i64::from(l.output_zero_point)),
-        ));
-        let options = tfl::FullyConnectedOptions::create(
-            &mut fbb,
-            &tfl::FullyConnectedOptionsArgs {
-                fused_activation_function: if l.relu {
-                    tfl::ActivationFunctionType::RELU
-                } else {
-                    tfl::ActivationFunctionType::NONE
-                },
-                weights_format: tfl::FullyConnectedOptionsWeightsFormat::DEFAULT,
-                keep_num_dims: false,
-                asymmetric_quantize_inputs: false,
-            },
-        );
-        let inputs = fbb.create_vector(&[activation, w, b]);
-        let outputs = fbb.create_vector(&[o]);
-        operators.push(tfl::Operator::create(
-            &mut fbb,
-            &tfl::OperatorArgs {
-                opcode_index: 0,
-                inputs: Some(inputs),
-                outputs: Some(outputs),
-                builtin_options_type: tfl::BuiltinOptions::FullyConnectedOptions,
-                builtin_options: Some(options.as_union_value()),
-                ..Default::default()
-            },
-        ));
-        activation = o;
+        let [w, b, o] = push_layer_tensors(fbb, &mut graph.tensors, (i, l), batch, scale_in);
+        let operator = fully_connected(fbb, l, [graph.output, w, b], o);
+        graph.operators.push(operator);
+        graph.output = o;
         scale_in = l.output_scale;
     }
-    let tensors = fbb.create_vector(&tensors);
+    graph
+}
+
+/// The subgraph `main` of `graph`, input tensor 0.
+fn subgraph<'a>(
+    fbb: &mut FlatBufferBuilder<'a>,
+    graph: &Graph<'a>,
+) -> WIPOffset<tfl::SubGraph<'a>> {
+    let tensors = fbb.create_vector(&graph.tensors);
     let inputs = fbb.create_vector(&[0i32]);
-    let outputs = fbb.create_vector(&[activation]);
-    let operators = fbb.create_vector(&operators);
+    let outputs = fbb.create_vector(&[graph.output]);
+    let operators = fbb.create_vector(&graph.operators);
     let name = fbb.create_string("main");
-    let subgraph = tfl::SubGraph::create(
-        &mut fbb,
+    tfl::SubGraph::create(
+        fbb,
         &tfl::SubGraphArgs {
             tensors: Some(tensors),
             inputs: Some(inputs),
@@ -428,7 +512,16 @@ pub fn write(model: &QuantizedMlp, description: &str) -> Result<Vec<u8>, ShapeEr
             operators: Some(operators),
             name: Some(name),
         },
-    );
+    )
+}
+
+/// The model as TFLite flatbuffer bytes.
+pub fn write(model: &QuantizedMlp, description: &str) -> Result<Vec<u8>, ShapeError> {
+    check_shapes(model)?;
+    let mut fbb = FlatBufferBuilder::with_capacity(4096);
+    let buffers = buffers(&mut fbb, model);
+    let graph = graph(&mut fbb, model);
+    let subgraph = subgraph(&mut fbb, &graph);
     let code = tfl::OperatorCode::create(
         &mut fbb,
         &tfl::OperatorCodeArgs {
@@ -466,17 +559,16 @@ pub fn description(bytes: &[u8]) -> Option<String> {
 
 /// Reads back a model written by [`write()`]: its layers, scales and zero
 /// points (the flatbuffers verifier checks the file first).
-pub fn read(bytes: &[u8]) -> Result<QuantizedMlp, ShapeError> {
-    let bad = |what: &str| ShapeError(format!("not a model this writer makes: {what}"));
-    let model =
-        tfl::root_as_model(bytes).map_err(|e| ShapeError(format!("not a TFLite file: {e}")))?;
+pub fn read(bytes: &[u8]) -> Result<QuantizedMlp, ReadError> {
+    let bad = ReadError::Unsupported;
+    let model = tfl::root_as_model(bytes)?;
     let buffers = model.buffers().ok_or_else(|| bad("no buffers"))?;
     let subgraph = model
         .subgraphs()
         .and_then(|s| s.iter().next())
         .ok_or_else(|| bad("no subgraph"))?;
     let tensors = subgraph.tensors().ok_or_else(|| bad("no tensors"))?;
-    let quant = |index: i32| -> Result<(f32, i64), ShapeError> {
+    let quant = |index: i32| -> Result<(f32, i64), ReadError> {
         let t = tensors.get(index as usize);
         let q = t
             .quantization()

@@ -6,16 +6,122 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use runtime::weights::GruWeights;
+use runtime::decision::Prediction;
+use runtime::weights::{GruWeights, WeightError};
 use sim_host::metrics::{EpisodeMetrics, Summary};
 use sim_host::run::{Progress, run_seeds, run_seeds_of};
-use sim_host::scenario::Scenario;
+use sim_host::scenario::{Scenario, ScenarioError};
 
-use crate::marl::files::{FloatActor, curve_svg, dequantize};
+use crate::dagger::WarmStartError;
+use crate::marl::files::{FloatActor, FloatActorError, PlotError, curve_svg, dequantize};
 use crate::marl::policy::{ActorPolicy, Scorer};
 use crate::marl::rollout::{Env, Record};
-use crate::marl::train::{Algo, Checkpoints, Config, curve_csv, train};
-use crate::{tflite, write_atomically};
+use crate::marl::train::{
+    Algo, Checkpoints, Config, CurvePoint, TrainError, Trained, curve_csv, train,
+};
+use crate::{SimulatorError, WriteError, tflite, write_atomically};
+
+/// Why a subcommand failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    /// The predictor weights the runtime embeds do not read.
+    #[error("the embedded predictor weights: {0}")]
+    EmbeddedWeights(WeightError),
+    /// Trained predictor weights did not encode.
+    #[error("cannot encode the predictor weights: {0}")]
+    EncodeWeights(WeightError),
+    /// A float actor did not encode.
+    #[error("cannot encode the float actor: {0}")]
+    EncodeActor(postcard::Error),
+    /// A directory could not be created.
+    #[error("cannot create {}: {source}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A TFLite file is not an actor model.
+    #[error("{}: {source}", path.display())]
+    Model {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: tflite::ReadError,
+    },
+    /// A new run would overwrite a checkpoint.
+    #[error("{} exists: pass --resume to continue it, or choose another --out", path.display())]
+    RunExists {
+        /// The checkpoint file.
+        path: PathBuf,
+    },
+    /// A run directory holds another algorithm's actor than the one named.
+    #[error("{} holds a {} actor, not {}", dir.display(), found.name(), expected.name())]
+    WrongAlgo {
+        /// The run directory.
+        dir: PathBuf,
+        /// The algorithm of its actor.
+        found: Algo,
+        /// The algorithm named.
+        expected: Algo,
+    },
+    /// A team size does not parse.
+    #[error(transparent)]
+    Team(#[from] TeamError),
+    /// A float actor file does not read.
+    #[error(transparent)]
+    FloatActor(#[from] FloatActorError),
+    /// A file could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// The curve could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// Training failed.
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    /// The warm start failed.
+    #[error(transparent)]
+    WarmStart(#[from] WarmStartError),
+    /// The quantized actor could not be written as a model.
+    #[error(transparent)]
+    Export(#[from] tflite::ShapeError),
+    /// A built-in site does not build.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The simulator failed.
+    #[error(transparent)]
+    Simulator(#[from] SimulatorError),
+}
+
+/// Why a team size does not parse.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TeamError {
+    /// Not two parts around an `x`.
+    #[error("team `{text}` is not AGENTSxINCIDENTS, e.g. 4x8")]
+    Form {
+        /// The text given.
+        text: String,
+    },
+    /// A part that is not a number.
+    #[error("team `{text}`: `{part}` is not a number")]
+    Number {
+        /// The text given.
+        text: String,
+        /// The part that does not parse.
+        part: String,
+        /// Why.
+        source: std::num::ParseIntError,
+    },
+}
 
 /// The settings of `trainer train` beyond the [`Config`].
 pub struct TrainArgs {
@@ -32,28 +138,46 @@ pub struct TrainArgs {
 }
 
 /// The runtime's embedded predictor weights.
-fn predictor() -> Result<GruWeights, String> {
-    GruWeights::embedded().map_err(|e| format!("the embedded predictor weights: {e}"))
+fn predictor() -> Result<GruWeights, CommandError> {
+    GruWeights::embedded().map_err(CommandError::EmbeddedWeights)
+}
+
+/// The bytes of the file at `path`.
+fn read(path: &Path) -> Result<Vec<u8>, CommandError> {
+    std::fs::read(path).map_err(|source| CommandError::Read {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The actor model in the TFLite file at `path`.
+fn read_model(path: &Path) -> Result<tflite::QuantizedMlp, CommandError> {
+    tflite::read(&read(path)?).map_err(|source| CommandError::Model {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Creates the directory `path` and its parents.
+fn create_dir(path: &Path) -> Result<(), CommandError> {
+    std::fs::create_dir_all(path).map_err(|source| CommandError::CreateDir {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Warm-start layers from a float actor file (`actor.float`, as
 /// `trainer warm-start` and `trainer train` write) or a TFLite actor file
 /// (dequantized).
-pub fn initial_actor(path: &Path) -> Result<Vec<tflite::Dense>, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    if bytes.starts_with(FloatActor::MAGIC) {
+pub fn initial_actor(path: &Path) -> Result<Vec<tflite::Dense>, CommandError> {
+    if read(path)?.starts_with(FloatActor::MAGIC) {
         return Ok(FloatActor::load(path)?.dense());
     }
-    let model = tflite::read(&bytes).map_err(|e| format!("{}: {}", path.display(), e.0))?;
-    Ok(dequantize(&model))
+    Ok(dequantize(&read_model(path)?))
 }
 
-/// `trainer train`.
-pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
-    let weights = predictor()?;
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
-    let config = &args.config;
+/// The progress bar of a training run.
+fn progress_bar(config: &Config, scenario: &Scenario) -> ProgressBar {
     let bar = ProgressBar::new(config.rounds());
     if let Ok(style) = ProgressStyle::with_template(
         "{prefix} [{bar:24}] {pos}/{len} rounds {elapsed} (eta {eta}) {msg}",
@@ -67,40 +191,53 @@ pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
         config.agents,
         config.incidents
     ));
+    bar
+}
+
+/// A curve point as the progress bar's message.
+fn curve_message(p: &CurvePoint) -> String {
+    format!(
+        "reward {:.2} rate_s {:.1}% rate_f {:.1}% td {:.4} q {:.2} eps {:.2} {:.0} steps/s{}",
+        p.reward,
+        100.0 * p.rate_s,
+        100.0 * p.rate_f,
+        p.critic_loss,
+        p.q,
+        p.epsilon,
+        p.env_steps as f64 / p.wall_seconds.max(1e-9),
+        if p.validation_reward.is_finite() {
+            format!(
+                " | validation reward {:.2} rate_s {:.1}%",
+                p.validation_reward,
+                100.0 * p.validation_rate_s
+            )
+        } else {
+            String::new()
+        }
+    )
+}
+
+/// `trainer train`.
+pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), CommandError> {
+    let weights = predictor()?;
+    create_dir(&args.out)?;
+    let config = &args.config;
+    let bar = progress_bar(config, scenario);
     let checkpoints = Checkpoints {
         path: args.out.join("checkpoint.bin"),
         resume: args.resume,
         stop_after: None,
     };
     if !args.resume && checkpoints.path.exists() {
-        return Err(format!(
-            "{} exists: pass --resume to continue it, or choose another --out",
-            checkpoints.path.display()
-        ));
+        return Err(CommandError::RunExists {
+            path: checkpoints.path,
+        });
     }
     let started = Instant::now();
     let lines = bar.is_hidden();
-    let mut log = |p: &crate::marl::train::CurvePoint| {
+    let mut log = |p: &CurvePoint| {
         bar.set_position(p.round);
-        let message = format!(
-            "reward {:.2} rate_s {:.1}% rate_f {:.1}% td {:.4} q {:.2} eps {:.2} {:.0} steps/s{}",
-            p.reward,
-            100.0 * p.rate_s,
-            100.0 * p.rate_f,
-            p.critic_loss,
-            p.q,
-            p.epsilon,
-            p.env_steps as f64 / p.wall_seconds.max(1e-9),
-            if p.validation_reward.is_finite() {
-                format!(
-                    " | validation reward {:.2} rate_s {:.1}%",
-                    p.validation_reward,
-                    100.0 * p.validation_rate_s
-                )
-            } else {
-                String::new()
-            }
-        );
+        let message = curve_message(p);
         // Without a terminal the bar is hidden: a line per validation.
         if lines && p.validation_reward.is_finite() {
             eprintln!("round {}/{}: {message}", p.round, config.rounds());
@@ -109,37 +246,8 @@ pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
     };
     let trained = train(scenario, &weights, config, Some(&checkpoints), &mut log)?;
     bar.finish();
+    write_run_files(args, scenario, &trained)?;
     let wall = trained.curve.last().map_or(0.0, |p| p.wall_seconds);
-    let float = FloatActor {
-        algo: config.algo,
-        scenario: scenario.name.clone(),
-        agents: config.agents,
-        incidents: config.incidents,
-        seed: config.seed,
-        episodes: config.episodes,
-        wall_seconds: wall as u64,
-        round: trained.best_round,
-        layers: trained.actor.clone(),
-    };
-    write_atomically(&args.out.join("actor.float"), &float.to_bytes()?)?;
-    let last = FloatActor {
-        round: trained.curve.len() as u64,
-        layers: trained.last_actor.clone(),
-        ..float.clone()
-    };
-    write_atomically(&args.out.join("actor-last.float"), &last.to_bytes()?)?;
-    write_atomically(
-        &args.out.join("curve.csv"),
-        curve_csv(&trained.curve).as_bytes(),
-    )?;
-    let title = format!(
-        "{} on {} ({} vehicles, {} incidents)",
-        config.algo.name(),
-        scenario.name,
-        config.agents,
-        config.incidents
-    );
-    curve_svg(&trained.curve, &title, &args.out.join("curve.svg"))?;
     let steps = trained.curve.last().map_or(0, |p| p.env_steps);
     println!(
         "trained {} rounds here ({} in all), {} episodes, {steps} environment steps in {wall:.0} s ({:.0} steps/s); this process {:.0} s; the actor of round {} validated best",
@@ -153,6 +261,53 @@ pub fn run_train(args: &TrainArgs, scenario: &Scenario) -> Result<(), String> {
     run_export(&args.out, None, scenario, &args.commit)
 }
 
+/// A float actor's file bytes.
+fn float_bytes(float: &FloatActor) -> Result<Vec<u8>, CommandError> {
+    float.to_bytes().map_err(CommandError::EncodeActor)
+}
+
+/// Writes a trained run's actor.float (the best validated actor),
+/// actor-last.float, curve.csv and curve.svg into its directory.
+fn write_run_files(
+    args: &TrainArgs,
+    scenario: &Scenario,
+    trained: &Trained,
+) -> Result<(), CommandError> {
+    let config = &args.config;
+    let wall = trained.curve.last().map_or(0.0, |p| p.wall_seconds);
+    let float = FloatActor {
+        algo: config.algo,
+        scenario: scenario.name.clone(),
+        agents: config.agents,
+        incidents: config.incidents,
+        seed: config.seed,
+        episodes: config.episodes,
+        wall_seconds: wall as u64,
+        round: trained.best_round,
+        layers: trained.actor.clone(),
+    };
+    write_atomically(&args.out.join("actor.float"), &float_bytes(&float)?)?;
+    let last = FloatActor {
+        round: trained.curve.len() as u64,
+        layers: trained.last_actor.clone(),
+        ..float.clone()
+    };
+    write_atomically(&args.out.join("actor-last.float"), &float_bytes(&last)?)?;
+    write_atomically(
+        &args.out.join("curve.csv"),
+        curve_csv(&trained.curve).as_bytes(),
+    )?;
+    let title = format!(
+        "{} on {} ({} vehicles, {} incidents)",
+        config.algo.name(),
+        scenario.name,
+        config.agents,
+        config.incidents
+    );
+    curve_svg(&trained.curve, &title, &args.out.join("curve.svg"))?;
+    Ok(())
+}
+
 /// `trainer warm-start`: fits the warm start by DAgger and writes it as a
 /// run directory (actor.float, actor.tflite, warm-start.txt).
 pub fn run_warm_start(
@@ -160,9 +315,9 @@ pub fn run_warm_start(
     settings: &crate::dagger::Settings,
     out: &Path,
     commit: &str,
-) -> Result<(), String> {
+) -> Result<(), CommandError> {
     let weights = predictor()?;
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    create_dir(out)?;
     let started = Instant::now();
     let mut lines = Vec::new();
     let mut progress = |line: &str| {
@@ -190,7 +345,7 @@ pub fn run_warm_start(
         round: made.best as u64,
         layers: made.actor.clone(),
     };
-    write_atomically(&out.join("actor.float"), &float.to_bytes()?)?;
+    write_atomically(&out.join("actor.float"), &float_bytes(&float)?)?;
     let mut report = format!(
         "warm start of {} on {} by DAgger, teacher {}\n",
         settings.algo.name(),
@@ -213,7 +368,7 @@ pub fn run_export(
     out: Option<&Path>,
     scenario: &Scenario,
     commit: &str,
-) -> Result<(), String> {
+) -> Result<(), CommandError> {
     let float = FloatActor::load(&run.join("actor.float"))?;
     let weights = predictor()?;
     let actor = float.dense();
@@ -252,7 +407,20 @@ pub fn run_export(
     );
     let held_out = states(crate::seeds::INT8_AGREEMENT);
     let (agree, total) = agreement(&actor, &quantized, &held_out);
-    let description = format!(
+    let bytes = tflite::write(&quantized, &trained_description(&float, commit))?;
+    let path = out.map_or_else(|| run.join("actor.tflite"), Path::to_path_buf);
+    write_atomically(&path, &bytes)?;
+    println!(
+        "wrote {}: int8 agrees with float on {agree} of {total} held-out decisions ({:.2}%)",
+        path.display(),
+        100.0 * agree as f64 / total.max(1) as f64
+    );
+    Ok(())
+}
+
+/// The description a trained actor's TFLite file carries.
+fn trained_description(float: &FloatActor, commit: &str) -> String {
+    format!(
         "edei-actor kind=trained algo={} scenario={} agents={} incidents={} seed={} episodes={} round={} wall_seconds={} commit={commit}",
         float.algo.name(),
         float.scenario,
@@ -262,16 +430,7 @@ pub fn run_export(
         float.episodes,
         float.round,
         float.wall_seconds
-    );
-    let bytes = tflite::write(&quantized, &description).map_err(|e| e.0)?;
-    let path = out.map_or_else(|| run.join("actor.tflite"), Path::to_path_buf);
-    write_atomically(&path, &bytes)?;
-    println!(
-        "wrote {}: int8 agrees with float on {agree} of {total} held-out decisions ({:.2}%)",
-        path.display(),
-        100.0 * agree as f64 / total.max(1) as f64
-    );
-    Ok(())
+    )
 }
 
 /// How many of the best scores of a decision must stay apart in int8.
@@ -335,7 +494,7 @@ pub fn agreement(
 }
 
 /// Parses `AxK` team sizes.
-pub fn teams(texts: &[String]) -> Result<Vec<(usize, usize)>, String> {
+pub fn teams(texts: &[String]) -> Result<Vec<(usize, usize)>, TeamError> {
     if texts.is_empty() {
         return Ok(sim_host::paper::CONFIGURATIONS.to_vec());
     }
@@ -344,134 +503,90 @@ pub fn teams(texts: &[String]) -> Result<Vec<(usize, usize)>, String> {
         .map(|t| {
             let (a, k) = t
                 .split_once('x')
-                .ok_or_else(|| format!("team `{t}` is not AGENTSxINCIDENTS, e.g. 4x8"))?;
+                .ok_or_else(|| TeamError::Form { text: t.clone() })?;
             let parse = |s: &str| {
-                s.parse::<usize>()
-                    .map_err(|_| format!("team `{t}`: `{s}` is not a number"))
+                s.parse::<usize>().map_err(|source| TeamError::Number {
+                    text: t.clone(),
+                    part: s.to_string(),
+                    source,
+                })
             };
             Ok((parse(a)?, parse(k)?))
         })
         .collect()
 }
 
-/// A run's float actor and its two policies.
-type RunPolicies = (FloatActor, [(&'static str, Scorer); 2]);
-
-/// The policies of a run directory: float and int8.
-fn run_policies(
-    run: &Path,
+/// A trained policy of `trainer eval`: its table name, its scorer (float
+/// or int8), where its prediction comes from and the float actor it comes
+/// from.
+struct EvalPolicy {
     name: &'static str,
-    int8_name: &'static str,
-) -> Result<RunPolicies, String> {
-    let float = FloatActor::load(&run.join("actor.float"))?;
-    let path = run.join("actor.tflite");
-    let bytes = std::fs::read(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let model = tflite::read(&bytes).map_err(|e| format!("{}: {}", path.display(), e.0))?;
-    let scorers = [
-        (name, Scorer::Float(float.dense())),
-        (int8_name, Scorer::Int8(model)),
-    ];
-    Ok((float, scorers))
+    scorer: Scorer,
+    prediction: Prediction,
+    float: FloatActor,
 }
 
-/// `trainer eval`: one table per team size.
+/// The float and int8 policies of each run directory (its actor.float
+/// and actor.tflite, each read once); a run given with an algorithm must
+/// hold that algorithm's actor.
+fn eval_policies(runs: &[(Option<Algo>, PathBuf)]) -> Result<Vec<EvalPolicy>, CommandError> {
+    let mut policies = Vec::new();
+    for (expected, dir) in runs {
+        let float = FloatActor::load(&dir.join("actor.float"))?;
+        let algo = float.algo;
+        if let Some(expected) = *expected
+            && expected != algo
+        {
+            return Err(CommandError::WrongAlgo {
+                dir: dir.clone(),
+                found: algo,
+                expected,
+            });
+        }
+        let model = read_model(&dir.join("actor.tflite"))?;
+        let (name, int8_name) = algo.table_names();
+        let scorers = [
+            (name, Scorer::Float(float.dense())),
+            (int8_name, Scorer::Int8(model)),
+        ];
+        for (name, scorer) in scorers {
+            policies.push(EvalPolicy {
+                name,
+                scorer,
+                prediction: algo.prediction(),
+                float: float.clone(),
+            });
+        }
+    }
+    Ok(policies)
+}
+
+/// `trainer eval`: one table per team size. `runs` are the run
+/// directories, each with the algorithm it must hold (`None`: the one its
+/// actor.float names).
 pub fn run_eval(
     scenario: &Scenario,
     teams: &[(usize, usize)],
-    runs: &[(Algo, PathBuf)],
+    runs: &[(Option<Algo>, PathBuf)],
     seeds: u64,
     markdown: bool,
-) -> Result<String, String> {
+) -> Result<String, CommandError> {
     let weights = predictor()?;
-    let mut policies = Vec::new();
-    for (algo, dir) in runs {
-        let (name, int8) = algo.table_names();
-        let (float, scorers) = run_policies(dir, name, int8)?;
-        if float.algo != *algo {
-            return Err(format!(
-                "{} holds a {} actor, not {}",
-                dir.display(),
-                float.algo.name(),
-                algo.name()
-            ));
-        }
-        for (name, scorer) in scorers {
-            policies.push((name, scorer, algo.prediction(), float.clone()));
-        }
-    }
+    let policies = eval_policies(runs)?;
     let mut out = String::new();
-    for &(agents, incidents) in teams {
+    for &team in teams {
         let started = Instant::now();
-        let mut summaries = Vec::new();
-        let mut episodes: Vec<(&str, Vec<EpisodeMetrics>)> = Vec::new();
-        let summary = |name: &str, metrics: &[EpisodeMetrics]| {
-            Summary::of(
-                &scenario.name,
-                scenario.metrics,
-                agents,
-                incidents,
-                name,
-                metrics,
-            )
-        };
-        for name in sim_host::policy::host_policies() {
-            let metrics = run_seeds(
-                scenario,
-                agents,
-                incidents,
-                name,
-                0..seeds,
-                &Progress::silent(),
-            )?;
-            summaries.push(summary(name, &metrics));
-            episodes.push((name, metrics));
-        }
-        for (name, scorer, prediction, _) in &policies {
-            let make = || -> Box<dyn sim_host::policy::Policy> {
-                Box::new(ActorPolicy::new(
-                    name,
-                    scorer.clone(),
-                    weights.clone(),
-                    *prediction,
-                ))
-            };
-            let metrics = run_seeds_of(
-                scenario,
-                agents,
-                incidents,
-                &make,
-                0..seeds,
-                &Progress::silent(),
-            );
-            summaries.push(summary(name, &metrics));
-            episodes.push((name, metrics));
-        }
-        let paired = paired_summaries(&episodes, &|name, m| summary(name, m));
-        let table = if markdown {
-            format!(
-                "**{} with {agents} vehicles, {incidents} initial incidents** (seeds 0..{seeds}, mean ± 95% CI)\n\n{}",
-                scenario.name,
-                sim_host::report::markdown(&summaries)
-            )
-        } else {
-            sim_host::report::table(&summaries)
-        };
-        out.push_str(&table);
-        out.push('\n');
-        if !paired.is_empty() {
-            out.push_str("Paired on the same seeds (mean difference [95% CI]):\n\n");
-            for line in sim_host::report::paired_lines(&paired).lines() {
-                out.push_str(&format!("{}{line}\n", if markdown { "- " } else { "  " }));
-            }
-            out.push('\n');
-        }
+        let episodes = team_episodes(scenario, team, &policies, &weights, seeds)?;
+        out.push_str(&team_tables(scenario, team, &episodes, seeds, markdown));
         eprintln!(
-            "{} {agents}x{incidents}: {:.0} s",
+            "{} {}x{}: {:.0} s",
             scenario.name,
+            team.0,
+            team.1,
             started.elapsed().as_secs_f64()
         );
     }
-    for (name, _, _, float) in policies.iter().step_by(2) {
+    for EvalPolicy { name, float, .. } in policies.iter().step_by(2) {
         out.push_str(&format!(
             "{name}: trained on {} {}x{}, seed {}, {} episodes, {} s; actor of round {}\n",
             float.scenario,
@@ -484,6 +599,92 @@ pub fn run_eval(
         ));
     }
     Ok(out)
+}
+
+/// Every policy's episodes on seeds 0..`seeds` with `agents` vehicles and
+/// `incidents` initial incidents: the simulator's policies, then the
+/// trained ones.
+fn team_episodes(
+    scenario: &Scenario,
+    (agents, incidents): (usize, usize),
+    policies: &[EvalPolicy],
+    weights: &GruWeights,
+    seeds: u64,
+) -> Result<Vec<(&'static str, Vec<EpisodeMetrics>)>, CommandError> {
+    let mut episodes = Vec::new();
+    for name in sim_host::policy::host_policies() {
+        let metrics = run_seeds(
+            scenario,
+            agents,
+            incidents,
+            name,
+            0..seeds,
+            &Progress::silent(),
+        )
+        .map_err(SimulatorError::new)?;
+        episodes.push((name, metrics));
+    }
+    for policy in policies {
+        let make = || -> Box<dyn sim_host::policy::Policy> {
+            Box::new(ActorPolicy::new(
+                policy.name,
+                policy.scorer.clone(),
+                weights.clone(),
+                policy.prediction,
+            ))
+        };
+        let metrics = run_seeds_of(
+            scenario,
+            agents,
+            incidents,
+            &make,
+            0..seeds,
+            &Progress::silent(),
+        );
+        episodes.push((policy.name, metrics));
+    }
+    Ok(episodes)
+}
+
+/// The table of one team size's episodes (Markdown or text) and the paired
+/// differences below it.
+fn team_tables(
+    scenario: &Scenario,
+    (agents, incidents): (usize, usize),
+    episodes: &[(&str, Vec<EpisodeMetrics>)],
+    seeds: u64,
+    markdown: bool,
+) -> String {
+    let summary = |name: &str, metrics: &[EpisodeMetrics]| {
+        Summary::of(
+            &scenario.name,
+            scenario.metrics,
+            agents,
+            incidents,
+            name,
+            metrics,
+        )
+    };
+    let summaries: Vec<Summary> = episodes.iter().map(|(n, m)| summary(n, m)).collect();
+    let paired = paired_summaries(episodes, &|name, m| summary(name, m));
+    let mut out = if markdown {
+        format!(
+            "**{} with {agents} vehicles, {incidents} initial incidents** (seeds 0..{seeds}, mean ± 95% CI)\n\n{}",
+            scenario.name,
+            sim_host::report::markdown(&summaries)
+        )
+    } else {
+        sim_host::report::table(&summaries)
+    };
+    out.push('\n');
+    if !paired.is_empty() {
+        out.push_str("Paired on the same seeds (mean difference [95% CI]):\n\n");
+        for line in sim_host::report::paired_lines(&paired).lines() {
+            out.push_str(&format!("{}{line}\n", if markdown { "- " } else { "  " }));
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// The trained policies' paired differences: each int8 actor against
@@ -527,11 +728,75 @@ pub fn run_train_predictor(
     recording: crate::predictor::Recording,
     out: &Path,
     commit: &str,
-) -> Result<(), String> {
+) -> Result<(), CommandError> {
     use crate::predictor;
-    use runtime::weights::{Provenance, WeightKind};
     let started = std::time::Instant::now();
-    let scenarios = sites().map_err(|e| e.to_string())?;
+    let scenarios = sites()?;
+    let (training, held) = predictor_episodes(&scenarios, episodes, held_out, recording)?;
+    eprintln!(
+        "{} training and {} held-out episodes recorded",
+        training.len(),
+        held.len()
+    );
+    let (model, curve) = predictor::train(&training, targets, schedule, &|epoch, loss| {
+        eprintln!(
+            "epoch {epoch}: loss {loss:.5} ({:.0} s)",
+            started.elapsed().as_secs_f64()
+        )
+    });
+    let float = model.to_float();
+    let trained = TrainedPredictor {
+        episodes: training.len(),
+        schedule,
+        targets,
+        recording,
+        started,
+    };
+    let weights = float.quantize(
+        trained.provenance(commit),
+        crate::predictor::THRESHOLD,
+        crate::predictor::ASSETS_SCALE,
+    );
+    println!(
+        "loss by epoch: {}",
+        curve
+            .iter()
+            .map(|l| format!("{l:.4}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let held_out = held.chunks(held_out.max(1) as usize);
+    score_predictor(&scenarios, held_out, &float, &weights)?;
+    let mut buffer = vec![0u8; 4096];
+    let n = weights
+        .to_bytes(&mut buffer)
+        .map_err(CommandError::EncodeWeights)?;
+    let path = out.join("gru.bin");
+    write_atomically(&path, &buffer[..n])?;
+    println!(
+        "wrote {} (trained predictor, {:.0} s); rebuild to embed it",
+        path.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// The training and held-out episodes of `trainer train-predictor`:
+/// `episodes` per site and configuration, `held_out` per site on its
+/// default team.
+fn predictor_episodes(
+    scenarios: &[Scenario],
+    episodes: u64,
+    held_out: u64,
+    recording: crate::predictor::Recording,
+) -> Result<
+    (
+        Vec<crate::predictor::Sequence>,
+        Vec<crate::predictor::Sequence>,
+    ),
+    CommandError,
+> {
+    use crate::predictor;
     let mut training = Vec::new();
     let mut held = Vec::new();
     for (s, scenario) in scenarios.iter().enumerate() {
@@ -557,55 +822,61 @@ pub fn run_train_predictor(
             )?);
         }
     }
-    eprintln!(
-        "{} training and {} held-out episodes recorded",
-        training.len(),
-        held.len()
-    );
-    let predictor::Schedule { epochs, seed, .. } = schedule;
-    let (model, curve) = predictor::train(&training, targets, schedule, &|epoch, loss| {
-        eprintln!(
-            "epoch {epoch}: loss {loss:.5} ({:.0} s)",
-            started.elapsed().as_secs_f64()
-        )
-    });
-    let float = model.to_float();
-    let note = format!(
-        "{} rollouts, {targets:?} within {} steps, {epochs} epochs",
-        if recording.runtime {
-            "runtime"
-        } else {
-            "assignment"
-        },
-        recording.horizon
-    );
-    let provenance = Provenance {
-        kind: WeightKind::Trained,
-        seed,
-        episodes: u32::try_from(training.len()).unwrap_or(u32::MAX),
-        wall_seconds: started.elapsed().as_secs() as u32,
-        commit: heapless::String::try_from(commit).unwrap_or_default(),
-        note: heapless::String::try_from(&note[..note.len().min(96)]).unwrap_or_default(),
-    };
-    let weights = float.quantize(
-        provenance,
-        crate::predictor::THRESHOLD,
-        crate::predictor::ASSETS_SCALE,
-    );
-    println!(
-        "loss by epoch: {}",
-        curve
-            .iter()
-            .map(|l| format!("{l:.4}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    );
+    Ok((training, held))
+}
+
+/// How a predictor was trained, for its weights' header.
+struct TrainedPredictor {
+    episodes: usize,
+    schedule: crate::predictor::Schedule,
+    targets: crate::predictor::Targets,
+    recording: crate::predictor::Recording,
+    started: Instant,
+}
+
+impl TrainedPredictor {
+    /// The header of the trained weights; `commit` is the revision.
+    fn provenance(&self, commit: &str) -> runtime::weights::Provenance {
+        use runtime::weights::{Provenance, WeightKind};
+        let Self {
+            recording, targets, ..
+        } = self;
+        let note = format!(
+            "{} rollouts, {targets:?} within {} steps, {} epochs",
+            if recording.runtime {
+                "runtime"
+            } else {
+                "assignment"
+            },
+            recording.horizon,
+            self.schedule.epochs
+        );
+        Provenance {
+            kind: WeightKind::Trained,
+            seed: self.schedule.seed,
+            episodes: u32::try_from(self.episodes).unwrap_or(u32::MAX),
+            wall_seconds: self.started.elapsed().as_secs() as u32,
+            commit: heapless::String::try_from(commit).unwrap_or_default(),
+            note: heapless::String::try_from(&note[..note.len().min(96)]).unwrap_or_default(),
+        }
+    }
+}
+
+/// Prints, for each site, the trained GRU's scores (float and int8) on its
+/// held-out episodes beside the embedded GRU's and the analytic P_j's, and
+/// the largest AUC the quantization loses.
+fn score_predictor<'a>(
+    scenarios: &[Scenario],
+    held_out: impl Iterator<Item = &'a [crate::predictor::Sequence]>,
+    float: &runtime::predictor::FloatGru,
+    weights: &GruWeights,
+) -> Result<(), CommandError> {
+    use crate::predictor;
     let threshold = weights.threshold;
-    let embedded = runtime::weights::GruWeights::embedded()
-        .map_err(|e| format!("the embedded predictor weights: {e}"))?;
+    let embedded = predictor()?;
     let mut worst_drop = f64::NEG_INFINITY;
-    for (scenario, held) in scenarios.iter().zip(held.chunks(held_out.max(1) as usize)) {
-        let [float_samples, int8, analytic] = predictor::evaluate(&float, &weights, held);
+    for (scenario, held) in scenarios.iter().zip(held_out) {
+        let [float_samples, int8, analytic] = predictor::evaluate(float, weights, held);
         let before = predictor::int8_samples(&embedded, held);
         println!(
             "{}: held-out {} episodes, {} samples, {} ignitions, threshold {threshold}",
@@ -630,15 +901,6 @@ pub fn run_train_predictor(
         worst_drop = worst_drop.max(drop);
     }
     println!("largest quantization AUC drop {worst_drop:.4} (at most 0.01 expected)");
-    let mut buffer = vec![0u8; 4096];
-    let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
-    let path = out.join("gru.bin");
-    write_atomically(&path, &buffer[..n])?;
-    println!(
-        "wrote {} (trained predictor, {:.0} s); rebuild to embed it",
-        path.display(),
-        started.elapsed().as_secs_f64()
-    );
     Ok(())
 }
 

@@ -28,8 +28,9 @@ use crate::imitate::{ChoiceSample, fit_actor_into};
 use crate::marl::rollout::{Env, Explore, Record, Teacher};
 use crate::marl::train::{Algo, mean};
 use crate::mlp::Mlp;
-use crate::seeds::VALIDATION;
+use crate::seeds::{DAGGER_MAX_EPISODES, DAGGER_MAX_ITERATIONS, VALIDATION};
 use crate::tflite::Dense;
+use crate::{SimulatorError, UnknownName};
 
 /// Validation episodes per team size.
 pub const VALIDATION_EPISODES: u64 = 16;
@@ -38,6 +39,42 @@ pub const VALIDATION_EPISODES: u64 = 16;
 /// P-MADDPG warm start agreed with its int8 form on 98.2% of held-out
 /// decisions, with it on 99.4%).
 pub const WEIGHT_DECAY: f32 = 0.1;
+
+/// Why a warm start could not be fitted.
+#[derive(Debug, thiserror::Error)]
+pub enum WarmStartError {
+    /// More iterations or episodes than the DAgger seed range numbers.
+    #[error(
+        "at most {DAGGER_MAX_ITERATIONS} iterations and {DAGGER_MAX_EPISODES} episodes per team size (their seeds are numbered within the DAgger range); asked for {iterations} and {episodes}"
+    )]
+    TooLong {
+        /// The iterations asked for.
+        iterations: usize,
+        /// The episodes asked for.
+        episodes: u64,
+    },
+    /// No episode or no epoch.
+    #[error("a warm start needs at least one episode and one epoch")]
+    Empty,
+    /// A guarding teacher for MADDPG, which has no guard candidates.
+    #[error("MADDPG has no guard candidates: its teacher is assignment, not {teacher}")]
+    GuardForMaddpg {
+        /// The teacher asked for.
+        teacher: &'static str,
+    },
+    /// A teacher the simulator does not know.
+    #[error(transparent)]
+    Teacher(#[from] UnknownName),
+    /// The simulator's validation episodes failed.
+    #[error(transparent)]
+    Simulator(#[from] SimulatorError),
+    /// No teacher to choose from.
+    #[error("no teacher")]
+    NoTeacher,
+    /// No iteration ran.
+    #[error("no iteration ran")]
+    NoIteration,
+}
 
 /// How a warm start is fitted.
 #[derive(Clone, Copy, Debug)]
@@ -91,7 +128,7 @@ pub struct WarmStart {
 }
 
 /// Mean of the per-team mean validation rewards of a registered policy.
-fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
+fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, SimulatorError> {
     let mut total = 0.0;
     for &(agents, incidents) in &CONFIGURATIONS {
         let seeds = VALIDATION..VALIDATION + VALIDATION_EPISODES;
@@ -102,7 +139,8 @@ fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
             name,
             seeds,
             &Progress::silent(),
-        )?;
+        )
+        .map_err(SimulatorError::new)?;
         total += mean(runs.iter().filter_map(|m| m.get("reward")));
     }
     Ok(total / CONFIGURATIONS.len() as f64)
@@ -113,14 +151,16 @@ fn policy_validation(scenario: &Scenario, name: &str) -> Result<f64, String> {
 pub fn choose_teacher(
     scenario: &Scenario,
     settings: &Settings,
-) -> Result<(Teacher, TeacherScores), String> {
+) -> Result<(Teacher, TeacherScores), WarmStartError> {
     let candidates: Vec<Teacher> = match (settings.teacher, settings.algo) {
         (Some(t), _) => vec![t],
         (None, Algo::Maddpg) => vec![Teacher::of("assignment")?],
         (None, _) => Teacher::ALL.to_vec(),
     };
-    if settings.algo == Algo::Maddpg && candidates.iter().any(|t| t.name != "assignment") {
-        return Err("MADDPG has no guard candidates: its teacher is assignment".to_string());
+    if settings.algo == Algo::Maddpg
+        && let Some(t) = candidates.iter().find(|t| t.name != "assignment")
+    {
+        return Err(WarmStartError::GuardForMaddpg { teacher: t.name });
     }
     let mut scored = Vec::new();
     for t in &candidates {
@@ -131,7 +171,7 @@ pub fn choose_teacher(
         .zip(&scored)
         .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
         .map(|(t, _)| *t)
-        .ok_or("no teacher")?;
+        .ok_or(WarmStartError::NoTeacher)?;
     Ok((best, scored))
 }
 
@@ -243,15 +283,15 @@ pub fn warm_start(
     weights: &GruWeights,
     settings: &Settings,
     progress: &mut dyn FnMut(&str),
-) -> Result<WarmStart, String> {
-    use crate::seeds::{DAGGER_MAX_EPISODES, DAGGER_MAX_ITERATIONS};
+) -> Result<WarmStart, WarmStartError> {
     if settings.iterations > DAGGER_MAX_ITERATIONS || settings.episodes > DAGGER_MAX_EPISODES {
-        return Err(format!(
-            "at most {DAGGER_MAX_ITERATIONS} iterations and {DAGGER_MAX_EPISODES} episodes per team size (their seeds are numbered within the DAgger range)"
-        ));
+        return Err(WarmStartError::TooLong {
+            iterations: settings.iterations,
+            episodes: settings.episodes,
+        });
     }
     if settings.episodes == 0 || settings.epochs == 0 {
-        return Err("a warm start needs at least one episode and one epoch".to_string());
+        return Err(WarmStartError::Empty);
     }
     let (teacher, teachers) = choose_teacher(scenario, settings)?;
     progress(&format!(
@@ -301,7 +341,7 @@ pub fn warm_start(
             best = Some((iteration, validation, mlp.layers.clone()));
         }
     }
-    let (best, _, actor) = best.ok_or("no iteration ran")?;
+    let (best, _, actor) = best.ok_or(WarmStartError::NoIteration)?;
     Ok(WarmStart {
         teacher,
         teachers,

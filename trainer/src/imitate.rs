@@ -306,6 +306,17 @@ pub fn fit_actor_into(
     (first, last)
 }
 
+/// Why [`run`] could not make its files.
+#[derive(Debug, thiserror::Error)]
+pub enum ImitateError {
+    /// The predictor's weights did not encode.
+    #[error("cannot encode the predictor weights: {0}")]
+    Predictor(runtime::weights::WeightError),
+    /// The actor's model could not be written.
+    #[error(transparent)]
+    Actor(#[from] tflite::ShapeError),
+}
+
 /// What [`run`] made.
 pub struct Imitation {
     /// The predictor weights file.
@@ -321,8 +332,30 @@ pub fn run(
     scenarios: &[Scenario],
     settings: &Settings,
     progress: &dyn Fn(&str),
-) -> Result<Imitation, String> {
+) -> Result<Imitation, ImitateError> {
     let started = std::time::Instant::now();
+    let (weights, gru, node_steps) = imitation_predictor(scenarios, settings, started, progress)?;
+    let (actor, fit) = imitation_actor(scenarios, settings, &weights, started, progress)?;
+    let report = format!(
+        "predictor: {node_steps} node-steps; actor: {fit}; {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
+    Ok(Imitation { gru, actor, report })
+}
+
+/// The episodes of both fits on `scenarios` (each fit its own).
+fn imitation_episodes(scenarios: &[Scenario], settings: &Settings) -> u64 {
+    (scenarios.len() * CONFIGURATIONS.len()) as u64 * settings.episodes
+}
+
+/// The predictor fitted to the analytic P_j, quantized: its weights, their
+/// file and the node-steps fitted on.
+fn imitation_predictor(
+    scenarios: &[Scenario],
+    settings: &Settings,
+    started: std::time::Instant,
+    progress: &dyn Fn(&str),
+) -> Result<(GruWeights, Vec<u8>, usize), ImitateError> {
     progress("collecting predictor data");
     let rows = predictor_rows(scenarios, settings, 5);
     progress(&format!(
@@ -332,7 +365,7 @@ pub fn run(
     let float = fit_predictor(&rows, settings.seed, 300);
     let text =
         |s: &str| heapless::String::<96>::try_from(&s[..s.len().min(96)]).unwrap_or_default();
-    let episodes = (scenarios.len() * CONFIGURATIONS.len()) as u64 * settings.episodes;
+    let episodes = imitation_episodes(scenarios, settings);
     let provenance = |note: &str| Provenance {
         kind: WeightKind::Imitation,
         seed: settings.seed,
@@ -348,11 +381,24 @@ pub fn run(
         ASSETS_SCALE,
     );
     let mut buffer = vec![0u8; 4096];
-    let n = weights.to_bytes(&mut buffer).map_err(|e| e.to_string())?;
+    let n = weights
+        .to_bytes(&mut buffer)
+        .map_err(ImitateError::Predictor)?;
     buffer.truncate(n);
+    Ok((weights, buffer, rows.len()))
+}
 
+/// The actor fitted to the assignment baseline (the vehicles running the
+/// `weights` predictor), quantized: its TFLite file and a line on the fit.
+fn imitation_actor(
+    scenarios: &[Scenario],
+    settings: &Settings,
+    weights: &GruWeights,
+    started: std::time::Instant,
+    progress: &dyn Fn(&str),
+) -> Result<(Vec<u8>, String), ImitateError> {
     progress("collecting actor data");
-    let samples = choice_samples(scenarios, settings, &weights);
+    let samples = choice_samples(scenarios, settings, weights);
     progress(&format!("fitting the actor on {} decisions", samples.len()));
     let (mlp, first, last) = fit_actor(&samples, settings.seed, settings.epochs);
     let agree = samples
@@ -375,21 +421,15 @@ pub fn run(
     let description = format!(
         "edei-actor kind=imitation seed={} episodes={} wall_seconds={} commit={} note=imitation of the assignment baseline (trainer imitate)",
         settings.seed,
-        2 * episodes,
+        2 * imitation_episodes(scenarios, settings),
         started.elapsed().as_secs(),
         settings.commit
     );
-    let actor = tflite::write(&quantized, &description).map_err(|e| e.to_string())?;
-    let report = format!(
-        "predictor: {} node-steps; actor: {} decisions, loss {first:.3} -> {last:.3}, agrees with the teacher on {:.1}% (float, training data); {:.0} s",
-        rows.len(),
+    let actor = tflite::write(&quantized, &description)?;
+    let fit = format!(
+        "{} decisions, loss {first:.3} -> {last:.3}, agrees with the teacher on {:.1}% (float, training data)",
         samples.len(),
         100.0 * agree as f64 / samples.len().max(1) as f64,
-        started.elapsed().as_secs_f64()
     );
-    Ok(Imitation {
-        gru: buffer,
-        actor,
-        report,
-    })
+    Ok((actor, fit))
 }

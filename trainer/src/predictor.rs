@@ -127,9 +127,10 @@ pub fn rollout_with(
     incidents: usize,
     seed: u64,
     recording: Recording,
-) -> Result<Sequence, String> {
+) -> Result<Sequence, crate::SimulatorError> {
     let mut driver = if recording.runtime {
-        Driver::Runtime(Box::new(RuntimePolicy::embedded(true)?))
+        let policy = RuntimePolicy::embedded(true).map_err(crate::SimulatorError::new)?;
+        Driver::Runtime(Box::new(policy))
     } else {
         Driver::Assignment(AssignmentPolicy::plain())
     };

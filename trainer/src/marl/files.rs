@@ -1,12 +1,45 @@
 //! The files a training run writes beside its checkpoint: the float actor
 //! (for evaluation and export), the curve as CSV and as SVG.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use super::train::{Algo, CurvePoint};
 use crate::tflite::{Dense, QuantizedMlp};
+
+/// Why a float actor file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum FloatActorError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file does not start with [`FloatActor::MAGIC`].
+    #[error("{} is not a float actor file", path.display())]
+    NotFloatActor {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The body does not decode.
+    #[error("{} is a damaged float actor file: {source}", path.display())]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: postcard::Error,
+    },
+    /// The layers' lengths do not match their sizes, or they do not chain.
+    #[error("{} holds a misshapen network", path.display())]
+    Misshapen {
+        /// The file.
+        path: PathBuf,
+    },
+}
 
 /// The float actor and where it comes from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,28 +74,34 @@ impl FloatActor {
     }
 
     /// The file's bytes.
-    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, postcard::Error> {
         let mut out = Self::MAGIC.to_vec();
-        out.extend(postcard::to_allocvec(self).map_err(|e| e.to_string())?);
+        out.extend(postcard::to_allocvec(self)?);
         Ok(out)
     }
 
     /// Reads a float actor file.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let bytes =
-            std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, FloatActorError> {
+        let path_buf = || path.to_path_buf();
+        let bytes = std::fs::read(path).map_err(|source| FloatActorError::Read {
+            path: path_buf(),
+            source,
+        })?;
         let body = bytes
             .strip_prefix(Self::MAGIC)
-            .ok_or_else(|| format!("{} is not a float actor file", path.display()))?;
-        let actor: Self = postcard::from_bytes(body)
-            .map_err(|e| format!("{} is a damaged float actor file: {e}", path.display()))?;
+            .ok_or_else(|| FloatActorError::NotFloatActor { path: path_buf() })?;
+        let actor: Self =
+            postcard::from_bytes(body).map_err(|source| FloatActorError::Damaged {
+                path: path_buf(),
+                source,
+            })?;
         let dense = actor.dense();
         let shaped = dense
             .iter()
             .all(|l| l.weights.len() == l.inputs * l.outputs && l.bias.len() == l.outputs)
             && dense.windows(2).all(|w| w[0].outputs == w[1].inputs);
         if !shaped {
-            return Err(format!("{} holds a misshapen network", path.display()));
+            return Err(FloatActorError::Misshapen { path: path_buf() });
         }
         Ok(actor)
     }
@@ -95,11 +134,32 @@ pub fn dequantize(model: &QuantizedMlp) -> Vec<Dense> {
         .collect()
 }
 
+/// Why the curve could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw {}: {source}", path.display())]
+pub struct PlotError {
+    /// The SVG file.
+    pub path: PathBuf,
+    /// What the plotting library reported.
+    pub source: plotters::drawing::DrawingAreaErrorKind<std::io::Error>,
+}
+
 /// The curve as an SVG: reward and rate_s per episode, and the critic loss.
-pub fn curve_svg(curve: &[CurvePoint], title: &str, path: &Path) -> Result<(), String> {
+pub fn curve_svg(curve: &[CurvePoint], title: &str, path: &Path) -> Result<(), PlotError> {
+    draw_curve(curve, title, path).map_err(|source| PlotError {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn draw_curve(
+    curve: &[CurvePoint],
+    title: &str,
+    path: &Path,
+) -> Result<(), plotters::drawing::DrawingAreaErrorKind<std::io::Error>> {
     use plotters::prelude::*;
     let root = SVGBackend::new(path, (900, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let panels = root.split_evenly((4, 1));
     type Series = (&'static str, fn(&CurvePoint) -> f64);
     let series: [Series; 4] = [
@@ -132,16 +192,9 @@ pub fn curve_svg(curve: &[CurvePoint], title: &str, path: &Path) -> Result<(), S
             .margin(8)
             .x_label_area_size(24)
             .y_label_area_size(56)
-            .build_cartesian_2d(0.0..max_x, lo..hi)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("training episodes")
-            .draw()
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(LineSeries::new(points, &BLUE))
-            .map_err(|e| e.to_string())?;
+            .build_cartesian_2d(0.0..max_x, lo..hi)?;
+        chart.configure_mesh().x_desc("training episodes").draw()?;
+        chart.draw_series(LineSeries::new(points, &BLUE))?;
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()
 }

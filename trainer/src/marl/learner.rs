@@ -218,6 +218,25 @@ pub fn glorot(sizes: &[usize], seed: u64) -> Vec<Dense> {
     crate::mlp::Mlp::new(sizes, seed).layers
 }
 
+/// Why the learner's state could not be saved or restored.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// A network of the checkpoint has another shape than the learner's.
+    #[error("the {network}'s shape differs from the checkpoint's")]
+    Shape {
+        /// `actor`, `critic`, `target actor` or `target critic`.
+        network: &'static str,
+    },
+    /// An optimizer's state did not encode or decode.
+    #[error("{which} optimizer state: {source}")]
+    Optimizer {
+        /// `actor` or `critic`.
+        which: &'static str,
+        /// What burn reported.
+        source: burn::store::RecordError,
+    },
+}
+
 /// Adam with the gradient norm clipped at 1.
 fn adam() -> ModuleOptimizer {
     AdamConfig::new()
@@ -504,15 +523,15 @@ impl Learner {
     }
 
     /// The optimizers' states, for a checkpoint.
-    pub fn optimizer_bytes(&self) -> Result<[Vec<u8>; 2], String> {
-        let a = self
-            .actor_optimizer
-            .into_bytes()
-            .map_err(|e| format!("actor optimizer state: {e:?}"))?;
+    pub fn optimizer_bytes(&self) -> Result<[Vec<u8>; 2], StateError> {
+        let state = |which: &'static str| {
+            move |source: burn::store::RecordError| StateError::Optimizer { which, source }
+        };
+        let a = self.actor_optimizer.into_bytes().map_err(state("actor"))?;
         let c = self
             .critic_optimizer
             .into_bytes()
-            .map_err(|e| format!("critic optimizer state: {e:?}"))?;
+            .map_err(state("critic"))?;
         Ok([a.to_vec(), c.to_vec()])
     }
 
@@ -521,21 +540,27 @@ impl Learner {
         &mut self,
         nets: &[Vec<Vec<f32>>; 4],
         optimizers: &[Vec<u8>; 2],
-    ) -> Result<(), String> {
-        let shape = || "a network's shape differs from the checkpoint's".to_string();
-        self.actor = self.actor.with_values(&nets[0], true).ok_or_else(shape)?;
-        self.critic = self.critic.with_values(&nets[1], true).ok_or_else(shape)?;
+    ) -> Result<(), StateError> {
+        let shape = |network: &'static str| move || StateError::Shape { network };
+        self.actor = self
+            .actor
+            .with_values(&nets[0], true)
+            .ok_or_else(shape("actor"))?;
+        self.critic = self
+            .critic
+            .with_values(&nets[1], true)
+            .ok_or_else(shape("critic"))?;
         self.target_actor = self
             .target_actor
             .with_values(&nets[2], false)
-            .ok_or_else(shape)?;
+            .ok_or_else(shape("target actor"))?;
         self.target_critic = self
             .target_critic
             .with_values(&nets[3], false)
-            .ok_or_else(shape)?;
-        let load = |opt: ModuleOptimizer, bytes: &[u8], what: &str| {
+            .ok_or_else(shape("target critic"))?;
+        let load = |opt: ModuleOptimizer, bytes: &[u8], which: &'static str| {
             opt.from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
-                .map_err(|e| format!("{what} optimizer state: {e:?}"))
+                .map_err(|source| StateError::Optimizer { which, source })
         };
         let actor_opt = std::mem::replace(&mut self.actor_optimizer, adam());
         self.actor_optimizer = load(actor_opt, &optimizers[0], "actor")?;

@@ -14,6 +14,7 @@ use sim_host::episode::Tally;
 use sim_host::policy::{AssignmentPolicy, Policy};
 
 use super::policy::float_scores;
+use crate::UnknownName;
 use crate::team::{Choice, Row, Team, best};
 use crate::tflite::Dense;
 
@@ -153,14 +154,15 @@ impl Teacher {
     ];
 
     /// The teacher called `name`.
-    pub fn of(name: &str) -> Result<Teacher, String> {
+    pub fn of(name: &str) -> Result<Teacher, UnknownName> {
         Self::ALL
             .iter()
             .find(|t| t.name == name)
             .copied()
-            .ok_or_else(|| {
-                let names: Vec<&str> = Self::ALL.iter().map(|t| t.name).collect();
-                format!("unknown teacher `{name}` ({})", names.join(", "))
+            .ok_or_else(|| UnknownName {
+                kind: "teacher",
+                name: name.to_string(),
+                known: Self::ALL.iter().map(|t| t.name).collect(),
             })
     }
 

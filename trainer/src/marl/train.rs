@@ -17,10 +17,11 @@ use runtime::weights::GruWeights;
 use serde::{Deserialize, Serialize};
 use sim_host::scenario::Scenario;
 
-use super::learner::{Hyper, Learner, Losses, glorot, round_rng};
+use super::learner::{Hyper, Learner, Losses, StateError, glorot, round_rng};
 use super::replay::Replay;
 use super::rollout::{Env, Explore, Record, Rollout, Teacher};
 use crate::tflite::Dense;
+use crate::{UnknownName, WriteError};
 
 use runtime::actor::ACTOR_SIZES;
 /// Standard deviation the per-step rewards are scaled to (the scale is set
@@ -95,13 +96,14 @@ impl Algo {
     }
 
     /// The algorithm of a command-line name.
-    pub fn of(name: &str) -> Result<Algo, String> {
+    pub fn of(name: &str) -> Result<Algo, UnknownName> {
         Self::ALL
             .into_iter()
             .find(|a| a.name() == name)
-            .ok_or_else(|| {
-                let names: Vec<_> = Self::ALL.iter().map(|a| a.name()).collect();
-                format!("unknown algorithm `{name}` ({})", names.join(", "))
+            .ok_or_else(|| UnknownName {
+                kind: "algorithm",
+                name: name.to_string(),
+                known: Self::ALL.iter().map(|a| a.name()).collect(),
             })
     }
 
@@ -366,23 +368,95 @@ pub struct Checkpoints {
     pub stop_after: Option<u64>,
 }
 
-fn load(path: &Path, fingerprint: &str) -> Result<Checkpoint, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let checkpoint: Checkpoint = postcard::from_bytes(&bytes)
-        .map_err(|e| format!("{} is not a training checkpoint: {e}", path.display()))?;
+/// Why a run's checkpoint could not be read, restored or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file does not decode as a checkpoint.
+    #[error("{} is not a training checkpoint: {source}", path.display())]
+    NotCheckpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Why.
+        source: postcard::Error,
+    },
+    /// A checkpoint of another layout version.
+    #[error("{} has checkpoint format {found}, this trainer writes {CHECKPOINT_FORMAT}", path.display())]
+    Format {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// The version in the file.
+        found: u32,
+    },
+    /// A checkpoint of a run with other settings (another fingerprint).
+    #[error("{} was written by a run with other settings:\n  it has  {theirs}\n  this is {ours}", path.display())]
+    OtherSettings {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// The fingerprint in the file.
+        theirs: String,
+        /// This run's fingerprint.
+        ours: String,
+    },
+    /// The learner's state could not be restored or saved.
+    #[error(transparent)]
+    State(#[from] StateError),
+    /// The checkpoint did not encode.
+    #[error("cannot encode the checkpoint: {0}")]
+    Encode(postcard::Error),
+    /// The checkpoint could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// Why a run could not train.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The initial actor's inputs or outputs are not the runtime actor's.
+    #[error(
+        "the initial actor is not shaped as the runtime's actor: {inputs} inputs and {outputs} outputs, not {ACTOR_FEATURES} and 1"
+    )]
+    InitialActor {
+        /// Inputs of its first layer (0 without layers).
+        inputs: usize,
+        /// Outputs of its last layer (0 without layers).
+        outputs: usize,
+    },
+    /// The checkpoint could not be read, restored or written.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+}
+
+fn load(path: &Path, fingerprint: &str) -> Result<Checkpoint, CheckpointError> {
+    let path_buf = || path.to_path_buf();
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path_buf(),
+        source,
+    })?;
+    let checkpoint: Checkpoint =
+        postcard::from_bytes(&bytes).map_err(|source| CheckpointError::NotCheckpoint {
+            path: path_buf(),
+            source,
+        })?;
     if checkpoint.format != CHECKPOINT_FORMAT {
-        return Err(format!(
-            "{} has checkpoint format {}, this trainer writes {CHECKPOINT_FORMAT}",
-            path.display(),
-            checkpoint.format
-        ));
+        return Err(CheckpointError::Format {
+            path: path_buf(),
+            found: checkpoint.format,
+        });
     }
     if checkpoint.fingerprint != fingerprint {
-        return Err(format!(
-            "{} was written by a run with other settings:\n  it has  {}\n  this is {fingerprint}",
-            path.display(),
-            checkpoint.fingerprint
-        ));
+        return Err(CheckpointError::OtherSettings {
+            path: path_buf(),
+            theirs: checkpoint.fingerprint,
+            ours: fingerprint.to_string(),
+        });
     }
     Ok(checkpoint)
 }
@@ -393,168 +467,37 @@ pub(crate) fn mean(xs: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { sum / n as f64 }
 }
 
-/// Trains on `scenario`; `weights` is the predictor the vehicles run.
-/// `progress` sees every curve point as it is made.
-pub fn train(
-    scenario: &Scenario,
-    weights: &GruWeights,
-    config: &Config,
-    checkpoints: Option<&Checkpoints>,
-    progress: &mut dyn FnMut(&CurvePoint),
-) -> Result<Trained, String> {
-    let started = Instant::now();
-    let fingerprint = config.fingerprint(scenario);
-    let env = Env {
-        scenario,
-        agents: config.agents,
-        incidents: config.incidents,
-        weights,
-        prediction: config.algo.prediction(),
-        teacher: config.teacher,
-    };
-    let actor = config
-        .initial_actor
-        .clone()
-        .unwrap_or_else(|| glorot(&ACTOR_SIZES, config.seed));
-    if actor.first().map(|l| l.inputs) != Some(ACTOR_FEATURES)
-        || actor.last().map(|l| l.outputs) != Some(1)
-    {
-        return Err("the initial actor is not shaped as the runtime's actor".to_string());
-    }
-    let critic = glorot(
-        &Learner::critic_sizes(config.agents, config.critic_hidden),
-        config.seed ^ 0xc417,
-    );
-    let mut learner = Learner::new(&actor, &critic, config.hyper);
-    let mut replay = Replay::new(config.agents, config.capacity);
-    let mut curve: Vec<CurvePoint> = Vec::new();
-    let mut first_round = 0;
-    let mut reward_scale: Option<f32> = None;
-    let mut best: Option<Best> = None;
-    if let Some(c) = checkpoints.filter(|c| c.resume && c.path.exists()) {
-        let checkpoint = load(&c.path, &fingerprint)?;
-        learner.restore(&checkpoint.nets, &checkpoint.optimizers)?;
-        replay = checkpoint.replay;
-        curve = checkpoint.curve;
-        first_round = checkpoint.round;
-        reward_scale = checkpoint.reward_scale;
-        best = checkpoint.best;
-    }
-    let wall_before = curve.last().map_or(0.0, |p| p.wall_seconds);
-    let mut env_steps = curve.last().map_or(0, |p| p.env_steps);
-    let mut rounds_run = 0;
-    let save = |round: u64,
-                learner: &Learner,
-                replay: &Replay,
-                curve: &[CurvePoint],
-                reward_scale: Option<f32>,
-                best: &Option<Best>| {
-        let Some(c) = checkpoints else {
-            return Ok(());
-        };
-        let checkpoint = Checkpoint {
-            format: CHECKPOINT_FORMAT,
-            fingerprint: fingerprint.clone(),
-            round,
-            nets: learner.nets(),
-            optimizers: learner.optimizer_bytes()?,
-            replay: replay.clone(),
-            curve: curve.to_vec(),
-            reward_scale,
-            best: best.clone(),
-        };
-        let bytes = postcard::to_allocvec(&checkpoint).map_err(|e| e.to_string())?;
-        crate::write_atomically(&c.path, &bytes)
-    };
-    for round in first_round..config.rounds() {
-        if checkpoints
-            .and_then(|c| c.stop_after)
-            .is_some_and(|n| rounds_run >= n)
-        {
-            break;
-        }
-        if round == 0 && best.is_none() {
-            // The starting actor is a candidate of the selection.
-            let v = validate(&env, &learner, config, 1.0);
-            best = Some(Best {
-                round: 0,
-                reward: v.reward,
-                actor: learner.actor.flat(),
-            });
-        }
-        let epsilon = config.epsilon_at(round);
-        let explore = Explore {
-            epsilon,
-            sample: config.sample,
-            beta: 0.0,
-        };
-        let record = Record {
-            keep: config.keep,
-            gamma: config.gamma,
-            n_step: config.n_step,
-            decisions: false,
-        };
-        let actor = learner.actor.to_dense();
-        let per = config.episodes_per_round as u64;
-        let rollouts: Vec<_> = (0..per)
-            .into_par_iter()
-            .map(|e| {
-                env.rollout(
-                    &actor,
-                    Some(explore),
-                    record,
-                    crate::seeds::MARL_TRAINING + config.seed * 1_000_000_000 + round * per + e,
-                )
-            })
-            .collect();
-        let scale = *reward_scale.get_or_insert_with(|| {
-            let rewards: Vec<f64> = rollouts
-                .iter()
-                .flat_map(|r| r.transitions.iter().map(|t| f64::from(t.reward)))
-                .collect();
-            let m = mean(rewards.iter().copied());
-            let var = mean(rewards.iter().map(|r| (r - m) * (r - m)));
-            if var.is_finite() && var > 0.0 {
-                (REWARD_STD / var.sqrt()) as f32
-            } else {
-                1.0
-            }
-        });
-        for r in &rollouts {
-            env_steps += r.steps;
-            for t in &r.transitions {
-                let mut t = t.clone();
-                t.reward *= scale;
-                t.return_to_go *= scale;
-                replay.push(&t);
-            }
-        }
-        let mut rng = round_rng(config.seed, round);
-        let mut losses: Vec<Losses> = Vec::new();
-        if replay.len() >= 4 * config.batch {
-            for _ in 0..config.updates_per_round {
-                let batch = replay.sample(config.batch, &mut rng);
-                losses.push(learner.update(&batch, round >= config.critic_only_rounds));
-            }
-        }
-        let metric = |name: &str| mean(rollouts.iter().filter_map(|r| r.metrics.get(name)));
-        let mut validation = Validation::NONE;
-        if (round + 1) % config.validate_every.max(1) == 0 || round + 1 == config.rounds() {
-            validation = validate(&env, &learner, config, scale);
-            let trained = round >= config.critic_only_rounds && !losses.is_empty();
-            if trained && best.as_ref().is_none_or(|b| validation.reward > b.reward) {
-                best = Some(Best {
-                    round: round + 1,
-                    reward: validation.reward,
-                    actor: learner.actor.flat(),
-                });
-            }
-        }
-        let point = CurvePoint {
-            round: round + 1,
-            episodes: (round + 1) * per,
+/// What a run changes from round to round: all of it goes into a
+/// checkpoint (with the round).
+struct RunState {
+    learner: Learner,
+    replay: Replay,
+    curve: Vec<CurvePoint>,
+    reward_scale: Option<f32>,
+    best: Option<Best>,
+}
+
+/// What one round did.
+struct Round {
+    /// The round (0-based).
+    round: u64,
+    rollouts: Vec<Rollout>,
+    losses: Vec<Losses>,
+    epsilon: f32,
+    validation: Validation,
+}
+
+impl Round {
+    /// The curve point after the round, with the run's `env_steps` and
+    /// `wall_seconds` so far.
+    fn point(&self, episodes_per_round: u64, env_steps: u64, wall_seconds: f64) -> CurvePoint {
+        let metric = |name: &str| mean(self.rollouts.iter().filter_map(|r| r.metrics.get(name)));
+        let losses = &self.losses;
+        CurvePoint {
+            round: self.round + 1,
+            episodes: (self.round + 1) * episodes_per_round,
             env_steps,
-            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
+            wall_seconds,
             reward: metric("reward"),
             rate_s: metric("rate_s"),
             rate_f: metric("rate_f"),
@@ -566,37 +509,298 @@ pub fn train(
                     .map(|l| f64::from(l.actor)),
             ) as f32,
             q: mean(losses.iter().map(|l| f64::from(l.q))) as f32,
-            epsilon,
-            validation_reward: validation.reward,
-            validation_rate_s: validation.rate_s,
-            critic_r2: validation.critic_r2,
+            epsilon: self.epsilon,
+            validation_reward: self.validation.reward,
+            validation_rate_s: self.validation.rate_s,
+            critic_r2: self.validation.critic_r2,
+        }
+    }
+}
+
+/// The starting actor of `config` (its initial actor, or Glorot from the
+/// seed), checked against the runtime's shape.
+fn starting_actor(config: &Config) -> Result<Vec<Dense>, TrainError> {
+    let actor = config
+        .initial_actor
+        .clone()
+        .unwrap_or_else(|| glorot(&ACTOR_SIZES, config.seed));
+    if actor.first().map(|l| l.inputs) != Some(ACTOR_FEATURES)
+        || actor.last().map(|l| l.outputs) != Some(1)
+    {
+        return Err(TrainError::InitialActor {
+            inputs: actor.first().map_or(0, |l| l.inputs),
+            outputs: actor.last().map_or(0, |l| l.outputs),
+        });
+    }
+    Ok(actor)
+}
+
+impl RunState {
+    /// A fresh run of `config`, or the checkpoint's when resuming; and the
+    /// first round to run.
+    fn start(
+        config: &Config,
+        checkpoints: Option<&Checkpoints>,
+        fingerprint: &str,
+    ) -> Result<(RunState, u64), TrainError> {
+        let actor = starting_actor(config)?;
+        let critic = glorot(
+            &Learner::critic_sizes(config.agents, config.critic_hidden),
+            config.seed ^ 0xc417,
+        );
+        let mut state = RunState {
+            learner: Learner::new(&actor, &critic, config.hyper),
+            replay: Replay::new(config.agents, config.capacity),
+            curve: Vec::new(),
+            reward_scale: None,
+            best: None,
         };
+        let mut first_round = 0;
+        if let Some(c) = checkpoints.filter(|c| c.resume && c.path.exists()) {
+            let checkpoint = load(&c.path, fingerprint)?;
+            state
+                .learner
+                .restore(&checkpoint.nets, &checkpoint.optimizers)
+                .map_err(CheckpointError::from)?;
+            state.replay = checkpoint.replay;
+            state.curve = checkpoint.curve;
+            first_round = checkpoint.round;
+            state.reward_scale = checkpoint.reward_scale;
+            state.best = checkpoint.best;
+        }
+        Ok((state, first_round))
+    }
+
+    /// Adds the rollouts' transitions, rewards and returns times `scale`, to
+    /// the replay buffer; the environment steps the rollouts ran.
+    fn store(&mut self, rollouts: &[Rollout], scale: f32) -> u64 {
+        let mut steps = 0;
+        for r in rollouts {
+            steps += r.steps;
+            for t in &r.transitions {
+                let mut t = t.clone();
+                t.reward *= scale;
+                t.return_to_go *= scale;
+                self.replay.push(&t);
+            }
+        }
+        steps
+    }
+
+    /// The round's updates on batches drawn from the round's seed (none
+    /// until the buffer holds four batches); the actor learns once the
+    /// critic-only rounds are over.
+    fn update(&mut self, config: &Config, round: u64) -> Vec<Losses> {
+        let mut rng = round_rng(config.seed, round);
+        let mut losses: Vec<Losses> = Vec::new();
+        if self.replay.len() >= 4 * config.batch {
+            for _ in 0..config.updates_per_round {
+                let batch = self.replay.sample(config.batch, &mut rng);
+                losses.push(
+                    self.learner
+                        .update(&batch, round >= config.critic_only_rounds),
+                );
+            }
+        }
+        losses
+    }
+
+    /// Validates after `round` when one is due and keeps the actor when it
+    /// is the best so far (only an actor that has learnt this round
+    /// competes: `updated`).
+    fn validate_after(
+        &mut self,
+        env: &Env<'_>,
+        config: &Config,
+        (round, scale): (u64, f32),
+        updated: bool,
+    ) -> Validation {
+        if (round + 1) % config.validate_every.max(1) != 0 && round + 1 != config.rounds() {
+            return Validation::NONE;
+        }
+        let validation = validate(env, &self.learner, config, scale);
+        let trained = round >= config.critic_only_rounds && updated;
+        if trained
+            && self
+                .best
+                .as_ref()
+                .is_none_or(|b| validation.reward > b.reward)
+        {
+            self.best = Some(Best {
+                round: round + 1,
+                reward: validation.reward,
+                actor: self.learner.actor.flat(),
+            });
+        }
+        validation
+    }
+
+    /// Writes the checkpoint after `round` rounds (nothing without
+    /// `checkpoints`).
+    fn save(
+        &self,
+        checkpoints: Option<&Checkpoints>,
+        fingerprint: &str,
+        round: u64,
+    ) -> Result<(), CheckpointError> {
+        let Some(c) = checkpoints else {
+            return Ok(());
+        };
+        let checkpoint = Checkpoint {
+            format: CHECKPOINT_FORMAT,
+            fingerprint: fingerprint.to_string(),
+            round,
+            nets: self.learner.nets(),
+            optimizers: self.learner.optimizer_bytes()?,
+            replay: self.replay.clone(),
+            curve: self.curve.clone(),
+            reward_scale: self.reward_scale,
+            best: self.best.clone(),
+        };
+        let bytes = postcard::to_allocvec(&checkpoint).map_err(CheckpointError::Encode)?;
+        Ok(crate::write_atomically(&c.path, &bytes)?)
+    }
+
+    /// The run's outcome: the best validated actor (the last one when none
+    /// validated) and the last one.
+    fn into_trained(self, rounds_run: u64) -> Trained {
+        let last_actor = self.learner.actor.to_dense();
+        let (actor, best_round) = match &self.best {
+            Some(b) => (
+                self.learner
+                    .actor
+                    .with_values(&b.actor, false)
+                    .map_or_else(|| last_actor.clone(), |net| net.to_dense()),
+                b.round,
+            ),
+            None => (last_actor.clone(), self.curve.len() as u64),
+        };
+        Trained {
+            actor,
+            best_round,
+            last_actor,
+            curve: self.curve,
+            rounds_run,
+        }
+    }
+}
+
+/// The factor that gives the rollouts' per-step rewards a standard
+/// deviation of [`REWARD_STD`] (1 when they do not vary).
+fn reward_scale(rollouts: &[Rollout]) -> f32 {
+    let rewards: Vec<f64> = rollouts
+        .iter()
+        .flat_map(|r| r.transitions.iter().map(|t| f64::from(t.reward)))
+        .collect();
+    let m = mean(rewards.iter().copied());
+    let var = mean(rewards.iter().map(|r| (r - m) * (r - m)));
+    if var.is_finite() && var > 0.0 {
+        (REWARD_STD / var.sqrt()) as f32
+    } else {
+        1.0
+    }
+}
+
+/// Round `round`'s episodes, played in parallel by the current actor
+/// exploring with `epsilon`, on seeds from (seed, round).
+fn play_round(
+    env: &Env<'_>,
+    learner: &Learner,
+    config: &Config,
+    round: u64,
+    epsilon: f32,
+) -> Vec<Rollout> {
+    let explore = Explore {
+        epsilon,
+        sample: config.sample,
+        beta: 0.0,
+    };
+    let record = Record {
+        keep: config.keep,
+        gamma: config.gamma,
+        n_step: config.n_step,
+        decisions: false,
+    };
+    let actor = learner.actor.to_dense();
+    let per = config.episodes_per_round as u64;
+    (0..per)
+        .into_par_iter()
+        .map(|e| {
+            env.rollout(
+                &actor,
+                Some(explore),
+                record,
+                crate::seeds::MARL_TRAINING + config.seed * 1_000_000_000 + round * per + e,
+            )
+        })
+        .collect()
+}
+
+/// Trains on `scenario`; `weights` is the predictor the vehicles run.
+/// `progress` sees every curve point as it is made.
+pub fn train(
+    scenario: &Scenario,
+    weights: &GruWeights,
+    config: &Config,
+    checkpoints: Option<&Checkpoints>,
+    progress: &mut dyn FnMut(&CurvePoint),
+) -> Result<Trained, TrainError> {
+    let started = Instant::now();
+    let fingerprint = config.fingerprint(scenario);
+    let env = Env {
+        scenario,
+        agents: config.agents,
+        incidents: config.incidents,
+        weights,
+        prediction: config.algo.prediction(),
+        teacher: config.teacher,
+    };
+    let (mut state, first_round) = RunState::start(config, checkpoints, &fingerprint)?;
+    let wall_before = state.curve.last().map_or(0.0, |p| p.wall_seconds);
+    let mut env_steps = state.curve.last().map_or(0, |p| p.env_steps);
+    let mut rounds_run = 0;
+    for round in first_round..config.rounds() {
+        if checkpoints
+            .and_then(|c| c.stop_after)
+            .is_some_and(|n| rounds_run >= n)
+        {
+            break;
+        }
+        if round == 0 && state.best.is_none() {
+            // The starting actor is a candidate of the selection.
+            let v = validate(&env, &state.learner, config, 1.0);
+            state.best = Some(Best {
+                round: 0,
+                reward: v.reward,
+                actor: state.learner.actor.flat(),
+            });
+        }
+        let epsilon = config.epsilon_at(round);
+        let rollouts = play_round(&env, &state.learner, config, round, epsilon);
+        let scale = *state
+            .reward_scale
+            .get_or_insert_with(|| reward_scale(&rollouts));
+        env_steps += state.store(&rollouts, scale);
+        let losses = state.update(config, round);
+        let validation = state.validate_after(&env, config, (round, scale), !losses.is_empty());
+        let done = Round {
+            round,
+            rollouts,
+            losses,
+            epsilon,
+            validation,
+        };
+        let wall = wall_before + started.elapsed().as_secs_f64();
+        let point = done.point(config.episodes_per_round as u64, env_steps, wall);
         progress(&point);
-        curve.push(point);
+        state.curve.push(point);
         rounds_run += 1;
         let last = round + 1 == config.rounds();
         if last || (round + 1) % config.checkpoint_every.max(1) == 0 {
-            save(round + 1, &learner, &replay, &curve, reward_scale, &best)?;
+            state.save(checkpoints, &fingerprint, round + 1)?;
         }
     }
-    let last_actor = learner.actor.to_dense();
-    let (actor, best_round) = match &best {
-        Some(b) => (
-            learner
-                .actor
-                .with_values(&b.actor, false)
-                .map_or_else(|| last_actor.clone(), |net| net.to_dense()),
-            b.round,
-        ),
-        None => (last_actor.clone(), curve.len() as u64),
-    };
-    Ok(Trained {
-        actor,
-        best_round,
-        last_actor,
-        curve,
-        rounds_run,
-    })
+    Ok(state.into_trained(rounds_run))
 }
 
 /// What a validation measured.
@@ -717,7 +921,12 @@ mod tests {
             .collect();
         assert_eq!(sources.len(), Algo::ALL.len());
         assert!(!Algo::Maddpg.uses_prediction());
-        assert!(Algo::of("ppo").unwrap_err().contains("p-maddpg-true"));
+        assert!(
+            Algo::of("ppo")
+                .unwrap_err()
+                .to_string()
+                .contains("p-maddpg-true")
+        );
         assert!(
             Algo::PMaddpgTrue
                 .table_names()
