@@ -143,7 +143,8 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         WakeUp(Rc::clone(&link)),
     );
     let mut buffers = Box::new(Buffers::new());
-    let mut controller = Controller::new(&*mission, weights, options, settings, board, &mut buffers);
+    let mut controller =
+        Controller::new(&*mission, weights, options, settings, board, &mut buffers);
     loop {
         match controller.step() {
             Ok(Step::Decided { .. }) => {}
