@@ -1,14 +1,16 @@
-//! The vehicle controller binary.
+//! The controller as a host process: frames on standard input and output,
+//! so that a vehicle can be a process (`firmware MISSION VEHICLE < frames`).
 //!
-//! * On a Cortex-M4F (`thumbv7em-none-eabihf`): the QEMU board of
-//!   `src/qemu.rs`, with its link on semihosting files. `cargo run --release`
-//!   runs it in QEMU through the runner in `.cargo/config.toml`.
-//! * On a host: the same controller on standard input and output, so a
-//!   vehicle can be a process (`firmware MISSION VEHICLE < frames`).
+//! The bare-metal builds are the boards, each a crate of its own under
+//! `firmware/boards/` (`firmware-mps2-an386`: QEMU; `firmware-stm32f407`);
+//! for such a target only the library builds (`cargo build -p firmware
+//! --lib --target thumbv7em-none-eabihf`).
 #![cfg_attr(target_os = "none", no_std, no_main)]
 
 #[cfg(target_os = "none")]
-mod qemu;
+compile_error!(
+    "the firmware crate's binary is the host process: for a board, build its crate (firmware/boards/<board>), or the library alone (--lib)"
+);
 
 #[cfg(not(target_os = "none"))]
 mod host;

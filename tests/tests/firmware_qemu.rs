@@ -32,7 +32,7 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 139_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 85,748 bytes).
+/// 85,764 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 115,228 bytes).
@@ -45,7 +45,8 @@ fn workspace() -> PathBuf {
         .to_path_buf()
 }
 
-/// Builds the firmware once (release, Cortex-M4F) and returns its ELF.
+/// Builds the firmware's QEMU board (`firmware/boards/mps2-an386`) once
+/// (release, Cortex-M4F) and returns its ELF.
 fn firmware() -> &'static Path {
     static ELF: OnceLock<PathBuf> = OnceLock::new();
     ELF.get_or_init(|| {
@@ -55,7 +56,7 @@ fn firmware() -> &'static Path {
                 "build",
                 "--release",
                 "-p",
-                "firmware",
+                "firmware-mps2-an386",
                 "--target",
                 "thumbv7em-none-eabihf",
             ])
@@ -69,7 +70,7 @@ fn firmware() -> &'static Path {
         let target = std::env::var_os("CARGO_TARGET_DIR")
             .map(PathBuf::from)
             .unwrap_or_else(|| workspace().join("target"));
-        target.join("thumbv7em-none-eabihf/release/firmware")
+        target.join("thumbv7em-none-eabihf/release/firmware-mps2-an386")
     })
 }
 
