@@ -163,6 +163,68 @@ pub fn budget(text: &[u8]) -> Result<Budget, &'static str> {
     }
 }
 
+/// Why a boot preamble ([`receive_preamble`]) was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PreambleError {
+    /// The link reported an error.
+    Link(serial::ErrorKind),
+    /// The vehicle id is not below [`runtime::world::MAX_VEHICLES`].
+    Vehicle,
+    /// The mission file is longer than the space it is to be read into (the
+    /// rest of it is not read).
+    TooLong,
+}
+
+/// Reads the boot preamble of a board that has no files, only its link:
+/// the vehicle id (one byte), the mission file's length in bytes (a u32,
+/// little endian), then the mission file itself (`docs/PROTOCOL.md`,
+/// Mission file), into `space` (a board's [`Buffers::boot_space`]).
+/// Returns the vehicle id and the file's bytes, for
+/// [`Mission::decode_into`]. It waits for each byte (`nb::block!`); the
+/// frames follow on the same link.
+///
+/// ```
+/// use embedded_hal_nb::serial::{ErrorType, Read};
+/// # #[derive(Debug)] struct End;
+/// # impl embedded_hal_nb::serial::Error for End {
+/// #     fn kind(&self) -> embedded_hal_nb::serial::ErrorKind { embedded_hal_nb::serial::ErrorKind::Other }
+/// # }
+/// struct Bytes<'a>(&'a [u8]);
+/// # impl ErrorType for Bytes<'_> { type Error = End; }
+/// impl Read<u8> for Bytes<'_> {
+///     fn read(&mut self) -> nb::Result<u8, End> {
+///         let (first, rest) = self.0.split_first().ok_or(nb::Error::Other(End))?;
+///         self.0 = rest;
+///         Ok(*first)
+///     }
+/// }
+/// let mut space = [0u8; 16];
+/// let mut link = Bytes(&[2, 3, 0, 0, 0, 0xaa, 0xbb, 0xcc]);
+/// let (vehicle, file) = firmware::receive_preamble(&mut link, &mut space).unwrap();
+/// assert_eq!((vehicle, file), (2, &[0xaa, 0xbb, 0xcc][..]));
+/// ```
+pub fn receive_preamble<'s, L: serial::Read<u8>>(
+    link: &mut L,
+    space: &'s mut [u8],
+) -> Result<(u8, &'s [u8]), PreambleError> {
+    let mut next =
+        || nb::block!(link.read()).map_err(|e| PreambleError::Link(serial::Error::kind(&e)));
+    let vehicle = next()?;
+    if usize::from(vehicle) >= runtime::world::MAX_VEHICLES {
+        return Err(PreambleError::Vehicle);
+    }
+    let mut length = [0u8; 4];
+    for byte in &mut length {
+        *byte = next()?;
+    }
+    let length = usize::try_from(u32::from_le_bytes(length)).map_err(|_| PreambleError::TooLong)?;
+    let file = space.get_mut(..length).ok_or(PreambleError::TooLong)?;
+    for byte in file.iter_mut() {
+        *byte = next()?;
+    }
+    Ok((vehicle, file))
+}
+
 /// Bytes of a controller's frame buffers: a received frame, a raw frame
 /// and a sent frame.
 pub const BUFFER_BYTES: usize = 2 * MAX_ENCODED + MAX_FRAME;

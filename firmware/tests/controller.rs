@@ -2,6 +2,8 @@
 //! and answered with the host runtime's bytes and the status line low; a
 //! silent link gives the safe output at the deadline with the line high; a
 //! damaged or oversized frame is counted and skipped; a link error stops it.
+//! A board without files reads its vehicle id and mission over the link at
+//! boot (the preamble).
 
 use std::cell::Cell;
 
@@ -9,7 +11,9 @@ use embedded_hal_mock::eh1::delay::NoopDelay;
 use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinDoes};
 use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
 use embedded_hal_nb::serial::ErrorKind;
-use firmware::{Buffers, Clock, Controller, Counters, Fault, Settings, Step};
+use firmware::{
+    Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, receive_preamble,
+};
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
 use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
@@ -183,4 +187,62 @@ fn a_link_error_stops_the_controller_with_a_fault() {
     let mut c = controller(&mission, &link, &[], &mut buffers);
     assert_eq!(c.step(), Err(Fault::Link(ErrorKind::Overrun)));
     finish(c);
+}
+
+#[test]
+fn the_preamble_gives_the_vehicle_and_a_mission_that_decodes_then_frames_follow() {
+    let scenario = resolve("airport").unwrap();
+    let (agents, incidents) = scenario.default_team;
+    let file = record(&scenario, agents, incidents, 5).unwrap().mission;
+    let mut bytes = vec![0];
+    bytes.extend(u32::try_from(file.len()).unwrap().to_le_bytes());
+    bytes.extend(&file);
+    let mut link = Serial::new(&[LinkDoes::read_many(&bytes), LinkDoes::read(0)]);
+    let mut space = Buffers::new();
+    let (vehicle, got) = receive_preamble(&mut link, space.boot_space()).unwrap();
+    assert_eq!((vehicle, got), (0, &file[..]));
+    let mut mission = Mission::EMPTY;
+    mission.decode_into(got).unwrap();
+    // The preamble read nothing past the file: the next byte is the frames'.
+    assert_eq!(embedded_hal_nb::serial::Read::read(&mut link), Ok(0));
+    link.done();
+    // The mission decoded in place answers as the host runtime does.
+    let (expected, frames) = airport();
+    let answers = host_answers(&expected, &frames[..1]);
+    let link = [
+        LinkDoes::read_many(&frames[0]),
+        LinkDoes::write_many(&answers[0]),
+        LinkDoes::flush(),
+    ];
+    let mut buffers = Buffers::new();
+    let mut c = controller(&mission, &link, &[PinDoes::set(State::Low)], &mut buffers);
+    assert!(matches!(c.step().unwrap(), Step::Decided { t: 0, .. }));
+    finish(c);
+}
+
+#[test]
+fn a_preamble_for_a_vehicle_out_of_range_or_too_long_is_refused() {
+    let mut space = [0u8; 8];
+    let mut link = Serial::new(&[LinkDoes::read(8)]);
+    assert_eq!(
+        receive_preamble(&mut link, &mut space),
+        Err(PreambleError::Vehicle)
+    );
+    link.done();
+    let mut link = Serial::new(&[LinkDoes::read_many([0, 9, 0, 0, 0])]);
+    assert_eq!(
+        receive_preamble(&mut link, &mut space),
+        Err(PreambleError::TooLong)
+    );
+    link.done();
+    let mut link = Serial::new(&[
+        LinkDoes::read(0),
+        LinkDoes::read_error(nb::Error::WouldBlock),
+        LinkDoes::read_error(nb::Error::Other(ErrorKind::Noise)),
+    ]);
+    assert_eq!(
+        receive_preamble(&mut link, &mut space),
+        Err(PreambleError::Link(ErrorKind::Noise))
+    );
+    link.done();
 }
