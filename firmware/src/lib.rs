@@ -115,6 +115,39 @@ pub struct Counters {
     pub lost_frames: u32,
 }
 
+/// A board's argument that could not be read ([`vehicle_id`], [`budget`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArgError {
+    /// The vehicle id is not a number.
+    VehicleNotANumber,
+    /// The vehicle id is not one of a team's (0..`MAX_VEHICLES`).
+    VehicleOutOfRange,
+    /// The budget is not `budget=INSTRUCTIONS` or
+    /// `budget=MICROSECONDS@INSTRUCTIONS_PER_MICROSECOND`.
+    Budget,
+}
+
+impl ArgError {
+    /// What went wrong, as one line (for a board without `format!`).
+    pub const fn message(self) -> &'static str {
+        match self {
+            Self::VehicleNotANumber => "the vehicle id is not a number",
+            Self::VehicleOutOfRange => "the vehicle id is out of range: a team has vehicles 0..7",
+            Self::Budget => {
+                "a budget is budget=INSTRUCTIONS or budget=MICROSECONDS@INSTRUCTIONS_PER_MICROSECOND"
+            }
+        }
+    }
+}
+
+impl core::fmt::Display for ArgError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.message())
+    }
+}
+
+impl core::error::Error for ArgError {}
+
 /// A vehicle id from its text on a command line: a number below
 /// [`runtime::world::MAX_VEHICLES`] (a team has at most that many; frames
 /// of a larger id never come, and a controller for one would answer
@@ -125,15 +158,15 @@ pub struct Counters {
 /// assert!(firmware::vehicle_id(b"9").is_err());
 /// assert!(firmware::vehicle_id(b"x").is_err());
 /// ```
-pub fn vehicle_id(text: &[u8]) -> Result<u8, &'static str> {
+pub fn vehicle_id(text: &[u8]) -> Result<u8, ArgError> {
     let id = core::str::from_utf8(text)
         .ok()
         .and_then(|t| t.trim().parse::<u8>().ok())
-        .ok_or("the vehicle id is not a number")?;
+        .ok_or(ArgError::VehicleNotANumber)?;
     if usize::from(id) < runtime::world::MAX_VEHICLES {
         Ok(id)
     } else {
-        Err("the vehicle id is out of range: a team has vehicles 0..7")
+        Err(ArgError::VehicleOutOfRange)
     }
 }
 
@@ -149,9 +182,8 @@ pub fn vehicle_id(text: &[u8]) -> Result<u8, &'static str> {
 /// assert!(firmware::budget(b"budget=5@x").is_err());
 /// assert!(firmware::budget(b"speed=5").is_err());
 /// ```
-pub fn budget(text: &[u8]) -> Result<Budget, &'static str> {
-    const BAD: &str =
-        "a budget is budget=INSTRUCTIONS or budget=MICROSECONDS@INSTRUCTIONS_PER_MICROSECOND";
+pub fn budget(text: &[u8]) -> Result<Budget, ArgError> {
+    const BAD: ArgError = ArgError::Budget;
     let text = core::str::from_utf8(text).map_err(|_| BAD)?;
     let value = text.strip_prefix("budget=").ok_or(BAD)?;
     let number = |t: &str| t.parse::<u32>().map_err(|_| BAD);

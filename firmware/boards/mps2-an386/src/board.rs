@@ -373,13 +373,13 @@ fn boot() -> &'static mut Board {
             "usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID [budget=N|budget=US@IPUS] [samples] (semihosting arguments)",
         )
     };
-    let vehicle = firmware::vehicle_id(vehicle).unwrap_or_else(|e| fail(e));
+    let vehicle = firmware::vehicle_id(vehicle).unwrap_or_else(|e| fail(e.message()));
     let mut options = Options::deployed(vehicle);
     for word in words {
         if word == b"samples" {
             SAMPLES.store(true, Ordering::Relaxed);
         } else {
-            options.budget = firmware::budget(word).unwrap_or_else(|e| fail(e));
+            options.budget = firmware::budget(word).unwrap_or_else(|e| fail(e.message()));
         }
     }
 
