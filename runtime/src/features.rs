@@ -149,14 +149,20 @@ impl Sources {
 }
 
 /// 1 / d for every distance d; entry 0 is 1 (a distance is taken as at
-/// least 1).
-fn reciprocals() -> [f32; RECIPROCALS] {
+/// least 1). Made at compile time (the same correctly rounded quotients as
+/// at run time), so a step does not divide 511 times.
+// Evaluated by the compiler: an index out of range fails the build, it
+// cannot panic on a vehicle.
+#[allow(clippy::indexing_slicing)]
+const RECIPROCAL: [f32; RECIPROCALS] = {
     let mut r = [1.0f32; RECIPROCALS];
-    for (d, v) in r.iter_mut().enumerate().skip(1) {
-        *v = 1.0 / d as f32;
+    let mut d = 1;
+    while d < RECIPROCALS {
+        r[d] = 1.0 / d as f32;
+        d += 1;
     }
     r
-}
+};
 
 /// Node vulnerability F_xi_i = w_i * sum_j f_j(t) / d_ij (Eq. 5-1), the sum
 /// running over the nodes j != i that are on incident, with d_ij the Manhattan
@@ -167,7 +173,7 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
     };
-    let exposure = Sources::of(nodes).exposure(node.cell, i as u16, &reciprocals());
+    let exposure = Sources::of(nodes).exposure(node.cell, i as u16, &RECIPROCAL);
     node.assets as f32 * exposure
 }
 
@@ -177,12 +183,11 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
 /// reciprocals), skipping nodes without assets.
 pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
     let sources = Sources::of(nodes);
-    let reciprocal = reciprocals();
     for (i, (slot, node)) in out.iter_mut().zip(nodes.iter()).enumerate() {
         *slot = if node.assets == 0 {
             0.0
         } else {
-            node.assets as f32 * sources.exposure(node.cell, i as u16, &reciprocal)
+            node.assets as f32 * sources.exposure(node.cell, i as u16, &RECIPROCAL)
         };
     }
 }
