@@ -68,12 +68,22 @@ impl<const IN: usize, const OUT: usize> Layer<IN, OUT> {
                 .iter()
                 .zip(x)
                 .fold(0i32, |acc, (w, x)| acc + i32::from(*w) * i32::from(*x));
-            // `as` saturates (and maps NaN to 0), as microflow's conversion does.
-            let q = libm::roundf(*offset + self.scale * (acc - *correction) as f32) as i8;
+            let q = round_to_i8(*offset + self.scale * (acc - *correction) as f32);
             *y = if self.relu { q.max(self.zero_point) } else { q };
         }
         out
     }
+}
+
+/// `libm::roundf(v) as i8`, exactly, without the call: roundf is
+/// `truncf(v + copysign(0.5 - 0.25 * EPSILON, v))`, and the float-to-int
+/// conversion truncates the same sum toward zero (one instruction on the
+/// Cortex-M4F), saturating as `as i8` does (NaN is 0). About 25 instructions
+/// less per rounding, 49 roundings per candidate row.
+#[inline]
+fn round_to_i8(v: f32) -> i8 {
+    let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
+    (t as i32).clamp(i32::from(i8::MIN), i32::from(i8::MAX)) as i8
 }
 
 /// The int8 parameters of one actor file.
@@ -102,7 +112,7 @@ impl Network {
         let zero = f32::from(self.input_zero_point);
         let mut x = [0i8; ACTOR_FEATURES];
         for (q, v) in x.iter_mut().zip(row) {
-            *q = libm::roundf(*v / self.input_scale + zero) as i8;
+            *q = round_to_i8(*v / self.input_scale + zero);
         }
         let [q] = self.output.apply(&self.second.apply(&self.first.apply(&x)));
         self.output_scale * (f32::from(q) - f32::from(self.output_zero_point))
@@ -214,5 +224,52 @@ impl Actor {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_to_i8;
+
+    /// The same as `libm::roundf(v) as i8` on every 97th f32 bit pattern
+    /// (every sign, exponent and NaN class), on every value near the ties
+    /// of [-130, 130], and on the special values.
+    #[test]
+    fn round_to_i8_is_roundf_as_i8() {
+        let same = |v: f32| {
+            assert_eq!(
+                round_to_i8(v),
+                libm::roundf(v) as i8,
+                "{v:?} ({:#x})",
+                v.to_bits()
+            )
+        };
+        for bits in (0..=u32::MAX).step_by(97) {
+            same(f32::from_bits(bits));
+        }
+        for k in -260..=260 {
+            let tie = k as f32 / 2.0;
+            let mut below = tie;
+            let mut above = tie;
+            for _ in 0..64 {
+                same(below);
+                same(above);
+                below = f32::from_bits(below.to_bits().wrapping_sub(1));
+                above = f32::from_bits(above.to_bits().wrapping_add(1));
+            }
+        }
+        for v in [
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MAX,
+            f32::MIN,
+            0.49999997,
+            -0.49999997,
+        ] {
+            same(v);
+        }
     }
 }

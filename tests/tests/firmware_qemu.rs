@@ -20,19 +20,19 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,893,737).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_080_000;
+/// slowdown or growth fails the test (measured: 1,841,226).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_025_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 776,564 (vehicle 0; the
-/// others less), factory 172,851, airport 123,860, plus at most 10%. They
+/// every vehicle), at most: measured storage 737,417 (vehicle 0; the
+/// others less), factory 149,149, airport 109,000, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 854_000),
-    ("factory", 190_000),
-    ("airport", 136_000),
+    ("storage", 811_000),
+    ("factory", 164_000),
+    ("airport", 119_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 87,440 bytes).
+/// 87,328 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 115,228 bytes).
