@@ -64,6 +64,53 @@ pub fn mission_file(mission: &Mission) -> Result<Vec<u8>, runtime::mission::Miss
     Ok(bytes)
 }
 
+/// A boot preamble a vehicle cannot be sent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PreambleError {
+    /// The id is not below the team limit (`MAX_VEHICLES`).
+    #[error("vehicle {vehicle} has no boot preamble: ids go up to {}", runtime::world::MAX_VEHICLES - 1)]
+    Vehicle {
+        /// The id asked for.
+        vehicle: usize,
+    },
+    /// The mission file is longer than any mission file can be.
+    #[error(
+        "a mission file of {length} bytes is longer than the largest, {}",
+        runtime::mission::MAX_FILE_LEN
+    )]
+    TooLong {
+        /// Its length.
+        length: usize,
+    },
+}
+
+/// The boot preamble that gives a board without files (`docs/PROTOCOL.md`,
+/// Boot preamble) its vehicle id and `mission_file`: the id in one byte,
+/// the file's length as a u32, little endian, then the file. A board reads
+/// it with `firmware::receive_preamble`.
+///
+/// ```
+/// let bytes = sim_host::link::boot_preamble(2, &[0xaa, 0xbb, 0xcc]).unwrap();
+/// assert_eq!(bytes, [2, 3, 0, 0, 0, 0xaa, 0xbb, 0xcc]);
+/// assert!(sim_host::link::boot_preamble(8, &[]).is_err());
+/// ```
+pub fn boot_preamble(vehicle: usize, mission_file: &[u8]) -> Result<Vec<u8>, PreambleError> {
+    let id = u8::try_from(vehicle)
+        .ok()
+        .filter(|_| vehicle < runtime::world::MAX_VEHICLES)
+        .ok_or(PreambleError::Vehicle { vehicle })?;
+    let length = mission_file.len();
+    let field = u32::try_from(length)
+        .ok()
+        .filter(|_| length <= runtime::mission::MAX_FILE_LEN)
+        .ok_or(PreambleError::TooLong { length })?;
+    let mut out = Vec::with_capacity(5 + length);
+    out.push(id);
+    out.extend_from_slice(&field.to_le_bytes());
+    out.extend_from_slice(mission_file);
+    Ok(out)
+}
+
 /// Vehicle `v`'s inputs for this step, from the team's shared view and the
 /// teammates' broadcasts: vehicles decide in id order, so a teammate of
 /// lower id has already sent this step's decision (`decided[u]`); the others

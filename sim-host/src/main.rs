@@ -189,6 +189,10 @@ struct HilArgs {
     /// `-serial tcp:HOST:PORT,server=on,wait=off`.
     #[arg(long, value_delimiter = ',')]
     serial: Vec<String>,
+    /// Over --serial, send each vehicle its boot preamble first (its id and
+    /// the mission file), for boards without files (docs/PROTOCOL.md).
+    #[arg(long, requires = "serial")]
+    preamble: bool,
 }
 
 #[derive(Args)]
@@ -388,6 +392,7 @@ fn hil_settings(link: HilArgs) -> Result<sim_host::hil::HilSettings, Failure> {
         spawn,
         connect_timeout: std::time::Duration::from_secs(link.connect_s),
         serial: link.serial,
+        preamble: link.preamble,
     })
 }
 

@@ -128,6 +128,7 @@ fn a_killed_vehicle_is_caught_at_its_deadline_and_a_restarted_one_rejoins() {
         spawn: Some(exe()),
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
+        preamble: false,
     });
     policy.reset(4);
     let mut episode = Episode::new(&scenario, agents, incidents, 4, false);
@@ -238,6 +239,7 @@ fn a_late_vehicle_gets_the_safe_state_for_each_late_step_and_is_counted() {
         spawn: None,
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
+        preamble: false,
     });
     let mut vehicles: Vec<Child> = (0..2)
         .map(|v| {
@@ -332,6 +334,7 @@ fn outside_observers_on_a_vehicles_services_do_not_stop_the_run() {
         spawn: Some(exe()),
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
+        preamble: false,
     });
     policy.reset(0);
     let mut episode = Episode::new(&scenario, 2, 4, 0, false);

@@ -542,6 +542,20 @@ fn a_vehicle_id_outside_the_team_stops_the_firmware_with_a_failure_exit() {
 
 #[test]
 fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
+    drive_over_uart(false);
+}
+
+/// As above, with the board given no file at all: its vehicle id and the
+/// mission come over the UART in the boot preamble the simulator sends.
+#[test]
+fn the_simulator_boots_the_firmware_in_qemu_by_its_preamble() {
+    drive_over_uart(true);
+}
+
+/// The simulator drives the QEMU board over its UART (`hil --serial`), the
+/// mission from a file or, with `preamble`, from the boot preamble; the
+/// episode equals the in-process runtime's.
+fn drive_over_uart(preamble: bool) {
     use sim_host::hil::{HilPolicy, HilSettings};
     use sim_host::policy::RuntimePolicy;
     use sim_host::run::run_episode;
@@ -549,7 +563,10 @@ fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
     let scenario = resolve("airport").unwrap();
     let (agents, incidents, seed) = (1, 2, 0);
     let recorded = record(&scenario, agents, incidents, seed).unwrap();
-    let dir = std::env::temp_dir().join(format!("edei-firmware-{}-uart", std::process::id()));
+    let dir = std::env::temp_dir().join(format!(
+        "edei-firmware-{}-uart-{preamble}",
+        std::process::id()
+    ));
     recorded.write(&dir).unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -557,13 +574,17 @@ fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
         .unwrap()
         .port();
     let address = format!("127.0.0.1:{port}");
-    let mission = dir.join("mission.bin").display().to_string();
+    let (mission, vehicle) = if preamble {
+        ("uart".to_string(), "-")
+    } else {
+        (dir.join("mission.bin").display().to_string(), "0")
+    };
     assert!(!mission.contains(','));
     let mut qemu = Command::new("qemu-system-arm")
         .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
         .arg("-semihosting-config")
         .arg(format!(
-            "enable=on,target=native,arg=firmware,arg={mission},arg=uart,arg=none,arg=0"
+            "enable=on,target=native,arg=firmware,arg={mission},arg=uart,arg=none,arg={vehicle}"
         ))
         .arg("-serial")
         .arg(format!("tcp:{address},server=on,wait=off"))
@@ -580,6 +601,7 @@ fn the_simulator_drives_the_firmware_in_qemu_over_its_uart() {
         spawn: None,
         connect_timeout: Duration::from_secs(30),
         serial: vec![address],
+        preamble,
     });
     let (over_uart, _) = run_episode(&scenario, agents, incidents, &mut policy, seed, false);
     let error = policy.error().map(ToString::to_string);

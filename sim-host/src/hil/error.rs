@@ -72,6 +72,9 @@ pub enum HilError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A vehicle's boot preamble could not be made.
+    #[error("boot preamble: {0}")]
+    Preamble(#[from] crate::link::PreambleError),
     /// The other end closed a serial link.
     #[error("serial link closed")]
     SerialClosed,

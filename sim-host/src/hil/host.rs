@@ -17,7 +17,7 @@ use runtime::world::Action;
 use super::HilError;
 use super::serial::SerialLink;
 use super::transport::{self, Link, MissionPacket, PACKET_BYTES, Service};
-use crate::link::{initial_incidents, mission, mission_file, vehicle_input};
+use crate::link::{boot_preamble, initial_incidents, mission, mission_file, vehicle_input};
 use crate::observation::Observation;
 use crate::policy::Policy;
 
@@ -39,8 +39,12 @@ pub struct HilSettings {
     pub connect_timeout: Duration,
     /// Reach the vehicles over byte streams at these `HOST:PORT`
     /// addresses, one per vehicle, instead of shared memory (the serial
-    /// bridge: each vehicle holds the mission already).
+    /// bridge).
     pub serial: Vec<String>,
+    /// Over serial links, send each vehicle its boot preamble first (its id
+    /// and the mission file: a board without files, `docs/PROTOCOL.md`);
+    /// otherwise each vehicle holds the mission already.
+    pub preamble: bool,
 }
 
 /// A vehicle's link: shared memory or a byte stream.
@@ -156,6 +160,20 @@ impl HilPolicy {
         &mut self.children
     }
 
+    /// Sends every serial link its vehicle's boot preamble.
+    fn send_preambles(&mut self, observation: &Observation<'_>) -> Result<(), HilError> {
+        let file = mission_file(&mission(
+            observation.scenario,
+            observation.assignments,
+            initial_incidents(observation),
+        ))
+        .map_err(HilError::MissionFile)?;
+        for (v, link) in self.links.iter_mut().enumerate() {
+            link.send(&boot_preamble(v, &file)?)?;
+        }
+        Ok(())
+    }
+
     fn start(&mut self, observation: &Observation<'_>) -> Result<(), HilError> {
         let agents = observation.agents();
         if !self.settings.serial.is_empty() {
@@ -173,6 +191,9 @@ impl HilPolicy {
                     SerialLink::connect(a, self.settings.connect_timeout).map(VehicleLink::Serial)
                 })
                 .collect::<Result<_, _>>()?;
+            if self.settings.preamble {
+                self.send_preambles(observation)?;
+            }
             self.last = vec![None; agents];
             self.stats = vec![VehicleStats::default(); agents];
             return Ok(());

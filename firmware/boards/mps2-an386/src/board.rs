@@ -8,7 +8,10 @@
 //! high-water mark, and exits with success; any fault exits with failure.
 //! With `uart` as INPUT_FRAMES the frames go over UART0 instead (QEMU's
 //! `-serial`), for a live peer such as `sim-host hil --serial`; it then runs
-//! until QEMU is stopped.
+//! until QEMU is stopped. With `uart` as MISSION_FILE too, the vehicle id
+//! and the mission come first over UART0, in the boot preamble of a board
+//! without files (`firmware::receive_preamble`; `sim-host hil --serial
+//! --preamble` sends it), and VEHICLE_ID is not read (give `-`).
 
 use core::sync::atomic::{AtomicBool, Ordering};
 
@@ -345,11 +348,99 @@ static SAMPLES: AtomicBool = AtomicBool::new(false);
 /// The controller's frame buffers.
 static mut BUFFERS: Buffers = Buffers::new();
 
-/// Reads the command line and the mission, and sets up the controller in
-/// static memory (a function of its own, so that its large temporaries do
-/// not stay on the stack while the steps run).
-#[inline(never)]
-fn boot() -> &'static mut Board {
+/// The command line's words.
+struct Arguments<'a> {
+    mission: &'a [u8],
+    input: &'a [u8],
+    output: &'a [u8],
+    vehicle: &'a [u8],
+    options: Options,
+}
+
+const USAGE: &str = "usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID [budget=N|budget=US@IPUS] [samples] (semihosting arguments; uart as MISSION_FILE takes the boot preamble over UART0)";
+
+impl<'a> Arguments<'a> {
+    /// The words of `line` (the program's name first); the options' vehicle
+    /// is set once the vehicle is known.
+    fn parse(line: &'a [u8]) -> Self {
+        let mut words = line.split(|b| *b == b' ').filter(|w| !w.is_empty());
+        let _program = words.next();
+        let (Some(mission), Some(input), Some(output), Some(vehicle)) =
+            (words.next(), words.next(), words.next(), words.next())
+        else {
+            fail(USAGE)
+        };
+        let mut options = Options::deployed(0);
+        for word in words {
+            if word == b"samples" {
+                SAMPLES.store(true, Ordering::Relaxed);
+            } else {
+                options.budget = firmware::budget(word).unwrap_or_else(|e| fail(e.message()));
+            }
+        }
+        Self {
+            mission,
+            input,
+            output,
+            vehicle,
+            options,
+        }
+    }
+
+    /// Whether the vehicle id and the mission come in the boot preamble.
+    fn preamble(&self) -> bool {
+        self.mission == b"uart"
+    }
+}
+
+/// The link the command line names: UART0, or the input and output files.
+fn open_link(args: &Arguments<'_>) -> Link {
+    if args.input == b"uart" {
+        return Link::Uart(Uart0::new());
+    }
+    if args.preamble() {
+        fail("a mission over uart needs uart as INPUT_FRAMES too")
+    }
+    let (Some(input), Some(output)) = (
+        HostFile::open(args.input, nr::open::R_BINARY),
+        HostFile::open(args.output, nr::open::W_TRUNC_BINARY),
+    ) else {
+        fail("cannot open the frame files")
+    };
+    Link::Files(FileLink {
+        input,
+        output,
+        read: [0; CHUNK],
+        at: 0,
+        filled: 0,
+        closed: false,
+        written: [0; CHUNK],
+        pending: 0,
+    })
+}
+
+/// The vehicle id and the mission file's bytes, read into `space`: from the
+/// boot preamble on `link`, or from the command line and the mission file.
+fn mission_bytes<'s>(args: &Arguments<'_>, link: &mut Link, space: &'s mut [u8]) -> (u8, &'s [u8]) {
+    if args.preamble() {
+        return firmware::receive_preamble(link, space).unwrap_or_else(|e| {
+            hprintln!("firmware: boot preamble: {:?}", e);
+            fail("bad boot preamble")
+        });
+    }
+    let vehicle = firmware::vehicle_id(args.vehicle).unwrap_or_else(|e| fail(e.message()));
+    let Some(file) = HostFile::open(args.mission, nr::open::R_BINARY) else {
+        fail("cannot open the mission file")
+    };
+    let length = file.read(space);
+    if length == space.len() {
+        fail("the mission file is larger than the frame buffers it is read into");
+    }
+    (vehicle, space.get(..length).unwrap_or(&[]))
+}
+
+/// Starts SysTick, free running from the core clock.
+fn start_clock() {
     let Some(mut core) = cortex_m::Peripherals::take() else {
         fail("peripherals taken twice")
     };
@@ -357,74 +448,34 @@ fn boot() -> &'static mut Board {
     core.SYST.set_reload(0x00FF_FFFF);
     core.SYST.clear_current();
     core.SYST.enable_counter();
+}
 
+/// Reads the command line and the mission, and sets up the controller in
+/// static memory (a function of its own, so that its large temporaries do
+/// not stay on the stack while the steps run).
+#[inline(never)]
+fn boot() -> &'static mut Board {
+    start_clock();
     let mut line = [0u8; 256];
     let n = command_line(&mut line);
-    let mut words = line
-        .get(..n)
-        .unwrap_or(&[])
-        .split(|b| *b == b' ')
-        .filter(|w| !w.is_empty());
-    let _program = words.next();
-    let (Some(mission_path), Some(input_path), Some(output_path), Some(vehicle)) =
-        (words.next(), words.next(), words.next(), words.next())
-    else {
-        fail(
-            "usage: MISSION_FILE INPUT_FRAMES OUTPUT_FRAMES VEHICLE_ID [budget=N|budget=US@IPUS] [samples] (semihosting arguments)",
-        )
-    };
-    let vehicle = firmware::vehicle_id(vehicle).unwrap_or_else(|e| fail(e.message()));
-    let mut options = Options::deployed(vehicle);
-    for word in words {
-        if word == b"samples" {
-            SAMPLES.store(true, Ordering::Relaxed);
-        } else {
-            options.budget = firmware::budget(word).unwrap_or_else(|e| fail(e.message()));
-        }
-    }
-
-    let Some(file) = HostFile::open(mission_path, nr::open::R_BINARY) else {
-        fail("cannot open the mission file")
-    };
+    let mut args = Arguments::parse(line.get(..n).unwrap_or(&[]));
+    let mut link = open_link(&args);
     let buffers = &raw mut BUFFERS;
     // SAFETY: `boot` runs once; nothing else refers to BUFFERS. The mission
     // file is read into the frame buffers and decoded out of them before
     // the controller takes them.
     let boot_space = unsafe { (*buffers).boot_space() };
-    let length = file.read(boot_space);
-    if length == boot_space.len() {
-        fail("the mission file is larger than the frame buffers it is read into");
-    }
-    let mission_bytes = boot_space.get(..length).unwrap_or(&[]);
+    let (vehicle, bytes) = mission_bytes(&args, &mut link, boot_space);
+    args.options.vehicle = vehicle;
     let slot = &raw mut MISSION;
     // SAFETY: `boot` runs once, before anything else refers to MISSION.
     let mission: &'static mut Mission = unsafe { &mut *slot };
-    if let Err(e) = mission.decode_into(mission_bytes) {
+    if let Err(e) = mission.decode_into(bytes) {
         hprintln!("firmware: mission file: {}", e);
         fail("bad mission file")
     }
     let mission: &'static Mission = mission;
     let weights = GruWeights::embedded().unwrap_or_else(|_| fail("bad embedded predictor weights"));
-    let link = if input_path == b"uart" {
-        Link::Uart(Uart0::new())
-    } else {
-        let (Some(input), Some(output)) = (
-            HostFile::open(input_path, nr::open::R_BINARY),
-            HostFile::open(output_path, nr::open::W_TRUNC_BINARY),
-        ) else {
-            fail("cannot open the frame files")
-        };
-        Link::Files(FileLink {
-            input,
-            output,
-            read: [0; CHUNK],
-            at: 0,
-            filled: 0,
-            closed: false,
-            written: [0; CHUNK],
-            pending: 0,
-        })
-    };
     let settings = Settings {
         step_ticks: STEP_TICKS,
         poll_us: 10,
@@ -432,7 +483,7 @@ fn boot() -> &'static mut Board {
     let Some(controller) = cortex_m::singleton!(: Board = Controller::new(
         mission,
         weights,
-        options,
+        args.options,
         settings,
         (link, Led0, SysTickClock::new(), SpinDelay(SysTickClock::new())),
         // SAFETY: `boot` runs once; nothing else refers to BUFFERS.
