@@ -185,11 +185,10 @@ fn progress_bar(config: &Config, scenario: &Scenario) -> ProgressBar {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_prefix(format!(
-        "{} {} {}x{}",
+        "{} {} {}",
         config.algo.name(),
         scenario.name,
-        config.agents,
-        config.incidents
+        config.teams_text()
     ));
     bar
 }
@@ -275,11 +274,12 @@ fn write_run_files(
 ) -> Result<(), CommandError> {
     let config = &args.config;
     let wall = trained.curve.last().map_or(0.0, |p| p.wall_seconds);
+    let (agents, incidents) = config.largest_team();
     let float = FloatActor {
         algo: config.algo,
         scenario: scenario.name.clone(),
-        agents: config.agents,
-        incidents: config.incidents,
+        agents,
+        incidents,
         seed: config.seed,
         episodes: config.episodes,
         wall_seconds: wall as u64,
@@ -298,11 +298,10 @@ fn write_run_files(
         curve_csv(&trained.curve).as_bytes(),
     )?;
     let title = format!(
-        "{} on {} ({} vehicles, {} incidents)",
+        "{} on {} (teams of vehicles x incidents: {})",
         config.algo.name(),
         scenario.name,
-        config.agents,
-        config.incidents
+        config.teams_text()
     );
     curve_svg(&trained.curve, &title, &args.out.join("curve.svg"))?;
     Ok(())

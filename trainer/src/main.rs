@@ -102,13 +102,19 @@ struct TrainArgs {
     /// Initial incidents (default: the site's default team).
     #[arg(long)]
     incidents: Option<usize>,
+    /// Train one actor on the site's three team sizes (the paper's
+    /// configurations), the episodes taking them in turn, instead of on one
+    /// team.
+    #[arg(long, conflicts_with_all = ["agents", "incidents"])]
+    all_teams: bool,
     /// Training episodes.
     #[arg(long, default_value_t = defaults::EPISODES)]
     episodes: u64,
     /// Seed of the run.
     #[arg(long, default_value_t = defaults::SEED)]
     seed: u64,
-    /// Run directory (default runs/<site>-<algo>-<agents>x<incidents>).
+    /// Run directory (default runs/<site>-<algo>-<agents>x<incidents>, or
+    /// runs/<site>-<algo>-all with --all-teams).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue from the run directory's checkpoint.
@@ -308,6 +314,9 @@ fn train(args: TrainArgs) -> Result<(), Failure> {
         args.episodes,
         args.seed,
     );
+    if args.all_teams {
+        config.teams = sim_host::paper::CONFIGURATIONS.to_vec();
+    }
     config.teacher = args.teacher.as_deref().map(Teacher::of).transpose()?;
     config.hyper.imitation = args.imitation;
     config.hyper.entropy = args.entropy;
@@ -324,9 +333,14 @@ fn train(args: TrainArgs) -> Result<(), Failure> {
     }
     let out = args.out.unwrap_or_else(|| {
         PathBuf::from(format!(
-            "runs/{}-{}-{agents}x{incidents}",
+            "runs/{}-{}-{}",
             site.name,
-            algo.name()
+            algo.name(),
+            if args.all_teams {
+                "all".to_string()
+            } else {
+                format!("{agents}x{incidents}")
+            }
         ))
     });
     let train = commands::TrainArgs {

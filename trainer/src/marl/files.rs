@@ -48,9 +48,10 @@ pub struct FloatActor {
     pub algo: Algo,
     /// Scenario it was trained on.
     pub scenario: String,
-    /// Vehicles of the training team.
+    /// Vehicles of the training team (the largest, for a run on several:
+    /// `trainer train --all-teams`).
     pub agents: usize,
-    /// Initial incidents of the training episodes.
+    /// Initial incidents of the training team (likewise).
     pub incidents: usize,
     /// Seed of the run.
     pub seed: u64,

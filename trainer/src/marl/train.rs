@@ -158,10 +158,12 @@ pub mod defaults {
 pub struct Config {
     /// The algorithm.
     pub algo: Algo,
-    /// Vehicles.
-    pub agents: usize,
-    /// Initial incidents.
-    pub incidents: usize,
+    /// The teams (vehicles, initial incidents) the episodes cycle through:
+    /// training episode i and validation episode i play team i mod their
+    /// number. The critic and the replay buffer are sized for the largest;
+    /// a smaller team's missing vehicles enter them as vehicles without
+    /// candidates (zero rows, masked out of the actor's loss).
+    pub teams: Vec<(usize, usize)>,
     /// Training episodes in all.
     pub episodes: u64,
     /// Seed of the initialization, episodes and draws.
@@ -209,8 +211,8 @@ pub struct Config {
 }
 
 impl Config {
-    /// The defaults for `algo` on a team of `agents` with `incidents`, on a
-    /// site whose episodes last `steps`.
+    /// The defaults for `algo` on one team of `agents` with `incidents`, on
+    /// a site whose episodes last `steps`.
     pub fn new(
         algo: Algo,
         (agents, incidents): (usize, usize),
@@ -220,8 +222,7 @@ impl Config {
     ) -> Self {
         Self {
             algo,
-            agents,
-            incidents,
+            teams: vec![(agents, incidents)],
             episodes,
             seed,
             episodes_per_round: 2,
@@ -250,6 +251,32 @@ impl Config {
             validate_every: defaults::VALIDATE_EVERY,
             validation_episodes: defaults::VALIDATION_EPISODES,
         }
+    }
+
+    /// The largest team (vehicles, initial incidents): the one the run is
+    /// named by and its files describe.
+    pub fn largest_team(&self) -> (usize, usize) {
+        self.teams.iter().copied().max().unwrap_or((1, 1))
+    }
+
+    /// The vehicles of the largest team: the critic's and the buffer's width.
+    pub fn agents(&self) -> usize {
+        self.largest_team().0
+    }
+
+    /// The team of episode `i` (training or validation).
+    fn team_of(&self, i: u64) -> (usize, usize) {
+        let count = self.teams.len().max(1) as u64;
+        self.teams
+            .get((i % count) as usize)
+            .copied()
+            .unwrap_or_else(|| self.largest_team())
+    }
+
+    /// The teams as a short text, e.g. `2x4,3x6,4x8`.
+    pub fn teams_text(&self) -> String {
+        let teams: Vec<String> = self.teams.iter().map(|(a, i)| format!("{a}x{i}")).collect();
+        teams.join(",")
     }
 
     /// Rounds the run has.
@@ -545,12 +572,12 @@ impl RunState {
     ) -> Result<(RunState, u64), TrainError> {
         let actor = starting_actor(config)?;
         let critic = glorot(
-            &Learner::critic_sizes(config.agents, config.critic_hidden),
+            &Learner::critic_sizes(config.agents(), config.critic_hidden),
             config.seed ^ 0xc417,
         );
         let mut state = RunState {
             learner: Learner::new(&actor, &critic, config.hyper),
-            replay: Replay::new(config.agents, config.capacity),
+            replay: Replay::new(config.agents(), config.capacity),
             curve: Vec::new(),
             reward_scale: None,
             best: None,
@@ -726,6 +753,12 @@ fn play_round(
     (0..per)
         .into_par_iter()
         .map(|e| {
+            let (agents, incidents) = config.team_of(round * per + e);
+            let env = Env {
+                agents,
+                incidents,
+                ..*env
+            };
             env.rollout(
                 &actor,
                 Some(explore),
@@ -747,10 +780,11 @@ pub fn train(
 ) -> Result<Trained, TrainError> {
     let started = Instant::now();
     let fingerprint = config.fingerprint(scenario);
+    let (agents, incidents) = config.largest_team();
     let env = Env {
         scenario,
-        agents: config.agents,
-        incidents: config.incidents,
+        agents,
+        incidents,
         weights,
         prediction: config.algo.prediction(),
         teacher: config.teacher,
@@ -835,10 +869,18 @@ fn validate(env: &Env<'_>, learner: &Learner, config: &Config, scale: f32) -> Va
     };
     let runs: Vec<Rollout> = (0..config.validation_episodes)
         .into_par_iter()
-        .map(|e| env.rollout(&actor, None, record, crate::seeds::VALIDATION + e))
+        .map(|e| {
+            let (agents, incidents) = config.team_of(e);
+            let env = Env {
+                agents,
+                incidents,
+                ..env
+            };
+            env.rollout(&actor, None, record, crate::seeds::VALIDATION + e)
+        })
         .collect();
     let mut held = Replay::new(
-        config.agents,
+        config.agents(),
         runs.iter().map(|r| r.transitions.len()).sum(),
     );
     for t in runs.iter().flat_map(|r| &r.transitions) {
@@ -907,6 +949,20 @@ pub fn curve_csv(curve: &[CurvePoint]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run on several teams plays them in turn and sizes its critic and
+    /// buffer for the largest; one team is the default.
+    #[test]
+    fn episodes_take_the_teams_in_turn() {
+        let mut config = Config::new(Algo::PMaddpg, (3, 6), 500, 400, 1);
+        assert_eq!(config.teams, vec![(3, 6)]);
+        assert_eq!((config.team_of(0), config.team_of(7)), ((3, 6), (3, 6)));
+        config.teams = sim_host::paper::CONFIGURATIONS.to_vec();
+        let played: Vec<_> = (0..4).map(|i| config.team_of(i)).collect();
+        assert_eq!(played, vec![(2, 4), (3, 6), (4, 8), (2, 4)]);
+        assert_eq!((config.agents(), config.largest_team()), (4, (4, 8)));
+        assert_eq!(config.teams_text(), "2x4,3x6,4x8");
+    }
 
     /// Every algorithm is found by its name, and the ladder's rungs differ
     /// in their prediction source only.
