@@ -232,6 +232,10 @@ impl Belief {
                 *h = 0.0;
                 *s = f0;
             }
+            // No hazard: nothing is caught (1 - exp(-0) is exactly 0).
+            if *x == 0.0 {
+                continue;
+            }
             let caught = (1.0 - *h) * (1.0 - libm::expf(-*x));
             if caught > 0.0 {
                 let total = *h + caught;
@@ -287,21 +291,28 @@ impl Belief {
         out: &mut [f32],
     ) {
         let params = view.incident;
+        let log_growth = params.log_growth();
+        let lasts = |severity: f32| params.steps_to_destruction_by(severity, log_growth);
         let known = |source: NodeId, severity: f32| {
             let burns = params
                 .steps_to_extinguish(severity, rescuers(source))
-                .min(params.steps_to_destruction(severity))
+                .min(lasts(severity))
                 .min(horizon);
             f32::from(burns)
         };
-        let unseen = |severity: f32| f32::from(params.steps_to_destruction(severity).min(horizon));
+        let unseen = |severity: f32| f32::from(lasts(severity).min(horizon));
         let exposure = self.exposure(view, known, unseen);
         let n = view.nodes.len().min(MAX_NODES);
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
             *r = if node.state == NodeState::Normal {
                 let h = self.hidden(i);
                 let x = exposure.get(i).copied().unwrap_or(0.0);
-                h + (1.0 - h) * (1.0 - libm::expf(-x))
+                // Without hazard the chance is h itself, exactly.
+                if x == 0.0 {
+                    h
+                } else {
+                    h + (1.0 - h) * (1.0 - libm::expf(-x))
+                }
             } else {
                 0.0
             };

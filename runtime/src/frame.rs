@@ -383,6 +383,7 @@ impl Receiver {
 
     /// Checks a raw frame and returns its message and the number of frames
     /// lost before it.
+    #[inline(always)]
     pub fn receive<T: DeserializeOwned>(&mut self, bytes: &[u8]) -> Result<(T, u32), FrameError> {
         let (header, body) = parse(bytes)?;
         self.check(header)?;
@@ -392,6 +393,13 @@ impl Receiver {
     }
 
     /// Like [`Receiver::receive`] for a COBS-encoded frame.
+    ///
+    /// Always inlined, with [`Receiver::receive`]: the decoded message is
+    /// large (a `VehicleInput` is about 4.7 KB) and is moved several times
+    /// on its way out; inlined into the caller, those copies share its
+    /// stack frame (out of line they took 27.8 KB of the firmware's step
+    /// stack on their own).
+    #[inline(always)]
     pub fn receive_cobs<T: DeserializeOwned>(
         &mut self,
         encoded: &[u8],

@@ -103,13 +103,25 @@ impl IncidentParams {
     /// Steps until an unchecked incident of `severity` passes tau, rounded up
     /// (`u16::MAX` when it never does).
     pub fn steps_to_destruction(&self, severity: f32) -> u16 {
+        self.steps_to_destruction_by(severity, self.log_growth())
+    }
+
+    /// ln(1 + growth): the log of one step's growth factor, for
+    /// [`IncidentParams::steps_to_destruction_by`].
+    pub fn log_growth(&self) -> f32 {
+        libm::log1pf(self.growth)
+    }
+
+    /// [`IncidentParams::steps_to_destruction`] with its `log_growth`
+    /// computed once for many severities (the same result, bit for bit).
+    pub fn steps_to_destruction_by(&self, severity: f32, log_growth: f32) -> u16 {
         if severity > self.tau {
             return 0;
         }
         if severity <= 0.0 || self.growth <= 0.0 {
             return u16::MAX;
         }
-        let steps = libm::ceilf(libm::logf(self.tau / severity) / libm::log1pf(self.growth));
+        let steps = libm::ceilf(libm::logf(self.tau / severity) / log_growth);
         if steps >= f32::from(u16::MAX) {
             u16::MAX
         } else {

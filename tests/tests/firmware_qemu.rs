@@ -20,23 +20,24 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,841,226).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_025_000;
+/// slowdown or growth fails the test (measured: 1,834,801).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 2_018_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 737,417 (vehicle 0; the
-/// others less), factory 149,149, airport 109,000, plus at most 10%. They
+/// every vehicle), at most: measured storage 730,756 (vehicle 0; the
+/// others less), factory 148,140, airport 108,588, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 811_000),
-    ("factory", 164_000),
+    ("storage", 803_000),
+    ("factory", 162_000),
     ("airport", 119_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 87,328 bytes).
+/// 88,976 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 115,228 bytes).
-const RAM_BUDGET: u64 = 126_000;
+/// (measured 115,228 bytes), plus 5% only: the stack is where a regression
+/// hides (an out-of-line frame decoder once took 8,200 bytes more).
+const RAM_BUDGET: u64 = 121_000;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
