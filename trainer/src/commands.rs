@@ -687,8 +687,10 @@ fn team_tables(
 }
 
 /// The trained policies' paired differences: each int8 actor against
-/// `assignment`, every P-MADDPG rung against MADDPG, and each rung of the
-/// ablation ladder against the rung below it (int8 all).
+/// `assignment`, every P-MADDPG rung against `assignment-guard` (the
+/// teacher of the factory's and the airport's P-MADDPG) and against MADDPG,
+/// and each rung of the ablation ladder against the rung below it (int8
+/// all).
 fn paired_summaries(
     episodes: &[(&str, Vec<EpisodeMetrics>)],
     summary: &dyn Fn(&str, &[EpisodeMetrics]) -> Summary,
@@ -697,11 +699,9 @@ fn paired_summaries(
     let int8: Vec<&str> = Algo::ALL.iter().map(|a| a.table_names().1).collect();
     let maddpg = Algo::Maddpg.table_names().1;
     let mut pairs: Vec<(&str, &str)> = int8.iter().map(|name| (*name, "assignment")).collect();
-    pairs.extend(
-        int8.iter()
-            .filter(|n| **n != maddpg)
-            .map(|name| (*name, maddpg)),
-    );
+    let rungs = || int8.iter().filter(|n| **n != maddpg);
+    pairs.extend(rungs().map(|name| (*name, "assignment-guard")));
+    pairs.extend(rungs().map(|name| (*name, maddpg)));
     // Each rung of the ladder against the one below it (above MADDPG's).
     pairs.extend(int8.windows(2).skip(1).map(|w| (w[1], w[0])));
     pairs.retain(|(a, b)| find(a).is_some() && find(b).is_some());
@@ -907,4 +907,57 @@ fn score_predictor<'a>(
 /// Every built-in site (`sim_host::builtin::SITES`).
 pub fn sites() -> Result<Vec<sim_host::Scenario>, sim_host::scenario::ScenarioError> {
     sim_host::builtin::all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_host::scenario::MetricKind;
+
+    fn episodes(rewards: &[f64]) -> Vec<EpisodeMetrics> {
+        rewards
+            .iter()
+            .enumerate()
+            .map(|(seed, reward)| EpisodeMetrics {
+                seed: seed as u64,
+                values: vec![("reward", *reward)],
+                completed: 0,
+                assignments: 0,
+                assets_lost: 0,
+                rejected_actions: 0,
+                reward_parts: [0.0; 3],
+            })
+            .collect()
+    }
+
+    #[test]
+    fn p_maddpg_is_paired_against_its_teacher_and_maddpg() {
+        let runs = [
+            ("assignment", episodes(&[1.0, 2.0, 3.0])),
+            ("assignment-guard", episodes(&[2.0, 2.0, 5.0])),
+            ("maddpg-int8", episodes(&[0.0, 1.0, 2.0])),
+            ("p-maddpg-int8", episodes(&[3.0, 4.0, 6.0])),
+        ];
+        let summary = |name: &str, m: &[EpisodeMetrics]| {
+            Summary::of("site", MetricKind::Storage, 2, 4, name, m)
+        };
+        let paired = paired_summaries(&runs, &summary);
+        let pairs: Vec<(&str, &str, f64)> = paired
+            .iter()
+            .filter_map(|s| {
+                let p = s.paired.as_ref()?;
+                let reward = p.metrics.iter().find(|(n, _)| *n == "reward")?.1.mean;
+                Some((s.policy.as_str(), p.against.as_str(), reward))
+            })
+            .collect();
+        assert_eq!(
+            pairs,
+            [
+                ("maddpg-int8", "assignment", -1.0),
+                ("p-maddpg-int8", "assignment", 7.0 / 3.0),
+                ("p-maddpg-int8", "assignment-guard", 4.0 / 3.0),
+                ("p-maddpg-int8", "maddpg-int8", 10.0 / 3.0),
+            ]
+        );
+    }
 }
