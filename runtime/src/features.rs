@@ -80,10 +80,9 @@ pub fn node_features(
 /// always in range.
 const RECIPROCALS: usize = 512;
 
-/// One node on incident: its id, cell and severity.
+/// One node on incident: its cell and severity.
 #[derive(Clone, Copy, Default)]
 struct Source {
-    id: u16,
     x: u8,
     y: u8,
     severity: f32,
@@ -101,13 +100,12 @@ impl Sources {
             sources: [Source::default(); MAX_NODES],
             len: 0,
         };
-        for (j, node) in nodes.iter().enumerate().take(MAX_NODES) {
+        for node in nodes.iter().take(MAX_NODES) {
             if node.state != NodeState::Incident {
                 continue;
             }
             if let Some(slot) = s.sources.get_mut(s.len) {
                 *slot = Source {
-                    id: j as u16,
                     x: node.cell.x,
                     y: node.cell.y,
                     severity: node.severity,
@@ -118,13 +116,19 @@ impl Sources {
         s
     }
 
-    /// sum_j f_j / d(cell, j) over the sources other than `own`, in a fixed
-    /// order: four partial sums by source index mod 4, added pairwise.
-    fn exposure(&self, cell: crate::world::Cell, own: u16, reciprocal: &[f32; RECIPROCALS]) -> f32 {
+    /// sum_j f_j / d(cell, j) over the sources on other cells than `cell`
+    /// (`reciprocal[0]` is 0), in a fixed order: four partial sums by source
+    /// index mod 4, added pairwise.
+    ///
+    /// A node's own incident is the only source on its cell, since no two
+    /// nodes of a site share one ([`crate::world::WorldError::SharedCell`]):
+    /// its term is `f * 0.0`, exactly 0 for the finite severities at least
+    /// 0 a view holds, and adding it leaves a sum unchanged. So no source
+    /// is compared with the node (a test checks this against leaving the
+    /// node's own source out).
+    #[inline(always)]
+    fn exposure(&self, cell: crate::world::Cell, reciprocal: &[f32; RECIPROCALS]) -> f32 {
         let term = |s: &Source| {
-            if s.id == own {
-                return 0.0;
-            }
             let d = usize::from(cell.x.abs_diff(s.x)) + usize::from(cell.y.abs_diff(s.y));
             s.severity
                 * reciprocal
@@ -148,14 +152,15 @@ impl Sources {
     }
 }
 
-/// 1 / d for every distance d; entry 0 is 1 (a distance is taken as at
-/// least 1). Made at compile time (the same correctly rounded quotients as
-/// at run time), so a step does not divide 511 times.
+/// 1 / d for every distance d >= 1; entry 0 is 0, so that a node's own
+/// incident does not expose it (see [`Sources::exposure`]). Made at
+/// compile time (the same correctly rounded quotients as at run time), so
+/// a step does not divide 511 times.
 // Evaluated by the compiler: an index out of range fails the build, it
 // cannot panic on a vehicle.
 #[allow(clippy::indexing_slicing)]
 const RECIPROCAL: [f32; RECIPROCALS] = {
-    let mut r = [1.0f32; RECIPROCALS];
+    let mut r = [0.0f32; RECIPROCALS];
     let mut d = 1;
     while d < RECIPROCALS {
         r[d] = 1.0 / d as f32;
@@ -167,13 +172,13 @@ const RECIPROCAL: [f32; RECIPROCALS] = {
 /// Node vulnerability F_xi_i = w_i * sum_j f_j(t) / d_ij (Eq. 5-1), the sum
 /// running over the nodes j != i that are on incident, with d_ij the Manhattan
 /// distance between the two nodes' cells (nodes never share a cell, so
-/// d_ij >= 1). `nodes` is the vehicle's view of the site; an out-of-range
+/// d_ij >= 1; two nodes put on one cell would not count each other). `nodes` is the vehicle's view of the site; an out-of-range
 /// `i` gives 0. Same numbers as [`vulnerabilities`].
 pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
     };
-    let exposure = Sources::of(nodes).exposure(node.cell, i as u16, &RECIPROCAL);
+    let exposure = Sources::of(nodes).exposure(node.cell, &RECIPROCAL);
     node.assets as f32 * exposure
 }
 
@@ -183,11 +188,11 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
 /// reciprocals), skipping nodes without assets.
 pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
     let sources = Sources::of(nodes);
-    for (i, (slot, node)) in out.iter_mut().zip(nodes.iter()).enumerate() {
+    for (slot, node) in out.iter_mut().zip(nodes.iter()) {
         *slot = if node.assets == 0 {
             0.0
         } else {
-            node.assets as f32 * sources.exposure(node.cell, i as u16, &RECIPROCAL)
+            node.assets as f32 * sources.exposure(node.cell, &RECIPROCAL)
         };
     }
 }
@@ -225,5 +230,68 @@ mod tests {
         let mut out = [0.0; 3];
         vulnerabilities(&nodes, &mut out);
         assert_eq!(out, [700.0, 0.0, 0.0]);
+    }
+
+    /// The exposure as it was written first: each node's own source left
+    /// out by its id, every other at 1 / d, in the same order of sums.
+    fn exposure_leaving_out_own(nodes: &[Node], i: usize) -> f32 {
+        let Some(node) = nodes.get(i) else {
+            return 0.0;
+        };
+        let mut acc = [0.0f32; 4];
+        let sources = nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.state == NodeState::Incident);
+        for (k, (j, source)) in sources.enumerate() {
+            let d = u32::from(node.cell.x.abs_diff(source.cell.x))
+                + u32::from(node.cell.y.abs_diff(source.cell.y));
+            acc[k % 4] += if j == i {
+                0.0
+            } else {
+                source.severity * (1.0 / d as f32)
+            };
+        }
+        let [a, b, c, d] = acc;
+        node.assets as f32 * ((a + b) + (c + d))
+    }
+
+    #[test]
+    fn a_nodes_own_incident_adds_exactly_nothing() {
+        // A pseudo-random site: distinct cells on a 256 x 256 grid, about
+        // half the nodes on incident, severities and assets of every size.
+        let mut state = 0x2545_f491_u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state
+        };
+        for _ in 0..20 {
+            let mut nodes = [Node::default(); MAX_NODES];
+            for (i, node) in nodes.iter_mut().enumerate() {
+                let r = next();
+                *node = Node {
+                    cell: Cell::new(
+                        (i * 37 % 256) as u8,
+                        ((i * 11 + (r as usize & 7) * 31) % 256) as u8,
+                    ),
+                    severity: (r >> 8) as f32 / 1024.0,
+                    assets: r % 5 * 60,
+                    state: if r & 1 == 0 {
+                        NodeState::Incident
+                    } else {
+                        NodeState::Normal
+                    },
+                    ..Node::default()
+                };
+            }
+            let mut out = [0.0; MAX_NODES];
+            vulnerabilities(&nodes, &mut out);
+            for (i, got) in out.iter().enumerate() {
+                let want = exposure_leaving_out_own(&nodes, i);
+                assert_eq!(got.to_bits(), want.to_bits(), "node {i}");
+            }
+        }
     }
 }
