@@ -81,6 +81,32 @@ fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
     (if y >= 0.0 { y + 0.5 } else { y - 0.5 }) as i8
 }
 
+/// Entries of the predictor's cache of node updates (a power of two).
+const CACHE_ENTRIES: usize = 64;
+
+/// One node update: its quantized input and hidden state (the key, as
+/// bytes), and what they gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cached {
+    key: u64,
+    next: [i8; GRU_HIDDEN],
+    p: f32,
+}
+
+/// The cache key of a quantized input and hidden state: their 8 bytes.
+fn cache_key(xq: &[i8; GRU_INPUTS], h: &[i8; GRU_HIDDEN]) -> u64 {
+    let mut bytes = [0u8; 8];
+    for (b, v) in bytes.iter_mut().zip(xq.iter().chain(h.iter())) {
+        *b = v.to_le_bytes()[0];
+    }
+    u64::from_le_bytes(bytes)
+}
+
+/// The cache slot of a key (Fibonacci hashing: its top bits).
+fn cache_slot(key: u64) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - CACHE_ENTRIES.trailing_zeros())) as usize
+}
+
 /// The predictor: weights, one hidden state per node, and the gate tables.
 ///
 /// A node's update is a function of its quantized input and hidden state
@@ -90,6 +116,14 @@ fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
 /// probability and skips such nodes. The outputs are those of computing
 /// every node (the skip is exact); a step where every node changes costs
 /// what it did without the skip.
+///
+/// For the same reason an update is a function of the 8 bytes of input
+/// and hidden state alone, which many nodes share (nodes far from every
+/// incident, with the same category and assets): a direct-mapped cache of
+/// [`CACHE_ENTRIES`] updates, keyed by those bytes, answers a node whose
+/// pair it holds without the GRU. Its entries start as the update of all
+/// zeros, computed, so every entry is a true update and a hit gives what
+/// computing would; a miss costs the lookup more.
 #[derive(Clone, Debug)]
 pub struct Predictor {
     weights: GruWeights,
@@ -103,20 +137,31 @@ pub struct Predictor {
     fixed: [bool; MAX_NODES],
     sigmoid: Table,
     tanh: Table,
+    cache: [Cached; CACHE_ENTRIES],
 }
 
 impl Predictor {
     /// A predictor with zero hidden state.
     pub fn new(weights: GruWeights) -> Self {
+        let kernel = Kernel::of(&weights);
+        let (sigmoid, tanh) = (Table::new(sigmoid), Table::new(tanh));
+        let zeros = ([0; GRU_INPUTS], [0; GRU_HIDDEN]);
+        let (next, p) = kernel.update(&zeros.0, &zeros.1, &sigmoid, &tanh);
+        let zero_update = Cached {
+            key: cache_key(&zeros.0, &zeros.1),
+            next,
+            p,
+        };
         Self {
-            kernel: Kernel::of(&weights),
+            kernel,
             weights,
             hidden: [[0; GRU_HIDDEN]; MAX_NODES],
             last_input: [[0; GRU_INPUTS]; MAX_NODES],
             last_p: [0.0; MAX_NODES],
             fixed: [false; MAX_NODES],
-            sigmoid: Table::new(sigmoid),
-            tanh: Table::new(tanh),
+            sigmoid,
+            tanh,
+            cache: [zero_update; CACHE_ENTRIES],
         }
     }
 
@@ -161,7 +206,18 @@ impl Predictor {
                 *p = *last_p;
                 continue;
             }
-            let (next, probability) = self.kernel.update(&xq, h, &self.sigmoid, &self.tanh);
+            let key = cache_key(&xq, h);
+            let slot = cache_slot(key);
+            let (next, probability) = match self.cache.get(slot) {
+                Some(hit) if hit.key == key => (hit.next, hit.p),
+                _ => {
+                    let (next, p) = self.kernel.update(&xq, h, &self.sigmoid, &self.tanh);
+                    if let Some(entry) = self.cache.get_mut(slot) {
+                        *entry = Cached { key, next, p };
+                    }
+                    (next, p)
+                }
+            };
             *fixed = next == *h;
             *h = next;
             *last_input = xq;
@@ -489,6 +545,38 @@ mod tests {
                 skipped > 100,
                 "seed {seed}: only {skipped} node-steps at a fixed point"
             );
+        }
+    }
+
+    /// The cache of updates answers exactly what the kernel computes, for
+    /// pairs that repeat across nodes and for pairs that share a slot: 224
+    /// nodes, half of them on a few repeated rows, half on varied ones.
+    #[test]
+    fn cached_updates_are_exact() {
+        let mut predictor = Predictor::new(float_model(4).quantize(provenance(), 0.5, 100.0));
+        let kernel = predictor.kernel.clone();
+        let (sigmoid, tanh) = (predictor.sigmoid.clone(), predictor.tanh.clone());
+        let mut hidden = [[0i8; GRU_HIDDEN]; MAX_NODES];
+        let mut state = 0x9E37_79B9_u32;
+        for t in 0..40 {
+            let rows: [[f32; FEATURES]; MAX_NODES] = core::array::from_fn(|i| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let r = (state >> 8) as f32 / (1 << 24) as f32;
+                if i % 2 == 0 {
+                    [0.0, 0.8, (i % 3) as f32 / 3.0, (t % 4) as f32 / 8.0]
+                } else {
+                    [r, 0.5, 1.0 - r, r * r]
+                }
+            });
+            let mut p = [0.0f32; MAX_NODES];
+            predictor.step(&rows, &mut p);
+            for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {
+                let xq = row.map(|v| quantize_by(v, kernel.inverse_input_scale));
+                let (next, reference) = kernel.update(&xq, h, &sigmoid, &tanh);
+                *h = next;
+                assert_eq!(p[i].to_bits(), reference.to_bits(), "t {t} node {i}");
+                assert_eq!(predictor.hidden(i), next, "t {t} node {i}");
+            }
         }
     }
 }
