@@ -120,7 +120,7 @@ fn cache_slot(key: u64) -> usize {
 /// For the same reason an update is a function of the 8 bytes of input
 /// and hidden state alone, which many nodes share (nodes far from every
 /// incident, with the same category and assets): a direct-mapped cache of
-/// [`CACHE_ENTRIES`] updates, keyed by those bytes, answers a node whose
+/// 64 updates (`CACHE_ENTRIES`), keyed by those bytes, answers a node whose
 /// pair it holds without the GRU. Its entries start as the update of all
 /// zeros, computed, so every entry is a true update and a hit gives what
 /// computing would; a miss costs the lookup more.
