@@ -309,6 +309,15 @@ impl Context<'_> {
         let mut best: Vec<(u16, u8, u16, Action), MAX_CANDIDATES> = Vec::new();
         let mut offer = |action: Action, distance: u16| {
             let key = (distance, action.kind as u8, action.target.0, action);
+            // A full list whose last candidate does not come after this one
+            // keeps it out (the search below would find the end): no search.
+            if best.is_full()
+                && best
+                    .last()
+                    .is_some_and(|b| (b.0, b.1, b.2) <= (key.0, key.1, key.2))
+            {
+                return;
+            }
             let position = best
                 .iter()
                 .position(|b| (b.0, b.1, b.2) > (key.0, key.1, key.2))
