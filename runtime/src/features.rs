@@ -172,8 +172,9 @@ const RECIPROCAL: [f32; RECIPROCALS] = {
 /// Node vulnerability F_xi_i = w_i * sum_j f_j(t) / d_ij (Eq. 5-1), the sum
 /// running over the nodes j != i that are on incident, with d_ij the Manhattan
 /// distance between the two nodes' cells (nodes never share a cell, so
-/// d_ij >= 1; two nodes put on one cell would not count each other). `nodes` is the vehicle's view of the site; an out-of-range
-/// `i` gives 0. Same numbers as [`vulnerabilities`].
+/// d_ij >= 1; two nodes put on one cell would not count each other).
+/// `nodes` is the vehicle's view of the site; an out-of-range `i` gives 0.
+/// Same numbers as [`vulnerabilities`].
 pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
