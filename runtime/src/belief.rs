@@ -57,6 +57,7 @@
 //! assert!(risk[1] > 0.0 && risk[1] < 1.0); // it may reach node 1 in 30 steps
 //! ```
 
+use crate::float::min;
 use crate::message::NodeSet;
 use crate::spread::IncidentParams;
 use crate::world::{MAX_NODES, Node, NodeId, NodeState, Site};
@@ -199,7 +200,7 @@ impl Belief {
         self.severity = [view.incident.initial_severity; MAX_NODES];
         let sites = prior.sites.len();
         if sites > 0 {
-            let p = (f32::from(prior.count) / sites as f32).min(1.0);
+            let p = min(f32::from(prior.count) / sites as f32, 1.0);
             for (i, h) in self.hidden.iter_mut().enumerate() {
                 if prior.sites.contains(NodeId(i as u16)) {
                     *h = p;
@@ -240,7 +241,7 @@ impl Belief {
             if caught > 0.0 {
                 let total = *h + caught;
                 *s = (*h * *s + caught * f0) / total;
-                *h = total.min(1.0);
+                *h = min(total, 1.0);
             }
         }
     }

@@ -33,6 +33,7 @@
 
 use heapless::Vec;
 
+use crate::float::{max, min};
 use crate::message::{AssignmentSet, NodeSet};
 use crate::mission::Mission;
 use crate::route::Routes;
@@ -250,7 +251,7 @@ impl Context<'_> {
                     self.predicted.get(to.index()).copied().unwrap_or(0.0) * w / scale
                 })
                 .sum();
-            (p, spread.min(1.0))
+            (p, min(spread, 1.0))
         } else {
             (0.0, 0.0)
         };
@@ -266,22 +267,22 @@ impl Context<'_> {
             kind(ActionKind::Serve),
             kind(ActionKind::Rescue),
             kind(ActionKind::Salvage),
-            d / (f32::from(site.width) + f32::from(site.height)).max(1.0),
+            d / max(f32::from(site.width) + f32::from(site.height), 1.0),
             (slack / 100.0).clamp(-1.0, 1.0),
             (node.severity / params.tau).clamp(0.0, 1.0),
-            (node.assets as f32 / scale).min(1.0),
-            (value / scale).min(1.0),
+            min(node.assets as f32 / scale, 1.0),
+            min(value / scale, 1.0),
             p,
             spread,
             kind(ActionKind::Guard),
-            (heading as f32 / 2.0).min(1.0),
+            min(heading as f32 / 2.0, 1.0),
             if self.current == Some(action) {
                 1.0
             } else {
                 0.0
             },
-            (steps - f32::from(self.t)).max(0.0) / steps,
-            (work / 100.0).min(1.0),
+            max(steps - f32::from(self.t), 0.0) / steps,
+            min(work / 100.0, 1.0),
             self.risk_feature(action.target, &node),
         ]
     }

@@ -18,6 +18,7 @@
 //! A change to this table must change [`FEATURE_SCHEMA`], whose hash every
 //! weight file carries.
 
+use crate::float::min;
 use crate::world::{MAX_NODES, Node, NodeState, Site};
 
 /// The feature schema, in words; its hash is checked against weight files.
@@ -69,7 +70,7 @@ pub fn node_features(
             .categories
             .get(usize::from(node.category))
             .map_or(0.0, |c| c.flammability);
-        let w = (node.assets as f32 / scale).min(1.0);
+        let w = min(node.assets as f32 / scale, 1.0);
         let xi = (libm::log1pf(1000.0 * xi / (scale * tau)) / 8.0).clamp(0.0, 1.0);
         *row = [f_f, phi, w, xi];
     }

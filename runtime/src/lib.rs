@@ -40,6 +40,7 @@ pub mod belief;
 pub mod candidates;
 pub mod decision;
 pub mod features;
+pub mod float;
 pub mod frame;
 pub mod message;
 pub mod mission;

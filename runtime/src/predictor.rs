@@ -21,6 +21,7 @@
 //! bit. [`FloatGru`] is the f32 reference of the same network.
 
 use crate::features::FEATURES;
+use crate::float::{max, min};
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruQuantization, GruWeights, Provenance};
 use crate::world::MAX_NODES;
 
@@ -46,9 +47,28 @@ impl Table {
         Self { values }
     }
 
+    /// The value at `x`: the point below it and the fraction of the way to
+    /// the next (NaN and points below -8 read the first point, points
+    /// above 8 the last).
+    ///
+    /// The same numbers as clamping the position to the table first
+    /// ([`Table::eval_clamped`], the tests check both agree): the
+    /// float-to-integer conversion saturates (and takes NaN to 0), so only
+    /// the fraction needs clamping, NaN going to 0 with it.
     #[inline]
     fn eval(&self, x: f32) -> f32 {
-        // NaN clamps to the lower end.
+        let pos = (x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT;
+        let i = (pos as usize).min(LUT_POINTS - 2);
+        let frac = min(max(pos - i as f32, 0.0), 1.0);
+        let a = self.values.get(i).copied().unwrap_or(0.0);
+        let b = self.values.get(i + 1).copied().unwrap_or(a);
+        a + (b - a) * frac
+    }
+
+    /// [`Table::eval`] the plain way: the position clamped to the table,
+    /// NaN to its lower end. The tests' reference.
+    #[cfg(test)]
+    fn eval_clamped(&self, x: f32) -> f32 {
         let pos = ((x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT).clamp(0.0, (LUT_POINTS - 1) as f32);
         let pos = if pos.is_nan() { 0.0 } else { pos };
         let i = (pos as usize).min(LUT_POINTS - 2);
@@ -76,9 +96,19 @@ fn quantize(x: f32, scale: f32) -> i8 {
 
 /// Rounds x * inverse_scale to the nearest int8 in [-127, 127] (halves away
 /// from zero); NaN gives 0. The kernel's form: a multiply, no division.
+///
+/// After the clamp the rounded value lies in [-127.5, 127.5], so the
+/// conversion to i32 (which takes NaN to 0, as one to i8 would) and the
+/// truncation to i8 give what a saturating conversion to i8 gives, without
+/// its range checks.
+#[inline]
 fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
     let y = (x * inverse_scale).clamp(-127.0, 127.0);
-    (if y >= 0.0 { y + 0.5 } else { y - 0.5 }) as i8
+    let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
+    // In range by the clamp (see above): no bits are lost.
+    #[allow(clippy::cast_possible_truncation)]
+    let q = rounded as i32 as i8;
+    q
 }
 
 /// Entries of the predictor's cache of node updates (a power of two).
@@ -227,13 +257,23 @@ impl Predictor {
     }
 }
 
-/// One gate group (reset, update or new) of the weights, widened to i32.
+/// One gate group (reset, update or new) of the weights, widened to i16
+/// (pairs of them are what the Cortex-M4's dual multiply-add takes).
 #[derive(Clone, Debug, PartialEq)]
 struct Group {
-    input: [[i32; GRU_INPUTS]; GRU_HIDDEN],
-    recurrent: [[i32; GRU_HIDDEN]; GRU_HIDDEN],
+    input: [[i16; GRU_INPUTS]; GRU_HIDDEN],
+    recurrent: [[i16; GRU_HIDDEN]; GRU_HIDDEN],
     input_bias: [i32; GRU_HIDDEN],
     recurrent_bias: [i32; GRU_HIDDEN],
+}
+
+/// The dot product of two rows of four, in i32 (exact: at most
+/// 4 x 127 x 128 in magnitude).
+#[inline(always)]
+fn dot4(w: &[i16; 4], v: &[i16; 4]) -> i32 {
+    let [w0, w1, w2, w3] = w.map(i32::from);
+    let [v0, v1, v2, v3] = v.map(i32::from);
+    (w0 * v0 + w1 * v1) + (w2 * v2 + w3 * v3)
 }
 
 /// The weights laid out for the kernel, with the products of scales.
@@ -257,8 +297,8 @@ impl Kernel {
         sigmoid: &Table,
         tanh: &Table,
     ) -> ([i8; GRU_HIDDEN], f32) {
-        let xq: [i32; GRU_INPUTS] = xq.map(i32::from);
-        let hq: [i32; GRU_HIDDEN] = h.map(i32::from);
+        let xq: [i16; GRU_INPUTS] = xq.map(i16::from);
+        let hq: [i16; GRU_HIDDEN] = h.map(i16::from);
         // Pre-activations of the three gate groups: (input part, recurrent part).
         let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
             let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
@@ -267,11 +307,9 @@ impl Kernel {
                 .zip(group.input.iter().zip(group.input_bias.iter()))
                 .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
             {
-                let ax: i32 = wx.iter().zip(xq.iter()).map(|(a, b)| a * b).sum();
-                let ah: i32 = uh.iter().zip(hq.iter()).map(|(a, b)| a * b).sum();
                 *o = (
-                    (ax + bx) as f32 * self.input_product,
-                    (ah + bh) as f32 * self.recurrent_product,
+                    (dot4(wx, &xq) + bx) as f32 * self.input_product,
+                    (dot4(uh, &hq) + bh) as f32 * self.recurrent_product,
                 );
             }
             out
@@ -307,12 +345,12 @@ impl Kernel {
                 input: core::array::from_fn(|j| {
                     w.input_weights
                         .get(row(j))
-                        .map_or([0; GRU_INPUTS], |r| r.map(i32::from))
+                        .map_or([0; GRU_INPUTS], |r| r.map(i16::from))
                 }),
                 recurrent: core::array::from_fn(|j| {
                     w.recurrent_weights
                         .get(row(j))
-                        .map_or([0; GRU_HIDDEN], |r| r.map(i32::from))
+                        .map_or([0; GRU_HIDDEN], |r| r.map(i16::from))
                 }),
                 input_bias: core::array::from_fn(|j| {
                     w.input_bias.get(row(j)).copied().unwrap_or(0)
@@ -467,6 +505,51 @@ mod tests {
         assert!(worst.0 < 4e-4, "sigmoid table error {}", worst.0);
         assert!(worst.1 < 5e-4, "tanh table error {}", worst.1);
         assert_eq!(s.eval(f32::NAN), s.eval(-8.0));
+    }
+
+    /// Probe values: a sweep of f32 bit patterns (both signs, every
+    /// exponent), every point of the gates' range at 1/4096, and the
+    /// special values.
+    fn probes() -> impl Iterator<Item = f32> {
+        let patterns = (0..=u32::MAX).step_by(65_537).map(f32::from_bits);
+        let range = (-40_000..=40_000).map(|i| i as f32 / 4096.0);
+        let special = [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            -8.0,
+            8.0,
+            8.0625,
+            -8.0625,
+        ];
+        patterns.chain(range).chain(special)
+    }
+
+    #[test]
+    fn table_reads_equal_the_clamped_reads_bit_for_bit() {
+        for table in [Table::new(sigmoid), Table::new(tanh)] {
+            for x in probes() {
+                let (fast, plain) = (table.eval(x), table.eval_clamped(x));
+                assert_eq!(fast.to_bits(), plain.to_bits(), "at {x:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn quantizing_equals_the_saturating_conversion() {
+        for x in probes() {
+            for inverse in [127.0, 1.0, 3.5] {
+                let y = (x * inverse).clamp(-127.0, 127.0);
+                let saturating = (if y >= 0.0 { y + 0.5 } else { y - 0.5 }) as i8;
+                assert_eq!(quantize_by(x, inverse), saturating, "at {x:e}");
+            }
+        }
     }
 
     /// The int8 predictor follows the f32 reference over 50 steps of varied

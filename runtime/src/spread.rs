@@ -24,6 +24,7 @@
 //! All arithmetic is `f32` through `libm`, so the host and a Cortex-M target
 //! compute the same bits.
 
+use crate::float::max;
 use crate::world::{MAX_NODES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, Site};
 
 /// The incident model of a site (Sec. IV-B, Def. 4). All severities are in the
@@ -125,7 +126,7 @@ impl IncidentParams {
         if steps >= f32::from(u16::MAX) {
             u16::MAX
         } else {
-            steps.max(0.0) as u16
+            max(steps, 0.0) as u16
         }
     }
 
@@ -136,11 +137,11 @@ impl IncidentParams {
             return u16::MAX;
         }
         let rate = self.rescue_rate * f32::from(vehicles);
-        let steps = libm::ceilf((severity - self.extinguish_below).max(0.0) / rate);
+        let steps = libm::ceilf(max(severity - self.extinguish_below, 0.0) / rate);
         if steps >= f32::from(u16::MAX) {
             u16::MAX
         } else {
-            steps.max(1.0) as u16
+            max(steps, 1.0) as u16
         }
     }
 }

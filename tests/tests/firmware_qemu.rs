@@ -20,22 +20,22 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,388,496).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_527_000;
+/// slowdown or growth fails the test (measured: 1,349,418).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_484_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 675,199 (vehicle 0; the
-/// others less), factory 147,648, airport 108,243, plus at most 10%. They
+/// every vehicle), at most: measured storage 633,682 (vehicle 0; the
+/// others less), factory 139,758, airport 102,960, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 742_000),
-    ("factory", 162_000),
-    ("airport", 119_000),
+    ("storage", 697_000),
+    ("factory", 153_000),
+    ("airport", 113_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 90,096 bytes).
+/// 89,256 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 116,252 bytes), plus at most 5%: the stack is where a regression
+/// (measured 116,060 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 121_000;
 

@@ -1,0 +1,78 @@
+//! `f32` minimum and maximum by comparisons.
+//!
+//! The Cortex-M4F has no VMINNM/VMAXNM, so `f32::min` and `f32::max` are
+//! calls to `fminf` and `fmaxf` there (about fifteen instructions with the
+//! call). These are the same functions inlined: the same value as the
+//! library's on that core in every case (NaN included: a NaN argument gives
+//! the other one), and the same on every host, so a decision does not
+//! depend on how a platform orders two zeros.
+//!
+//! ```
+//! use runtime::float::{max, min};
+//!
+//! assert_eq!(min(0.5, 1.0), 0.5);
+//! assert_eq!(max(-2.0, 0.0), 0.0);
+//! assert_eq!(min(f32::NAN, 1.0), 1.0);
+//! assert_eq!(max(f32::NAN, 0.0), 0.0);
+//! ```
+
+/// The smaller of `x` and `y`; the other one when one is NaN (`fminf` of
+/// the Cortex-M4F's runtime library: `y` unless `x < y` or `y` is NaN).
+#[inline(always)]
+pub fn min(x: f32, y: f32) -> f32 {
+    if x < y || y.is_nan() { x } else { y }
+}
+
+/// The larger of `x` and `y`; the other one when one is NaN (`fmaxf` of
+/// the Cortex-M4F's runtime library: `x` unless `x < y` or `x` is NaN).
+#[inline(always)]
+pub fn max(x: f32, y: f32) -> f32 {
+    if x < y || x.is_nan() { y } else { x }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every pair of a set of values of every kind but two zeros of
+    /// opposite sign (whose order `f32::min` leaves to the platform).
+    fn pairs() -> impl Iterator<Item = (f32, f32)> {
+        let values = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -1.0,
+            1.0,
+            0.5,
+            -0.25,
+            f32::MAX,
+            f32::MIN,
+            f32::MIN_POSITIVE,
+            1e-42,
+            7.0,
+        ];
+        let patterns = (0..=u32::MAX).step_by(16_777_259).map(f32::from_bits);
+        let all: heapless::Vec<f32, 512> = values.into_iter().chain(patterns).collect();
+        let all2 = all.clone();
+        all.into_iter()
+            .flat_map(move |x| all2.clone().into_iter().map(move |y| (x, y)))
+    }
+
+    #[test]
+    fn min_and_max_agree_with_the_library() {
+        for (x, y) in pairs() {
+            let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+            assert!(same(min(x, y), x.min(y)), "min({x:e}, {y:e})");
+            assert!(same(max(x, y), x.max(y)), "max({x:e}, {y:e})");
+        }
+    }
+
+    #[test]
+    fn zeros_order_as_on_the_target() {
+        assert!(min(-0.0, 0.0).is_sign_positive());
+        assert!(min(0.0, -0.0).is_sign_negative());
+        assert!(max(-0.0, 0.0).is_sign_negative());
+        assert!(max(0.0, -0.0).is_sign_positive());
+    }
+}
