@@ -4,6 +4,9 @@
 //! runtime's own int8 kernel (`actor_kernel.rs`: weights, and the constants
 //! microflow precomputes, computed here the same way in f32).
 //!
+//! It also writes the build's capacities (`capacity.rs`): the general ones,
+//! or those `EDEI_CAPACITY` names for one deployment (see [`capacities`]).
+//!
 //! microflow's `#[microflow::model("...")]` reads the file relative to rustc's
 //! working directory and does not ask cargo to rebuild when the file changes,
 //! so this script writes the attribute with the file's absolute path (into
@@ -14,6 +17,8 @@ use std::path::PathBuf;
 use std::{env, fs};
 
 fn main() {
+    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
+    fs::write(out.join("capacity.rs"), capacities()).expect("OUT_DIR is writable");
     let manifest =
         PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     println!("cargo:rerun-if-changed=models/gru.bin");
@@ -57,7 +62,6 @@ fn main() {
              pub struct {network};\n"
         ));
     }
-    let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
     fs::write(out.join("actor_model.rs"), source).expect("OUT_DIR is writable");
     fs::write(out.join("actor_kernel.rs"), kernel).expect("OUT_DIR is writable");
 }
@@ -144,4 +148,89 @@ fn provenance(bytes: &[u8]) -> String {
         .position(|b| *b == 0)
         .map_or(bytes.len(), |n| start + n);
     String::from_utf8_lossy(&bytes[start..end]).replace(['\n', '\r'], " ")
+}
+
+/// The capacities a build can size, each with the general build's value
+/// (the largest, and what the wire's node and assignment sets are sized
+/// for), its constant and its meaning.
+const CAPACITIES: [(&str, usize, &str, &str); 4] = [
+    (
+        "nodes",
+        256,
+        "MAX_NODES",
+        "Most nodes a site may have. Node ids are `0..MAX_NODES`.",
+    ),
+    (
+        "lanes",
+        768,
+        "MAX_OPERATION_EDGES",
+        "Most undirected edges of the operation graph G.",
+    ),
+    (
+        "spread",
+        1536,
+        "MAX_SPREAD_EDGES",
+        "Most directed edges of the spread graph G'.",
+    ),
+    (
+        "assignments",
+        1024,
+        "MAX_ASSIGNMENTS",
+        "Most primary assignments in one episode's sequence O.",
+    ),
+];
+
+/// The source of `capacity.rs`: the general capacities, or, when the
+/// environment variable `EDEI_CAPACITY` is set, those it names
+/// (`nodes=224,lanes=418,spread=786,assignments=168`; a capacity it leaves
+/// out keeps its general value; `sim-host capacity --scenario S` prints the
+/// line for a site). A capacity above the general one, zero, or a name or
+/// number that does not read fails the build with a message saying which.
+fn capacities() -> String {
+    println!("cargo:rerun-if-env-changed=EDEI_CAPACITY");
+    let mut values = CAPACITIES.map(|(_, general, ..)| general);
+    let spec = env::var("EDEI_CAPACITY").unwrap_or_default();
+    for item in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let known = CAPACITIES.map(|c| c.0).join(", ");
+        let Some((name, value)) = item.split_once('=') else {
+            panic!("EDEI_CAPACITY: `{item}` is not NAME=NUMBER (names: {known})");
+        };
+        let Some(i) = CAPACITIES.iter().position(|c| c.0 == name.trim()) else {
+            panic!(
+                "EDEI_CAPACITY: unknown capacity `{}` (names: {known})",
+                name.trim()
+            );
+        };
+        let general = CAPACITIES[i].1;
+        let value: usize = value.trim().parse().unwrap_or_else(|_| {
+            panic!(
+                "EDEI_CAPACITY: `{item}`: `{}` is not a number",
+                value.trim()
+            )
+        });
+        if value == 0 || value > general {
+            panic!("EDEI_CAPACITY: `{item}` is outside 1..={general} (the general build's)");
+        }
+        values[i] = value;
+    }
+    let line: Vec<String> = CAPACITIES
+        .iter()
+        .zip(values)
+        .map(|((name, ..), v)| format!("{name}={v}"))
+        .collect();
+    let mut source = format!(
+        "/// This build's capacities, as `EDEI_CAPACITY` would name them \
+         (the general build: `{}`).\npub const CAPACITY: &str = \"{}\";\n",
+        CAPACITIES
+            .map(|(name, general, ..)| format!("{name}={general}"))
+            .join(","),
+        line.join(",")
+    );
+    for ((name, general, constant, doc), value) in CAPACITIES.iter().zip(values) {
+        source.push_str(&format!(
+            "/// {doc} This build: {value} (`{name}` of `EDEI_CAPACITY`; {general} in the general build).\n\
+             pub const {constant}: usize = {value};\n"
+        ));
+    }
+    source
 }

@@ -12,6 +12,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::world::{Action, MAX_ASSIGNMENTS, MAX_NODES, MAX_VEHICLES, NodeId, NodeState};
 
+/// Node ids a [`NodeSet`] holds on the wire: the general build's
+/// [`MAX_NODES`], whatever this build's capacity (so every build reads
+/// every other's frames).
+pub const WIRE_NODES: usize = 256;
+/// Assignment indices an [`AssignmentSet`] holds on the wire: the general
+/// build's [`MAX_ASSIGNMENTS`].
+pub const WIRE_ASSIGNMENTS: usize = 1024;
+
+// A build's capacities never pass the wire's (build.rs refuses it).
+const _: () = assert!(MAX_NODES <= WIRE_NODES && MAX_ASSIGNMENTS <= WIRE_ASSIGNMENTS);
+
 /// Most node observations in one input (local perception).
 pub const MAX_PERCEIVED: usize = 64;
 /// Most entries of the shared incident set carried in one frame.
@@ -19,9 +30,9 @@ pub const MAX_INCIDENTS: usize = MAX_NODES;
 /// Most V^f changes reported in one output.
 pub const MAX_CHANGES: usize = 64;
 
-/// A set of node ids, one bit per node (`MAX_NODES` bits).
+/// A set of node ids, one bit per node ([`WIRE_NODES`] bits).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct NodeSet(pub [u32; MAX_NODES / 32]);
+pub struct NodeSet(pub [u32; WIRE_NODES / 32]);
 
 impl NodeSet {
     /// Adds `node`; ids out of range are ignored.
@@ -59,9 +70,9 @@ impl NodeSet {
 }
 
 /// A set of assignment indices, one bit per assignment
-/// (`MAX_ASSIGNMENTS` bits): the finished part of omega_t.
+/// ([`WIRE_ASSIGNMENTS`] bits): the finished part of omega_t.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct AssignmentSet(pub [u32; MAX_ASSIGNMENTS / 32]);
+pub struct AssignmentSet(pub [u32; WIRE_ASSIGNMENTS / 32]);
 
 impl AssignmentSet {
     /// Adds assignment `k`; indices out of range are ignored.

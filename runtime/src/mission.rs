@@ -41,7 +41,7 @@
 
 use heapless::Vec;
 
-use crate::message::NodeSet;
+use crate::message::{NodeSet, WIRE_NODES};
 use crate::spread::IncidentParams;
 use crate::world::{
     AssetCategory, Assignment, Cell, MAX_ASSIGNMENTS, MAX_CATEGORIES, MAX_GRID_SIDE, MAX_NODES,
@@ -373,7 +373,7 @@ impl Mission {
         load_steps: 0,
         perception_radius: 0,
         initial_incidents: 0,
-        incident_sites: NodeSet([0; MAX_NODES / 32]),
+        incident_sites: NodeSet([0; WIRE_NODES / 32]),
     };
 
     /// Reads and checks a mission file.

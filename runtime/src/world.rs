@@ -10,22 +10,27 @@
 //! Capacities are fixed so the types can live on a vehicle controller without a
 //! heap. Construction checks every capacity and every id and returns a
 //! [`WorldError`] instead of panicking.
+//!
+//! The general build holds any site up to 256 nodes, 768 lanes, 1,536 spread
+//! edges and 1,024 assignments. A deployment can size the build to its site
+//! instead: `EDEI_CAPACITY=nodes=224,lanes=418,spread=786,assignments=168`
+//! when building (`sim-host capacity --scenario storage` prints that line),
+//! and [`CAPACITY`] says which build this is. Only the capacities change:
+//! a site that fits is decided the same, bit for bit, and the wire format
+//! stays the general one ([`crate::message::WIRE_NODES`]), so a sized
+//! controller talks to a general simulator.
 
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-/// Most nodes a site may have. Node ids are `0..MAX_NODES`.
-pub const MAX_NODES: usize = 256;
+// MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_ASSIGNMENTS and
+// CAPACITY: the general capacities, or one deployment's (`EDEI_CAPACITY`
+// at build time; build.rs).
+include!(concat!(env!("OUT_DIR"), "/capacity.rs"));
 /// Most vehicles (agents) in one team.
 pub const MAX_VEHICLES: usize = 8;
-/// Most undirected edges of the operation graph G.
-pub const MAX_OPERATION_EDGES: usize = 768;
-/// Most directed edges of the spread graph G'.
-pub const MAX_SPREAD_EDGES: usize = 1536;
 /// Most asset categories (f_c) a site may define.
 pub const MAX_CATEGORIES: usize = 8;
-/// Most primary assignments in one episode's sequence O.
-pub const MAX_ASSIGNMENTS: usize = 1024;
 /// Largest grid side, in cells (cell coordinates are `u8`).
 pub const MAX_GRID_SIDE: u16 = 255;
 

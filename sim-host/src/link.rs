@@ -56,6 +56,33 @@ pub fn mission(
     }
 }
 
+/// The capacities a controller needs for every mission of `scenario` (any
+/// team up to `MAX_VEHICLES`), as the `EDEI_CAPACITY` line that sizes a
+/// runtime build to it (`runtime::world::CAPACITY` has the same form):
+/// the site's nodes, lanes and spread edges, and the longest assignment
+/// sequence of any team size.
+///
+/// ```
+/// let storage = sim_host::builtin::resolve("storage").unwrap();
+/// assert_eq!(
+///     sim_host::link::capacity(&storage),
+///     "nodes=224,lanes=418,spread=786,assignments=168"
+/// );
+/// ```
+pub fn capacity(scenario: &Scenario) -> String {
+    let assignments = (1..=runtime::world::MAX_VEHICLES)
+        .map(|agents| scenario.assignment_sequence(agents).len())
+        .max()
+        .unwrap_or(0);
+    format!(
+        "nodes={},lanes={},spread={},assignments={}",
+        scenario.site.node_count(),
+        scenario.site.operation.edge_count(),
+        scenario.site.spread.edge_count(),
+        assignments.max(1)
+    )
+}
+
 /// `mission` as a mission file (`runtime::mission`), as a vehicle is sent it.
 pub fn mission_file(mission: &Mission) -> Result<Vec<u8>, runtime::mission::MissionError> {
     let mut bytes = vec![0u8; runtime::mission::MAX_FILE_LEN];

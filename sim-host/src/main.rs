@@ -49,6 +49,14 @@ enum Command {
     },
     /// List the built-in sites.
     Scenarios,
+    /// Print the capacities a controller needs for a site, as the
+    /// EDEI_CAPACITY line that sizes a firmware build to it
+    /// (`EDEI_CAPACITY=$(sim-host capacity --scenario storage) cargo build ...`).
+    Capacity {
+        /// A built-in site or a scenario file.
+        #[arg(long)]
+        scenario: String,
+    },
     /// Check a scenario file and report the first problem in it.
     Validate {
         /// The file.
@@ -662,6 +670,11 @@ fn execute(command: Command) -> Result<(), Failure> {
             json,
         } => run(team, policy, seeds, paired_with, json),
         Command::Scenarios => scenarios(),
+        Command::Capacity { scenario } => {
+            let s = builtin::resolve(&scenario).map_err(bad_input)?;
+            outln!("{}", sim_host::link::capacity(&s));
+            Ok(())
+        }
         Command::Validate { file } => validate(&file),
         Command::Render {
             team,

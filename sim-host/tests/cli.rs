@@ -170,6 +170,23 @@ fn scenarios_lists_the_three_sites() {
     }
 }
 
+#[test]
+fn capacity_prints_the_line_that_sizes_a_build_to_a_site() {
+    let out = sim_host(&["capacity", "--scenario", "factory"]);
+    assert!(out.status.success());
+    assert_eq!(
+        String::from_utf8(out.stdout).unwrap(),
+        "nodes=40,lanes=45,spread=84,assignments=176\n"
+    );
+    let out = sim_host(&["capacity", "--scenario", "no-such-site"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("no-such-site") && err.contains("not a built-in site"),
+        "{err}"
+    );
+}
+
 fn sim_host_builtin(name: &str) -> String {
     sim_host::builtin::find(name).unwrap().text.to_string()
 }

@@ -38,6 +38,9 @@ const FLASH_BUDGET: u64 = 91_000;
 /// (measured 116,060 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 121_000;
+/// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
+/// same run (measured 89,348 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 93_800;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -47,32 +50,56 @@ fn workspace() -> PathBuf {
 }
 
 /// Builds the firmware's QEMU board (`firmware/boards/mps2-an386`) once
-/// (release, Cortex-M4F) and returns its ELF.
+/// (release, Cortex-M4F) with the general capacities and returns its ELF.
 fn firmware() -> &'static Path {
     static ELF: OnceLock<PathBuf> = OnceLock::new();
+    ELF.get_or_init(|| build_firmware(None))
+}
+
+/// The same board sized to the storage site (`EDEI_CAPACITY` from
+/// `sim_host::link::capacity`), built once into a target folder of its own.
+fn storage_firmware() -> &'static Path {
+    static ELF: OnceLock<PathBuf> = OnceLock::new();
     ELF.get_or_init(|| {
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let status = Command::new(cargo)
-            .args([
-                "build",
-                "--release",
-                "-p",
-                "firmware-mps2-an386",
-                "--target",
-                "thumbv7em-none-eabihf",
-            ])
-            .current_dir(workspace())
-            .status()
-            .expect("cargo runs");
-        assert!(
-            status.success(),
-            "the firmware does not build for thumbv7em-none-eabihf"
-        );
-        let target = std::env::var_os("CARGO_TARGET_DIR")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| workspace().join("target"));
-        target.join("thumbv7em-none-eabihf/release/firmware-mps2-an386")
+        let storage = resolve("storage").unwrap();
+        build_firmware(Some(&sim_host::link::capacity(&storage)))
     })
+}
+
+/// Builds the QEMU board with `capacity` (an `EDEI_CAPACITY` line; `None`:
+/// the general build, whatever the environment says) and returns its ELF.
+fn build_firmware(capacity: Option<&str>) -> PathBuf {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| workspace().join("target"));
+    let target = match capacity {
+        Some(_) => target.join("sized"),
+        None => target,
+    };
+    let mut command = Command::new(cargo);
+    command
+        .args([
+            "build",
+            "--release",
+            "-p",
+            "firmware-mps2-an386",
+            "--target",
+            "thumbv7em-none-eabihf",
+            "--target-dir",
+        ])
+        .arg(&target)
+        .current_dir(workspace());
+    match capacity {
+        Some(line) => command.env("EDEI_CAPACITY", line),
+        None => command.env_remove("EDEI_CAPACITY"),
+    };
+    let status = command.status().expect("cargo runs");
+    assert!(
+        status.success(),
+        "the firmware ({capacity:?}) does not build for thumbv7em-none-eabihf"
+    );
+    target.join("thumbv7em-none-eabihf/release/firmware-mps2-an386")
 }
 
 /// What one firmware run printed.
@@ -108,6 +135,17 @@ fn qemu(dir: &Path, vehicle: usize, inputs: &[u8]) -> (bool, String) {
 
 /// [`qemu`] with further command-line words for the firmware.
 fn qemu_with(dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (bool, String) {
+    qemu_on(firmware(), dir, vehicle, inputs, extra)
+}
+
+/// [`qemu_with`] on the firmware `elf`.
+fn qemu_on(
+    elf: &Path,
+    dir: &Path,
+    vehicle: usize,
+    inputs: &[u8],
+    extra: &[&str],
+) -> (bool, String) {
     let input = dir.join(format!("v{vehicle}.in"));
     let output = dir.join(format!("v{vehicle}.firmware.out"));
     std::fs::write(&input, inputs).unwrap();
@@ -134,7 +172,7 @@ fn qemu_with(dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (bool
             "shift=5",
             "-kernel",
         ])
-        .arg(firmware())
+        .arg(elf)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -175,7 +213,12 @@ fn run(dir: &Path, vehicle: usize, inputs: &[u8]) -> (Run, Vec<u8>) {
 
 /// [`run`] with further command-line words for the firmware.
 fn run_with(dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (Run, Vec<u8>) {
-    let (success, text) = qemu_with(dir, vehicle, inputs, extra);
+    run_on(firmware(), dir, vehicle, inputs, extra)
+}
+
+/// [`run_with`] on the firmware `elf`.
+fn run_on(elf: &Path, dir: &Path, vehicle: usize, inputs: &[u8], extra: &[&str]) -> (Run, Vec<u8>) {
+    let (success, text) = qemu_on(elf, dir, vehicle, inputs, extra);
     assert!(success, "the firmware failed: {text}");
     let mut report = Run::default();
     for line in text.lines() {
@@ -478,9 +521,10 @@ fn sections(elf: &[u8]) -> Vec<(String, u32, u64, u32, u32)> {
         .collect()
 }
 
-#[test]
-fn flash_and_ram_stay_within_their_budgets() {
-    let elf = std::fs::read(firmware()).unwrap();
+/// Flash (vector table, code, constants, initial data) and static RAM of
+/// the firmware `elf`, in bytes; prints its sections.
+fn footprint(elf: &Path) -> (u64, u64) {
+    let elf = std::fs::read(elf).unwrap();
     let (mut flash, mut ram) = (0u64, 0u64);
     for (name, address, size, kind, flags) in sections(&elf) {
         const ALLOC: u32 = 2;
@@ -498,6 +542,12 @@ fn flash_and_ram_stay_within_their_budgets() {
         }
         eprintln!("{name:<16} {address:#010x} {size:>8}");
     }
+    (flash, ram)
+}
+
+#[test]
+fn flash_and_ram_stay_within_their_budgets() {
+    let (flash, ram) = footprint(firmware());
     let (recorded, dir) = recorded("storage", 2);
     let (report, _) = run(&dir, 1, &recorded.vehicles[1].inputs);
     let _ = std::fs::remove_dir_all(&dir);
@@ -515,6 +565,40 @@ fn flash_and_ram_stay_within_their_budgets() {
     assert!(
         ram + stack <= RAM_BUDGET,
         "RAM {} over {RAM_BUDGET}",
+        ram + stack
+    );
+}
+
+#[test]
+fn a_firmware_sized_for_storage_answers_as_the_general_one_in_less_ram() {
+    let elf = storage_firmware();
+    let (flash, ram) = footprint(elf);
+    let (episode, dir) = recorded("storage", 0);
+    for (v, vehicle) in episode.vehicles.iter().enumerate() {
+        let (report, outputs) = run_on(elf, &dir, v, &vehicle.inputs, &[]);
+        assert!(
+            outputs == vehicle.outputs,
+            "storage vehicle {v}: the sized firmware's output frames differ from the host's"
+        );
+        assert_eq!(report.bad_frames, 0);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let (other, dir) = recorded("storage", 2);
+    let (report, _) = run_on(elf, &dir, 1, &other.vehicles[1].inputs, &[]);
+    let _ = std::fs::remove_dir_all(&dir);
+    let stack = report.boot_stack.max(report.step_stack);
+    eprintln!(
+        "sized for storage ({}): flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {SIZED_RAM_BUDGET})",
+        sim_host::link::capacity(&resolve("storage").unwrap()),
+        report.boot_stack,
+        report.step_stack,
+        ram + stack
+    );
+    assert!(flash <= FLASH_BUDGET, "flash {flash} over {FLASH_BUDGET}");
+    assert!(stack > 0, "no stack measurement: {report:?}");
+    assert!(
+        ram + stack <= SIZED_RAM_BUDGET,
+        "RAM {} over {SIZED_RAM_BUDGET}",
         ram + stack
     );
 }
