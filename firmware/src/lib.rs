@@ -396,10 +396,12 @@ where
     /// One step: wait for a frame until the deadline, decide, answer.
     pub fn step(&mut self) -> Result<Step, Fault> {
         let start = self.clock.now();
+        // The one place of this step's input: the frame is decoded into it.
+        let mut input = VehicleInput::empty();
         loop {
             match self.link.read() {
                 Ok(0) => {
-                    if let Some(input) = self.take_frame() {
+                    if self.take_frame(&mut input) {
                         return self.decide(&input);
                     }
                 }
@@ -427,26 +429,33 @@ where
         }
     }
 
-    /// The frame in the receive buffer, if it passes every check.
-    fn take_frame(&mut self) -> Option<VehicleInput> {
+    /// Decodes the frame in the receive buffer into `into`; whether it
+    /// passed every check (if not, `into` must not be used).
+    ///
+    /// In place (`Receiver::receive_cobs_into`): a decoded input returned
+    /// by value was built on the stack and moved twice on its way here,
+    /// three copies of 5.6 KB under the whole step.
+    fn take_frame(&mut self, into: &mut VehicleInput) -> bool {
         let length = core::mem::take(&mut self.length);
         if core::mem::take(&mut self.overflowed) {
             self.counters.bad_frames += 1;
-            return None;
+            return false;
         }
         if length == 0 {
-            return None;
+            return false;
         }
         let (received, scratch, _) = self.buffers.parts();
-        let encoded = received.get(..length)?;
-        match self.inbox.receive_cobs::<VehicleInput>(encoded, scratch) {
-            Ok((input, lost)) => {
+        let Some(encoded) = received.get(..length) else {
+            return false;
+        };
+        match self.inbox.receive_cobs_into(encoded, scratch, into) {
+            Ok(lost) => {
                 self.counters.lost_frames = self.counters.lost_frames.saturating_add(lost);
-                Some(input)
+                true
             }
             Err(_) => {
                 self.counters.bad_frames += 1;
-                None
+                false
             }
         }
     }

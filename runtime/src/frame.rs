@@ -270,6 +270,19 @@ fn payload<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FrameError> {
     }
 }
 
+/// Decodes a payload into `place` (serde's in-place deserialization: the
+/// message is built where it will stay, not on the stack and then moved);
+/// the whole payload must be the message. On an error `place` holds part
+/// of a message and must not be used.
+fn payload_into<T: DeserializeOwned>(bytes: &[u8], place: &mut T) -> Result<(), FrameError> {
+    let mut de = postcard::Deserializer::from_bytes(bytes);
+    T::deserialize_in_place(&mut de, place).map_err(|_| FrameError::Malformed)?;
+    match de.finalize() {
+        Ok([]) => Ok(()),
+        _ => Err(FrameError::Malformed),
+    }
+}
+
 /// Checks a raw frame (length, CRC, version, kind) and decodes its payload.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameError> {
     let (header, body) = parse(bytes)?;
@@ -409,6 +422,25 @@ impl Receiver {
         self.receive(raw)
     }
 
+    /// Like [`Receiver::receive_cobs`], decoding the message into `place`
+    /// instead of returning it: what a controller uses, so that a large
+    /// message (a `VehicleInput` is about 5.6 KB) is neither built on the
+    /// stack nor copied on its way out. Returns the frames lost before this
+    /// one. Every check is the same; on an error `place` holds part of a
+    /// message, or the frame's message when only the sequence check failed,
+    /// and must not be used.
+    pub fn receive_cobs_into<T: DeserializeOwned>(
+        &mut self,
+        encoded: &[u8],
+        scratch: &mut [u8],
+        place: &mut T,
+    ) -> Result<u32, FrameError> {
+        let (header, body) = parse(unstuff(encoded, scratch)?)?;
+        self.check(header)?;
+        payload_into(body, place)?;
+        self.guard.accept(header.seq)
+    }
+
     fn check(&self, header: Header) -> Result<(), FrameError> {
         if header.kind != self.kind {
             return Err(FrameError::WrongKind {
@@ -429,7 +461,7 @@ impl Receiver {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::message::{NodeReport, Position, VehicleInput};
+    use crate::message::{NodeReport, NodeSet, Position, TeammateReport, VehicleInput};
     use crate::world::{Action, ActionKind, NodeId, NodeState};
 
     fn input() -> VehicleInput {
@@ -484,6 +516,74 @@ mod tests {
         assert!(!wire[..n - 1].contains(&0));
         let (h, m): (Header, VehicleInput) = decode_cobs(&wire[..n], &mut scratch).unwrap();
         assert_eq!((h, m), (header(42), input()));
+    }
+
+    #[test]
+    fn decoding_in_place_gives_what_decoding_returns() {
+        let mut scratch = [0u8; MAX_FRAME];
+        let mut wire = [0u8; MAX_ENCODED];
+        let (mut by_value, mut in_place) = (
+            Receiver::new(FrameKind::Input, 2),
+            Receiver::new(FrameKind::Input, 2),
+        );
+        // A place that held a longer input first: nothing of it may stay.
+        let mut place = input();
+        for _ in 0..3 {
+            place
+                .incidents
+                .extend_from_slice(&input().incidents)
+                .unwrap();
+        }
+        place
+            .teammates
+            .push(TeammateReport {
+                vehicle: 1,
+                at: NodeId(9),
+                decision: None,
+                predicted: NodeSet::default(),
+            })
+            .unwrap();
+        let mut shorter = input();
+        shorter.perceived.clear();
+        for (seq, message) in [(5, shorter), (6, input())] {
+            let n = encode_cobs(header(seq), &message, &mut scratch, &mut wire).unwrap();
+            let (returned, lost) = by_value
+                .receive_cobs::<VehicleInput>(&wire[..n], &mut scratch)
+                .unwrap();
+            let lost_in_place = in_place
+                .receive_cobs_into(&wire[..n], &mut scratch, &mut place)
+                .unwrap();
+            assert_eq!((&place, lost_in_place), (&returned, lost));
+            assert_eq!(place, message);
+        }
+        // Every check holds: a replay, a damaged frame, trailing bytes.
+        let n = encode_cobs(header(6), &input(), &mut scratch, &mut wire).unwrap();
+        let e = in_place.receive_cobs_into(&wire[..n], &mut scratch, &mut place);
+        assert_eq!(e, Err(FrameError::Repeated { seq: 6 }));
+        let n = encode_cobs(header(7), &input(), &mut scratch, &mut wire).unwrap();
+        let mut damaged = wire;
+        damaged[n / 2] ^= 0x10;
+        if damaged[n / 2] == 0 {
+            damaged[n / 2] = 1;
+        }
+        assert!(
+            in_place
+                .receive_cobs_into(&damaged[..n], &mut scratch, &mut place)
+                .is_err()
+        );
+        let mut raw = [0u8; MAX_FRAME];
+        let len = encode(header(8), &input(), &mut raw).unwrap();
+        // One byte more in the payload than the message: the length and CRC
+        // are rewritten so only the payload check can refuse it.
+        let mut longer = raw;
+        let payload = u16::from_le_bytes([raw[7], raw[8]]) + 1;
+        longer[7..9].copy_from_slice(&payload.to_le_bytes());
+        longer[len - CRC_LEN] = 0;
+        let crc = CRC.checksum(&longer[..len + 1 - CRC_LEN]);
+        longer[len + 1 - CRC_LEN..len + 1].copy_from_slice(&crc.to_le_bytes());
+        let n = cobs::encode(&longer[..len + 1], &mut wire);
+        let e = in_place.receive_cobs_into(&wire[..n], &mut scratch, &mut place);
+        assert_eq!(e, Err(FrameError::Malformed));
     }
 
     #[test]

@@ -154,6 +154,33 @@ pub struct VehicleInput {
     pub finished: AssignmentSet,
 }
 
+impl VehicleInput {
+    /// An input of step 0 with nothing in it (the vehicle at node 0): a
+    /// place to decode inputs into
+    /// ([`crate::frame::Receiver::receive_cobs_into`]).
+    ///
+    /// A function, not a constant: a constant this large is kept in flash
+    /// whole (5.6 KB, lists' unused room included) and copied from there,
+    /// where this writes the few fields that are not list room.
+    pub fn empty() -> Self {
+        Self {
+            t: 0,
+            position: Position {
+                at: NodeId(0),
+                heading: None,
+                travelled: 0,
+                load: 0,
+                work_done: 0,
+                current: None,
+            },
+            perceived: Vec::new(),
+            incidents: Vec::new(),
+            teammates: Vec::new(),
+            finished: AssignmentSet([0; WIRE_ASSIGNMENTS / 32]),
+        }
+    }
+}
+
 /// Why a decision was taken.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DecisionReason {

@@ -32,15 +32,15 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 113_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 89,256 bytes).
+/// 88,348 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 116,060 bytes), plus at most 5%: the stack is where a regression
+/// (measured 106,060 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 121_000;
+const RAM_BUDGET: u64 = 111_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 89,348 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 93_800;
+/// same run (measured 80,372 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 84_300;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
