@@ -21,7 +21,7 @@ use heapless::Vec;
 use crate::actor::{Actor, ActorModel};
 use crate::belief::{Belief, HORIZON, Prior, View};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
-use crate::features::{FEATURES, node_features};
+use crate::features::node_features_with;
 use crate::message::{
     DecisionReason, MAX_CHANGES, MAX_INCIDENTS, MAX_PERCEIVED, NodeReport, NodeSet, VehicleInput,
     VehicleOutput,
@@ -496,15 +496,22 @@ impl<M: Borrow<Mission>> Runtime<M> {
         }
 
         // Prediction (every step, so each node's hidden state follows it).
-        let mut rows = [[0.0f32; FEATURES]; MAX_NODES];
+        // The GRU's input rows are kept as the int8 it reads (1 KB, where
+        // the f32 rows took 4 KB of the step's stack).
+        let mut rows = [[0i8; GRU_INPUTS]; MAX_NODES];
         let assets_scale = self.predictor.weights().assets_scale;
         let view = self.view.get(..n).unwrap_or(&[]);
-        node_features(
+        let predictor = &self.predictor;
+        node_features_with(
             &self.mission().site,
             view,
             self.mission().incident.tau,
             assets_scale,
-            &mut rows,
+            |i, row| {
+                if let Some(slot) = rows.get_mut(i) {
+                    *slot = predictor.quantize(&row);
+                }
+            },
         );
         probe.done(Part::Features);
         self.predict(rows.get(..n).unwrap_or(&[]));
@@ -557,13 +564,16 @@ impl<M: Borrow<Mission>> Runtime<M> {
     }
 
     /// This step's probability of an incident at t+1 per node, from the
-    /// source of [`Options::prediction`]; `rows` are the nodes' GRU inputs.
+    /// source of [`Options::prediction`]; `rows` are the nodes' GRU inputs,
+    /// quantized ([`Predictor::quantize`]).
     /// The analytic P_j costs a pass over G' and the nodes, within the
     /// GRU's share of the cost model.
-    fn predict(&mut self, rows: &[[f32; FEATURES]]) {
+    fn predict(&mut self, rows: &[[i8; GRU_INPUTS]]) {
         let n = rows.len();
         match self.options.prediction {
-            Prediction::Off | Prediction::Gru => self.predictor.step(rows, &mut self.predicted),
+            Prediction::Off | Prediction::Gru => {
+                self.predictor.step_quantized(rows, &mut self.predicted)
+            }
             Prediction::Belief => self.predicted.fill(0.0),
             Prediction::Analytic => {
                 let mission = self.mission.borrow();

@@ -53,6 +53,24 @@ pub fn node_features(
     assets_scale: f32,
     out: &mut [[f32; FEATURES]],
 ) {
+    node_features_with(site, nodes, tau, assets_scale, |i, row| {
+        if let Some(slot) = out.get_mut(i) {
+            *slot = row;
+        }
+    });
+}
+
+/// [`node_features`], handing each node's row to `put` (with the node's
+/// index, in node order) instead of writing it to an array: for a caller
+/// that keeps the rows in another form (the runtime quantizes them for the
+/// GRU as they come, so no f32 rows are kept).
+pub fn node_features_with(
+    site: &Site,
+    nodes: &[Node],
+    tau: f32,
+    assets_scale: f32,
+    mut put: impl FnMut(usize, [f32; FEATURES]),
+) {
     let scale = if assets_scale > 0.0 {
         assets_scale
     } else {
@@ -60,7 +78,7 @@ pub fn node_features(
     };
     let mut xi = [0.0f32; MAX_NODES];
     vulnerabilities(nodes, &mut xi);
-    for ((row, node), xi) in out.iter_mut().zip(nodes.iter()).zip(xi.iter()) {
+    for (i, (node, xi)) in nodes.iter().zip(xi.iter()).enumerate() {
         let f_f = match node.state {
             NodeState::Normal => 0.0,
             NodeState::Incident => (node.severity / tau).clamp(0.0, 1.0),
@@ -72,7 +90,7 @@ pub fn node_features(
             .map_or(0.0, |c| c.flammability);
         let w = min(node.assets as f32 / scale, 1.0);
         let xi = (libm::log1pf(1000.0 * xi / (scale * tau)) / 8.0).clamp(0.0, 1.0);
-        *row = [f_f, phi, w, xi];
+        put(i, [f_f, phi, w, xi]);
     }
 }
 

@@ -219,19 +219,39 @@ impl Predictor {
     /// a node at a fixed point with the same quantized input as at its last
     /// update costs a comparison.
     pub fn step(&mut self, features: &[[f32; FEATURES]], out: &mut [f32]) {
+        let mut rows = [[0i8; GRU_INPUTS]; MAX_NODES];
+        for (row, x) in rows.iter_mut().zip(features) {
+            *row = self.quantize(x);
+        }
+        let n = features.len().min(MAX_NODES);
+        self.step_quantized(rows.get(..n).unwrap_or(&[]), out);
+    }
+
+    /// A feature row as the GRU's int8 input (what [`Predictor::step`]
+    /// does to each row first).
+    #[inline]
+    pub fn quantize(&self, x: &[f32; FEATURES]) -> [i8; GRU_INPUTS] {
         let inverse_scale = self.kernel.inverse_input_scale;
+        x.map(|v| quantize_by(v, inverse_scale))
+    }
+
+    /// [`Predictor::step`] on rows already quantized by
+    /// [`Predictor::quantize`]: the same outputs and states, for a caller
+    /// that keeps its rows as int8 (a quarter of the memory of the f32
+    /// rows; the runtime's step does).
+    pub fn step_quantized(&mut self, rows: &[[i8; GRU_INPUTS]], out: &mut [f32]) {
         let memo = self
             .last_input
             .iter_mut()
             .zip(self.last_p.iter_mut())
             .zip(self.fixed.iter_mut());
-        for (((x, p), h), ((last_input, last_p), fixed)) in features
+        for (((xq, p), h), ((last_input, last_p), fixed)) in rows
             .iter()
             .zip(out.iter_mut())
             .zip(self.hidden.iter_mut())
             .zip(memo)
         {
-            let xq: [i8; GRU_INPUTS] = x.map(|v| quantize_by(v, inverse_scale));
+            let xq = *xq;
             if *fixed && xq == *last_input {
                 *p = *last_p;
                 continue;

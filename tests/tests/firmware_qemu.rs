@@ -20,27 +20,27 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,349,418).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_484_000;
+/// slowdown or growth fails the test (measured: 1,344,893).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_479_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 633,682 (vehicle 0; the
-/// others less), factory 139,758, airport 102,960, plus at most 10%. They
+/// every vehicle), at most: measured storage 629,368 (vehicle 0; the
+/// others less), factory 138,051, airport 101,392, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 697_000),
-    ("factory", 153_000),
-    ("airport", 113_000),
+    ("storage", 692_000),
+    ("factory", 151_000),
+    ("airport", 111_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 88,348 bytes).
+/// 88,544 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 106,060 bytes), plus at most 5%: the stack is where a regression
+/// (measured 102,988 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 111_000;
+const RAM_BUDGET: u64 = 108_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 80,372 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 84_300;
+/// same run (measured 77,684 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 81_500;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
