@@ -127,7 +127,9 @@ impl Context<'_> {
     /// value of all pending assignments, in one pass over O.
     fn tables(&self) -> Tables {
         let mut tables = Tables {
-            open: [None; MAX_NODES],
+            has_open: NodeSet::default(),
+            open_deadline: [0; MAX_NODES],
+            open_value: [0; MAX_NODES],
             pending: [0; MAX_NODES],
         };
         for (k, a) in self.mission.assignments.iter().enumerate() {
@@ -137,11 +139,17 @@ impl Context<'_> {
             if let Some(p) = tables.pending.get_mut(a.node.index()) {
                 *p = p.saturating_add(a.value);
             }
+            let i = a.node.index();
             if a.release <= self.t
-                && let Some(slot) = tables.open.get_mut(a.node.index())
-                && slot.is_none_or(|(deadline, _)| a.deadline < deadline)
+                && let (Some(deadline), Some(value)) = (
+                    tables.open_deadline.get_mut(i),
+                    tables.open_value.get_mut(i),
+                )
+                && (!tables.has_open.contains(a.node) || a.deadline < *deadline)
             {
-                *slot = Some((a.deadline, a.value));
+                tables.has_open.insert(a.node);
+                *deadline = a.deadline;
+                *value = a.value;
             }
         }
         tables
@@ -212,12 +220,7 @@ impl Context<'_> {
             .unwrap_or(0);
         let (slack, value, work) = match action.kind {
             ActionKind::Serve => {
-                let (deadline, value) = tables
-                    .open
-                    .get(action.target.index())
-                    .copied()
-                    .flatten()
-                    .unwrap_or((self.t, 0));
+                let (deadline, value) = tables.open(action.target).unwrap_or((self.t, 0));
                 let slack =
                     f32::from(deadline) - f32::from(self.t) - d - f32::from(mission.service_steps);
                 (slack, value as f32, f32::from(mission.service_steps))
@@ -365,7 +368,7 @@ impl Context<'_> {
                 target: id,
                 kind: ActionKind::Serve,
             };
-            let has_open = tables.open.get(i).copied().flatten().is_some();
+            let has_open = tables.open(id).is_some();
             if node.state != NodeState::Scrapped && has_open && !taken(&serve) {
                 offer(serve, distance);
             }
@@ -389,10 +392,27 @@ impl Context<'_> {
     }
 }
 
-/// Per-node assignment facts for one step.
+/// Per-node assignment facts for one step: the earliest open assignment
+/// (deadline, value) of the nodes in `has_open`, and the value of all
+/// pending assignments. Kept as plain arrays and a set (1.5 KB at 256
+/// nodes where an array of `Option<(u16, u32)>` takes 3 KB of the step's
+/// stack).
 struct Tables {
-    open: [Option<(u16, u32)>; MAX_NODES],
+    has_open: NodeSet,
+    open_deadline: [u16; MAX_NODES],
+    open_value: [u32; MAX_NODES],
     pending: [u32; MAX_NODES],
+}
+
+impl Tables {
+    /// The earliest open assignment at `node`: (deadline, value).
+    fn open(&self, node: NodeId) -> Option<(u16, u32)> {
+        let i = node.index();
+        match (self.open_deadline.get(i), self.open_value.get(i)) {
+            (Some(d), Some(v)) if self.has_open.contains(node) => Some((*d, *v)),
+            _ => None,
+        }
+    }
 }
 
 /// Teammates' decisions by vehicle id (`None` where unknown or own).
