@@ -127,6 +127,7 @@ impl Context<'_> {
     /// value of all pending assignments, in one pass over O.
     fn tables(&self) -> Tables {
         let mut tables = Tables {
+            log_growth: self.mission.incident.log_growth(),
             has_open: NodeSet::default(),
             open_deadline: [0; MAX_NODES],
             open_value: [0; MAX_NODES],
@@ -226,12 +227,14 @@ impl Context<'_> {
                 (slack, value as f32, f32::from(mission.service_steps))
             }
             ActionKind::Rescue => {
-                let lasts = f32::from(params.steps_to_destruction(node.severity));
+                let lasts =
+                    f32::from(params.steps_to_destruction_by(node.severity, tables.log_growth));
                 let work = f32::from(params.steps_to_extinguish(node.severity, 1));
                 (lasts - d, pending as f32, work)
             }
             ActionKind::Salvage => {
-                let lasts = f32::from(params.steps_to_destruction(node.severity));
+                let lasts =
+                    f32::from(params.steps_to_destruction_by(node.severity, tables.log_growth));
                 let work = 2.0 * f32::from(mission.load_steps);
                 (lasts - d, pending as f32, work)
             }
@@ -353,7 +356,7 @@ impl Context<'_> {
                     },
                     distance,
                 );
-                let lasts = params.steps_to_destruction(node.severity);
+                let lasts = params.steps_to_destruction_by(node.severity, tables.log_growth);
                 if node.assets > 0 && lasts < params.steps_to_extinguish(node.severity, 1) {
                     offer(
                         Action {
@@ -396,8 +399,11 @@ impl Context<'_> {
 /// (deadline, value) of the nodes in `has_open`, and the value of all
 /// pending assignments. Kept as plain arrays and a set (1.5 KB at 256
 /// nodes where an array of `Option<(u16, u32)>` takes 3 KB of the step's
-/// stack).
+/// stack). With them the incident model's ln(1 + growth), taken once for
+/// every `steps_to_destruction_by` of the step (the same result, bit for
+/// bit, as `steps_to_destruction`).
 struct Tables {
+    log_growth: f32,
     has_open: NodeSet,
     open_deadline: [u16; MAX_NODES],
     open_value: [u32; MAX_NODES],

@@ -20,19 +20,19 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,341,679).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_475_000;
+/// slowdown or growth fails the test (measured: 1,330,415).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_463_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 626,245 (vehicle 0; the
-/// others less), factory 134,661, airport 98,083, plus at most 10%. They
+/// every vehicle), at most: measured storage 624,917 (vehicle 0; the
+/// others less), factory 134,680, airport 98,043, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 688_000),
+    ("storage", 687_000),
     ("factory", 148_000),
     ("airport", 107_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 88,344 bytes).
+/// 88,440 bytes).
 const FLASH_BUDGET: u64 = 91_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 102,988 bytes), plus at most 5%: the stack is where a regression
