@@ -229,7 +229,9 @@ fn capacities() -> String {
     for ((name, general, constant, doc), value) in CAPACITIES.iter().zip(values) {
         source.push_str(&format!(
             "/// {doc} This build: {value} (`{name}` of `EDEI_CAPACITY`; {general} in the general build).\n\
-             pub const {constant}: usize = {value};\n"
+             pub const {constant}: usize = {value};\n\
+             /// [`{constant}`] of the general build, whatever this build's.\n\
+             pub const GENERAL_{constant}: usize = {general};\n"
         ));
     }
     source

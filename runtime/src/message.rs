@@ -10,15 +10,18 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-use crate::world::{Action, MAX_ASSIGNMENTS, MAX_NODES, MAX_VEHICLES, NodeId, NodeState};
+use crate::world::{
+    Action, GENERAL_MAX_ASSIGNMENTS, GENERAL_MAX_NODES, MAX_ASSIGNMENTS, MAX_NODES, MAX_VEHICLES,
+    NodeId, NodeState,
+};
 
 /// Node ids a [`NodeSet`] holds on the wire: the general build's
 /// [`MAX_NODES`], whatever this build's capacity (so every build reads
 /// every other's frames).
-pub const WIRE_NODES: usize = 256;
+pub const WIRE_NODES: usize = GENERAL_MAX_NODES;
 /// Assignment indices an [`AssignmentSet`] holds on the wire: the general
 /// build's [`MAX_ASSIGNMENTS`].
-pub const WIRE_ASSIGNMENTS: usize = 1024;
+pub const WIRE_ASSIGNMENTS: usize = GENERAL_MAX_ASSIGNMENTS;
 
 // A build's capacities never pass the wire's (build.rs refuses it).
 const _: () = assert!(MAX_NODES <= WIRE_NODES && MAX_ASSIGNMENTS <= WIRE_ASSIGNMENTS);

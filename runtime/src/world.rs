@@ -25,7 +25,8 @@ use serde::{Deserialize, Serialize};
 
 // MAX_NODES, MAX_OPERATION_EDGES, MAX_SPREAD_EDGES, MAX_ASSIGNMENTS and
 // CAPACITY: the general capacities, or one deployment's (`EDEI_CAPACITY`
-// at build time; build.rs).
+// at build time; build.rs); GENERAL_MAX_NODES and the others: the general
+// build's, whatever this one's.
 include!(concat!(env!("OUT_DIR"), "/capacity.rs"));
 /// Most vehicles (agents) in one team.
 pub const MAX_VEHICLES: usize = 8;
