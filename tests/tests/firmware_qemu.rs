@@ -547,32 +547,43 @@ fn footprint(elf: &Path) -> (u64, u64) {
 
 #[test]
 fn flash_and_ram_stay_within_their_budgets() {
-    let (flash, ram) = footprint(firmware());
-    let (recorded, dir) = recorded("storage", 2);
-    let (report, _) = run(&dir, 1, &recorded.vehicles[1].inputs);
-    let _ = std::fs::remove_dir_all(&dir);
+    let report = footprint_within(firmware(), "general build", RAM_BUDGET);
     // An episode the cost model was not calibrated on: it bounds it too.
     eprintln!("storage seed 2 vehicle 1 by part: {}", report.parts());
+}
+
+/// Runs the firmware `elf` on vehicle 1 of a storage episode (seed 2) for
+/// its stack's high-water mark, prints its footprint, and fails the test
+/// if its flash passes [`FLASH_BUDGET`] or its RAM (static + stack)
+/// `ram_budget`; returns the run's report.
+fn footprint_within(elf: &Path, label: &str, ram_budget: u64) -> Run {
+    let (flash, ram) = footprint(elf);
+    let (episode, dir) = recorded("storage", 2);
+    let (report, _) = run_on(elf, &dir, 1, &episode.vehicles[1].inputs, &[]);
+    let _ = std::fs::remove_dir_all(&dir);
     let stack = report.boot_stack.max(report.step_stack);
     eprintln!(
-        "flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {RAM_BUDGET})",
+        "{label}: flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {ram_budget})",
         report.boot_stack,
         report.step_stack,
         ram + stack
     );
-    assert!(flash <= FLASH_BUDGET, "flash {flash} over {FLASH_BUDGET}");
-    assert!(stack > 0, "no stack measurement: {report:?}");
     assert!(
-        ram + stack <= RAM_BUDGET,
-        "RAM {} over {RAM_BUDGET}",
+        flash <= FLASH_BUDGET,
+        "{label}: flash {flash} over {FLASH_BUDGET}"
+    );
+    assert!(stack > 0, "{label}: no stack measurement: {report:?}");
+    assert!(
+        ram + stack <= ram_budget,
+        "{label}: RAM {} over {ram_budget}",
         ram + stack
     );
+    report
 }
 
 #[test]
 fn a_firmware_sized_for_storage_answers_as_the_general_one_in_less_ram() {
     let elf = storage_firmware();
-    let (flash, ram) = footprint(elf);
     let (episode, dir) = recorded("storage", 0);
     for (v, vehicle) in episode.vehicles.iter().enumerate() {
         let (report, outputs) = run_on(elf, &dir, v, &vehicle.inputs, &[]);
@@ -583,24 +594,11 @@ fn a_firmware_sized_for_storage_answers_as_the_general_one_in_less_ram() {
         assert_eq!(report.bad_frames, 0);
     }
     let _ = std::fs::remove_dir_all(&dir);
-    let (other, dir) = recorded("storage", 2);
-    let (report, _) = run_on(elf, &dir, 1, &other.vehicles[1].inputs, &[]);
-    let _ = std::fs::remove_dir_all(&dir);
-    let stack = report.boot_stack.max(report.step_stack);
-    eprintln!(
-        "sized for storage ({}): flash {flash} bytes (budget {FLASH_BUDGET}); static RAM {ram} + stack {stack} (boot {}, steps {}) = {} bytes (budget {SIZED_RAM_BUDGET})",
-        sim_host::link::capacity(&resolve("storage").unwrap()),
-        report.boot_stack,
-        report.step_stack,
-        ram + stack
+    let label = format!(
+        "sized for storage ({})",
+        sim_host::link::capacity(&resolve("storage").unwrap())
     );
-    assert!(flash <= FLASH_BUDGET, "flash {flash} over {FLASH_BUDGET}");
-    assert!(stack > 0, "no stack measurement: {report:?}");
-    assert!(
-        ram + stack <= SIZED_RAM_BUDGET,
-        "RAM {} over {SIZED_RAM_BUDGET}",
-        ram + stack
-    );
+    footprint_within(elf, &label, SIZED_RAM_BUDGET);
 }
 
 #[test]
