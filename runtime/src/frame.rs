@@ -398,20 +398,33 @@ impl Receiver {
     /// lost before it.
     #[inline(always)]
     pub fn receive<T: DeserializeOwned>(&mut self, bytes: &[u8]) -> Result<(T, u32), FrameError> {
+        self.accept(bytes, payload::<T>)
+    }
+
+    /// The checks every received frame passes, in order: the frame itself
+    /// (length, CRC, version), its kind and vehicle, its payload (`decode`),
+    /// then its sequence number. Returns what `decode` gave and the frames
+    /// lost before this one.
+    #[inline(always)]
+    fn accept<R>(
+        &mut self,
+        bytes: &[u8],
+        decode: impl FnOnce(&[u8]) -> Result<R, FrameError>,
+    ) -> Result<(R, u32), FrameError> {
         let (header, body) = parse(bytes)?;
         self.check(header)?;
-        let message = payload::<T>(body)?;
+        let decoded = decode(body)?;
         let lost = self.guard.accept(header.seq)?;
-        Ok((message, lost))
+        Ok((decoded, lost))
     }
 
     /// Like [`Receiver::receive`] for a COBS-encoded frame.
     ///
     /// Always inlined, with [`Receiver::receive`]: the decoded message is
-    /// large (a `VehicleInput` is about 4.7 KB) and is moved several times
+    /// large (a `VehicleInput` is about 5.6 KB) and is moved several times
     /// on its way out; inlined into the caller, those copies share its
-    /// stack frame (out of line they took 27.8 KB of the firmware's step
-    /// stack on their own).
+    /// stack frame. A controller decodes into a place of its own instead
+    /// ([`Receiver::receive_cobs_into`]): no copies at all.
     #[inline(always)]
     pub fn receive_cobs<T: DeserializeOwned>(
         &mut self,
@@ -435,10 +448,9 @@ impl Receiver {
         scratch: &mut [u8],
         place: &mut T,
     ) -> Result<u32, FrameError> {
-        let (header, body) = parse(unstuff(encoded, scratch)?)?;
-        self.check(header)?;
-        payload_into(body, place)?;
-        self.guard.accept(header.seq)
+        let raw = unstuff(encoded, scratch)?;
+        let ((), lost) = self.accept(raw, |body| payload_into(body, place))?;
+        Ok(lost)
     }
 
     fn check(&self, header: Header) -> Result<(), FrameError> {
