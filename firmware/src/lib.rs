@@ -45,10 +45,12 @@ use embedded_hal::digital::OutputPin;
 use embedded_hal_nb::serial;
 use runtime::decision::{Budget, Cost, Options, Runtime};
 use runtime::frame::{
-    FrameError, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver, encode_cobs,
+    self, CRC_LEN, FrameError, FrameKind, HEADER_LEN, Header, Receiver, encode_cobs,
 };
-use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
-use runtime::mission::Mission;
+use runtime::message::{
+    DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
+};
+use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
 use runtime::probe::{PARTS, Part, Probe};
 use runtime::weights::GruWeights;
 
@@ -210,7 +212,8 @@ pub enum PreambleError {
 /// Reads the boot preamble of a board that has no files, only its link:
 /// the vehicle id (one byte), the mission file's length in bytes (a u32,
 /// little endian), then the mission file itself (`docs/PROTOCOL.md`,
-/// Mission file), into `space` (a board's [`Buffers::boot_space`]).
+/// Mission file), into `space` (for example the space [`load_mission`]
+/// gives).
 /// Returns the vehicle id and the file's bytes, for
 /// [`Mission::decode_into`]. It waits for each byte (`nb::block!`); the
 /// frames follow on the same link.
@@ -257,36 +260,36 @@ pub fn receive_preamble<'s, L: serial::Read<u8>>(
     Ok((vehicle, file))
 }
 
-/// Bytes of a controller's frame buffers: a received frame, a raw frame
-/// and a sent frame.
-pub const BUFFER_BYTES: usize = 2 * MAX_ENCODED + MAX_FRAME;
+/// Bytes of a controller's received-frame buffer: the COBS encoding of
+/// the longest input frame of this build's capacities
+/// ([`runtime::message::MAX_INPUT_LEN`]), decoded where it lies
+/// ([`runtime::frame::unstuff_in_place`]). A longer frame cannot hold an
+/// input this build can take: it overflows the buffer and is counted as a
+/// bad frame, as it would fail to decode.
+pub const RECEIVED_BYTES: usize = frame::encoded_len(MAX_INPUT_LEN);
+/// Bytes of the raw output frame a controller encodes before stuffing it.
+pub const RAW_OUTPUT_BYTES: usize = HEADER_LEN + MAX_OUTPUT_LEN + CRC_LEN;
+/// Bytes of the COBS-encoded output frame a controller sends.
+pub const SENT_BYTES: usize = frame::encoded_len(MAX_OUTPUT_LEN);
 
 /// The frame buffers of a controller, kept apart from it so that a board
-/// can place them in static memory with a constant initializer, and use the
-/// same memory at boot for the mission file ([`Buffers::boot_space`]).
+/// can place them in static memory with a constant initializer: the
+/// received frame, the raw and the encoded output frame, each as long as
+/// its longest frame.
 pub struct Buffers {
-    bytes: [u8; BUFFER_BYTES],
+    received: [u8; RECEIVED_BYTES],
+    raw_output: [u8; RAW_OUTPUT_BYTES],
+    sent: [u8; SENT_BYTES],
 }
 
 impl Buffers {
     /// Zeroed buffers.
     pub const fn new() -> Self {
         Self {
-            bytes: [0; BUFFER_BYTES],
+            received: [0; RECEIVED_BYTES],
+            raw_output: [0; RAW_OUTPUT_BYTES],
+            sent: [0; SENT_BYTES],
         }
-    }
-
-    /// All the bytes, for a board to read its mission file into before the
-    /// controller takes the buffers (the mission is decoded out of them).
-    pub fn boot_space(&mut self) -> &mut [u8; BUFFER_BYTES] {
-        &mut self.bytes
-    }
-
-    /// The received-frame, raw-frame and sent-frame parts.
-    fn parts(&mut self) -> (&mut [u8], &mut [u8], &mut [u8]) {
-        let (received, rest) = self.bytes.split_at_mut(MAX_ENCODED);
-        let (scratch, sent) = rest.split_at_mut(MAX_FRAME);
-        (received, scratch, sent)
     }
 }
 
@@ -294,6 +297,40 @@ impl Default for Buffers {
     fn default() -> Self {
         Self::new()
     }
+}
+
+/// Why a board's mission could not be loaded ([`load_mission`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LoadError<E> {
+    /// The board could not read the file (its own error).
+    Read(E),
+    /// The file is not a mission this build can hold.
+    Mission(MissionError),
+}
+
+/// Loads a board's mission file at boot: `read` fills the space given
+/// (room for [`MAX_FILE_LEN`] bytes, the longest file of this build's
+/// capacities, and one more, so that a reader of files can tell a longer
+/// one) and returns the vehicle id and the file's length; the file is then
+/// decoded into `mission` ([`Mission::decode_into`]).
+///
+/// The space is on this function's stack, which is free again when it
+/// returns: at boot the stack the steps will use is not in use yet, so the
+/// file costs no memory of its own (a board keeps this call out of the
+/// frames that live on, for example in a function of its own before the
+/// controller is made).
+#[inline(never)]
+pub fn load_mission<E>(
+    mission: &mut Mission,
+    read: impl FnOnce(&mut [u8]) -> Result<(u8, usize), E>,
+) -> Result<u8, LoadError<E>> {
+    let mut space = [0u8; MAX_FILE_LEN + 1];
+    let (vehicle, length) = read(&mut space).map_err(LoadError::Read)?;
+    let file = space
+        .get(..length)
+        .ok_or(LoadError::Mission(MissionError::Truncated))?;
+    mission.decode_into(file).map_err(LoadError::Mission)?;
+    Ok(vehicle)
 }
 
 /// The runtime on a board: link `L`, status pin `P`, clock `C`, delay `D`,
@@ -420,7 +457,7 @@ where
     }
 
     fn push(&mut self, byte: u8) {
-        match self.buffers.parts().0.get_mut(self.length) {
+        match self.buffers.received.get_mut(self.length) {
             Some(slot) => {
                 *slot = byte;
                 self.length += 1;
@@ -432,9 +469,10 @@ where
     /// Decodes the frame in the receive buffer into `into`; whether it
     /// passed every check (if not, `into` must not be used).
     ///
-    /// In place (`Receiver::receive_cobs_into`): a decoded input returned
-    /// by value was built on the stack and moved twice on its way here,
-    /// three copies of 5.6 KB under the whole step.
+    /// In place (`Receiver::receive_cobs_into`): the raw frame over its
+    /// encoding, so no second frame buffer; and the input into `into`, for
+    /// a decoded input returned by value was built on the stack and moved
+    /// twice on its way here, three copies of 5 KB under the whole step.
     fn take_frame(&mut self, into: &mut VehicleInput) -> bool {
         let length = core::mem::take(&mut self.length);
         if core::mem::take(&mut self.overflowed) {
@@ -444,11 +482,10 @@ where
         if length == 0 {
             return false;
         }
-        let (received, scratch, _) = self.buffers.parts();
-        let Some(encoded) = received.get(..length) else {
+        let Some(encoded) = self.buffers.received.get_mut(..length) else {
             return false;
         };
-        match self.inbox.receive_cobs_into(encoded, scratch, into) {
+        match self.inbox.receive_cobs_into(encoded, into) {
             Ok(lost) => {
                 self.counters.lost_frames = self.counters.lost_frames.saturating_add(lost);
                 true
@@ -514,8 +551,10 @@ where
             vehicle: self.runtime.options().vehicle,
             seq: u32::from(output.t),
         };
-        let (_, scratch, sent) = self.buffers.parts();
-        let n = encode_cobs(header, output, scratch, sent).map_err(Fault::Encode)?;
+        let Buffers {
+            raw_output, sent, ..
+        } = &mut *self.buffers;
+        let n = encode_cobs(header, output, raw_output, sent).map_err(Fault::Encode)?;
         for byte in sent.iter().take(n) {
             nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
         }

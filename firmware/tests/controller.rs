@@ -12,7 +12,8 @@ use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinDoes
 use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
 use embedded_hal_nb::serial::ErrorKind;
 use firmware::{
-    Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, receive_preamble,
+    Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, load_mission,
+    receive_preamble,
 };
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
@@ -198,11 +199,14 @@ fn the_preamble_gives_the_vehicle_and_a_mission_that_decodes_then_frames_follow(
     bytes.extend(u32::try_from(file.len()).unwrap().to_le_bytes());
     bytes.extend(&file);
     let mut link = Serial::new(&[LinkDoes::read_many(&bytes), LinkDoes::read(0)]);
-    let mut space = Buffers::new();
-    let (vehicle, got) = receive_preamble(&mut link, space.boot_space()).unwrap();
-    assert_eq!((vehicle, got), (0, &file[..]));
     let mut mission = Mission::EMPTY;
-    mission.decode_into(got).unwrap();
+    let vehicle = load_mission(&mut mission, |space| {
+        let (vehicle, got) = receive_preamble(&mut link, space)?;
+        assert_eq!(got, &file[..]);
+        Ok::<_, PreambleError>((vehicle, got.len()))
+    })
+    .unwrap();
+    assert_eq!(vehicle, 0);
     // The preamble read nothing past the file: the next byte is the frames'.
     assert_eq!(embedded_hal_nb::serial::Read::read(&mut link), Ok(0));
     link.done();

@@ -306,6 +306,16 @@ impl Context<'_> {
     /// an open assignment, and an insertion into a list of at most
     /// [`MAX_CANDIDATES`] per valid candidate.
     pub fn candidates(&self) -> Vec<Candidate, MAX_CANDIDATES> {
+        let mut out = Vec::new();
+        self.candidates_into(&mut out);
+        out
+    }
+
+    /// [`Context::candidates`], written into `out` (cleared first): where
+    /// the step keeps them, so that the list is not built on the stack and
+    /// copied there.
+    pub fn candidates_into(&self, out: &mut Vec<Candidate, MAX_CANDIDATES>) {
+        out.clear();
         let tables = self.tables();
         let guards = if self.use_prediction {
             self.predicted_set.union(&self.belief_guards(&tables))
@@ -383,7 +393,6 @@ impl Context<'_> {
                 offer(guard, distance);
             }
         }
-        let mut out = Vec::new();
         for (distance, _, _, action) in best {
             let _ = out.push(Candidate {
                 action,
@@ -391,7 +400,6 @@ impl Context<'_> {
                 features: self.features(action, distance, &tables),
             });
         }
-        out
     }
 }
 

@@ -277,6 +277,18 @@ pub struct Prepared {
     pub changes: Vec<NodeReport, MAX_CHANGES>,
 }
 
+impl Prepared {
+    /// A preparation with nothing in it: a place to prepare a step into.
+    pub fn empty() -> Self {
+        Self {
+            candidates: Vec::new(),
+            routes: Routes::none(),
+            predicted: NodeSet::default(),
+            changes: Vec::new(),
+        }
+    }
+}
+
 /// A vehicle's decision runtime: the mission, the predictor, the actor, and
 /// the view of the site the vehicle has built. `M` is how the mission is
 /// held: `&'static Mission` on a controller, a shared pointer on a host.
@@ -393,13 +405,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
 
     /// [`Runtime::step`], marking the end of each part on `probe`.
     pub fn step_probed(&mut self, input: &VehicleInput, probe: &mut impl Probe) -> VehicleOutput {
-        let prepared = match self.prepare_probed(input, probe) {
-            Ok(prepared) => prepared,
-            Err(safe) => {
-                probe.done(Part::Safe);
-                return safe;
-            }
-        };
+        // The one place of this step's preparation (4 KB): filled where it
+        // lies, not returned and moved.
+        let mut prepared = Prepared::empty();
+        if let Err(safe) = self.prepare_into(input, probe, &mut prepared) {
+            probe.done(Part::Safe);
+            return safe;
+        }
         let network = self.actor.network();
         let decision = prepared
             .candidates
@@ -464,15 +476,33 @@ impl<M: Borrow<Mission>> Runtime<M> {
         input: &VehicleInput,
         probe: &mut impl Probe,
     ) -> Result<Prepared, VehicleOutput> {
+        let mut prepared = Prepared::empty();
+        self.prepare_into(input, probe, &mut prepared)
+            .map(|()| prepared)
+    }
+
+    /// [`Runtime::prepare_probed`], writing the preparation into `prepared`
+    /// (every field is set: nothing of an earlier step stays); the safe
+    /// output when the policy cannot be used.
+    // Without a heap the safe output is returned by value.
+    #[allow(clippy::result_large_err)]
+    fn prepare_into(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+        prepared: &mut Prepared,
+    ) -> Result<(), VehicleOutput> {
+        prepared.candidates.clear();
+        prepared.changes.clear();
         let stale = self.last_t.is_some_and(|last| input.t <= last);
         if stale {
-            return Err(self.safe(input, DecisionReason::StaleInput, Vec::new()));
+            return Err(self.safe(input, DecisionReason::StaleInput, &prepared.changes));
         }
         if !self.is_valid(input) {
-            return Err(self.safe(input, DecisionReason::InvalidInput, Vec::new()));
+            return Err(self.safe(input, DecisionReason::InvalidInput, &prepared.changes));
         }
         self.last_t = Some(input.t);
-        let changes = self.merge(input);
+        self.merge(input, &mut prepared.changes);
         let n = self.node_count();
         let known_incidents = self
             .view
@@ -492,7 +522,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         self.last_cost = cost;
         probe.done(Part::Merge);
         if cost.instructions() > self.options.budget.instructions {
-            return Err(self.safe(input, DecisionReason::OverBudget, changes));
+            return Err(self.safe(input, DecisionReason::OverBudget, &prepared.changes));
         }
 
         // Prediction (every step, so each node's hidden state follows it).
@@ -516,12 +546,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
         probe.done(Part::Features);
         self.predict(rows.get(..n).unwrap_or(&[]));
         let predicted = self.predicted_set();
+        prepared.predicted = predicted;
         probe.done(Part::Predictor);
         if input.position.load > 0 {
-            return Err(self.safe(input, DecisionReason::Delivering, changes));
+            return Err(self.safe(input, DecisionReason::Delivering, &prepared.changes));
         }
 
-        let routes = Routes::from_position(
+        prepared.routes = Routes::from_position(
             &self.mission().site,
             input.position.at,
             input.position.heading,
@@ -543,7 +574,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view: self.view.get(..n).unwrap_or(&[]),
             finished: &input.finished,
             t: input.t,
-            routes: &routes,
+            routes: &prepared.routes,
             predicted: self.predicted.get(..n).unwrap_or(&[]),
             predicted_set: &predicted_set,
             risk: risk.get(..n).unwrap_or(&[]),
@@ -553,14 +584,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
             use_prediction: self.options.prediction.is_on(),
             assets_scale,
         };
-        let candidates = context.candidates();
+        context.candidates_into(&mut prepared.candidates);
         probe.done(Part::Candidates);
-        Ok(Prepared {
-            candidates,
-            routes,
-            predicted,
-            changes,
-        })
+        Ok(())
     }
 
     /// This step's probability of an incident at t+1 per node, from the
@@ -715,7 +741,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// (it holds every node the team knows to be on incident or scrapped), so
     /// a node the view had on incident that is no longer listed is normal
     /// again.
-    fn merge(&mut self, input: &VehicleInput) -> Vec<NodeReport, MAX_CHANGES> {
+    fn merge(&mut self, input: &VehicleInput, changes: &mut Vec<NodeReport, MAX_CHANGES>) {
         let mut listed = NodeSet::default();
         for report in &input.incidents {
             listed.insert(report.node);
@@ -732,7 +758,6 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 node.severity = 0.0;
             }
         }
-        let mut changes = Vec::new();
         for report in &input.perceived {
             if let Some(node) = self.view.get_mut(report.node.index()) {
                 let is_incident = report.state != NodeState::Normal;
@@ -745,7 +770,6 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 node.assets = report.assets;
             }
         }
-        changes
     }
 
     /// The greedy rule, used whenever the policy cannot be: keep the current
@@ -756,7 +780,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         &self,
         input: &VehicleInput,
         reason: DecisionReason,
-        changes: Vec<NodeReport, MAX_CHANGES>,
+        changes: &Vec<NodeReport, MAX_CHANGES>,
     ) -> VehicleOutput {
         let stop = VehicleOutput {
             t: input.t,

@@ -34,7 +34,12 @@ pub const MAX_PAYLOAD: usize = 6144;
 /// Largest raw frame.
 pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + CRC_LEN;
 /// Largest COBS-encoded frame, with its 0x00 delimiter.
-pub const MAX_ENCODED: usize = cobs::max_encoding_length(MAX_FRAME) + 1;
+pub const MAX_ENCODED: usize = encoded_len(MAX_PAYLOAD);
+
+// The largest messages fit the protocol's payload.
+const _: () = assert!(
+    crate::message::MAX_INPUT_LEN <= MAX_PAYLOAD && crate::message::MAX_OUTPUT_LEN <= MAX_PAYLOAD
+);
 
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 
@@ -328,6 +333,41 @@ pub fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], Fr
         .ok_or(FrameError::TooLarge)
 }
 
+/// [`unstuff`] in place: the raw frame is decoded over its own encoding
+/// (COBS never gives more bytes than it reads), so a controller needs no
+/// second buffer of [`MAX_FRAME`] bytes. It accepts the pieces [`unstuff`]
+/// accepts with a scratch of [`MAX_FRAME`] bytes and gives the same raw
+/// frame (a test compares the two on random pieces); a piece that is both
+/// longer than that and not COBS may be refused as either. `encoded` is
+/// overwritten.
+pub fn unstuff_in_place(encoded: &mut [u8]) -> Result<&[u8], FrameError> {
+    let body_len = match encoded.split_last() {
+        Some((0, body)) => body.len(),
+        _ => encoded.len(),
+    };
+    let body = encoded
+        .get_mut(..body_len)
+        .ok_or(FrameError::Truncated { len: 0 })?;
+    if body.is_empty() {
+        return Err(FrameError::Truncated { len: 0 });
+    }
+    if body.contains(&0) {
+        return Err(FrameError::BadEncoding);
+    }
+    let length = cobs::decode_in_place(body).map_err(|_| FrameError::BadEncoding)?;
+    if length > MAX_FRAME {
+        return Err(FrameError::TooLarge);
+    }
+    body.get(..length).ok_or(FrameError::TooLarge)
+}
+
+/// Bytes of the COBS encoding, with its 0x00 delimiter, of the largest
+/// frame whose payload has `payload` bytes: what a buffer for such frames
+/// on a byte stream needs ([`MAX_ENCODED`] for the protocol's largest).
+pub const fn encoded_len(payload: usize) -> usize {
+    cobs::max_encoding_length(HEADER_LEN + payload + CRC_LEN) + 1
+}
+
 /// Decodes one COBS-encoded frame (with or without its trailing 0x00) using
 /// `scratch` for the raw bytes.
 pub fn decode_cobs<T: DeserializeOwned>(
@@ -435,20 +475,20 @@ impl Receiver {
         self.receive(raw)
     }
 
-    /// Like [`Receiver::receive_cobs`], decoding the message into `place`
-    /// instead of returning it: what a controller uses, so that a large
-    /// message (a `VehicleInput` is about 5.6 KB) is neither built on the
-    /// stack nor copied on its way out. Returns the frames lost before this
-    /// one. Every check is the same; on an error `place` holds part of a
-    /// message, or the frame's message when only the sequence check failed,
-    /// and must not be used.
+    /// Like [`Receiver::receive_cobs`], decoding the frame in place
+    /// ([`unstuff_in_place`]: `encoded` is overwritten) and the message into
+    /// `place` instead of returning it: what a controller uses, so that
+    /// neither a second frame buffer nor a large message (a `VehicleInput`
+    /// is about 5 KB) is on its stack, nor is the message copied on its way
+    /// out. Returns the frames lost before this one. Every check is the
+    /// same; on an error `place` holds part of a message, or the frame's
+    /// message when only the sequence check failed, and must not be used.
     pub fn receive_cobs_into<T: DeserializeOwned>(
         &mut self,
-        encoded: &[u8],
-        scratch: &mut [u8],
+        encoded: &mut [u8],
         place: &mut T,
     ) -> Result<u32, FrameError> {
-        let raw = unstuff(encoded, scratch)?;
+        let raw = unstuff_in_place(encoded)?;
         let ((), lost) = self.accept(raw, |body| payload_into(body, place))?;
         Ok(lost)
     }
@@ -563,14 +603,14 @@ mod tests {
                 .receive_cobs::<VehicleInput>(&wire[..n], &mut scratch)
                 .unwrap();
             let lost_in_place = in_place
-                .receive_cobs_into(&wire[..n], &mut scratch, &mut place)
+                .receive_cobs_into(&mut wire[..n], &mut place)
                 .unwrap();
             assert_eq!((&place, lost_in_place), (&returned, lost));
             assert_eq!(place, message);
         }
         // Every check holds: a replay, a damaged frame, trailing bytes.
         let n = encode_cobs(header(6), &input(), &mut scratch, &mut wire).unwrap();
-        let e = in_place.receive_cobs_into(&wire[..n], &mut scratch, &mut place);
+        let e = in_place.receive_cobs_into(&mut wire[..n], &mut place);
         assert_eq!(e, Err(FrameError::Repeated { seq: 6 }));
         let n = encode_cobs(header(7), &input(), &mut scratch, &mut wire).unwrap();
         let mut damaged = wire;
@@ -580,7 +620,7 @@ mod tests {
         }
         assert!(
             in_place
-                .receive_cobs_into(&damaged[..n], &mut scratch, &mut place)
+                .receive_cobs_into(&mut damaged[..n], &mut place)
                 .is_err()
         );
         let mut raw = [0u8; MAX_FRAME];
@@ -594,7 +634,7 @@ mod tests {
         let crc = CRC.checksum(&longer[..len + 1 - CRC_LEN]);
         longer[len + 1 - CRC_LEN..len + 1].copy_from_slice(&crc.to_le_bytes());
         let n = cobs::encode(&longer[..len + 1], &mut wire);
-        let e = in_place.receive_cobs_into(&wire[..n], &mut scratch, &mut place);
+        let e = in_place.receive_cobs_into(&mut wire[..n], &mut place);
         assert_eq!(e, Err(FrameError::Malformed));
     }
 

@@ -33,6 +33,79 @@ pub const MAX_INCIDENTS: usize = MAX_NODES;
 /// Most V^f changes reported in one output.
 pub const MAX_CHANGES: usize = 64;
 
+/// The most bytes postcard writes for each kind of field (varints: 7 bits a
+/// byte; `f32` raw; an enum's variant and an `Option`'s tag one byte while
+/// they have fewer than 128 cases), from which the largest message of each
+/// kind is counted ([`MAX_INPUT_LEN`], [`MAX_OUTPUT_LEN`],
+/// [`crate::mission::MAX_FILE_LEN`]).
+pub(crate) mod widths {
+    /// A `u8`.
+    pub const U8: usize = 1;
+    /// A `u16` (varint).
+    pub const U16: usize = varint(u16::MAX as usize);
+    /// A `u32` (varint).
+    pub const U32: usize = varint(u32::MAX as usize);
+    /// An `f32`.
+    pub const F32: usize = 4;
+    /// An enum's variant, or an `Option`'s tag.
+    pub const TAG: usize = 1;
+
+    /// Bytes of the varint of `max`.
+    pub const fn varint(max: usize) -> usize {
+        let mut bytes = 1;
+        let mut rest = max >> 7;
+        while rest > 0 {
+            bytes += 1;
+            rest >>= 7;
+        }
+        bytes
+    }
+
+    /// Bytes of a list of at most `len` items of at most `item` bytes.
+    pub const fn list(len: usize, item: usize) -> usize {
+        varint(len) + len * item
+    }
+}
+
+use widths::{F32, TAG, U8, U16, U32, list};
+
+const NODE_ID: usize = U16;
+const ACTION: usize = NODE_ID + TAG;
+const NODE_SET: usize = WIRE_NODES / 32 * U32;
+const ASSIGNMENT_SET: usize = WIRE_ASSIGNMENTS / 32 * U32;
+const NODE_REPORT: usize = NODE_ID + TAG + F32 + U32 + U16;
+const POSITION: usize = NODE_ID + (TAG + NODE_ID) + U16 + U32 + U16 + (TAG + ACTION);
+const TEAMMATE_REPORT: usize = U8 + NODE_ID + (TAG + ACTION) + NODE_SET;
+
+/// The longest [`VehicleInput`] of this build's capacities, in postcard
+/// bytes (every list full, every number at its widest): the largest input
+/// payload a controller of this build has to hold (a test encodes such an
+/// input). At most [`crate::frame::MAX_PAYLOAD`], the protocol's limit.
+///
+/// ```
+/// use runtime::message::MAX_INPUT_LEN;
+/// use runtime::world::{GENERAL_MAX_NODES, MAX_NODES};
+///
+/// if MAX_NODES == GENERAL_MAX_NODES {
+///     assert_eq!(MAX_INPUT_LEN, 5653);
+/// }
+/// ```
+pub const MAX_INPUT_LEN: usize = U16
+    + POSITION
+    + list(MAX_PERCEIVED, NODE_REPORT)
+    + list(MAX_INCIDENTS, NODE_REPORT)
+    + list(MAX_VEHICLES - 1, TEAMMATE_REPORT)
+    + ASSIGNMENT_SET;
+
+/// The longest [`VehicleOutput`], in postcard bytes: the largest output
+/// payload a controller sends.
+///
+/// ```
+/// assert_eq!(runtime::message::MAX_OUTPUT_LEN, 1078);
+/// ```
+pub const MAX_OUTPUT_LEN: usize =
+    U16 + (TAG + ACTION) + (TAG + NODE_ID) + TAG + NODE_SET + list(MAX_CHANGES, NODE_REPORT);
+
 /// A set of node ids, one bit per node ([`WIRE_NODES`] bits).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NodeSet(pub [u32; WIRE_NODES / 32]);
@@ -224,6 +297,70 @@ pub struct VehicleOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::ActionKind;
+
+    /// A report with every number at its widest.
+    fn widest_report() -> NodeReport {
+        NodeReport {
+            node: NodeId(u16::MAX),
+            state: NodeState::Scrapped,
+            severity: f32::MAX,
+            assets: u32::MAX,
+            seen_at: u16::MAX,
+        }
+    }
+
+    fn widest_action() -> Option<Action> {
+        Some(Action {
+            target: NodeId(u16::MAX),
+            kind: ActionKind::Guard,
+        })
+    }
+
+    fn full<T: Clone, const N: usize>(item: T) -> Vec<T, N> {
+        core::iter::repeat_n(item, N).collect()
+    }
+
+    fn encoded_len<T: Serialize>(message: &T) -> usize {
+        let mut bytes = [0u8; 8192];
+        postcard::to_slice(message, &mut bytes).unwrap().len()
+    }
+
+    #[test]
+    fn the_widest_messages_take_their_stated_lengths() {
+        let input = VehicleInput {
+            t: u16::MAX,
+            position: Position {
+                at: NodeId(u16::MAX),
+                heading: Some(NodeId(u16::MAX)),
+                travelled: u16::MAX,
+                load: u32::MAX,
+                work_done: u16::MAX,
+                current: widest_action(),
+            },
+            perceived: full(widest_report()),
+            incidents: full(widest_report()),
+            teammates: full(TeammateReport {
+                vehicle: u8::MAX,
+                at: NodeId(u16::MAX),
+                decision: widest_action(),
+                predicted: NodeSet([u32::MAX; WIRE_NODES / 32]),
+            }),
+            finished: AssignmentSet([u32::MAX; WIRE_ASSIGNMENTS / 32]),
+        };
+        assert_eq!(encoded_len(&input), MAX_INPUT_LEN);
+        let output = VehicleOutput {
+            t: u16::MAX,
+            decision: widest_action(),
+            next: Some(NodeId(u16::MAX)),
+            reason: DecisionReason::MissingInput,
+            predicted: NodeSet([u32::MAX; WIRE_NODES / 32]),
+            changes: full(widest_report()),
+        };
+        assert_eq!(encoded_len(&output), MAX_OUTPUT_LEN);
+        assert_eq!(widths::varint(127), 1);
+        assert_eq!(widths::varint(128), 2);
+    }
 
     #[test]
     fn sets_hold_their_members() {

@@ -68,11 +68,7 @@ const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_AUTOSAR);
 /// assert_eq!(MAX_FILE_LEN, 41_070);
 /// ```
 pub const MAX_FILE_LEN: usize = {
-    const U8: usize = 1;
-    const U16: usize = 3;
-    const U32: usize = 5;
-    const F32: usize = 4;
-    const STATE: usize = 1;
+    use crate::message::widths::{F32, TAG as STATE, U8, U16, U32};
     let header = U32 + U16 + 4 * U16 + U32 + U16 + 6 * F32;
     let categories = U8 + MAX_CATEGORIES * F32;
     let nodes = U16 + MAX_NODES * (4 * U8 + U32 + F32 + STATE);

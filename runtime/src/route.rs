@@ -20,6 +20,17 @@ pub struct Routes {
 }
 
 impl Routes {
+    /// Routes that reach nothing (from node 0): a place to compute routes
+    /// into. A function, not a constant, so that it is written, not copied
+    /// from flash.
+    pub fn none() -> Self {
+        Self {
+            source: NodeId(0),
+            distance: [UNREACHED; MAX_NODES],
+            parent: [UNREACHED; MAX_NODES],
+        }
+    }
+
     /// Routes from a vehicle at `at`, or on the lane from `at` to `heading`
     /// after `travelled` cells (it finishes the lane first, so routes start
     /// at `heading` with the rest of the lane already counted).

@@ -400,7 +400,9 @@ fn all_frame_decoders(bytes: &[u8]) {
     let mut scratch = vec![0u8; MAX_FRAME];
     let mut rx_in = Receiver::new(FrameKind::Input, vehicle);
     let mut rx_out = Receiver::new(FrameKind::Output, vehicle);
+    let mut place = VehicleInput::empty();
     for chunk in bytes.split(|b| *b == 0) {
+        let _ = rx_in.receive_cobs_into(&mut chunk.to_vec(), &mut place);
         let _ = rx_in.receive_cobs::<VehicleInput>(chunk, &mut scratch);
         let _ = rx_out.receive_cobs::<VehicleOutput>(chunk, &mut scratch);
         let _ = rx_in.receive::<VehicleInput>(chunk);
@@ -453,6 +455,33 @@ proptest! {
         fix_crc(&mut raw);
         decode_round_trips::<VehicleInput>(&raw);
         decode_round_trips::<VehicleOutput>(&raw);
+    }
+
+    /// In place, a piece decodes to what it decodes to with a scratch of
+    /// a frame's size: pieces of arbitrary bytes (with and without their
+    /// delimiter) and whole frames.
+    #[test]
+    fn unstuffing_in_place_equals_unstuffing(
+        bytes in vec(any::<u8>(), 0..2 * MAX_FRAME),
+        m in message(),
+    ) {
+        let wire = m.cobs();
+        let pieces = bytes
+            .split_inclusive(|b| *b == 0)
+            .chain(bytes.split(|b| *b == 0))
+            .chain([&wire[..], &wire[..wire.len() - 1]]);
+        let mut scratch = vec![0u8; MAX_FRAME];
+        for piece in pieces {
+            let apart = frame::unstuff(piece, &mut scratch).map(<[u8]>::to_vec);
+            let mut own = piece.to_vec();
+            let in_place = frame::unstuff_in_place(&mut own).map(<[u8]>::to_vec);
+            match (&apart, &in_place) {
+                (Ok(a), Ok(b)) => prop_assert_eq!(a, b),
+                (Err(FrameError::TooLarge), Err(_)) | (Err(_), Err(FrameError::TooLarge)) => {}
+                (Err(a), Err(b)) => prop_assert_eq!(a, b),
+                _ => prop_assert!(false, "{:?} apart, {:?} in place", apart, in_place),
+            }
+        }
     }
 
     #[test]

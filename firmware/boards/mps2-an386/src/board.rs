@@ -19,7 +19,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln, nr, syscall};
 use embedded_hal_nb::serial;
-use firmware::{Buffers, Clock, Controller, Settings, Step};
+use firmware::{Buffers, Clock, Controller, LoadError, Settings, Step};
 use runtime::decision::{Cost, Options};
 use runtime::message::DecisionReason;
 use runtime::mission::Mission;
@@ -338,7 +338,8 @@ fn repaint_free_stack() {
 }
 
 /// The board as the controller sees it.
-type Board = Controller<'static, &'static Mission, Link, Led0, SysTickClock, SpinDelay>;
+type Board =
+    Controller<'static, &'static Mission, &'static mut Link, Led0, SysTickClock, SpinDelay>;
 
 /// The mission, decoded in place at boot.
 static mut MISSION: Mission = Mission::EMPTY;
@@ -347,6 +348,9 @@ static mut MISSION: Mission = Mission::EMPTY;
 static SAMPLES: AtomicBool = AtomicBool::new(false);
 /// The controller's frame buffers.
 static mut BUFFERS: Buffers = Buffers::new();
+/// The link, opened at boot (the boot preamble comes over it) and lent to
+/// the controller: in place, not returned from boot through main's frame.
+static mut LINK: Option<Link> = None;
 
 /// The command line's words.
 struct Arguments<'a> {
@@ -419,7 +423,8 @@ fn open_link(args: &Arguments<'_>) -> Link {
     })
 }
 
-/// The vehicle id and the mission file's bytes, read into `space`: from the
+/// The vehicle id and the mission file's bytes, read into `space`
+/// ([`firmware::load_mission`]'s): from the
 /// boot preamble on `link`, or from the command line and the mission file.
 fn mission_bytes<'s>(args: &Arguments<'_>, link: &mut Link, space: &'s mut [u8]) -> (u8, &'s [u8]) {
     if args.preamble() {
@@ -434,7 +439,9 @@ fn mission_bytes<'s>(args: &Arguments<'_>, link: &mut Link, space: &'s mut [u8])
     };
     let length = file.read(space);
     if length == space.len() {
-        fail("the mission file is larger than the frame buffers it is read into");
+        fail(
+            "the mission file is longer than this build's longest (runtime::mission::MAX_FILE_LEN)",
+        );
     }
     (vehicle, space.get(..length).unwrap_or(&[]))
 }
@@ -450,43 +457,58 @@ fn start_clock() {
     core.SYST.enable_counter();
 }
 
-/// Reads the command line and the mission, and sets up the controller in
-/// static memory (a function of its own, so that its large temporaries do
-/// not stay on the stack while the steps run).
+/// Reads the command line and the mission: the link and the options (with
+/// the vehicle's id). A function of its own, before the controller is made
+/// ([`make_controller`]), so that the mission file's space on the stack
+/// ([`firmware::load_mission`]) is free again when the steps run.
 #[inline(never)]
-fn boot() -> &'static mut Board {
+fn boot() -> (&'static mut Link, Options) {
     start_clock();
     let mut line = [0u8; 256];
     let n = command_line(&mut line);
     let mut args = Arguments::parse(line.get(..n).unwrap_or(&[]));
-    let mut link = open_link(&args);
-    let buffers = &raw mut BUFFERS;
-    // SAFETY: `boot` runs once; nothing else refers to BUFFERS. The mission
-    // file is read into the frame buffers and decoded out of them before
-    // the controller takes them.
-    let boot_space = unsafe { (*buffers).boot_space() };
-    let (vehicle, bytes) = mission_bytes(&args, &mut link, boot_space);
-    args.options.vehicle = vehicle;
+    let slot = &raw mut LINK;
+    // SAFETY: `boot` runs once; nothing else refers to LINK.
+    let link = unsafe { (*slot).insert(open_link(&args)) };
     let slot = &raw mut MISSION;
     // SAFETY: `boot` runs once, before anything else refers to MISSION.
     let mission: &'static mut Mission = unsafe { &mut *slot };
-    if let Err(e) = mission.decode_into(bytes) {
-        hprintln!("firmware: mission file: {}", e);
-        fail("bad mission file")
+    let loaded = firmware::load_mission(mission, |space| {
+        let (vehicle, file) = mission_bytes(&args, link, space);
+        Ok::<_, core::convert::Infallible>((vehicle, file.len()))
+    });
+    match loaded {
+        Ok(vehicle) => args.options.vehicle = vehicle,
+        Err(LoadError::Mission(e)) => {
+            hprintln!("firmware: mission file: {}", e);
+            fail("bad mission file")
+        }
+        Err(LoadError::Read(never)) => match never {},
     }
-    let mission: &'static Mission = mission;
+    (link, args.options)
+}
+
+/// Sets up the controller in static memory, over the mission [`boot`]
+/// loaded (a function of its own, so that its large temporaries do not
+/// stay on the stack while the steps run).
+#[inline(never)]
+fn make_controller(link: &'static mut Link, options: Options) -> &'static mut Board {
+    let slot = &raw const MISSION;
+    // SAFETY: from here on MISSION is only read.
+    let mission: &'static Mission = unsafe { &*slot };
     let weights = GruWeights::embedded().unwrap_or_else(|_| fail("bad embedded predictor weights"));
     let settings = Settings {
         step_ticks: STEP_TICKS,
         poll_us: 10,
     };
+    let buffers = &raw mut BUFFERS;
     let Some(controller) = cortex_m::singleton!(: Board = Controller::new(
         mission,
         weights,
-        args.options,
+        options,
         settings,
         (link, Led0, SysTickClock::new(), SpinDelay(SysTickClock::new())),
-        // SAFETY: `boot` runs once; nothing else refers to BUFFERS.
+        // SAFETY: this runs once; nothing else refers to BUFFERS.
         unsafe { &mut *buffers },
     )) else {
         fail("controller taken twice")
@@ -568,7 +590,8 @@ impl CostCheck {
 
 #[entry]
 fn main() -> ! {
-    let controller = boot();
+    let (link, options) = boot();
+    let controller = make_controller(link, options);
     // Calibration: `delay(n)` runs 2 (n + 1) instructions (`subs`, `bne`).
     let mut clock = SysTickClock::new();
     let before = clock.now();

@@ -12,7 +12,10 @@
 
 use cortex_m::peripheral::{DWT, SCB};
 use cortex_m_rt::entry;
-use firmware::{Buffers, Clock, Controller, Settings, receive_preamble};
+use embedded_hal::delay::DelayNs;
+use embedded_hal::digital::OutputPin;
+use embedded_hal_nb::serial;
+use firmware::{Buffers, Clock, Controller, Settings, load_mission, receive_preamble};
 use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -33,7 +36,7 @@ const BAUD: u32 = 921_600;
 
 /// The mission, decoded in place at boot.
 static MISSION: ConstStaticCell<Mission> = ConstStaticCell::new(Mission::EMPTY);
-/// The controller's frame buffers (the mission file at boot).
+/// The controller's frame buffers.
 static BUFFERS: ConstStaticCell<Buffers> = ConstStaticCell::new(Buffers::new());
 
 /// The DWT cycle counter: 32 bits at the core clock, wrapping every 25.6 s.
@@ -71,15 +74,43 @@ fn main() -> ! {
     };
 
     let mission = MISSION.take();
-    let buffers = BUFFERS.take();
-    let vehicle = loop {
-        match receive_preamble(&mut link, buffers.boot_space()) {
-            Ok((vehicle, file)) if mission.decode_into(file).is_ok() => break vehicle,
-            _ => status.set_high(),
+    let vehicle = boot(&mut link, &mut status, mission);
+    run(mission, vehicle, (link, status, Cycles, dwt.delay()))
+}
+
+/// Reads boot preambles until one holds a mission this build can take; the
+/// vehicle's id. A function of its own, so that the mission file's space
+/// on the stack ([`load_mission`]) is free again when the steps run.
+#[inline(never)]
+fn boot<L: serial::Read<u8>, P: OutputPin>(
+    link: &mut L,
+    status: &mut P,
+    mission: &mut Mission,
+) -> u8 {
+    loop {
+        let loaded = load_mission(mission, |space| {
+            receive_preamble(link, space).map(|(vehicle, file)| (vehicle, file.len()))
+        });
+        match loaded {
+            Ok(vehicle) => {
+                let _ = status.set_low();
+                return vehicle;
+            }
+            Err(_) => {
+                let _ = status.set_high();
+            }
         }
-    };
-    status.set_low();
-    let mission: &'static Mission = mission;
+    }
+}
+
+/// The decision loop over the mission [`boot`] loaded, until reset.
+#[inline(never)]
+fn run<L, P, D>(mission: &'static Mission, vehicle: u8, board: (L, P, Cycles, D)) -> !
+where
+    L: serial::Read<u8> + serial::Write<u8>,
+    P: OutputPin,
+    D: DelayNs,
+{
     let Ok(weights) = GruWeights::embedded() else {
         SCB::sys_reset()
     };
@@ -87,14 +118,9 @@ fn main() -> ! {
         step_ticks: STEP_TICKS,
         poll_us: 10,
     };
-    let mut controller = Controller::new(
-        mission,
-        weights,
-        Options::deployed(vehicle),
-        settings,
-        (link, status, Cycles, dwt.delay()),
-        buffers,
-    );
+    let options = Options::deployed(vehicle);
+    let buffers = BUFFERS.take();
+    let mut controller = Controller::new(mission, weights, options, settings, board, buffers);
     loop {
         // A link error (overrun, noise, framing) loses bytes of a frame,
         // which then fails its checks and is counted: the loop goes on.
