@@ -16,9 +16,21 @@
 use std::path::PathBuf;
 use std::{env, fs};
 
+// The GRU's non-linearities, the runtime's own definitions.
+#[allow(dead_code)]
+#[path = "src/activation.rs"]
+mod activation;
+
 fn main() {
     let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
     fs::write(out.join("capacity.rs"), capacities()).expect("OUT_DIR is writable");
+    for (file, f) in [
+        ("sigmoid_points.rs", activation::sigmoid as fn(f32) -> f32),
+        ("tanh_points.rs", activation::tanh),
+    ] {
+        fs::write(out.join(file), table_source(f)).expect("OUT_DIR is writable");
+    }
+    println!("cargo:rerun-if-changed=src/activation.rs");
     let manifest =
         PathBuf::from(env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     println!("cargo:rerun-if-changed=models/gru.bin");
@@ -235,4 +247,14 @@ fn capacities() -> String {
         ));
     }
     source
+}
+
+/// The points of a table of `f` as a Rust array expression, each point
+/// by its bits (so the table holds exactly what `f` gave here).
+fn table_source(f: fn(f32) -> f32) -> String {
+    let points: Vec<String> = activation::points(f)
+        .iter()
+        .map(|p| format!("f32::from_bits(0x{:08x})", p.to_bits()))
+        .collect();
+    format!("[{}]\n", points.join(", "))
 }

@@ -408,7 +408,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
         // The one place of this step's preparation (4 KB): filled where it
         // lies, not returned and moved.
         let mut prepared = Prepared::empty();
-        if let Err(safe) = self.prepare_into(input, probe, &mut prepared) {
+        if let Err(reason) = self.prepare_into(input, probe, &mut prepared) {
+            let safe = self.safe(input, reason, &mut prepared);
             probe.done(Part::Safe);
             return safe;
         }
@@ -477,29 +478,30 @@ impl<M: Borrow<Mission>> Runtime<M> {
         probe: &mut impl Probe,
     ) -> Result<Prepared, VehicleOutput> {
         let mut prepared = Prepared::empty();
-        self.prepare_into(input, probe, &mut prepared)
-            .map(|()| prepared)
+        match self.prepare_into(input, probe, &mut prepared) {
+            Ok(()) => Ok(prepared),
+            Err(reason) => Err(self.safe(input, reason, &mut prepared)),
+        }
     }
 
     /// [`Runtime::prepare_probed`], writing the preparation into `prepared`
-    /// (every field is set: nothing of an earlier step stays); the safe
-    /// output when the policy cannot be used.
-    // Without a heap the safe output is returned by value.
-    #[allow(clippy::result_large_err)]
+    /// (every field is set: nothing of an earlier step stays); why the
+    /// policy cannot be used, if it cannot (the safe rule's reason, for
+    /// [`Runtime::safe`]).
     fn prepare_into(
         &mut self,
         input: &VehicleInput,
         probe: &mut impl Probe,
         prepared: &mut Prepared,
-    ) -> Result<(), VehicleOutput> {
+    ) -> Result<(), DecisionReason> {
         prepared.candidates.clear();
         prepared.changes.clear();
         let stale = self.last_t.is_some_and(|last| input.t <= last);
         if stale {
-            return Err(self.safe(input, DecisionReason::StaleInput, &prepared.changes));
+            return Err(DecisionReason::StaleInput);
         }
         if !self.is_valid(input) {
-            return Err(self.safe(input, DecisionReason::InvalidInput, &prepared.changes));
+            return Err(DecisionReason::InvalidInput);
         }
         self.last_t = Some(input.t);
         self.merge(input, &mut prepared.changes);
@@ -522,34 +524,37 @@ impl<M: Borrow<Mission>> Runtime<M> {
         self.last_cost = cost;
         probe.done(Part::Merge);
         if cost.instructions() > self.options.budget.instructions {
-            return Err(self.safe(input, DecisionReason::OverBudget, &prepared.changes));
+            return Err(DecisionReason::OverBudget);
         }
 
         // Prediction (every step, so each node's hidden state follows it).
         // The GRU's input rows are kept as the int8 it reads (1 KB, where
-        // the f32 rows took 4 KB of the step's stack).
-        let mut rows = [[0i8; GRU_INPUTS]; MAX_NODES];
+        // the f32 rows took 4 KB of the step's stack), in a block of their
+        // own: the stack they take is the belief's afterwards.
         let assets_scale = self.predictor.weights().assets_scale;
-        let view = self.view.get(..n).unwrap_or(&[]);
-        let predictor = &self.predictor;
-        node_features_with(
-            &self.mission().site,
-            view,
-            self.mission().incident.tau,
-            assets_scale,
-            |i, row| {
-                if let Some(slot) = rows.get_mut(i) {
-                    *slot = predictor.quantize(&row);
-                }
-            },
-        );
-        probe.done(Part::Features);
-        self.predict(rows.get(..n).unwrap_or(&[]));
+        {
+            let mut rows = [[0i8; GRU_INPUTS]; MAX_NODES];
+            let view = self.view.get(..n).unwrap_or(&[]);
+            let predictor = &self.predictor;
+            node_features_with(
+                &self.mission().site,
+                view,
+                self.mission().incident.tau,
+                assets_scale,
+                |i, row| {
+                    if let Some(slot) = rows.get_mut(i) {
+                        *slot = predictor.quantize(&row);
+                    }
+                },
+            );
+            probe.done(Part::Features);
+            self.predict(rows.get(..n).unwrap_or(&[]));
+        }
         let predicted = self.predicted_set();
         prepared.predicted = predicted;
         probe.done(Part::Predictor);
         if input.position.load > 0 {
-            return Err(self.safe(input, DecisionReason::Delivering, &prepared.changes));
+            return Err(DecisionReason::Delivering);
         }
 
         prepared.routes = Routes::from_position(
@@ -775,12 +780,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// The greedy rule, used whenever the policy cannot be: keep the current
     /// decision while it is valid, else take the nearest open assignment or
     /// known incident that no teammate holds. With an unusable position the
-    /// vehicle stops (no decision).
+    /// vehicle stops (no decision). The output carries `prepared`'s
+    /// changes; its routes and candidates are the rule's room (overwritten).
     fn safe(
         &self,
         input: &VehicleInput,
         reason: DecisionReason,
-        changes: &Vec<NodeReport, MAX_CHANGES>,
+        prepared: &mut Prepared,
     ) -> VehicleOutput {
         let stop = VehicleOutput {
             t: input.t,
@@ -788,7 +794,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             next: None,
             reason,
             predicted: self.predicted_set(),
-            changes: changes.clone(),
+            changes: prepared.changes.clone(),
         };
         let p = &input.position;
         let usable = p.at.index() < self.node_count()
@@ -797,7 +803,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         if !usable {
             return stop;
         }
-        let routes = Routes::from_position(&self.mission().site, p.at, p.heading, p.travelled);
+        prepared.routes = Routes::from_position(&self.mission().site, p.at, p.heading, p.travelled);
         let team = if reason == DecisionReason::InvalidInput {
             [None; MAX_VEHICLES]
         } else {
@@ -809,7 +815,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view: self.view.get(..n).unwrap_or(&[]),
             finished: &input.finished,
             t: input.t,
-            routes: &routes,
+            routes: &prepared.routes,
             predicted: &[],
             predicted_set: &NodeSet::default(),
             risk: &[],
@@ -821,15 +827,16 @@ impl<M: Borrow<Mission>> Runtime<M> {
         };
         let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
         let decision = keep.or_else(|| {
-            context
-                .candidates()
+            context.candidates_into(&mut prepared.candidates);
+            prepared
+                .candidates
                 .iter()
                 .find(|c| c.action.kind != crate::world::ActionKind::Salvage)
                 .map(|c| c.action)
         });
         VehicleOutput {
             decision,
-            next: decision.and_then(|a| next_move(&routes, input, a.target)),
+            next: decision.and_then(|a| next_move(&prepared.routes, input, a.target)),
             ..stop
         }
     }

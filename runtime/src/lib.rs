@@ -35,6 +35,7 @@
     )
 )]
 
+pub mod activation;
 pub mod actor;
 pub mod belief;
 pub mod candidates;

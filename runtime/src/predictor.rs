@@ -27,9 +27,10 @@ use crate::world::MAX_NODES;
 
 /// Scale of the int8 hidden state: h = h_q / 127.
 pub const HIDDEN_SCALE: f32 = 1.0 / 127.0;
-const LUT_HALF_RANGE: f32 = 8.0;
-const LUT_STEPS_PER_UNIT: f32 = 16.0;
-const LUT_POINTS: usize = 257;
+#[cfg(test)]
+use crate::activation::points;
+pub use crate::activation::sigmoid;
+use crate::activation::{LUT_HALF_RANGE, LUT_POINTS, LUT_STEPS_PER_UNIT, tanh};
 
 /// A function tabulated on [-8, 8] in steps of 1/16, read with linear
 /// interpolation and clamped outside.
@@ -38,15 +39,18 @@ struct Table {
     values: [f32; LUT_POINTS],
 }
 
-impl Table {
-    fn new(f: fn(f32) -> f32) -> Self {
-        let mut values = [0.0; LUT_POINTS];
-        for (i, v) in values.iter_mut().enumerate() {
-            *v = f(i as f32 / LUT_STEPS_PER_UNIT - LUT_HALF_RANGE);
-        }
-        Self { values }
-    }
+/// The sigmoid's table, made at build time from
+/// [`crate::activation::sigmoid`] (a test checks every point against it):
+/// in flash, where a table made at boot took 1 KB of RAM.
+static SIGMOID_TABLE: Table = Table {
+    values: include!(concat!(env!("OUT_DIR"), "/sigmoid_points.rs")),
+};
+/// The table of tanh, likewise.
+static TANH_TABLE: Table = Table {
+    values: include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")),
+};
 
+impl Table {
     /// The value at `x`: the point below it and the fraction of the way to
     /// the next (NaN and points below -8 read the first point, points
     /// above 8 the last).
@@ -77,15 +81,6 @@ impl Table {
         let b = self.values.get(i + 1).copied().unwrap_or(a);
         a + (b - a) * frac
     }
-}
-
-/// sigmoid(x) = 1 / (1 + exp(-x)), with `libm`.
-pub fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + libm::expf(-x))
-}
-
-fn tanh(x: f32) -> f32 {
-    libm::tanhf(x)
 }
 
 /// Rounds x / scale to the nearest int8 in [-127, 127] (halves away from
@@ -165,8 +160,6 @@ pub struct Predictor {
     last_p: [f32; MAX_NODES],
     /// Per node, whether its last update left the hidden state as it was.
     fixed: [bool; MAX_NODES],
-    sigmoid: Table,
-    tanh: Table,
     cache: [Cached; CACHE_ENTRIES],
 }
 
@@ -174,9 +167,8 @@ impl Predictor {
     /// A predictor with zero hidden state.
     pub fn new(weights: GruWeights) -> Self {
         let kernel = Kernel::of(&weights);
-        let (sigmoid, tanh) = (Table::new(sigmoid), Table::new(tanh));
         let zeros = ([0; GRU_INPUTS], [0; GRU_HIDDEN]);
-        let (next, p) = kernel.update(&zeros.0, &zeros.1, &sigmoid, &tanh);
+        let (next, p) = kernel.update(&zeros.0, &zeros.1, &SIGMOID_TABLE, &TANH_TABLE);
         let zero_update = Cached {
             key: cache_key(&zeros.0, &zeros.1),
             next,
@@ -189,8 +181,6 @@ impl Predictor {
             last_input: [[0; GRU_INPUTS]; MAX_NODES],
             last_p: [0.0; MAX_NODES],
             fixed: [false; MAX_NODES],
-            sigmoid,
-            tanh,
             cache: [zero_update; CACHE_ENTRIES],
         }
     }
@@ -261,7 +251,7 @@ impl Predictor {
             let (next, probability) = match self.cache.get(slot) {
                 Some(hit) if hit.key == key => (hit.next, hit.p),
                 _ => {
-                    let (next, p) = self.kernel.update(&xq, h, &self.sigmoid, &self.tanh);
+                    let (next, p) = self.kernel.update(&xq, h, &SIGMOID_TABLE, &TANH_TABLE);
                     if let Some(entry) = self.cache.get_mut(slot) {
                         *entry = Cached { key, next, p };
                     }
@@ -512,9 +502,21 @@ mod tests {
     }
 
     #[test]
+    fn the_tables_made_at_build_time_hold_the_functions_points() {
+        for (table, f) in [
+            (&SIGMOID_TABLE, sigmoid as fn(f32) -> f32),
+            (&TANH_TABLE, tanh),
+        ] {
+            let want = points(f);
+            for (i, (got, want)) in table.values.iter().zip(want).enumerate() {
+                assert_eq!(got.to_bits(), want.to_bits(), "point {i}");
+            }
+        }
+    }
+
+    #[test]
     fn tables_match_libm() {
-        let s = Table::new(sigmoid);
-        let t = Table::new(tanh);
+        let (s, t) = (&SIGMOID_TABLE, &TANH_TABLE);
         let mut worst = (0.0f32, 0.0f32);
         for i in -1000..=1000 {
             let x = i as f32 / 100.0;
@@ -553,7 +555,7 @@ mod tests {
 
     #[test]
     fn table_reads_equal_the_clamped_reads_bit_for_bit() {
-        for table in [Table::new(sigmoid), Table::new(tanh)] {
+        for table in [&SIGMOID_TABLE, &TANH_TABLE] {
             for x in probes() {
                 let (fast, plain) = (table.eval(x), table.eval_clamped(x));
                 assert_eq!(fast.to_bits(), plain.to_bits(), "at {x:e}");
@@ -620,7 +622,7 @@ mod tests {
             let mut predictor =
                 Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0));
             let kernel = predictor.kernel.clone();
-            let (sigmoid, tanh) = (predictor.sigmoid.clone(), predictor.tanh.clone());
+            let (sigmoid, tanh) = (&SIGMOID_TABLE, &TANH_TABLE);
             let mut hidden = [[0i8; GRU_HIDDEN]; 16];
             let mut skipped = 0;
             for t in 0..120u32 {
@@ -633,7 +635,7 @@ mod tests {
                 predictor.step(&rows, &mut p);
                 for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {
                     let xq = row.map(|v| quantize_by(v, kernel.inverse_input_scale));
-                    let (next, reference) = kernel.update(&xq, h, &sigmoid, &tanh);
+                    let (next, reference) = kernel.update(&xq, h, sigmoid, tanh);
                     *h = next;
                     assert_eq!(
                         p[i].to_bits(),
@@ -658,7 +660,7 @@ mod tests {
     fn cached_updates_are_exact() {
         let mut predictor = Predictor::new(float_model(4).quantize(provenance(), 0.5, 100.0));
         let kernel = predictor.kernel.clone();
-        let (sigmoid, tanh) = (predictor.sigmoid.clone(), predictor.tanh.clone());
+        let (sigmoid, tanh) = (&SIGMOID_TABLE, &TANH_TABLE);
         let mut hidden = [[0i8; GRU_HIDDEN]; MAX_NODES];
         let mut state = 0x9E37_79B9_u32;
         for t in 0..40 {
@@ -675,7 +677,7 @@ mod tests {
             predictor.step(&rows, &mut p);
             for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {
                 let xq = row.map(|v| quantize_by(v, kernel.inverse_input_scale));
-                let (next, reference) = kernel.update(&xq, h, &sigmoid, &tanh);
+                let (next, reference) = kernel.update(&xq, h, sigmoid, tanh);
                 *h = next;
                 assert_eq!(p[i].to_bits(), reference.to_bits(), "t {t} node {i}");
                 assert_eq!(predictor.hidden(i), next, "t {t} node {i}");

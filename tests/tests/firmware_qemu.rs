@@ -20,28 +20,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,320,107).
+/// slowdown or growth fails the test (measured: 1,320,110).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_452_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 615,482 (vehicle 0; the
-/// others less), factory 124,230, airport 87,583, plus at most 10%. They
+/// every vehicle), at most: measured storage 615,420 (vehicle 0; the
+/// others less), factory 124,268, airport 87,585, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 677_000),
+    ("storage", 676_900),
     ("factory", 136_600),
     ("airport", 96_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 89,308 bytes; sized for storage 89,368).
-const FLASH_BUDGET: u64 = 91_000;
+/// 90,496 bytes; sized for storage 90,488).
+const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 104,164 bytes, the boot's: the space for the longest mission
+/// (measured 102,108 bytes, the boot's: the space for the longest mission
 /// file, 41 KB), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 108_000;
+const RAM_BUDGET: u64 = 107_200;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 61,404 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 64_400;
+/// same run (measured 57,224 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 60_000;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
