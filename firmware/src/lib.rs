@@ -50,7 +50,7 @@ use runtime::frame::{
 use runtime::message::{
     DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
 };
-use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
+use runtime::mission::{MAX_FILE_LEN, Mission, MissionError, ReadError};
 use runtime::probe::{PARTS, Part, Probe};
 use runtime::weights::GruWeights;
 
@@ -204,22 +204,44 @@ pub enum PreambleError {
     Link(serial::ErrorKind),
     /// The vehicle id is not below [`runtime::world::MAX_VEHICLES`].
     Vehicle,
-    /// The mission file is longer than the space it is to be read into (the
-    /// rest of it is not read).
+    /// The mission file is longer than the longest of this build's
+    /// capacities ([`MAX_FILE_LEN`]; it is not read).
     TooLong,
+    /// The mission file is not a mission this build can hold.
+    Mission(MissionError),
 }
+
+impl core::fmt::Display for PreambleError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Link(kind) => write!(f, "the link failed ({kind})"),
+            Self::Vehicle => write!(
+                f,
+                "the vehicle id is not below {}",
+                runtime::world::MAX_VEHICLES
+            ),
+            Self::TooLong => write!(
+                f,
+                "the mission file is longer than this build's longest ({MAX_FILE_LEN} bytes)"
+            ),
+            Self::Mission(e) => write!(f, "mission file: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for PreambleError {}
 
 /// Reads the boot preamble of a board that has no files, only its link:
 /// the vehicle id (one byte), the mission file's length in bytes (a u32,
 /// little endian), then the mission file itself (`docs/PROTOCOL.md`,
-/// Mission file), into `space` (for example the space [`load_mission`]
-/// gives).
-/// Returns the vehicle id and the file's bytes, for
-/// [`Mission::decode_into`]. It waits for each byte (`nb::block!`); the
-/// frames follow on the same link.
+/// Mission file), decoded into `mission` as its bytes arrive
+/// ([`Mission::decode_from`]: no buffer holds the file, and the whole file
+/// is read even when it fails a check). Returns the vehicle id. It waits
+/// for each byte (`nb::block!`); the frames follow on the same link.
 ///
 /// ```
 /// use embedded_hal_nb::serial::{ErrorType, Read};
+/// use runtime::mission::Mission;
 /// # #[derive(Debug)] struct End;
 /// # impl embedded_hal_nb::serial::Error for End {
 /// #     fn kind(&self) -> embedded_hal_nb::serial::ErrorKind { embedded_hal_nb::serial::ErrorKind::Other }
@@ -233,15 +255,19 @@ pub enum PreambleError {
 ///         Ok(*first)
 ///     }
 /// }
-/// let mut space = [0u8; 16];
-/// let mut link = Bytes(&[2, 3, 0, 0, 0, 0xaa, 0xbb, 0xcc]);
-/// let (vehicle, file) = firmware::receive_preamble(&mut link, &mut space).unwrap();
-/// assert_eq!((vehicle, file), (2, &[0xaa, 0xbb, 0xcc][..]));
+/// let file = include_bytes!("../../runtime/fuzz/seeds/mission_decode/airport.bin");
+/// let mut preamble = vec![2];
+/// preamble.extend((file.len() as u32).to_le_bytes());
+/// preamble.extend(file);
+/// let mut mission = Mission::EMPTY;
+/// let vehicle = firmware::receive_preamble(&mut Bytes(&preamble), &mut mission).unwrap();
+/// assert_eq!(vehicle, 2);
+/// assert_eq!(mission.site.nodes.len(), 31);
 /// ```
-pub fn receive_preamble<'s, L: serial::Read<u8>>(
+pub fn receive_preamble<L: serial::Read<u8>>(
     link: &mut L,
-    space: &'s mut [u8],
-) -> Result<(u8, &'s [u8]), PreambleError> {
+    mission: &mut Mission,
+) -> Result<u8, PreambleError> {
     let mut next =
         || nb::block!(link.read()).map_err(|e| PreambleError::Link(serial::Error::kind(&e)));
     let vehicle = next()?;
@@ -253,11 +279,14 @@ pub fn receive_preamble<'s, L: serial::Read<u8>>(
         *byte = next()?;
     }
     let length = usize::try_from(u32::from_le_bytes(length)).map_err(|_| PreambleError::TooLong)?;
-    let file = space.get_mut(..length).ok_or(PreambleError::TooLong)?;
-    for byte in file.iter_mut() {
-        *byte = next()?;
+    if length > MAX_FILE_LEN {
+        return Err(PreambleError::TooLong);
     }
-    Ok((vehicle, file))
+    mission.decode_from(length, next).map_err(|e| match e {
+        ReadError::Source(e) => e,
+        ReadError::Mission(e) => PreambleError::Mission(e),
+    })?;
+    Ok(vehicle)
 }
 
 /// Bytes of a controller's received-frame buffer: the COBS encoding of
@@ -297,40 +326,6 @@ impl Default for Buffers {
     fn default() -> Self {
         Self::new()
     }
-}
-
-/// Why a board's mission could not be loaded ([`load_mission`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LoadError<E> {
-    /// The board could not read the file (its own error).
-    Read(E),
-    /// The file is not a mission this build can hold.
-    Mission(MissionError),
-}
-
-/// Loads a board's mission file at boot: `read` fills the space given
-/// (room for [`MAX_FILE_LEN`] bytes, the longest file of this build's
-/// capacities, and one more, so that a reader of files can tell a longer
-/// one) and returns the vehicle id and the file's length; the file is then
-/// decoded into `mission` ([`Mission::decode_into`]).
-///
-/// The space is on this function's stack, which is free again when it
-/// returns: at boot the stack the steps will use is not in use yet, so the
-/// file costs no memory of its own (a board keeps this call out of the
-/// frames that live on, for example in a function of its own before the
-/// controller is made).
-#[inline(never)]
-pub fn load_mission<E>(
-    mission: &mut Mission,
-    read: impl FnOnce(&mut [u8]) -> Result<(u8, usize), E>,
-) -> Result<u8, LoadError<E>> {
-    let mut space = [0u8; MAX_FILE_LEN + 1];
-    let (vehicle, length) = read(&mut space).map_err(LoadError::Read)?;
-    let file = space
-        .get(..length)
-        .ok_or(LoadError::Mission(MissionError::Truncated))?;
-    mission.decode_into(file).map_err(LoadError::Mission)?;
-    Ok(vehicle)
 }
 
 /// The runtime on a board: link `L`, status pin `P`, clock `C`, delay `D`,

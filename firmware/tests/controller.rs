@@ -12,13 +12,12 @@ use embedded_hal_mock::eh1::digital::{Mock as Pin, State, Transaction as PinDoes
 use embedded_hal_mock::eh1::serial::{Mock as Serial, Transaction as LinkDoes};
 use embedded_hal_nb::serial::ErrorKind;
 use firmware::{
-    Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, load_mission,
-    receive_preamble,
+    Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, receive_preamble,
 };
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
 use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
-use runtime::mission::Mission;
+use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
 use sim_host::link::append_frame;
@@ -200,13 +199,11 @@ fn the_preamble_gives_the_vehicle_and_a_mission_that_decodes_then_frames_follow(
     bytes.extend(&file);
     let mut link = Serial::new(&[LinkDoes::read_many(&bytes), LinkDoes::read(0)]);
     let mut mission = Mission::EMPTY;
-    let vehicle = load_mission(&mut mission, |space| {
-        let (vehicle, got) = receive_preamble(&mut link, space)?;
-        assert_eq!(got, &file[..]);
-        Ok::<_, PreambleError>((vehicle, got.len()))
-    })
-    .unwrap();
+    let vehicle = receive_preamble(&mut link, &mut mission).unwrap();
     assert_eq!(vehicle, 0);
+    let mut again = vec![0u8; file.len()];
+    assert_eq!(mission.to_bytes(&mut again), Ok(file.len()));
+    assert_eq!(again, file);
     // The preamble read nothing past the file: the next byte is the frames'.
     assert_eq!(embedded_hal_nb::serial::Read::read(&mut link), Ok(0));
     link.done();
@@ -225,17 +222,19 @@ fn the_preamble_gives_the_vehicle_and_a_mission_that_decodes_then_frames_follow(
 }
 
 #[test]
-fn a_preamble_for_a_vehicle_out_of_range_or_too_long_is_refused() {
-    let mut space = [0u8; 8];
+fn a_preamble_for_a_vehicle_out_of_range_too_long_or_damaged_is_refused() {
+    let mut mission = Mission::EMPTY;
     let mut link = Serial::new(&[LinkDoes::read(8)]);
     assert_eq!(
-        receive_preamble(&mut link, &mut space),
+        receive_preamble(&mut link, &mut mission),
         Err(PreambleError::Vehicle)
     );
     link.done();
-    let mut link = Serial::new(&[LinkDoes::read_many([0, 9, 0, 0, 0])]);
+    // One byte more than the longest file of the build's capacities.
+    let too_long = u32::try_from(MAX_FILE_LEN + 1).unwrap().to_le_bytes();
+    let mut link = Serial::new(&[LinkDoes::read(0), LinkDoes::read_many(too_long)]);
     assert_eq!(
-        receive_preamble(&mut link, &mut space),
+        receive_preamble(&mut link, &mut mission),
         Err(PreambleError::TooLong)
     );
     link.done();
@@ -245,8 +244,23 @@ fn a_preamble_for_a_vehicle_out_of_range_or_too_long_is_refused() {
         LinkDoes::read_error(nb::Error::Other(ErrorKind::Noise)),
     ]);
     assert_eq!(
-        receive_preamble(&mut link, &mut space),
+        receive_preamble(&mut link, &mut mission),
         Err(PreambleError::Link(ErrorKind::Noise))
     );
     link.done();
+    // A damaged file is read to its end and refused as corrupt.
+    let scenario = resolve("airport").unwrap();
+    let (agents, incidents) = scenario.default_team;
+    let mut file = record(&scenario, agents, incidents, 5).unwrap().mission;
+    file[20] ^= 0x10;
+    let mut bytes = vec![1];
+    bytes.extend(u32::try_from(file.len()).unwrap().to_le_bytes());
+    bytes.extend(&file);
+    let mut link = Serial::new(&[LinkDoes::read_many(&bytes)]);
+    assert_eq!(
+        receive_preamble(&mut link, &mut mission),
+        Err(PreambleError::Mission(MissionError::BadChecksum))
+    );
+    link.done();
+    assert!(mission.site.nodes.is_empty());
 }

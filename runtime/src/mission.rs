@@ -249,39 +249,122 @@ impl Writer<'_> {
     }
 }
 
-/// Takes postcard values off the front of a byte slice.
-struct Reader<'a> {
-    rest: &'a [u8],
+/// Why a mission file read from a source of bytes was not loaded
+/// ([`Mission::decode_from`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReadError<E> {
+    /// The source failed (its own error).
+    Source(E),
+    /// The file is not a mission this build can hold.
+    Mission(MissionError),
 }
 
-impl<'a> Reader<'a> {
-    fn take<T: serde::de::DeserializeOwned>(&mut self) -> Result<T, MissionError> {
+impl<E> From<MissionError> for ReadError<E> {
+    fn from(e: MissionError) -> Self {
+        Self::Mission(e)
+    }
+}
+
+impl<E> From<WorldError> for ReadError<E> {
+    fn from(e: WorldError) -> Self {
+        Self::Mission(MissionError::World(e))
+    }
+}
+
+impl From<ReadError<core::convert::Infallible>> for MissionError {
+    fn from(e: ReadError<core::convert::Infallible>) -> Self {
+        match e {
+            ReadError::Mission(e) => e,
+            ReadError::Source(never) => match never {},
+        }
+    }
+}
+
+/// A source of a mission file's bytes that failed (why is kept by
+/// [`Mission::decode_from`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct SourceFailed;
+
+/// The source the decoder reads: one byte a call.
+type Pull<'a> = &'a mut dyn FnMut() -> Result<u8, SourceFailed>;
+
+/// Bytes of the window a file's values are read through: more than the
+/// widest value the decoder takes at once (six f32, 24 bytes).
+const WINDOW: usize = 32;
+
+/// A mission file's body as its bytes arrive: postcard values taken off a
+/// small window that is topped up from the source before each value, so
+/// no buffer holds the file; every byte pulled goes into the CRC.
+struct Stream<'c, F> {
+    next: F,
+    /// Body bytes not pulled from the source yet.
+    left: usize,
+    window: [u8; WINDOW],
+    start: usize,
+    end: usize,
+    digest: crc::Digest<'c, u32>,
+}
+
+impl<E, F: FnMut() -> Result<u8, E>> Stream<'_, F> {
+    fn pull(&mut self) -> Result<u8, ReadError<E>> {
+        let byte = (self.next)().map_err(ReadError::Source)?;
+        self.digest.update(&[byte]);
+        Ok(byte)
+    }
+
+    /// Tops the window up to as many bytes as it holds, or to the end of
+    /// the body.
+    fn fill(&mut self) -> Result<(), ReadError<E>> {
+        self.window.copy_within(self.start..self.end, 0);
+        self.end -= self.start;
+        self.start = 0;
+        while self.end < WINDOW && self.left > 0 {
+            let byte = self.pull()?;
+            if let Some(slot) = self.window.get_mut(self.end) {
+                *slot = byte;
+            }
+            self.end += 1;
+            self.left -= 1;
+        }
+        Ok(())
+    }
+
+    /// The next value. The window holds every byte postcard reads for one
+    /// (at most [`WINDOW`]), so it decodes as it would off the whole body.
+    fn take<T: serde::de::DeserializeOwned>(&mut self) -> Result<T, ReadError<E>> {
+        self.fill()?;
+        let bytes = self.window.get(self.start..self.end).unwrap_or(&[]);
         let (value, rest) =
-            postcard::take_from_bytes::<T>(self.rest).map_err(|_| MissionError::Malformed)?;
-        self.rest = rest;
+            postcard::take_from_bytes::<T>(bytes).map_err(|_| MissionError::Malformed)?;
+        self.start = self.end - rest.len();
         Ok(value)
     }
 
-    fn count(&mut self, what: &'static str, capacity: usize) -> Result<usize, MissionError> {
+    fn count(&mut self, what: &'static str, capacity: usize) -> Result<usize, ReadError<E>> {
         let count = usize::from(self.take::<u16>()?);
         if count > capacity {
-            return Err(MissionError::TooMany { what, count });
+            return Err(MissionError::TooMany { what, count }.into());
         }
         Ok(count)
     }
 
-    /// Checks that `count` values of `T` decode, skips them, and returns
-    /// them to read again (the graph builders read edge lists twice, and
-    /// this way they are never copied).
-    fn items<T: serde::de::DeserializeOwned>(
-        &mut self,
-        count: usize,
-    ) -> Result<Items<'a, T>, MissionError> {
-        let items = Items::new(self.rest, count);
-        for _ in 0..count {
-            self.take::<T>()?;
+    /// Whether every byte of the body has been taken.
+    fn is_done(&self) -> bool {
+        self.left == 0 && self.start == self.end
+    }
+
+    /// The rest of the body into the CRC, then the file's CRC: whether the
+    /// two agree.
+    fn check(mut self) -> Result<bool, ReadError<E>> {
+        while self.left > 0 {
+            self.pull()?;
+            self.left -= 1;
         }
-        Ok(items)
+        let mut carried = [0u8; 4];
+        for byte in &mut carried {
+            *byte = (self.next)().map_err(ReadError::Source)?;
+        }
+        Ok(self.digest.finalize() == u32::from_le_bytes(carried))
     }
 }
 
@@ -382,13 +465,51 @@ impl Mission {
     /// Reads and checks a mission file into `self`, in place: no copy of
     /// the site or of its edge lists is made, so a controller can decode
     /// into static memory with a small stack. On an error `self` is left
-    /// [`Mission::EMPTY`].
+    /// [`Mission::EMPTY`]. The same decoder as [`Mission::decode_from`].
     pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
-        let result = self.decode(bytes);
+        let mut bytes = bytes.iter().copied();
+        self.decode_from(bytes.len(), || {
+            Ok::<_, core::convert::Infallible>(bytes.next().unwrap_or(0))
+        })
+        .map_err(MissionError::from)
+    }
+
+    /// Reads and checks a mission file of `length` bytes into `self` as
+    /// its bytes arrive, one from each call of `next`: what a controller
+    /// does with a file on its link, so that no buffer holds the file
+    /// (only a window of 32 bytes and, while the graphs are built, the
+    /// edge list being read). Exactly `length` bytes are taken unless the
+    /// source fails, and the checks are those of [`Mission::decode_into`]
+    /// with the same errors: a file whose CRC does not match is refused as
+    /// [`MissionError::BadChecksum`] whatever else is wrong with it (the
+    /// rest of a file that fails a check is still read, into the CRC). On
+    /// an error `self` is left [`Mission::EMPTY`].
+    pub fn decode_from<E>(
+        &mut self,
+        length: usize,
+        mut next: impl FnMut() -> Result<u8, E>,
+    ) -> Result<(), ReadError<E>> {
+        // The decoder is compiled once, over a source that says only that
+        // it failed; why is kept here (one decoder in flash, not one per
+        // kind of source).
+        let mut failure = None;
+        let mut pull = || {
+            next().map_err(|e| {
+                failure = Some(e);
+                SourceFailed
+            })
+        };
+        self.clear();
+        let result = self.decode(length, &mut pull);
         if result.is_err() {
             self.clear();
         }
-        result
+        result.map_err(|e| match (e, failure) {
+            (ReadError::Source(SourceFailed), Some(e)) => ReadError::Source(e),
+            (ReadError::Mission(e), _) => ReadError::Mission(e),
+            // Not reached: the source's error is kept before it is reported.
+            (ReadError::Source(SourceFailed), None) => ReadError::Mission(MissionError::Truncated),
+        })
     }
 
     /// Back to [`Mission::EMPTY`], field by field (no 36 KB temporary).
@@ -411,24 +532,40 @@ impl Mission {
         self.incident_sites = NodeSet::default();
     }
 
-    fn decode(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
-        self.clear();
-        let split = bytes.len().checked_sub(4).ok_or(MissionError::Truncated)?;
-        let (body, crc) = bytes.split_at(split);
-        if body.is_empty() {
-            return Err(MissionError::Truncated);
+    fn decode(&mut self, length: usize, next: Pull<'_>) -> Result<(), ReadError<SourceFailed>> {
+        let body = length.checked_sub(4).ok_or(MissionError::Truncated)?;
+        if body == 0 {
+            return Err(MissionError::Truncated.into());
         }
-        let carried = u32::from_le_bytes(crc.try_into().map_err(|_| MissionError::Truncated)?);
-        if CRC.checksum(body) != carried {
-            return Err(MissionError::BadChecksum);
+        let mut r = Stream {
+            next,
+            left: body,
+            window: [0; WINDOW],
+            start: 0,
+            end: 0,
+            digest: CRC.digest(),
+        };
+        let content = self.decode_body(&mut r);
+        if let Err(ReadError::Source(e)) = content {
+            return Err(ReadError::Source(e));
         }
-        let mut r = Reader { rest: body };
+        // The CRC first: a corrupt file is refused as corrupt.
+        if !r.check()? {
+            return Err(MissionError::BadChecksum.into());
+        }
+        content
+    }
+
+    fn decode_body<E, F: FnMut() -> Result<u8, E>>(
+        &mut self,
+        r: &mut Stream<'_, F>,
+    ) -> Result<(), ReadError<E>> {
         let (magic, format) = r.take::<(u32, u16)>()?;
         if magic != MISSION_MAGIC {
-            return Err(MissionError::BadMagic);
+            return Err(MissionError::BadMagic.into());
         }
         if format != MISSION_FORMAT_VERSION {
-            return Err(MissionError::UnsupportedFormat { found: format });
+            return Err(MissionError::UnsupportedFormat { found: format }.into());
         }
         let (width, height, steps, service_steps, carry_capacity, load_steps) =
             r.take::<(u16, u16, u16, u16, u32, u16)>()?;
@@ -451,7 +588,8 @@ impl Mission {
             return Err(MissionError::TooMany {
                 what: "categories",
                 count,
-            });
+            }
+            .into());
         }
         for _ in 0..count {
             let flammability = r.take::<f32>()?;
@@ -464,7 +602,8 @@ impl Mission {
             if !(severity.is_finite() && severity >= 0.0) {
                 return Err(MissionError::BadSeverity {
                     node: NodeId(index as u16),
-                });
+                }
+                .into());
             }
             let _ = site.nodes.push(Node {
                 cell: Cell::new(x, y),
@@ -477,29 +616,13 @@ impl Mission {
         }
         site.check()?;
         let nodes = site.nodes.len();
-        let count = r.count("lanes", MAX_OPERATION_EDGES)?;
-        let lanes = r.items::<(u16, u16, u16)>(count)?;
-        site.operation.rebuild(nodes, || {
-            lanes.clone().map(|(a, b, length)| OperationEdge {
-                a: NodeId(a),
-                b: NodeId(b),
-                length,
-            })
-        })?;
-        let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
-        let edges = r.items::<(u16, u16, f32)>(count)?;
-        site.spread.rebuild(nodes, || {
-            edges.clone().map(|(from, to, coupling)| SpreadEdge {
-                from: NodeId(from),
-                to: NodeId(to),
-                coupling,
-            })
-        })?;
+        read_lanes(r, site, nodes)?;
+        read_spread_edges(r, site, nodes)?;
         let count = r.count("assignments", MAX_ASSIGNMENTS)?;
         for index in 0..count {
             let (node, release, deadline, value) = r.take::<(u16, u16, u16, u32)>()?;
             if usize::from(node) >= nodes || release > deadline {
-                return Err(MissionError::BadAssignment { index });
+                return Err(MissionError::BadAssignment { index }.into());
             }
             let _ = self.assignments.push(Assignment {
                 node: NodeId(node),
@@ -514,13 +637,13 @@ impl Mission {
         for index in 0..count {
             let node = r.take::<u16>()?;
             if usize::from(node) >= nodes || previous.is_some_and(|p| node <= p) {
-                return Err(MissionError::BadIncidentSite { index, node });
+                return Err(MissionError::BadIncidentSite { index, node }.into());
             }
             self.incident_sites.insert(NodeId(node));
             previous = Some(node);
         }
-        if !r.rest.is_empty() {
-            return Err(MissionError::Malformed);
+        if !r.is_done() {
+            return Err(MissionError::Malformed.into());
         }
         self.incident = incident;
         self.steps = steps;
@@ -529,7 +652,7 @@ impl Mission {
         self.load_steps = load_steps;
         self.perception_radius = perception_radius;
         self.initial_incidents = initial_incidents;
-        self.check_rules()
+        Ok(self.check_rules()?)
     }
 
     /// The checks a scenario file gets that the site's own do not make:
@@ -611,34 +734,50 @@ fn connected(site: &Site) -> bool {
     reached == n
 }
 
-/// `count` postcard values of type `T` read off the front of `bytes` (which
-/// were checked to decode before).
-#[derive(Clone)]
-struct Items<'a, T> {
-    rest: &'a [u8],
-    left: usize,
-    item: core::marker::PhantomData<T>,
+/// Reads the lanes of G and builds it. The lanes are held while G is
+/// built (it reads them twice), on this function's stack: a function of
+/// its own so that they and the spread edges are not on the stack at once.
+#[inline(never)]
+fn read_lanes<E, F: FnMut() -> Result<u8, E>>(
+    r: &mut Stream<'_, F>,
+    site: &mut Site,
+    nodes: usize,
+) -> Result<(), ReadError<E>> {
+    let count = r.count("lanes", MAX_OPERATION_EDGES)?;
+    let mut lanes: Vec<(u16, u16, u16), MAX_OPERATION_EDGES> = Vec::new();
+    for _ in 0..count {
+        let _ = lanes.push(r.take()?);
+    }
+    site.operation.rebuild(nodes, || {
+        lanes.iter().map(|&(a, b, length)| OperationEdge {
+            a: NodeId(a),
+            b: NodeId(b),
+            length,
+        })
+    })?;
+    Ok(())
 }
 
-impl<'a, T> Items<'a, T> {
-    fn new(rest: &'a [u8], count: usize) -> Self {
-        Self {
-            rest,
-            left: count,
-            item: core::marker::PhantomData,
-        }
+/// Reads the edges of G' and builds it, as [`read_lanes`] does G.
+#[inline(never)]
+fn read_spread_edges<E, F: FnMut() -> Result<u8, E>>(
+    r: &mut Stream<'_, F>,
+    site: &mut Site,
+    nodes: usize,
+) -> Result<(), ReadError<E>> {
+    let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
+    let mut edges: Vec<(u16, u16, f32), MAX_SPREAD_EDGES> = Vec::new();
+    for _ in 0..count {
+        let _ = edges.push(r.take()?);
     }
-}
-
-impl<T: serde::de::DeserializeOwned> Iterator for Items<'_, T> {
-    type Item = T;
-
-    fn next(&mut self) -> Option<T> {
-        self.left = self.left.checked_sub(1)?;
-        let (value, rest) = postcard::take_from_bytes::<T>(self.rest).ok()?;
-        self.rest = rest;
-        Some(value)
-    }
+    site.spread.rebuild(nodes, || {
+        edges.iter().map(|&(from, to, coupling)| SpreadEdge {
+            from: NodeId(from),
+            to: NodeId(to),
+            coupling,
+        })
+    })?;
+    Ok(())
 }
 
 /// Calls `emit` with every lane of G once, in an order from which

@@ -32,16 +32,15 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 96_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 90,496 bytes; sized for storage 90,488).
+/// 93,148 bytes; sized for storage 93,212).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 102,108 bytes, the boot's: the space for the longest mission
-/// file, 41 KB), plus at most 5%: the stack is where a regression
+/// (measured 79,224 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 107_200;
+const RAM_BUDGET: u64 = 83_100;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 57,224 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 60_000;
+/// same run (measured 54,772 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 57_500;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

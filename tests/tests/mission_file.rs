@@ -7,7 +7,7 @@
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{FrameKind, MAX_FRAME, Receiver};
 use runtime::message::VehicleInput;
-use runtime::mission::{Mission, MissionError};
+use runtime::mission::{Mission, MissionError, ReadError};
 use runtime::weights::GruWeights;
 use runtime::world::{NodeId, OperationEdge, OperationGraph};
 use sim_host::builtin::resolve;
@@ -152,6 +152,65 @@ fn damaged_mission_files_get_typed_errors() {
     assert_eq!(
         mission.to_bytes(&mut buffer),
         Err(MissionError::BufferTooSmall)
+    );
+}
+
+/// Decoding as the bytes arrive (`decode_from`, a controller reading its
+/// link) takes exactly the file's length from the source, for a good file
+/// and for a damaged one; a damaged file is refused as corrupt whatever
+/// else its damage breaks (the CRC first, as for a file held whole); and a
+/// source that fails is named as the error.
+#[test]
+fn a_mission_decoded_as_its_bytes_arrive_reads_exactly_its_length() {
+    let rec = recorded("storage", 0);
+    let good = &rec.mission;
+    // Reads `file` through `decode_from`, with the file's bytes and then
+    // more: how many it took, and the outcome.
+    let stream = |file: &[u8]| {
+        let mut mission = Mission::EMPTY;
+        let mut taken = 0usize;
+        let result = mission.decode_from(file.len(), || {
+            let byte = file.get(taken).copied().unwrap_or(0x55);
+            taken += 1;
+            Ok::<u8, ()>(byte)
+        });
+        (taken, result.map(|()| mission))
+    };
+    let (taken, decoded) = stream(good);
+    assert_eq!(taken, good.len());
+    let decoded = decoded.unwrap();
+    let whole = Mission::from_bytes(good).unwrap();
+    let mut a = vec![0u8; good.len()];
+    let mut b = vec![0u8; good.len()];
+    assert_eq!(decoded.to_bytes(&mut a), whole.to_bytes(&mut b));
+    assert_eq!(a, b);
+    for at in (0..good.len()).step_by(7) {
+        let mut bad = good.clone();
+        bad[at] ^= 0x21;
+        let (taken, result) = stream(&bad);
+        assert_eq!(taken, good.len(), "change at {at}");
+        assert_eq!(
+            result.err(),
+            Some(ReadError::Mission(MissionError::BadChecksum)),
+            "change at {at}"
+        );
+    }
+    // A source that fails a third of the way in.
+    let mut mission = Mission::EMPTY;
+    let mut taken = 0usize;
+    let result = mission.decode_from(good.len(), || {
+        taken += 1;
+        if taken > good.len() / 3 {
+            Err("link down")
+        } else {
+            Ok(good[taken - 1])
+        }
+    });
+    assert_eq!(result, Err(ReadError::Source("link down")));
+    assert_eq!(taken, good.len() / 3 + 1);
+    assert!(
+        mission.site.nodes.is_empty(),
+        "a failed load leaves the mission empty"
     );
 }
 

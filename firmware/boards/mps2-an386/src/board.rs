@@ -19,10 +19,10 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln, nr, syscall};
 use embedded_hal_nb::serial;
-use firmware::{Buffers, Clock, Controller, LoadError, Settings, Step};
+use firmware::{Buffers, Clock, Controller, Settings, Step};
 use runtime::decision::{Cost, Options};
 use runtime::message::DecisionReason;
-use runtime::mission::Mission;
+use runtime::mission::{Mission, ReadError};
 use runtime::probe::{PARTS, Part};
 use runtime::weights::GruWeights;
 
@@ -77,6 +77,13 @@ impl HostFile {
         // SAFETY: SYS_READ writes at most `buf.len()` bytes into `buf`.
         let left = unsafe { syscall!(READ, self.0, buf.as_mut_ptr(), buf.len()) };
         buf.len().saturating_sub(left)
+    }
+
+    /// The file's length in bytes (0 if the host cannot tell).
+    fn length(&self) -> usize {
+        // SAFETY: SYS_FLEN takes the handle and returns the length or -1.
+        let length = unsafe { syscall!(FLEN, self.0) } as isize;
+        usize::try_from(length).unwrap_or(0)
     }
 
     fn write(&self, buf: &[u8]) -> bool {
@@ -423,13 +430,14 @@ fn open_link(args: &Arguments<'_>) -> Link {
     })
 }
 
-/// The vehicle id and the mission file's bytes, read into `space`
-/// ([`firmware::load_mission`]'s): from the
-/// boot preamble on `link`, or from the command line and the mission file.
-fn mission_bytes<'s>(args: &Arguments<'_>, link: &mut Link, space: &'s mut [u8]) -> (u8, &'s [u8]) {
+/// Loads the mission into `mission` as its bytes arrive
+/// ([`Mission::decode_from`]: no buffer holds the file) and returns the
+/// vehicle id: from the boot preamble on `link`, or from the command line
+/// and the mission file. Stops the firmware with a failure if either is bad.
+fn load_mission(args: &Arguments<'_>, link: &mut Link, mission: &mut Mission) -> u8 {
     if args.preamble() {
-        return firmware::receive_preamble(link, space).unwrap_or_else(|e| {
-            hprintln!("firmware: boot preamble: {:?}", e);
+        return firmware::receive_preamble(link, mission).unwrap_or_else(|e| {
+            hprintln!("firmware: boot preamble: {}", e);
             fail("bad boot preamble")
         });
     }
@@ -437,14 +445,31 @@ fn mission_bytes<'s>(args: &Arguments<'_>, link: &mut Link, space: &'s mut [u8])
     let Some(file) = HostFile::open(args.mission, nr::open::R_BINARY) else {
         fail("cannot open the mission file")
     };
-    let length = file.read(space);
-    if length == space.len() {
-        fail(
-            "the mission file is longer than this build's longest (runtime::mission::MAX_FILE_LEN)",
-        );
+    let (mut chunk, mut at, mut filled) = ([0u8; 64], 0, 0);
+    let next = || {
+        if at == filled {
+            (at, filled) = (0, file.read(&mut chunk));
+        }
+        let byte = chunk
+            .get(at)
+            .copied()
+            .filter(|_| at < filled)
+            .ok_or(FileEnded)?;
+        at += 1;
+        Ok(byte)
+    };
+    if let Err(e) = mission.decode_from(file.length(), next) {
+        match e {
+            ReadError::Mission(e) => hprintln!("firmware: mission file: {}", e),
+            ReadError::Source(FileEnded) => hprintln!("firmware: the mission file ended early"),
+        }
+        fail("bad mission file")
     }
-    (vehicle, space.get(..length).unwrap_or(&[]))
+    vehicle
 }
+
+/// A host file that ended before its length.
+struct FileEnded;
 
 /// Starts SysTick, free running from the core clock.
 fn start_clock() {
@@ -459,8 +484,8 @@ fn start_clock() {
 
 /// Reads the command line and the mission: the link and the options (with
 /// the vehicle's id). A function of its own, before the controller is made
-/// ([`make_controller`]), so that the mission file's space on the stack
-/// ([`firmware::load_mission`]) is free again when the steps run.
+/// ([`make_controller`]), so that what loading the mission holds on the
+/// stack (an edge list while a graph is built) is free again after.
 #[inline(never)]
 fn boot() -> (&'static mut Link, Options) {
     start_clock();
@@ -473,18 +498,7 @@ fn boot() -> (&'static mut Link, Options) {
     let slot = &raw mut MISSION;
     // SAFETY: `boot` runs once, before anything else refers to MISSION.
     let mission: &'static mut Mission = unsafe { &mut *slot };
-    let loaded = firmware::load_mission(mission, |space| {
-        let (vehicle, file) = mission_bytes(&args, link, space);
-        Ok::<_, core::convert::Infallible>((vehicle, file.len()))
-    });
-    match loaded {
-        Ok(vehicle) => args.options.vehicle = vehicle,
-        Err(LoadError::Mission(e)) => {
-            hprintln!("firmware: mission file: {}", e);
-            fail("bad mission file")
-        }
-        Err(LoadError::Read(never)) => match never {},
-    }
+    args.options.vehicle = load_mission(&args, link, mission);
     (link, args.options)
 }
 

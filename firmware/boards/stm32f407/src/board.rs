@@ -15,7 +15,7 @@ use cortex_m_rt::entry;
 use embedded_hal::delay::DelayNs;
 use embedded_hal::digital::OutputPin;
 use embedded_hal_nb::serial;
-use firmware::{Buffers, Clock, Controller, Settings, load_mission, receive_preamble};
+use firmware::{Buffers, Clock, Controller, Settings, receive_preamble};
 use runtime::decision::Options;
 use runtime::mission::Mission;
 use runtime::weights::GruWeights;
@@ -79,8 +79,9 @@ fn main() -> ! {
 }
 
 /// Reads boot preambles until one holds a mission this build can take; the
-/// vehicle's id. A function of its own, so that the mission file's space
-/// on the stack ([`load_mission`]) is free again when the steps run.
+/// vehicle's id. A function of its own, so that what loading the mission
+/// holds on the stack (an edge list while a graph is built) is free again
+/// when the steps run.
 #[inline(never)]
 fn boot<L: serial::Read<u8>, P: OutputPin>(
     link: &mut L,
@@ -88,10 +89,7 @@ fn boot<L: serial::Read<u8>, P: OutputPin>(
     mission: &mut Mission,
 ) -> u8 {
     loop {
-        let loaded = load_mission(mission, |space| {
-            receive_preamble(link, space).map(|(vehicle, file)| (vehicle, file.len()))
-        });
-        match loaded {
+        match receive_preamble(link, mission) {
             Ok(vehicle) => {
                 let _ = status.set_low();
                 return vehicle;
