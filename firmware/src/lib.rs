@@ -372,6 +372,7 @@ where
     D: DelayNs,
 {
     /// A controller for the vehicle of `options` holding `mission`.
+    #[inline(never)]
     pub fn new(
         mission: M,
         weights: GruWeights,

@@ -125,14 +125,7 @@ impl Context<'_> {
 
     /// Per node: the earliest open assignment (deadline, value) and the
     /// value of all pending assignments, in one pass over O.
-    fn tables(&self) -> Tables {
-        let mut tables = Tables {
-            log_growth: self.mission.incident.log_growth(),
-            has_open: NodeSet::default(),
-            open_deadline: [0; MAX_NODES],
-            open_value: [0; MAX_NODES],
-            pending: [0; MAX_NODES],
-        };
+    fn fill_tables(&self, tables: &mut Tables) {
         for (k, a) in self.mission.assignments.iter().enumerate() {
             if a.deadline < self.t || self.finished.contains(k) {
                 continue;
@@ -153,7 +146,6 @@ impl Context<'_> {
                 *value = a.value;
             }
         }
-        tables
     }
 
     /// The belief's risk at a normal node (0 elsewhere and without
@@ -316,7 +308,15 @@ impl Context<'_> {
     /// copied there.
     pub fn candidates_into(&self, out: &mut Vec<Candidate, MAX_CANDIDATES>) {
         out.clear();
-        let tables = self.tables();
+        // Filled where it lies (2 KB), not returned by value.
+        let mut tables = Tables {
+            log_growth: self.mission.incident.log_growth(),
+            has_open: NodeSet::default(),
+            open_deadline: [0; MAX_NODES],
+            open_value: [0; MAX_NODES],
+            pending: [0; MAX_NODES],
+        };
+        self.fill_tables(&mut tables);
         let guards = if self.use_prediction {
             self.predicted_set.union(&self.belief_guards(&tables))
         } else {

@@ -348,6 +348,7 @@ pub struct Runtime<M: Borrow<Mission>> {
 impl<M: Borrow<Mission>> Runtime<M> {
     /// A runtime for one vehicle of `mission` with the given predictor
     /// weights and the compiled-in actor.
+    #[inline(never)]
     pub fn new(mission: M, weights: GruWeights, options: Options) -> Self {
         let mut view = [Node::default(); MAX_NODES];
         for (slot, node) in view.iter_mut().zip(mission.borrow().site.nodes.iter()) {
@@ -557,7 +558,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             return Err(DecisionReason::Delivering);
         }
 
-        prepared.routes = Routes::from_position(
+        prepared.routes.search(
             &self.mission().site,
             input.position.at,
             input.position.heading,
@@ -803,7 +804,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
         if !usable {
             return stop;
         }
-        prepared.routes = Routes::from_position(&self.mission().site, p.at, p.heading, p.travelled);
+        prepared
+            .routes
+            .search(&self.mission().site, p.at, p.heading, p.travelled);
         let team = if reason == DecisionReason::InvalidInput {
             [None; MAX_VEHICLES]
         } else {

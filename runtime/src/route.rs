@@ -35,6 +35,15 @@ impl Routes {
     /// after `travelled` cells (it finishes the lane first, so routes start
     /// at `heading` with the rest of the lane already counted).
     pub fn from_position(site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) -> Self {
+        let mut routes = Self::none();
+        routes.search(site, at, heading, travelled);
+        routes
+    }
+
+    /// [`Routes::from_position`], into `self` (all of it is rewritten):
+    /// the step's routes are searched where they are kept, not returned
+    /// and copied there.
+    pub fn search(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
         let (source, start) = match heading {
             Some(next) => {
                 let lane = site.operation.lane_length(at, next).unwrap_or(0);
@@ -42,11 +51,10 @@ impl Routes {
             }
             None => (at, 0),
         };
-        let mut routes = Self {
-            source,
-            distance: [UNREACHED; MAX_NODES],
-            parent: [UNREACHED; MAX_NODES],
-        };
+        let routes = self;
+        routes.source = source;
+        routes.distance = [UNREACHED; MAX_NODES];
+        routes.parent = [UNREACHED; MAX_NODES];
         let mut heap: BinaryHeap<(u16, u16), Min, HEAP> = BinaryHeap::new();
         if let Some(d) = routes.distance.get_mut(source.index()) {
             *d = start;
@@ -76,7 +84,6 @@ impl Routes {
                 }
             }
         }
-        routes
     }
 
     /// Route length in cells to `node`, if reachable.

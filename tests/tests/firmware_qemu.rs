@@ -20,27 +20,27 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,320,110).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_452_000;
+/// slowdown or growth fails the test (measured: 1,317,537).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_449_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 615,420 (vehicle 0; the
-/// others less), factory 124,268, airport 87,585, plus at most 10%. They
+/// every vehicle), at most: measured storage 612,495 (vehicle 0; the
+/// others less), factory 121,304, airport 84,627, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 676_900),
-    ("factory", 136_600),
-    ("airport", 96_300),
+    ("storage", 673_700),
+    ("factory", 133_400),
+    ("airport", 93_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 93,148 bytes; sized for storage 93,212).
+/// 93,768 bytes; sized for storage 93,880).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 79,224 bytes), plus at most 5%: the stack is where a regression
+/// (measured 78,200 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 83_100;
+const RAM_BUDGET: u64 = 82_100;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 54,772 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 57_500;
+/// same run (measured 54,300 bytes), plus at most 5%.
+const SIZED_RAM_BUDGET: u64 = 57_000;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

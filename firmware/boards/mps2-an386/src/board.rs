@@ -13,6 +13,7 @@
 //! without files (`firmware::receive_preamble`; `sim-host hil --serial
 //! --preamble` sends it), and VEHICLE_ID is not read (give `-`).
 
+use core::mem::MaybeUninit;
 use core::sync::atomic::{AtomicBool, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
@@ -355,6 +356,8 @@ static mut MISSION: Mission = Mission::EMPTY;
 static SAMPLES: AtomicBool = AtomicBool::new(false);
 /// The controller's frame buffers.
 static mut BUFFERS: Buffers = Buffers::new();
+/// The controller, made once the mission is loaded ([`make_controller`]).
+static mut CONTROLLER: MaybeUninit<Board> = MaybeUninit::uninit();
 /// The link, opened at boot (the boot preamble comes over it) and lent to
 /// the controller: in place, not returned from boot through main's frame.
 static mut LINK: Option<Link> = None;
@@ -516,18 +519,24 @@ fn make_controller(link: &'static mut Link, options: Options) -> &'static mut Bo
         poll_us: 10,
     };
     let buffers = &raw mut BUFFERS;
-    let Some(controller) = cortex_m::singleton!(: Board = Controller::new(
-        mission,
-        weights,
-        options,
-        settings,
-        (link, Led0, SysTickClock::new(), SpinDelay(SysTickClock::new())),
-        // SAFETY: this runs once; nothing else refers to BUFFERS.
-        unsafe { &mut *buffers },
-    )) else {
-        fail("controller taken twice")
-    };
-    controller
+    let slot = &raw mut CONTROLLER;
+    // SAFETY: this runs once; nothing else refers to BUFFERS or CONTROLLER,
+    // and the controller written here is the one referred to from now on.
+    unsafe {
+        (*slot).write(Controller::new(
+            mission,
+            weights,
+            options,
+            settings,
+            (
+                link,
+                Led0,
+                SysTickClock::new(),
+                SpinDelay(SysTickClock::new()),
+            ),
+            &mut *buffers,
+        ))
+    }
 }
 
 /// The cost model against the measured decisions: how many took more
