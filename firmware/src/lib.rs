@@ -372,6 +372,9 @@ where
     D: DelayNs,
 {
     /// A controller for the vehicle of `options` holding `mission`.
+    // Out of line (with `Runtime::new`): inlined into a board's boot, its
+    // parts were built on the boot's stack beside the whole controller
+    // (3.8 KB more at boot under QEMU).
     #[inline(never)]
     pub fn new(
         mission: M,

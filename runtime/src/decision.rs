@@ -348,6 +348,8 @@ pub struct Runtime<M: Borrow<Mission>> {
 impl<M: Borrow<Mission>> Runtime<M> {
     /// A runtime for one vehicle of `mission` with the given predictor
     /// weights and the compiled-in actor.
+    // Out of line, so that its value is built in the caller's place, not
+    // beside it (see `firmware::Controller::new`).
     #[inline(never)]
     pub fn new(mission: M, weights: GruWeights, options: Options) -> Self {
         let mut view = [Node::default(); MAX_NODES];
@@ -486,9 +488,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
     }
 
     /// [`Runtime::prepare_probed`], writing the preparation into `prepared`
-    /// (every field is set: nothing of an earlier step stays); why the
-    /// policy cannot be used, if it cannot (the safe rule's reason, for
-    /// [`Runtime::safe`]).
+    /// (its lists cleared first; when it succeeds every field holds this
+    /// step's); why the policy cannot be used, if it cannot (the safe
+    /// rule's reason, for [`Runtime::safe`]).
     fn prepare_into(
         &mut self,
         input: &VehicleInput,

@@ -463,9 +463,10 @@ impl Mission {
     }
 
     /// Reads and checks a mission file into `self`, in place: no copy of
-    /// the site or of its edge lists is made, so a controller can decode
-    /// into static memory with a small stack. On an error `self` is left
-    /// [`Mission::EMPTY`]. The same decoder as [`Mission::decode_from`].
+    /// the site is made (only the edge list being read is held, on the
+    /// stack, while its graph is built), so a controller can decode into
+    /// static memory. On an error `self` is left [`Mission::EMPTY`]. The
+    /// same decoder as [`Mission::decode_from`].
     pub fn decode_into(&mut self, bytes: &[u8]) -> Result<(), MissionError> {
         let mut bytes = bytes.iter().copied();
         self.decode_from(bytes.len(), || {
