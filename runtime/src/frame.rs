@@ -266,13 +266,10 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), FrameError> {
 
 /// Decodes a payload as the message `T`; all of it must be used.
 fn payload<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FrameError> {
-    let (message, rest) =
-        postcard::take_from_bytes::<T>(bytes).map_err(|_| FrameError::Malformed)?;
-    if rest.is_empty() {
-        Ok(message)
-    } else {
-        Err(FrameError::Malformed)
-    }
+    let mut de = postcard::Deserializer::from_bytes(bytes);
+    let message = T::deserialize(&mut de).map_err(|_| FrameError::Malformed)?;
+    all_used(de)?;
+    Ok(message)
 }
 
 /// Decodes a payload into `place` (serde's in-place deserialization: the
@@ -282,6 +279,14 @@ fn payload<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, FrameError> {
 fn payload_into<T: DeserializeOwned>(bytes: &[u8], place: &mut T) -> Result<(), FrameError> {
     let mut de = postcard::Deserializer::from_bytes(bytes);
     T::deserialize_in_place(&mut de, place).map_err(|_| FrameError::Malformed)?;
+    all_used(de)
+}
+
+/// Whether a payload's decoder used every byte of it (a message with bytes
+/// after it is malformed).
+fn all_used<'de>(
+    de: postcard::Deserializer<'de, postcard::de_flavors::Slice<'de>>,
+) -> Result<(), FrameError> {
     match de.finalize() {
         Ok([]) => Ok(()),
         _ => Err(FrameError::Malformed),
