@@ -11,6 +11,17 @@ use crate::world::{MAX_NODES, MAX_OPERATION_EDGES, NodeId, Site};
 const UNREACHED: u16 = u16::MAX;
 const HEAP: usize = 2 * MAX_OPERATION_EDGES + 1;
 
+/// A heap entry: `distance` in the high half, `node` in the low, so that
+/// entries order as (distance, node) pairs do.
+fn entry(distance: u16, node: u16) -> u32 {
+    (u32::from(distance) << 16) | u32::from(node)
+}
+
+/// The (distance, node) of a heap entry.
+fn unpack(entry: u32) -> (u16, u16) {
+    ((entry >> 16) as u16, entry as u16)
+}
+
 /// Distances and a shortest-path tree from a vehicle's position.
 #[derive(Clone, Debug)]
 pub struct Routes {
@@ -55,12 +66,15 @@ impl Routes {
         routes.source = source;
         routes.distance = [UNREACHED; MAX_NODES];
         routes.parent = [UNREACHED; MAX_NODES];
-        let mut heap: BinaryHeap<(u16, u16), Min, HEAP> = BinaryHeap::new();
+        // Entries are (distance, node) packed into one u32, distance high:
+        // the same order as the pair's, in one comparison.
+        let mut heap: BinaryHeap<u32, Min, HEAP> = BinaryHeap::new();
         if let Some(d) = routes.distance.get_mut(source.index()) {
             *d = start;
-            let _ = heap.push((start, source.0));
+            let _ = heap.push(entry(start, source.0));
         }
-        while let Some((d, node)) = heap.pop() {
+        while let Some(packed) = heap.pop() {
+            let (d, node) = unpack(packed);
             if routes
                 .distance
                 .get(usize::from(node))
@@ -80,7 +94,7 @@ impl Routes {
                     }
                     // The heap holds at most one entry per lane direction, so
                     // it cannot overflow; a full heap would only drop work.
-                    let _ = heap.push((candidate, next.0));
+                    let _ = heap.push(entry(candidate, next.0));
                 }
             }
         }
@@ -123,6 +137,17 @@ impl Routes {
 mod tests {
     use super::*;
     use crate::world::{AssetCategory, Cell, Node, OperationEdge};
+
+    #[test]
+    fn heap_entries_order_as_their_pairs_and_unpack_to_them() {
+        let values = [0u16, 1, 2, 255, 256, 4095, 32_767, 32_768, 65_534, u16::MAX];
+        for a in values.iter().flat_map(|&d| values.map(|n| (d, n))) {
+            assert_eq!(unpack(entry(a.0, a.1)), a);
+            for b in values.iter().flat_map(|&d| values.map(|n| (d, n))) {
+                assert_eq!(entry(a.0, a.1).cmp(&entry(b.0, b.1)), a.cmp(&b), "{a:?} {b:?}");
+            }
+        }
+    }
 
     #[test]
     fn routes_follow_the_lanes() {
