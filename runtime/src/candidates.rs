@@ -323,27 +323,22 @@ impl Context<'_> {
             NodeSet::default()
         };
         let params = &self.mission.incident;
-        let mut best: Vec<(u16, u8, u16, Action), MAX_CANDIDATES> = Vec::new();
+        // The list in order of (distance, kind, node), that triple packed
+        // into one u64 (`order`): one comparison per entry passed.
+        let mut best: Vec<(u64, u16, Action), MAX_CANDIDATES> = Vec::new();
         let mut offer = |action: Action, distance: u16| {
-            let key = (distance, action.kind as u8, action.target.0, action);
+            let key = order(distance, action);
             // A full list whose last candidate does not come after this one
             // keeps it out (the search below would find the end): no search.
-            if best.is_full()
-                && best
-                    .last()
-                    .is_some_and(|b| (b.0, b.1, b.2) <= (key.0, key.1, key.2))
-            {
+            if best.is_full() && best.last().is_some_and(|b| b.0 <= key) {
                 return;
             }
-            let position = best
-                .iter()
-                .position(|b| (b.0, b.1, b.2) > (key.0, key.1, key.2))
-                .unwrap_or(best.len());
+            let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
             if position < MAX_CANDIDATES {
                 if best.is_full() {
                     best.pop();
                 }
-                let _ = best.insert(position, key);
+                let _ = best.insert(position, (key, distance, action));
             }
         };
         let taken = |action: &Action| {
@@ -393,7 +388,7 @@ impl Context<'_> {
                 offer(guard, distance);
             }
         }
-        for (distance, _, _, action) in best {
+        for (_, distance, action) in best {
             let _ = out.push(Candidate {
                 action,
                 distance,
@@ -401,6 +396,13 @@ impl Context<'_> {
             });
         }
     }
+}
+
+/// A candidate's place in the list as one number: its distance, then its
+/// kind (serve, rescue, salvage, guard), then its node, from the most
+/// significant bits down, so that the numbers order as those triples do.
+fn order(distance: u16, action: Action) -> u64 {
+    (u64::from(distance) << 24) | (u64::from(action.kind as u8) << 16) | u64::from(action.target.0)
 }
 
 /// Per-node assignment facts for one step: the earliest open assignment
@@ -431,3 +433,45 @@ impl Tables {
 
 /// Teammates' decisions by vehicle id (`None` where unknown or own).
 pub type TeamDecisions = [Option<Action>; MAX_VEHICLES];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn candidates_order_by_distance_then_kind_then_node() {
+        let kinds = [
+            ActionKind::Serve,
+            ActionKind::Rescue,
+            ActionKind::Salvage,
+            ActionKind::Guard,
+        ];
+        let values = [0u16, 1, 255, 256, 65_534, u16::MAX];
+        let all: Vec<(u16, Action), 144> = values
+            .iter()
+            .flat_map(|&d| {
+                kinds.iter().flat_map(move |&kind| {
+                    values.map(move |n| {
+                        (
+                            d,
+                            Action {
+                                target: NodeId(n),
+                                kind,
+                            },
+                        )
+                    })
+                })
+            })
+            .collect();
+        for a in &all {
+            for b in &all {
+                let pair = |(d, x): &(u16, Action)| (*d, x.kind as u8, x.target.0);
+                assert_eq!(
+                    order(a.0, a.1).cmp(&order(b.0, b.1)),
+                    pair(a).cmp(&pair(b)),
+                    "{a:?} {b:?}"
+                );
+            }
+        }
+    }
+}

@@ -144,7 +144,11 @@ mod tests {
         for a in values.iter().flat_map(|&d| values.map(|n| (d, n))) {
             assert_eq!(unpack(entry(a.0, a.1)), a);
             for b in values.iter().flat_map(|&d| values.map(|n| (d, n))) {
-                assert_eq!(entry(a.0, a.1).cmp(&entry(b.0, b.1)), a.cmp(&b), "{a:?} {b:?}");
+                assert_eq!(
+                    entry(a.0, a.1).cmp(&entry(b.0, b.1)),
+                    a.cmp(&b),
+                    "{a:?} {b:?}"
+                );
             }
         }
     }
