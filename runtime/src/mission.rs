@@ -735,6 +735,19 @@ fn connected(site: &Site) -> bool {
     reached == n
 }
 
+/// Reads a list (its count, at most `N`, then its items) into `items`.
+fn read_list<T: serde::de::DeserializeOwned, const N: usize, E, F: FnMut() -> Result<u8, E>>(
+    r: &mut Stream<'_, F>,
+    what: &'static str,
+    items: &mut Vec<T, N>,
+) -> Result<(), ReadError<E>> {
+    let count = r.count(what, N)?;
+    for _ in 0..count {
+        let _ = items.push(r.take()?);
+    }
+    Ok(())
+}
+
 /// Reads the lanes of G and builds it. The lanes are held while G is
 /// built (it reads them twice), on this function's stack: a function of
 /// its own so that they and the spread edges are not on the stack at once.
@@ -744,11 +757,8 @@ fn read_lanes<E, F: FnMut() -> Result<u8, E>>(
     site: &mut Site,
     nodes: usize,
 ) -> Result<(), ReadError<E>> {
-    let count = r.count("lanes", MAX_OPERATION_EDGES)?;
     let mut lanes: Vec<(u16, u16, u16), MAX_OPERATION_EDGES> = Vec::new();
-    for _ in 0..count {
-        let _ = lanes.push(r.take()?);
-    }
+    read_list(r, "lanes", &mut lanes)?;
     site.operation.rebuild(nodes, || {
         lanes.iter().map(|&(a, b, length)| OperationEdge {
             a: NodeId(a),
@@ -766,11 +776,8 @@ fn read_spread_edges<E, F: FnMut() -> Result<u8, E>>(
     site: &mut Site,
     nodes: usize,
 ) -> Result<(), ReadError<E>> {
-    let count = r.count("spread edges", MAX_SPREAD_EDGES)?;
     let mut edges: Vec<(u16, u16, f32), MAX_SPREAD_EDGES> = Vec::new();
-    for _ in 0..count {
-        let _ = edges.push(r.take()?);
-    }
+    read_list(r, "spread edges", &mut edges)?;
     site.spread.rebuild(nodes, || {
         edges.iter().map(|&(from, to, coupling)| SpreadEdge {
             from: NodeId(from),
