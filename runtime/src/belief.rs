@@ -116,10 +116,24 @@ impl View<'_> {
     /// Adds `weight` times the spread hazard -ln(1 - g_ij) of a source at
     /// `from` with `severity` to each of its G' out-neighbours j.
     pub fn add_hazard(&self, from: NodeId, severity: f32, weight: f32, hazard: &mut [f32]) {
+        self.add_hazard_by(from, severity, weight, hazard, |to| {
+            self.site.flammability(to)
+        });
+    }
+
+    /// [`View::add_hazard`] with each node's flammability from
+    /// `flammability` (a table made once for many sources).
+    #[inline(always)]
+    fn add_hazard_by(
+        &self,
+        from: NodeId,
+        severity: f32,
+        weight: f32,
+        hazard: &mut [f32],
+        flammability: impl Fn(NodeId) -> f32,
+    ) {
         for &(to, coupling) in self.site.spread.out_edges(from) {
-            let h = self
-                .incident
-                .hazard(severity, coupling, self.site.flammability(to));
+            let h = self.incident.hazard(severity, coupling, flammability(to));
             if let Some(slot) = hazard.get_mut(to.index()) {
                 *slot += weight * h;
             }
@@ -257,20 +271,29 @@ impl Belief {
         unseen: impl Fn(f32) -> f32,
     ) -> [f32; MAX_NODES] {
         let mut hazard = [0.0f32; MAX_NODES];
+        // Each node's flammability once, not once per edge into it.
+        let mut flammability = [0.0f32; MAX_NODES];
+        for (f, id) in flammability.iter_mut().zip(view.site.node_ids()) {
+            *f = view.site.flammability(id);
+        }
+        let flammability = |to: NodeId| flammability.get(to.index()).copied().unwrap_or(0.0);
         for source in view.known_incidents() {
             if let Some(severity) = view.estimated_severity(source) {
-                view.add_hazard(source, severity, known(source, severity), &mut hazard);
+                let weight = known(source, severity);
+                view.add_hazard_by(source, severity, weight, &mut hazard, flammability);
             }
         }
         for i in 0..view.nodes.len().min(MAX_NODES) {
             let h = self.hidden(i);
             if h > 0.0 {
                 let severity = self.hidden_severity(i);
-                view.add_hazard(
+                let weight = h * unseen(severity);
+                view.add_hazard_by(
                     NodeId(i as u16),
                     severity,
-                    h * unseen(severity),
+                    weight,
                     &mut hazard,
+                    flammability,
                 );
             }
         }

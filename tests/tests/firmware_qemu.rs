@@ -20,19 +20,19 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,295,486).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_425_000;
+/// slowdown or growth fails the test (measured: 1,284,085).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_412_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 585,721 (vehicle 0; the
-/// others less), factory 117,467, airport 82,110, plus at most 10%. They
+/// every vehicle), at most: measured storage 575,696 (vehicle 0; the
+/// others less), factory 117,837, airport 82,425, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 644_200),
+    ("storage", 633_200),
     ("factory", 129_200),
     ("airport", 90_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 94,232 bytes; sized for storage 94,292).
+/// 96,188 bytes; sized for storage 96,224).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 78,148 bytes), plus at most 5%: the stack is where a regression
