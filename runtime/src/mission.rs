@@ -534,10 +534,14 @@ impl Mission {
     }
 
     fn decode(&mut self, length: usize, next: Pull<'_>) -> Result<(), ReadError<SourceFailed>> {
-        let body = length.checked_sub(4).ok_or(MissionError::Truncated)?;
-        if body == 0 {
+        let Some(body) = length.checked_sub(4).filter(|body| *body > 0) else {
+            // Too short for a mission and its CRC; its bytes are still
+            // taken, as every file's are.
+            for _ in 0..length {
+                next().map_err(ReadError::Source)?;
+            }
             return Err(MissionError::Truncated.into());
-        }
+        };
         let mut r = Stream {
             next,
             left: body,

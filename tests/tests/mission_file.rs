@@ -195,6 +195,15 @@ fn a_mission_decoded_as_its_bytes_arrive_reads_exactly_its_length() {
             "change at {at}"
         );
     }
+    // Too short to be a mission: refused, its bytes taken all the same.
+    for short in 0..5 {
+        let (taken, result) = stream(&good[..short]);
+        assert_eq!(taken, short);
+        assert_eq!(
+            result.err(),
+            Some(ReadError::Mission(MissionError::Truncated))
+        );
+    }
     // A source that fails a third of the way in.
     let mut mission = Mission::EMPTY;
     let mut taken = 0usize;
