@@ -114,17 +114,11 @@ impl View<'_> {
     }
 
     /// Adds `weight` times the spread hazard -ln(1 - g_ij) of a source at
-    /// `from` with `severity` to each of its G' out-neighbours j.
-    pub fn add_hazard(&self, from: NodeId, severity: f32, weight: f32, hazard: &mut [f32]) {
-        self.add_hazard_by(from, severity, weight, hazard, |to| {
-            self.site.flammability(to)
-        });
-    }
-
-    /// [`View::add_hazard`] with each node's flammability from
-    /// `flammability` (a table made once for many sources).
+    /// `from` with `severity` to each of its G' out-neighbours j, each
+    /// neighbour's flammability from `flammability` (a table made once for
+    /// many sources, [`Belief::exposure`]).
     #[inline(always)]
-    fn add_hazard_by(
+    fn add_hazard(
         &self,
         from: NodeId,
         severity: f32,
@@ -280,7 +274,7 @@ impl Belief {
         for source in view.known_incidents() {
             if let Some(severity) = view.estimated_severity(source) {
                 let weight = known(source, severity);
-                view.add_hazard_by(source, severity, weight, &mut hazard, flammability);
+                view.add_hazard(source, severity, weight, &mut hazard, flammability);
             }
         }
         for i in 0..view.nodes.len().min(MAX_NODES) {
@@ -288,7 +282,7 @@ impl Belief {
             if h > 0.0 {
                 let severity = self.hidden_severity(i);
                 let weight = h * unseen(severity);
-                view.add_hazard_by(
+                view.add_hazard(
                     NodeId(i as u16),
                     severity,
                     weight,
