@@ -319,16 +319,7 @@ pub fn encode_cobs<T: Serialize>(
 /// Undoes the COBS encoding of one frame (with or without its trailing 0x00)
 /// into `scratch`; returns the raw frame.
 pub fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], FrameError> {
-    let body = match encoded.split_last() {
-        Some((0, body)) => body,
-        _ => encoded,
-    };
-    if body.is_empty() {
-        return Err(FrameError::Truncated { len: 0 });
-    }
-    if body.contains(&0) {
-        return Err(FrameError::BadEncoding);
-    }
+    let body = encoded.get(..stuffed_len(encoded)?).unwrap_or(&[]);
     let report = cobs::decode(body, scratch).map_err(|e| match e {
         cobs::DecodeError::TargetBufTooSmall => FrameError::TooLarge,
         _ => FrameError::BadEncoding,
@@ -346,24 +337,30 @@ pub fn unstuff<'s>(encoded: &[u8], scratch: &'s mut [u8]) -> Result<&'s [u8], Fr
 /// longer than that and not COBS may be refused as either. `encoded` is
 /// overwritten.
 pub fn unstuff_in_place(encoded: &mut [u8]) -> Result<&[u8], FrameError> {
-    let body_len = match encoded.split_last() {
-        Some((0, body)) => body.len(),
-        _ => encoded.len(),
+    let body_len = stuffed_len(encoded)?;
+    let body = encoded.get_mut(..body_len).unwrap_or(&mut []);
+    let length = cobs::decode_in_place(body).map_err(|_| FrameError::BadEncoding)?;
+    if length > MAX_FRAME {
+        return Err(FrameError::TooLarge);
+    }
+    body.get(..length).ok_or(FrameError::TooLarge)
+}
+
+/// The checks both ways of unstuffing make first: the length of the COBS
+/// bytes of one frame (`encoded` without its trailing 0x00, if it has
+/// one), which must be some bytes, none of them 0x00.
+fn stuffed_len(encoded: &[u8]) -> Result<usize, FrameError> {
+    let body = match encoded.split_last() {
+        Some((0, body)) => body,
+        _ => encoded,
     };
-    let body = encoded
-        .get_mut(..body_len)
-        .ok_or(FrameError::Truncated { len: 0 })?;
     if body.is_empty() {
         return Err(FrameError::Truncated { len: 0 });
     }
     if body.contains(&0) {
         return Err(FrameError::BadEncoding);
     }
-    let length = cobs::decode_in_place(body).map_err(|_| FrameError::BadEncoding)?;
-    if length > MAX_FRAME {
-        return Err(FrameError::TooLarge);
-    }
-    body.get(..length).ok_or(FrameError::TooLarge)
+    Ok(body.len())
 }
 
 /// Bytes of the COBS encoding, with its 0x00 delimiter, of the largest
