@@ -32,7 +32,7 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 90_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 96,188 bytes; sized for storage 96,224).
+/// 96,244 bytes; sized for storage 96,272).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 78,148 bytes), plus at most 5%: the stack is where a regression

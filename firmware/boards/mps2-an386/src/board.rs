@@ -108,14 +108,49 @@ impl serial::Error for LinkError {
     }
 }
 
-/// Input frames from one host file, output frames to another.
-struct FileLink {
-    input: HostFile,
-    output: HostFile,
-    read: [u8; CHUNK],
+/// A host file's bytes one at a time, read a chunk at a call.
+struct FileReader {
+    file: HostFile,
+    chunk: [u8; CHUNK],
     at: usize,
     filled: usize,
     closed: bool,
+}
+
+impl FileReader {
+    fn new(file: HostFile) -> Self {
+        Self {
+            file,
+            chunk: [0; CHUNK],
+            at: 0,
+            filled: 0,
+            closed: false,
+        }
+    }
+
+    /// The next byte; `None` once the file has ended.
+    fn next(&mut self) -> Option<u8> {
+        if self.at == self.filled {
+            if self.closed {
+                return None;
+            }
+            self.filled = self.file.read(&mut self.chunk);
+            self.at = 0;
+            if self.filled == 0 {
+                self.closed = true;
+                return None;
+            }
+        }
+        let byte = self.chunk.get(self.at).copied().unwrap_or(0);
+        self.at += 1;
+        Some(byte)
+    }
+}
+
+/// Input frames from one host file, output frames to another.
+struct FileLink {
+    input: FileReader,
+    output: HostFile,
     written: [u8; CHUNK],
     pending: usize,
 }
@@ -126,20 +161,7 @@ impl serial::ErrorType for FileLink {
 
 impl serial::Read<u8> for FileLink {
     fn read(&mut self) -> nb::Result<u8, LinkError> {
-        if self.at == self.filled {
-            if self.closed {
-                return Err(nb::Error::Other(LinkError::Closed));
-            }
-            self.filled = self.input.read(&mut self.read);
-            self.at = 0;
-            if self.filled == 0 {
-                self.closed = true;
-                return Err(nb::Error::Other(LinkError::Closed));
-            }
-        }
-        let byte = self.read.get(self.at).copied().unwrap_or(0);
-        self.at += 1;
-        Ok(byte)
+        self.input.next().ok_or(nb::Error::Other(LinkError::Closed))
     }
 }
 
@@ -422,12 +444,8 @@ fn open_link(args: &Arguments<'_>) -> Link {
         fail("cannot open the frame files")
     };
     Link::Files(FileLink {
-        input,
+        input: FileReader::new(input),
         output,
-        read: [0; CHUNK],
-        at: 0,
-        filled: 0,
-        closed: false,
         written: [0; CHUNK],
         pending: 0,
     })
@@ -448,20 +466,9 @@ fn load_mission(args: &Arguments<'_>, link: &mut Link, mission: &mut Mission) ->
     let Some(file) = HostFile::open(args.mission, nr::open::R_BINARY) else {
         fail("cannot open the mission file")
     };
-    let (mut chunk, mut at, mut filled) = ([0u8; 64], 0, 0);
-    let next = || {
-        if at == filled {
-            (at, filled) = (0, file.read(&mut chunk));
-        }
-        let byte = chunk
-            .get(at)
-            .copied()
-            .filter(|_| at < filled)
-            .ok_or(FileEnded)?;
-        at += 1;
-        Ok(byte)
-    };
-    if let Err(e) = mission.decode_from(file.length(), next) {
+    let length = file.length();
+    let mut reader = FileReader::new(file);
+    if let Err(e) = mission.decode_from(length, || reader.next().ok_or(FileEnded)) {
         match e {
             ReadError::Mission(e) => hprintln!("firmware: mission file: {}", e),
             ReadError::Source(FileEnded) => hprintln!("firmware: the mission file ended early"),
