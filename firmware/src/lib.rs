@@ -44,9 +44,7 @@ use embedded_hal::delay::DelayNs;
 use embedded_hal::digital::OutputPin;
 use embedded_hal_nb::serial;
 use runtime::decision::{Budget, Cost, Options, Runtime};
-use runtime::frame::{
-    self, CRC_LEN, FrameError, FrameKind, HEADER_LEN, Header, Receiver, encode_cobs,
-};
+use runtime::frame::{self, FrameError, FrameKind, Header, Receiver, encode_cobs};
 use runtime::message::{
     DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
 };
@@ -297,7 +295,7 @@ pub fn receive_preamble<L: serial::Read<u8>>(
 /// bad frame, as it would fail to decode.
 pub const RECEIVED_BYTES: usize = frame::encoded_len(MAX_INPUT_LEN);
 /// Bytes of the raw output frame a controller encodes before stuffing it.
-pub const RAW_OUTPUT_BYTES: usize = HEADER_LEN + MAX_OUTPUT_LEN + CRC_LEN;
+pub const RAW_OUTPUT_BYTES: usize = frame::frame_len(MAX_OUTPUT_LEN);
 /// Bytes of the COBS-encoded output frame a controller sends.
 pub const SENT_BYTES: usize = frame::encoded_len(MAX_OUTPUT_LEN);
 

@@ -32,7 +32,7 @@ pub const CRC_LEN: usize = 4;
 /// Largest payload a frame may carry.
 pub const MAX_PAYLOAD: usize = 6144;
 /// Largest raw frame.
-pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + CRC_LEN;
+pub const MAX_FRAME: usize = frame_len(MAX_PAYLOAD);
 /// Largest COBS-encoded frame, with its 0x00 delimiter.
 pub const MAX_ENCODED: usize = encoded_len(MAX_PAYLOAD);
 
@@ -367,7 +367,13 @@ fn stuffed_len(encoded: &[u8]) -> Result<usize, FrameError> {
 /// frame whose payload has `payload` bytes: what a buffer for such frames
 /// on a byte stream needs ([`MAX_ENCODED`] for the protocol's largest).
 pub const fn encoded_len(payload: usize) -> usize {
-    cobs::max_encoding_length(HEADER_LEN + payload + CRC_LEN) + 1
+    cobs::max_encoding_length(frame_len(payload)) + 1
+}
+
+/// Bytes of a raw frame whose payload has `payload` bytes: header,
+/// payload, CRC ([`MAX_FRAME`] for the protocol's largest).
+pub const fn frame_len(payload: usize) -> usize {
+    HEADER_LEN + payload + CRC_LEN
 }
 
 /// Decodes one COBS-encoded frame (with or without its trailing 0x00) using
