@@ -44,7 +44,7 @@ use embedded_hal::delay::DelayNs;
 use embedded_hal::digital::OutputPin;
 use embedded_hal_nb::serial;
 use runtime::decision::{Budget, Cost, Options, Runtime};
-use runtime::frame::{self, FrameError, FrameKind, Header, Receiver, encode_cobs};
+use runtime::frame::{self, FrameError, FrameKind, Header, Receiver, encode_cobs_in_place};
 use runtime::message::{
     DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
 };
@@ -294,19 +294,17 @@ pub fn receive_preamble<L: serial::Read<u8>>(
 /// input this build can take: it overflows the buffer and is counted as a
 /// bad frame, as it would fail to decode.
 pub const RECEIVED_BYTES: usize = frame::encoded_len(MAX_INPUT_LEN);
-/// Bytes of the raw output frame a controller encodes before stuffing it.
-pub const RAW_OUTPUT_BYTES: usize = frame::frame_len(MAX_OUTPUT_LEN);
-/// Bytes of the COBS-encoded output frame a controller sends.
-pub const SENT_BYTES: usize = frame::encoded_len(MAX_OUTPUT_LEN);
+/// Bytes of the buffer a controller encodes its output frame in: the raw
+/// frame and its COBS encoding over it
+/// ([`runtime::frame::encode_cobs_in_place`]), for the longest output.
+pub const OUTPUT_BYTES: usize = frame::in_place_len(MAX_OUTPUT_LEN);
 
 /// The frame buffers of a controller, kept apart from it so that a board
 /// can place them in static memory with a constant initializer: the
-/// received frame, the raw and the encoded output frame, each as long as
-/// its longest frame.
+/// received frame and the output frame, each as long as its longest frame.
 pub struct Buffers {
     received: [u8; RECEIVED_BYTES],
-    raw_output: [u8; RAW_OUTPUT_BYTES],
-    sent: [u8; SENT_BYTES],
+    output: [u8; OUTPUT_BYTES],
 }
 
 impl Buffers {
@@ -314,8 +312,7 @@ impl Buffers {
     pub const fn new() -> Self {
         Self {
             received: [0; RECEIVED_BYTES],
-            raw_output: [0; RAW_OUTPUT_BYTES],
-            sent: [0; SENT_BYTES],
+            output: [0; OUTPUT_BYTES],
         }
     }
 }
@@ -548,10 +545,8 @@ where
             vehicle: self.runtime.options().vehicle,
             seq: u32::from(output.t),
         };
-        let Buffers {
-            raw_output, sent, ..
-        } = &mut *self.buffers;
-        let n = encode_cobs(header, output, raw_output, sent).map_err(Fault::Encode)?;
+        let sent = &mut self.buffers.output;
+        let n = encode_cobs_in_place(header, output, sent).map_err(Fault::Encode)?;
         for byte in sent.iter().take(n) {
             nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
         }

@@ -19,7 +19,7 @@
 //! weight file carries.
 
 use crate::float::min;
-use crate::world::{MAX_NODES, Node, NodeState, Site};
+use crate::world::{Cell, MAX_NODES, Node, NodeState, Site};
 
 /// The feature schema, in words; its hash is checked against weight files.
 pub const FEATURE_SCHEMA: &str = "edei-features-v2: F_f=f/tau (scrapped 1); f_c=phi; \
@@ -76,9 +76,14 @@ pub fn node_features_with(
     } else {
         1.0
     };
-    let mut xi = [0.0f32; MAX_NODES];
-    vulnerabilities(nodes, &mut xi);
-    for (i, (node, xi)) in nodes.iter().zip(xi.iter()).enumerate() {
+    // The sources' arrays are the caller's locals, filled where they lie
+    // (a `Sources` returned by value was built beside its copy: 1.8 KB
+    // more stack), and each node's F_xi is made as its row is, not kept.
+    let mut cells = [Cell::default(); MAX_NODES];
+    let mut severities = [0.0f32; MAX_NODES];
+    let sources = Sources::collect(nodes, &mut cells, &mut severities);
+    for (i, node) in nodes.iter().take(MAX_NODES).enumerate() {
+        let xi = sources.vulnerability(node);
         let f_f = match node.state {
             NodeState::Normal => 0.0,
             NodeState::Incident => (node.severity / tau).clamp(0.0, 1.0),
@@ -99,40 +104,43 @@ pub fn node_features_with(
 /// always in range.
 const RECIPROCALS: usize = 512;
 
-/// One node on incident: its cell and severity.
-#[derive(Clone, Copy, Default)]
-struct Source {
-    x: u8,
-    y: u8,
-    severity: f32,
+/// The nodes on incident, in id order: their cells and severities, in
+/// two arrays of the same length (6 bytes a source, where a struct of both
+/// took 8).
+struct Sources<'a> {
+    cells: &'a [Cell],
+    severities: &'a [f32],
 }
 
-/// The nodes on incident, in id order.
-struct Sources {
-    sources: [Source; MAX_NODES],
-    len: usize,
-}
-
-impl Sources {
-    fn of(nodes: &[Node]) -> Self {
-        let mut s = Self {
-            sources: [Source::default(); MAX_NODES],
-            len: 0,
-        };
-        for node in nodes.iter().take(MAX_NODES) {
-            if node.state != NodeState::Incident {
-                continue;
-            }
-            if let Some(slot) = s.sources.get_mut(s.len) {
-                *slot = Source {
-                    x: node.cell.x,
-                    y: node.cell.y,
-                    severity: node.severity,
-                };
-                s.len += 1;
-            }
+impl<'a> Sources<'a> {
+    /// The sources among `nodes`, written to the front of `cells` and
+    /// `severities`.
+    fn collect(
+        nodes: &[Node],
+        cells: &'a mut [Cell; MAX_NODES],
+        severities: &'a mut [f32; MAX_NODES],
+    ) -> Self {
+        let mut len = 0;
+        let incidents = nodes.iter().filter(|n| n.state == NodeState::Incident);
+        for ((cell, severity), node) in cells.iter_mut().zip(severities.iter_mut()).zip(incidents) {
+            *cell = node.cell;
+            *severity = node.severity;
+            len += 1;
         }
-        s
+        Self {
+            cells: cells.get(..len).unwrap_or(&[]),
+            severities: severities.get(..len).unwrap_or(&[]),
+        }
+    }
+
+    /// F_xi of `node`: w times its exposure, 0 without assets.
+    #[inline(always)]
+    fn vulnerability(&self, node: &Node) -> f32 {
+        if node.assets == 0 {
+            0.0
+        } else {
+            node.assets as f32 * self.exposure(node.cell, &RECIPROCAL)
+        }
     }
 
     /// sum_j f_j / d(cell, j) over the sources on other cells than `cell`
@@ -146,25 +154,26 @@ impl Sources {
     /// is compared with the node (a test checks this against leaving the
     /// node's own source out).
     #[inline(always)]
-    fn exposure(&self, cell: crate::world::Cell, reciprocal: &[f32; RECIPROCALS]) -> f32 {
-        let term = |s: &Source| {
-            let d = usize::from(cell.x.abs_diff(s.x)) + usize::from(cell.y.abs_diff(s.y));
-            s.severity
+    fn exposure(&self, cell: Cell, reciprocal: &[f32; RECIPROCALS]) -> f32 {
+        let term = |source: &Cell, severity: f32| {
+            let d = usize::from(cell.x.abs_diff(source.x)) + usize::from(cell.y.abs_diff(source.y));
+            severity
                 * reciprocal
                     .get(d & (RECIPROCALS - 1))
                     .copied()
                     .unwrap_or(0.0)
         };
         let mut acc = [0.0f32; 4];
-        let sources = self.sources.get(..self.len).unwrap_or(&[]);
-        let mut chunks = sources.chunks_exact(4);
-        for chunk in &mut chunks {
-            for (a, s) in acc.iter_mut().zip(chunk) {
-                *a += term(s);
+        let mut cells = self.cells.chunks_exact(4);
+        let mut severities = self.severities.chunks_exact(4);
+        for (cells, severities) in (&mut cells).zip(&mut severities) {
+            for ((a, c), f) in acc.iter_mut().zip(cells).zip(severities) {
+                *a += term(c, *f);
             }
         }
-        for (a, s) in acc.iter_mut().zip(chunks.remainder()) {
-            *a += term(s);
+        let rest = cells.remainder().iter().zip(severities.remainder());
+        for (a, (c, f)) in acc.iter_mut().zip(rest) {
+            *a += term(c, *f);
         }
         let [a, b, c, d] = acc;
         (a + b) + (c + d)
@@ -198,8 +207,9 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
     };
-    let exposure = Sources::of(nodes).exposure(node.cell, &RECIPROCAL);
-    node.assets as f32 * exposure
+    let mut cells = [Cell::default(); MAX_NODES];
+    let mut severities = [0.0f32; MAX_NODES];
+    Sources::collect(nodes, &mut cells, &mut severities).vulnerability(node)
 }
 
 /// F_xi for every node of `nodes`, written to `out` (as many as both hold).
@@ -207,20 +217,17 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
 /// Cost: |nodes| x |V^f| multiply-adds (distances from a table of
 /// reciprocals), skipping nodes without assets.
 pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
-    let sources = Sources::of(nodes);
+    let mut cells = [Cell::default(); MAX_NODES];
+    let mut severities = [0.0f32; MAX_NODES];
+    let sources = Sources::collect(nodes, &mut cells, &mut severities);
     for (slot, node) in out.iter_mut().zip(nodes.iter()) {
-        *slot = if node.assets == 0 {
-            0.0
-        } else {
-            node.assets as f32 * sources.exposure(node.cell, &RECIPROCAL)
-        };
+        *slot = sources.vulnerability(node);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::Cell;
 
     #[test]
     fn vulnerability_follows_eq_5_1() {

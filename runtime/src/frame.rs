@@ -188,7 +188,7 @@ fn read_u32(bytes: &[u8], at: usize) -> Option<u32> {
 }
 
 /// Writes `message` as a raw frame into `out`; returns the frame length.
-pub fn encode<T: Serialize>(
+pub fn encode<T: Serialize + ?Sized>(
     header: Header,
     message: &T,
     out: &mut [u8],
@@ -302,7 +302,7 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), FrameErr
 /// Writes `message` as a COBS-encoded frame ending in 0x00 into `out`, using
 /// `scratch` (at least [`MAX_FRAME`] bytes, or as many as the frame needs)
 /// for the raw frame; returns the encoded length.
-pub fn encode_cobs<T: Serialize>(
+pub fn encode_cobs<T: Serialize + ?Sized>(
     header: Header,
     message: &T,
     scratch: &mut [u8],
@@ -314,6 +314,91 @@ pub fn encode_cobs<T: Serialize>(
     let delimiter = out.get_mut(n).ok_or(FrameError::TooLarge)?;
     *delimiter = 0;
     Ok(n + 1)
+}
+
+/// [`encode_cobs`] in one buffer: the raw frame is written near the start
+/// of `buf` ([`in_place_offset`] bytes in) and stuffed over itself toward
+/// the front, so a controller needs no second buffer for the raw frame.
+/// Returns the encoded length, with the 0x00 delimiter; the same bytes as
+/// [`encode_cobs`] gives (a test checks both on random frames).
+/// [`in_place_len`] bytes hold any frame of a given payload length.
+///
+/// ```
+/// use runtime::frame::{encode_cobs, encode_cobs_in_place, in_place_len, FrameKind, Header, MAX_FRAME};
+/// let header = Header { kind: FrameKind::Output, vehicle: 1, seq: 7 };
+/// let message = (3u16, [0u8; 300]);
+/// let mut buf = [0u8; in_place_len(302)];
+/// let n = encode_cobs_in_place(header, &message, &mut buf)?;
+/// let (mut scratch, mut out) = ([0u8; MAX_FRAME], [0u8; 400]);
+/// let m = encode_cobs(header, &message, &mut scratch, &mut out)?;
+/// assert_eq!(&buf[..n], &out[..m]);
+/// # Ok::<(), runtime::frame::FrameError>(())
+/// ```
+pub fn encode_cobs_in_place<T: Serialize + ?Sized>(
+    header: Header,
+    message: &T,
+    buf: &mut [u8],
+) -> Result<usize, FrameError> {
+    let at = in_place_offset(buf.len());
+    let raw_len = encode(
+        header,
+        message,
+        buf.get_mut(at..).ok_or(FrameError::TooLarge)?,
+    )?;
+    if cobs::max_encoding_length(raw_len) + 1 > buf.len() {
+        return Err(FrameError::TooLarge);
+    }
+    let n = stuff_in_place(buf, at, raw_len).ok_or(FrameError::TooLarge)?;
+    *buf.get_mut(n).ok_or(FrameError::TooLarge)? = 0;
+    Ok(n + 1)
+}
+
+/// Where [`encode_cobs_in_place`] writes the raw frame in a buffer of `len`
+/// bytes: ahead of the stuffed bytes by more than COBS ever adds (one code
+/// byte, and one per 254 bytes after), so each byte is read before the
+/// encoding reaches it.
+pub const fn in_place_offset(len: usize) -> usize {
+    len / 254 + 2
+}
+
+/// Bytes [`encode_cobs_in_place`] needs for any frame whose payload has
+/// `payload` bytes: one more than [`encoded_len`] (the room for the raw
+/// frame behind [`in_place_offset`]).
+pub const fn in_place_len(payload: usize) -> usize {
+    let frame = frame_len(payload);
+    frame + frame / 254 + 3
+}
+
+/// COBS-stuffs the `len` bytes at `buf[at..]` into `buf[..n]` with the cobs
+/// crate's encoder state machine ([`cobs::EncoderState`], as its
+/// `CobsEncoder` drives it over a slice of its own); returns `n`, or `None`
+/// if `buf` is too short. Every write lands below the next byte to read
+/// when `at` is at least [`in_place_offset`] of `buf.len()`.
+fn stuff_in_place(buf: &mut [u8], at: usize, len: usize) -> Option<usize> {
+    use cobs::PushResult;
+    let mut state = cobs::EncoderState::default();
+    let mut end = 1;
+    for k in 0..len {
+        let byte = *buf.get(at + k)?;
+        match state.push(byte) {
+            PushResult::AddSingle(y) => *buf.get_mut(end)? = y,
+            PushResult::ModifyFromStartAndSkip((idx, code)) => *buf.get_mut(idx)? = code,
+            PushResult::ModifyFromStartAndPushAndSkip((idx, code, y)) => {
+                *buf.get_mut(idx)? = code;
+                *buf.get_mut(end)? = y;
+                // A full block that ends the frame needs no code byte after.
+                if k + 1 < len {
+                    end += 1;
+                }
+            }
+        }
+        end += 1;
+    }
+    let (idx, code) = state.finalize();
+    if let Some(slot) = buf.get_mut(idx) {
+        *slot = code;
+    }
+    Some(end)
 }
 
 /// Undoes the COBS encoding of one frame (with or without its trailing 0x00)
@@ -576,6 +661,43 @@ mod tests {
         assert!(!wire[..n - 1].contains(&0));
         let (h, m): (Header, VehicleInput) = decode_cobs(&wire[..n], &mut scratch).unwrap();
         assert_eq!((h, m), (header(42), input()));
+    }
+
+    /// Stuffing over itself gives what the cobs crate gives apart, on byte
+    /// strings around COBS's block edges: runs free of 0x00 of every length
+    /// near 254, 508 and 762, ending the string or followed by a 0x00, after
+    /// prefixes with and without zeros.
+    #[test]
+    fn stuffing_in_place_equals_the_crates_encoding() {
+        const ROOM: usize = 1200;
+        for prefix in [&[][..], &[0][..], &[0, 0][..], &[7, 0, 9][..]] {
+            for run in (0..12).chain(240..270).chain(500..520).chain(755..770) {
+                for tail in [&[][..], &[0][..], &[0, 5][..]] {
+                    let mut bytes = [0u8; ROOM];
+                    let len = prefix.len() + run + tail.len();
+                    bytes[..prefix.len()].copy_from_slice(prefix);
+                    for (i, b) in bytes[prefix.len()..prefix.len() + run]
+                        .iter_mut()
+                        .enumerate()
+                    {
+                        *b = (i % 255 + 1) as u8;
+                    }
+                    bytes[prefix.len() + run..len].copy_from_slice(tail);
+                    let bytes = &bytes[..len];
+                    let mut apart = [0u8; ROOM];
+                    let want = cobs::encode(bytes, &mut apart);
+                    for extra in [0, 1, 300] {
+                        let room = len + len / 254 + 3 + extra;
+                        let mut buf = [0xa5u8; ROOM + 400];
+                        let buf = &mut buf[..room];
+                        let at = in_place_offset(room);
+                        buf[at..at + len].copy_from_slice(bytes);
+                        assert_eq!(stuff_in_place(buf, at, len), Some(want), "{len} bytes");
+                        assert_eq!(&buf[..want], &apart[..want], "{len} bytes");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

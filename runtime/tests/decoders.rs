@@ -256,19 +256,40 @@ fn weights() -> impl Strategy<Value = GruWeights> {
 // ---------------------------------------------------------------------------
 // Helpers
 
-fn encode<T: Serialize>(header: Header, message: &T) -> Vec<u8> {
+fn encode<T: Serialize + ?Sized>(header: Header, message: &T) -> Vec<u8> {
     let mut out = vec![0u8; MAX_FRAME];
     let n = frame::encode(header, message, &mut out).unwrap();
     out.truncate(n);
     out
 }
 
-fn encode_cobs<T: Serialize>(header: Header, message: &T) -> Vec<u8> {
+fn encode_cobs<T: Serialize + ?Sized>(header: Header, message: &T) -> Vec<u8> {
     let mut scratch = vec![0u8; MAX_FRAME];
     let mut out = vec![0u8; MAX_ENCODED];
     let n = frame::encode_cobs(header, message, &mut scratch, &mut out).unwrap();
     out.truncate(n);
     out
+}
+
+/// [`frame::encode_cobs_in_place`] of `message` into a buffer of
+/// `in_place_len` + `extra` bytes gives [`frame::encode_cobs`]'s bytes, and
+/// one byte shorter than those is refused.
+fn stuffs_in_place<T: Serialize + ?Sized>(
+    header: Header,
+    message: &T,
+    extra: usize,
+) -> Result<(), TestCaseError> {
+    let raw = encode(header, message);
+    let wire = encode_cobs(header, message);
+    let mut buf = vec![0xa5u8; frame::in_place_len(raw.len() - HEADER_LEN - CRC_LEN) + extra];
+    let n = frame::encode_cobs_in_place(header, message, &mut buf);
+    prop_assert_eq!(n.map(|n| buf[..n].to_vec()), Ok(wire.clone()));
+    let mut short = vec![0u8; wire.len() - 1];
+    prop_assert_eq!(
+        frame::encode_cobs_in_place(header, message, &mut short),
+        Err(FrameError::TooLarge)
+    );
+    Ok(())
 }
 
 impl Message {
@@ -482,6 +503,24 @@ proptest! {
                 _ => prop_assert!(false, "{:?} apart, {:?} in place", apart, in_place),
             }
         }
+    }
+
+    /// Stuffed in one buffer, a frame has the bytes stuffing it apart gives:
+    /// protocol messages, and byte strings with long runs free of 0x00 (COBS
+    /// blocks of 254 and their edge cases), in a buffer of `in_place_len`
+    /// bytes or longer; a buffer shorter than the encoding is refused.
+    #[test]
+    fn stuffing_in_place_equals_stuffing(
+        m in message(),
+        bytes in vec(prop_oneof![1 => Just(0u8), 30 => 1u8..=255], 0..1200),
+        extra in 0usize..600,
+    ) {
+        let h = m.header();
+        match &m {
+            Message::Input(_, x) => stuffs_in_place(h, x.as_ref(), extra)?,
+            Message::Output(_, x) => stuffs_in_place(h, x.as_ref(), extra)?,
+        }
+        stuffs_in_place(h, bytes.as_slice(), extra)?;
     }
 
     #[test]

@@ -13,7 +13,6 @@
 //! without files (`firmware::receive_preamble`; `sim-host hil --serial
 //! --preamble` sends it), and VEHICLE_ID is not read (give `-`).
 
-use core::mem::MaybeUninit;
 use core::sync::atomic::{AtomicBool, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
@@ -32,7 +31,7 @@ const TICKS_PER_US: u32 = 25;
 /// The step deadline: 100 ms.
 const STEP_TICKS: u32 = 100_000 * TICKS_PER_US;
 /// Semihosting file chunk.
-const CHUNK: usize = 512;
+const CHUNK: usize = 128;
 
 fn fail(message: &str) -> ! {
     hprintln!("firmware: {}", message);
@@ -378,8 +377,6 @@ static mut MISSION: Mission = Mission::EMPTY;
 static SAMPLES: AtomicBool = AtomicBool::new(false);
 /// The controller's frame buffers.
 static mut BUFFERS: Buffers = Buffers::new();
-/// The controller, made once the mission is loaded ([`make_controller`]).
-static mut CONTROLLER: MaybeUninit<Board> = MaybeUninit::uninit();
 /// The link, opened at boot (the boot preamble comes over it) and lent to
 /// the controller: in place, not returned from boot through main's frame.
 static mut LINK: Option<Link> = None;
@@ -512,11 +509,11 @@ fn boot() -> (&'static mut Link, Options) {
     (link, args.options)
 }
 
-/// Sets up the controller in static memory, over the mission [`boot`]
-/// loaded (a function of its own, so that its large temporaries do not
-/// stay on the stack while the steps run).
+/// The controller over the mission [`boot`] loaded, built in the caller's
+/// place (a function of its own, so that its temporaries do not stay on
+/// the stack while the steps run).
 #[inline(never)]
-fn make_controller(link: &'static mut Link, options: Options) -> &'static mut Board {
+fn make_controller(link: &'static mut Link, options: Options) -> Board {
     let slot = &raw const MISSION;
     // SAFETY: from here on MISSION is only read.
     let mission: &'static Mission = unsafe { &*slot };
@@ -526,24 +523,21 @@ fn make_controller(link: &'static mut Link, options: Options) -> &'static mut Bo
         poll_us: 10,
     };
     let buffers = &raw mut BUFFERS;
-    let slot = &raw mut CONTROLLER;
-    // SAFETY: this runs once; nothing else refers to BUFFERS or CONTROLLER,
-    // and the controller written here is the one referred to from now on.
-    unsafe {
-        (*slot).write(Controller::new(
-            mission,
-            weights,
-            options,
-            settings,
-            (
-                link,
-                Led0,
-                SysTickClock::new(),
-                SpinDelay(SysTickClock::new()),
-            ),
-            &mut *buffers,
-        ))
-    }
+    // SAFETY: this runs once; nothing else refers to BUFFERS.
+    let buffers = unsafe { &mut *buffers };
+    Controller::new(
+        mission,
+        weights,
+        options,
+        settings,
+        (
+            link,
+            Led0,
+            SysTickClock::new(),
+            SpinDelay(SysTickClock::new()),
+        ),
+        buffers,
+    )
 }
 
 /// The cost model against the measured decisions: how many took more
@@ -621,7 +615,11 @@ impl CostCheck {
 #[entry]
 fn main() -> ! {
     let (link, options) = boot();
-    let controller = make_controller(link, options);
+    // In main's frame, which lasts as long as the firmware runs: built there
+    // by `make_controller` itself. Written into a static it was built on the
+    // boot's stack first and copied (12 KB more stack at boot).
+    let mut controller = make_controller(link, options);
+    let controller = &mut controller;
     // Calibration: `delay(n)` runs 2 (n + 1) instructions (`subs`, `bne`).
     let mut clock = SysTickClock::new();
     let before = clock.now();
