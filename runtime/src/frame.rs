@@ -326,11 +326,12 @@ pub fn encode_cobs<T: Serialize + ?Sized>(
 /// ```
 /// use runtime::frame::{encode_cobs, encode_cobs_in_place, in_place_len, FrameKind, Header, MAX_FRAME};
 /// let header = Header { kind: FrameKind::Output, vehicle: 1, seq: 7 };
-/// let message = (3u16, [0u8; 300]);
+/// // 300 bytes and their length (2 bytes): a payload of 302 bytes.
+/// let message: &[u8] = &[7; 300];
 /// let mut buf = [0u8; in_place_len(302)];
-/// let n = encode_cobs_in_place(header, &message, &mut buf)?;
+/// let n = encode_cobs_in_place(header, message, &mut buf)?;
 /// let (mut scratch, mut out) = ([0u8; MAX_FRAME], [0u8; 400]);
-/// let m = encode_cobs(header, &message, &mut scratch, &mut out)?;
+/// let m = encode_cobs(header, message, &mut scratch, &mut out)?;
 /// assert_eq!(&buf[..n], &out[..m]);
 /// # Ok::<(), runtime::frame::FrameError>(())
 /// ```
