@@ -126,7 +126,7 @@ impl View<'_> {
         hazard: &mut [f32],
         flammability: impl Fn(NodeId) -> f32,
     ) {
-        for &(to, coupling) in self.site.spread.out_edges(from) {
+        for (to, coupling) in self.site.spread.out_edges(from) {
             let h = self.incident.hazard(severity, coupling, flammability(to));
             if let Some(slot) = hazard.get_mut(to.index()) {
                 *slot += weight * h;

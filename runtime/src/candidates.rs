@@ -242,10 +242,9 @@ impl Context<'_> {
             let spread: f32 = site
                 .spread
                 .out_edges(action.target)
-                .iter()
                 .filter(|(to, _)| self.node(*to).is_some_and(|n| n.state == NodeState::Normal))
                 .map(|(to, _)| {
-                    let w = self.node(*to).map_or(0.0, |n| n.assets as f32);
+                    let w = self.node(to).map_or(0.0, |n| n.assets as f32);
                     self.predicted.get(to.index()).copied().unwrap_or(0.0) * w / scale
                 })
                 .sum();

@@ -410,7 +410,7 @@ impl Mission {
         w.put(&(site.spread.edge_count() as u16))?;
         for from in site.node_ids() {
             for (to, coupling) in site.spread.out_edges(from) {
-                w.put(&(from.0, to.0, *coupling))?;
+                w.put(&(from.0, to.0, coupling))?;
             }
         }
         w.put(&(self.assignments.len() as u16))?;

@@ -168,7 +168,7 @@ pub fn ignition_probabilities(
         if node.state != NodeState::Incident {
             continue;
         }
-        for &(target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
+        for (target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
             let flammability = site.flammability(target);
             if let Some(h) = hazard.get_mut(target.index()) {
                 *h += params.hazard(node.severity, coupling, flammability);
@@ -214,7 +214,7 @@ impl SpreadMatrix {
             if let Some(d) = matrix.diagonal.get_mut(source) {
                 *d = f;
             }
-            for &(target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
+            for (target, coupling) in site.spread.out_edges(NodeId(source as u16)) {
                 if let Some(g) = matrix.off_diagonal.get_mut(edge) {
                     *g = params.spread_probability(f, coupling, site.flammability(target));
                 }
@@ -238,8 +238,7 @@ impl SpreadMatrix {
             .sum();
         site.spread
             .out_edges(i)
-            .iter()
-            .position(|(target, _)| *target == j)
+            .position(|(target, _)| target == j)
             .and_then(|k| self.off_diagonal.get(before + k).copied())
             .unwrap_or(0.0)
     }

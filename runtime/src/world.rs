@@ -406,7 +406,16 @@ impl OperationGraph {
 /// The spread graph G': directed edges with couplings.
 #[derive(Clone, Debug)]
 pub struct SpreadGraph {
-    adjacency: Adjacency<(NodeId, f32), MAX_SPREAD_EDGES>,
+    adjacency: Adjacency<Coupled, MAX_SPREAD_EDGES>,
+}
+
+/// One entry of G''s adjacency: a target and the coupling to it, packed to
+/// 6 bytes (a `(NodeId, f32)` pair takes 8); read by value only.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, packed(2))]
+struct Coupled {
+    to: NodeId,
+    coupling: f32,
 }
 
 impl SpreadGraph {
@@ -457,13 +466,23 @@ impl SpreadGraph {
                 });
             }
         }
-        self.adjacency
-            .rebuild(node_count, || edges().map(|e| (e.from, (e.to, e.coupling))))
+        self.adjacency.rebuild(node_count, || {
+            edges().map(|e| {
+                let entry = Coupled {
+                    to: e.to,
+                    coupling: e.coupling,
+                };
+                (e.from, entry)
+            })
+        })
     }
 
-    /// Edges leaving `node`: `(target, coupling)`; empty for a bad id.
-    pub fn out_edges(&self, node: NodeId) -> &[(NodeId, f32)] {
-        self.adjacency.of(node)
+    /// Edges leaving `node`: `(target, coupling)`; none for a bad id.
+    pub fn out_edges(
+        &self,
+        node: NodeId,
+    ) -> impl ExactSizeIterator<Item = (NodeId, f32)> + Clone + '_ {
+        self.adjacency.of(node).iter().map(|e| (e.to, e.coupling))
     }
 
     /// Number of directed edges.
@@ -783,7 +802,7 @@ mod tests {
         );
         assert_eq!(site.operation.lane_length(NodeId(2), NodeId(1)), Some(2));
         assert_eq!(site.operation.lane_length(NodeId(0), NodeId(2)), None);
-        assert_eq!(site.spread.out_edges(NodeId(2)), &[(NodeId(0), 0.5)]);
+        assert!(site.spread.out_edges(NodeId(2)).eq([(NodeId(0), 0.5)]));
         assert!(site.operation.neighbours(NodeId(200)).is_empty());
     }
 

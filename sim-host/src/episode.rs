@@ -591,8 +591,7 @@ impl<'s> Episode<'s> {
                     && site
                         .spread
                         .out_edges(NodeId(i as u16))
-                        .iter()
-                        .any(|(to, _)| *to == n)
+                        .any(|(to, _)| to == n)
             })
         };
         let safe = site

@@ -274,7 +274,7 @@ fn draw_spread(mut g: Group, layout: &Layout, site: &Site, frame: &Frame) -> Gro
         if frame.states[a.index()].0 != NodeState::Incident {
             continue;
         }
-        for &(b, coupling) in site.spread.out_edges(a) {
+        for (b, coupling) in site.spread.out_edges(a) {
             if frame.states[b.index()].0 != NodeState::Normal {
                 continue;
             }

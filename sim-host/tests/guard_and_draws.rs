@@ -14,14 +14,7 @@ fn exposed_start() -> (Scenario, NodeId) {
     let source = scenario
         .site
         .node_ids()
-        .find(|&i| {
-            scenario
-                .site
-                .spread
-                .out_edges(i)
-                .iter()
-                .any(|(to, _)| *to == start)
-        })
+        .find(|&i| scenario.site.spread.out_edges(i).any(|(to, _)| to == start))
         .expect("the start node has a spread in-neighbour");
     scenario.incident_candidates = vec![source];
     scenario.incident.spread_rate = 1.0e6;

@@ -34,9 +34,12 @@ fn a_mission_file_rebuilds_the_same_mission() {
                 original.operation.neighbours(id),
                 "{site}: neighbours of {id:?}"
             );
-            assert_eq!(
-                mission.site.spread.out_edges(id),
-                original.spread.out_edges(id),
+            assert!(
+                mission
+                    .site
+                    .spread
+                    .out_edges(id)
+                    .eq(original.spread.out_edges(id)),
                 "{site}: spread edges of {id:?}"
             );
         }

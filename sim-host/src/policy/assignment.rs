@@ -292,9 +292,8 @@ impl Plan<'_, '_> {
         let severity = observation.view[node.index()].severity;
         site.spread
             .out_edges(node)
-            .iter()
             .filter(|(to, _)| observation.view[to.index()].state == NodeState::Normal)
-            .map(|&(to, coupling)| {
+            .map(|(to, coupling)| {
                 let g = params.spread_probability(severity, coupling, site.flammability(to));
                 let caught = 1.0 - (1.0 - f64::from(g)).powf(f64::from(lasts.min(HORIZON)));
                 SPREAD_SHARE * caught * f64::from(observation.view[to.index()].assets)
