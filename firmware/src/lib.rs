@@ -498,7 +498,10 @@ where
             last: before,
             ticks: [0; PARTS],
         };
-        let output = self.runtime.step_probed(input, &mut probe);
+        // The step merges its changes straight into the output it is
+        // sent from (`step_into`): held once on this stack.
+        let mut output = VehicleOutput::none(input.t);
+        self.runtime.step_into(input, &mut probe, &mut output);
         self.last_parts = probe.ticks;
         for (total, ticks) in self.part_ticks.iter_mut().zip(probe.ticks) {
             *total = total.saturating_add(u64::from(ticks));

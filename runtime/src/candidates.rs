@@ -37,7 +37,9 @@ use crate::float::{max, min};
 use crate::message::{AssignmentSet, NodeSet};
 use crate::mission::Mission;
 use crate::route::Routes;
-use crate::world::{Action, ActionKind, MAX_NODES, MAX_VEHICLES, Node, NodeId, NodeState};
+use crate::world::{
+    Action, ActionKind, Assignment, MAX_NODES, MAX_VEHICLES, Node, NodeId, NodeState,
+};
 
 /// Features per candidate.
 pub const ACTOR_FEATURES: usize = 16;
@@ -125,7 +127,7 @@ impl Context<'_> {
 
     /// Per node: the earliest open assignment (deadline, value) and the
     /// value of all pending assignments, in one pass over O.
-    fn fill_tables(&self, tables: &mut Tables) {
+    fn fill_tables(&self, tables: &mut Tables<'_>) {
         for (k, a) in self.mission.assignments.iter().enumerate() {
             if a.deadline < self.t || self.finished.contains(k) {
                 continue;
@@ -133,17 +135,12 @@ impl Context<'_> {
             if let Some(p) = tables.pending.get_mut(a.node.index()) {
                 *p = p.saturating_add(a.value);
             }
-            let i = a.node.index();
+            let earlier = tables.open(a.node).is_none_or(|(d, _)| a.deadline < d);
             if a.release <= self.t
-                && let (Some(deadline), Some(value)) = (
-                    tables.open_deadline.get_mut(i),
-                    tables.open_value.get_mut(i),
-                )
-                && (!tables.has_open.contains(a.node) || a.deadline < *deadline)
+                && earlier
+                && let Some(open) = tables.open.get_mut(a.node.index())
             {
-                tables.has_open.insert(a.node);
-                *deadline = a.deadline;
-                *value = a.value;
+                *open = k as u16;
             }
         }
     }
@@ -171,7 +168,7 @@ impl Context<'_> {
     /// The [`MAX_GUARDS`] normal nodes with the most at stake (risk times
     /// assets and pending value) whose risk is at least [`GUARD_RISK`];
     /// ties by node id.
-    fn belief_guards(&self, tables: &Tables) -> NodeSet {
+    fn belief_guards(&self, tables: &Tables<'_>) -> NodeSet {
         let mut best: Vec<(f32, u16), MAX_GUARDS> = Vec::new();
         for (i, node) in self.view.iter().enumerate() {
             let risk = self.risk_at(NodeId(i as u16), node);
@@ -195,7 +192,12 @@ impl Context<'_> {
         set
     }
 
-    fn features(&self, action: Action, distance: u16, tables: &Tables) -> [f32; ACTOR_FEATURES] {
+    fn features(
+        &self,
+        action: Action,
+        distance: u16,
+        tables: &Tables<'_>,
+    ) -> [f32; ACTOR_FEATURES] {
         let mission = self.mission;
         let site = &mission.site;
         let params = &mission.incident;
@@ -310,9 +312,8 @@ impl Context<'_> {
         // Filled where it lies (2 KB), not returned by value.
         let mut tables = Tables {
             log_growth: self.mission.incident.log_growth(),
-            has_open: NodeSet::default(),
-            open_deadline: [0; MAX_NODES],
-            open_value: [0; MAX_NODES],
+            assignments: &self.mission.assignments,
+            open: [NO_ASSIGNMENT; MAX_NODES],
             pending: [0; MAX_NODES],
         };
         self.fill_tables(&mut tables);
@@ -405,28 +406,33 @@ fn order(distance: u16, action: Action) -> u64 {
 }
 
 /// Per-node assignment facts for one step: the earliest open assignment
-/// (deadline, value) of the nodes in `has_open`, and the value of all
-/// pending assignments. Kept as plain arrays and a set (1.5 KB at 256
-/// nodes where an array of `Option<(u16, u32)>` takes 3 KB of the step's
-/// stack). With them the incident model's ln(1 + growth), taken once for
-/// every `steps_to_destruction_by` of the step (the same result, bit for
-/// bit, as `steps_to_destruction`).
-struct Tables {
+/// of each node, and the value of all its pending assignments. Kept as
+/// plain arrays (1.5 KB at 256 nodes, where an array of
+/// `Option<(u16, u32)>` takes 3 KB of the step's stack; each node's open
+/// assignment as its index, 0.5 KB, where its deadline and value took 1.5). With them the
+/// incident model's ln(1 + growth), taken once for every
+/// `steps_to_destruction_by` of the step (the same result, bit for bit, as
+/// `steps_to_destruction`).
+struct Tables<'a> {
     log_growth: f32,
-    has_open: NodeSet,
-    open_deadline: [u16; MAX_NODES],
-    open_value: [u32; MAX_NODES],
+    assignments: &'a [Assignment],
+    /// Per node, the index of its open assignment with the earliest
+    /// deadline (the first of them), [`NO_ASSIGNMENT`] where none is open:
+    /// 2 bytes a node, where its deadline and value took 6.
+    open: [u16; MAX_NODES],
     pending: [u32; MAX_NODES],
 }
 
-impl Tables {
+/// [`Tables::open`]'s mark of a node without an open assignment (above
+/// every index: there are at most [`crate::world::MAX_ASSIGNMENTS`]).
+const NO_ASSIGNMENT: u16 = u16::MAX;
+
+impl Tables<'_> {
     /// The earliest open assignment at `node`: (deadline, value).
     fn open(&self, node: NodeId) -> Option<(u16, u32)> {
-        let i = node.index();
-        match (self.open_deadline.get(i), self.open_value.get(i)) {
-            (Some(d), Some(v)) if self.has_open.contains(node) => Some((*d, *v)),
-            _ => None,
-        }
+        let k = *self.open.get(node.index())?;
+        let a = self.assignments.get(usize::from(k))?;
+        Some((a.deadline, a.value))
     }
 }
 

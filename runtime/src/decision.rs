@@ -277,6 +277,15 @@ pub struct Prepared {
     pub changes: Vec<NodeReport, MAX_CHANGES>,
 }
 
+/// Where a step is prepared: each part in its own place, so that a step
+/// can merge its changes straight into its output ([`Runtime::step_into`]).
+struct Place<'a> {
+    candidates: &'a mut Vec<Candidate, MAX_CANDIDATES>,
+    routes: &'a mut Routes,
+    predicted: &'a mut NodeSet,
+    changes: &'a mut Vec<NodeReport, MAX_CHANGES>,
+}
+
 impl Prepared {
     /// A preparation with nothing in it: a place to prepare a step into.
     pub fn empty() -> Self {
@@ -285,6 +294,16 @@ impl Prepared {
             routes: Routes::none(),
             predicted: NodeSet::default(),
             changes: Vec::new(),
+        }
+    }
+
+    /// Its parts, as the place to prepare a step into.
+    fn place(&mut self) -> Place<'_> {
+        Place {
+            candidates: &mut self.candidates,
+            routes: &mut self.routes,
+            predicted: &mut self.predicted,
+            changes: &mut self.changes,
         }
     }
 }
@@ -408,17 +427,39 @@ impl<M: Borrow<Mission>> Runtime<M> {
 
     /// [`Runtime::step`], marking the end of each part on `probe`.
     pub fn step_probed(&mut self, input: &VehicleInput, probe: &mut impl Probe) -> VehicleOutput {
-        // The one place of this step's preparation (4 KB): filled where it
-        // lies, not returned and moved.
-        let mut prepared = Prepared::empty();
-        if let Err(reason) = self.prepare_into(input, probe, &mut prepared) {
-            let safe = self.safe(input, reason, &mut prepared);
+        let mut output = VehicleOutput::none(input.t);
+        self.step_into(input, probe, &mut output);
+        output
+    }
+
+    /// [`Runtime::step_probed`] into `output` (every field rewritten): the
+    /// step merges the changes it reports straight into the output, so a
+    /// controller that keeps its output in one place holds them once (1 KB
+    /// of the step's stack).
+    pub fn step_into(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+        output: &mut VehicleOutput,
+    ) {
+        // The step's preparation (3 KB) where it lies, not returned and
+        // moved.
+        let mut candidates = Vec::new();
+        let mut routes = Routes::none();
+        let mut predicted = NodeSet::default();
+        let place = Place {
+            candidates: &mut candidates,
+            routes: &mut routes,
+            predicted: &mut predicted,
+            changes: &mut output.changes,
+        };
+        if let Err(reason) = self.prepare_into(input, probe, place) {
+            self.safe_into(input, reason, &mut routes, &mut candidates, output);
             probe.done(Part::Safe);
-            return safe;
+            return;
         }
         let network = self.actor.network();
-        let decision = prepared
-            .candidates
+        let decision = candidates
             .iter()
             .map(|c| (network.score(&c.features), c.action))
             .fold(None::<(f32, Action)>, |best, (s, action)| match best {
@@ -426,16 +467,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 _ => Some((s, action)),
             })
             .map(|(_, a)| a);
-        let output = VehicleOutput {
-            t: input.t,
-            decision,
-            next: decision.and_then(|a| next_move(&prepared.routes, input, a.target)),
-            reason: DecisionReason::Policy,
-            predicted: prepared.predicted,
-            changes: prepared.changes,
-        };
+        output.t = input.t;
+        output.decision = decision;
+        output.next = decision.and_then(|a| next_move(&routes, input, a.target));
+        output.reason = DecisionReason::Policy;
+        output.predicted = predicted;
         probe.done(Part::Actor);
-        output
     }
 
     /// The safe output of step `t` when no valid input arrived by its
@@ -444,12 +481,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// it was, so the next valid input is decided as usual.
     pub fn missing(&self, t: u16) -> VehicleOutput {
         VehicleOutput {
-            t,
-            decision: None,
-            next: None,
-            reason: DecisionReason::MissingInput,
             predicted: self.predicted_set(),
-            changes: Vec::new(),
+            ..VehicleOutput::none(t)
         }
     }
 
@@ -481,21 +514,31 @@ impl<M: Borrow<Mission>> Runtime<M> {
         probe: &mut impl Probe,
     ) -> Result<Prepared, VehicleOutput> {
         let mut prepared = Prepared::empty();
-        match self.prepare_into(input, probe, &mut prepared) {
+        match self.prepare_into(input, probe, prepared.place()) {
             Ok(()) => Ok(prepared),
-            Err(reason) => Err(self.safe(input, reason, &mut prepared)),
+            Err(reason) => {
+                let mut output = VehicleOutput {
+                    changes: prepared.changes.clone(),
+                    ..VehicleOutput::none(input.t)
+                };
+                let Prepared {
+                    routes, candidates, ..
+                } = &mut prepared;
+                self.safe_into(input, reason, routes, candidates, &mut output);
+                Err(output)
+            }
         }
     }
 
     /// [`Runtime::prepare_probed`], writing the preparation into `prepared`
-    /// (its lists cleared first; when it succeeds every field holds this
+    /// (its lists cleared first; when it succeeds every part holds this
     /// step's); why the policy cannot be used, if it cannot (the safe
-    /// rule's reason, for [`Runtime::safe`]).
+    /// rule's reason, for [`Runtime::safe_into`]).
     fn prepare_into(
         &mut self,
         input: &VehicleInput,
         probe: &mut impl Probe,
-        prepared: &mut Prepared,
+        prepared: Place<'_>,
     ) -> Result<(), DecisionReason> {
         prepared.candidates.clear();
         prepared.changes.clear();
@@ -507,7 +550,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             return Err(DecisionReason::InvalidInput);
         }
         self.last_t = Some(input.t);
-        self.merge(input, &mut prepared.changes);
+        self.merge(input, prepared.changes);
         let n = self.node_count();
         let known_incidents = self
             .view
@@ -554,7 +597,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             self.predict(rows.get(..n).unwrap_or(&[]));
         }
         let predicted = self.predicted_set();
-        prepared.predicted = predicted;
+        *prepared.predicted = predicted;
         probe.done(Part::Predictor);
         if input.position.load > 0 {
             return Err(DecisionReason::Delivering);
@@ -582,7 +625,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view: self.view.get(..n).unwrap_or(&[]),
             finished: &input.finished,
             t: input.t,
-            routes: &prepared.routes,
+            routes: prepared.routes,
             predicted: self.predicted.get(..n).unwrap_or(&[]),
             predicted_set: &predicted_set,
             risk: risk.get(..n).unwrap_or(&[]),
@@ -592,7 +635,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             use_prediction: self.options.prediction.is_on(),
             assets_scale,
         };
-        context.candidates_into(&mut prepared.candidates);
+        context.candidates_into(prepared.candidates);
         probe.done(Part::Candidates);
         Ok(())
     }
@@ -783,32 +826,29 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// The greedy rule, used whenever the policy cannot be: keep the current
     /// decision while it is valid, else take the nearest open assignment or
     /// known incident that no teammate holds. With an unusable position the
-    /// vehicle stops (no decision). The output carries `prepared`'s
-    /// changes; its routes and candidates are the rule's room (overwritten).
-    fn safe(
+    /// vehicle stops (no decision). Writes every field of `output` but its
+    /// changes; `routes` and `candidates` are the rule's room (overwritten).
+    fn safe_into(
         &self,
         input: &VehicleInput,
         reason: DecisionReason,
-        prepared: &mut Prepared,
-    ) -> VehicleOutput {
-        let stop = VehicleOutput {
-            t: input.t,
-            decision: None,
-            next: None,
-            reason,
-            predicted: self.predicted_set(),
-            changes: prepared.changes.clone(),
-        };
+        routes: &mut Routes,
+        candidates: &mut Vec<Candidate, MAX_CANDIDATES>,
+        output: &mut VehicleOutput,
+    ) {
+        output.t = input.t;
+        output.decision = None;
+        output.next = None;
+        output.reason = reason;
+        output.predicted = self.predicted_set();
         let p = &input.position;
         let usable = p.at.index() < self.node_count()
             && p.heading
                 .is_none_or(|h| self.mission().site.operation.lane_length(p.at, h).is_some());
         if !usable {
-            return stop;
+            return;
         }
-        prepared
-            .routes
-            .search(&self.mission().site, p.at, p.heading, p.travelled);
+        routes.search(&self.mission().site, p.at, p.heading, p.travelled);
         let team = if reason == DecisionReason::InvalidInput {
             [None; MAX_VEHICLES]
         } else {
@@ -820,7 +860,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view: self.view.get(..n).unwrap_or(&[]),
             finished: &input.finished,
             t: input.t,
-            routes: &prepared.routes,
+            routes,
             predicted: &[],
             predicted_set: &NodeSet::default(),
             risk: &[],
@@ -832,18 +872,14 @@ impl<M: Borrow<Mission>> Runtime<M> {
         };
         let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
         let decision = keep.or_else(|| {
-            context.candidates_into(&mut prepared.candidates);
-            prepared
-                .candidates
+            context.candidates_into(candidates);
+            candidates
                 .iter()
                 .find(|c| c.action.kind != crate::world::ActionKind::Salvage)
                 .map(|c| c.action)
         });
-        VehicleOutput {
-            decision,
-            next: decision.and_then(|a| next_move(&prepared.routes, input, a.target)),
-            ..stop
-        }
+        output.decision = decision;
+        output.next = decision.and_then(|a| next_move(routes, input, a.target));
     }
 }
 

@@ -294,6 +294,22 @@ pub struct VehicleOutput {
     pub changes: Vec<NodeReport, MAX_CHANGES>,
 }
 
+impl VehicleOutput {
+    /// The output of step `t` with nothing in it: no decision, no move,
+    /// no prediction and no changes, for want of an input
+    /// ([`DecisionReason::MissingInput`]); a place to decide a step into.
+    pub fn none(t: u16) -> Self {
+        Self {
+            t,
+            decision: None,
+            next: None,
+            reason: DecisionReason::MissingInput,
+            predicted: NodeSet::default(),
+            changes: Vec::new(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
