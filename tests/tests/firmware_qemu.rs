@@ -20,27 +20,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,284,085).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_412_000;
+/// slowdown or growth fails the test (measured: 1,268,775).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_395_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 575,696 (vehicle 0; the
-/// others less), factory 117,837, airport 82,425, plus at most 10%. They
+/// every vehicle), at most: measured storage 576,306 (vehicle 0; the
+/// others less), factory 115,812, airport 79,599, plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 633_200),
-    ("factory", 129_200),
-    ("airport", 90_300),
+    ("factory", 127_300),
+    ("airport", 87_500),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 96,244 bytes; sized for storage 96,272).
+/// 93,704 bytes; sized for storage 93,588).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 78,148 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,200 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 82_100;
+const RAM_BUDGET: u64 = 75_800;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
-/// same run (measured 54,300 bytes), plus at most 5%.
-const SIZED_RAM_BUDGET: u64 = 57_000;
+/// same run: at most 48 KiB, the storage deployment's goal (measured
+/// 48,540 bytes; 5% more would pass the goal).
+const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
