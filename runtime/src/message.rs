@@ -374,6 +374,15 @@ mod tests {
             changes: full(widest_report()),
         };
         assert_eq!(encoded_len(&output), MAX_OUTPUT_LEN);
+        // A controller's output buffer holds the widest output, stuffed
+        // over itself.
+        let header = crate::frame::Header {
+            kind: crate::frame::FrameKind::Output,
+            vehicle: u8::MAX,
+            seq: u32::MAX,
+        };
+        let mut buf = [0u8; crate::frame::in_place_len(MAX_OUTPUT_LEN)];
+        assert!(crate::frame::encode_cobs_in_place(header, &output, &mut buf).is_ok());
         assert_eq!(widths::varint(127), 1);
         assert_eq!(widths::varint(128), 2);
     }
