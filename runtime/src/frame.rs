@@ -363,8 +363,8 @@ pub const fn in_place_offset(len: usize) -> usize {
 }
 
 /// Bytes [`encode_cobs_in_place`] needs for any frame whose payload has
-/// `payload` bytes: one more than [`encoded_len`] (the room for the raw
-/// frame behind [`in_place_offset`]).
+/// `payload` bytes: one or two more than [`encoded_len`], the room for the
+/// raw frame behind [`in_place_offset`].
 pub const fn in_place_len(payload: usize) -> usize {
     let frame = frame_len(payload);
     frame + frame / 254 + 3
