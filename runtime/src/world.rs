@@ -409,7 +409,7 @@ pub struct SpreadGraph {
     adjacency: Adjacency<Coupled, MAX_SPREAD_EDGES>,
 }
 
-/// One entry of G''s adjacency: a target and the coupling to it, packed to
+/// One entry of the adjacency of G': a target and the coupling to it, packed to
 /// 6 bytes (a `(NodeId, f32)` pair takes 8); read by value only.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, packed(2))]
