@@ -621,8 +621,24 @@ impl Mission {
         }
         site.check()?;
         let nodes = site.nodes.len();
-        read_lanes(r, site, nodes)?;
-        read_spread_edges(r, site, nodes)?;
+        read_graph::<(u16, u16, u16), MAX_OPERATION_EDGES, _, _>(r, "lanes", |lanes| {
+            site.operation.rebuild(nodes, || {
+                lanes.iter().map(|&(a, b, length)| OperationEdge {
+                    a: NodeId(a),
+                    b: NodeId(b),
+                    length,
+                })
+            })
+        })?;
+        read_graph::<(u16, u16, f32), MAX_SPREAD_EDGES, _, _>(r, "spread edges", |edges| {
+            site.spread.rebuild(nodes, || {
+                edges.iter().map(|&(from, to, coupling)| SpreadEdge {
+                    from: NodeId(from),
+                    to: NodeId(to),
+                    coupling,
+                })
+            })
+        })?;
         let count = r.count("assignments", MAX_ASSIGNMENTS)?;
         for index in 0..count {
             let (node, release, deadline, value) = r.take::<(u16, u16, u16, u32)>()?;
@@ -739,56 +755,25 @@ fn connected(site: &Site) -> bool {
     reached == n
 }
 
-/// Reads a list (its count, at most `N`, then its items) into `items`.
-fn read_list<T: serde::de::DeserializeOwned, const N: usize, E, F: FnMut() -> Result<u8, E>>(
+/// Reads an edge list (its count, at most `N`, then its edges) and builds
+/// a graph from it with `build`. The list is held while the graph is built (a graph reads its
+/// edges twice), on this function's stack: a function of its own, so that
+/// the lanes and the spread edges are not on the stack at once.
+#[inline(never)]
+fn read_graph<T, const N: usize, E, F>(
     r: &mut Stream<'_, F>,
     what: &'static str,
-    items: &mut Vec<T, N>,
-) -> Result<(), ReadError<E>> {
-    let count = r.count(what, N)?;
-    for _ in 0..count {
-        let _ = items.push(r.take()?);
+    build: impl FnOnce(&[T]) -> Result<(), WorldError>,
+) -> Result<(), ReadError<E>>
+where
+    T: serde::de::DeserializeOwned,
+    F: FnMut() -> Result<u8, E>,
+{
+    let mut edges: Vec<T, N> = Vec::new();
+    for _ in 0..r.count(what, N)? {
+        let _ = edges.push(r.take()?);
     }
-    Ok(())
-}
-
-/// Reads the lanes of G and builds it. The lanes are held while G is
-/// built (it reads them twice), on this function's stack: a function of
-/// its own so that they and the spread edges are not on the stack at once.
-#[inline(never)]
-fn read_lanes<E, F: FnMut() -> Result<u8, E>>(
-    r: &mut Stream<'_, F>,
-    site: &mut Site,
-    nodes: usize,
-) -> Result<(), ReadError<E>> {
-    let mut lanes: Vec<(u16, u16, u16), MAX_OPERATION_EDGES> = Vec::new();
-    read_list(r, "lanes", &mut lanes)?;
-    site.operation.rebuild(nodes, || {
-        lanes.iter().map(|&(a, b, length)| OperationEdge {
-            a: NodeId(a),
-            b: NodeId(b),
-            length,
-        })
-    })?;
-    Ok(())
-}
-
-/// Reads the edges of G' and builds it, as [`read_lanes`] does G.
-#[inline(never)]
-fn read_spread_edges<E, F: FnMut() -> Result<u8, E>>(
-    r: &mut Stream<'_, F>,
-    site: &mut Site,
-    nodes: usize,
-) -> Result<(), ReadError<E>> {
-    let mut edges: Vec<(u16, u16, f32), MAX_SPREAD_EDGES> = Vec::new();
-    read_list(r, "spread edges", &mut edges)?;
-    site.spread.rebuild(nodes, || {
-        edges.iter().map(|&(from, to, coupling)| SpreadEdge {
-            from: NodeId(from),
-            to: NodeId(to),
-            coupling,
-        })
-    })?;
+    build(&edges)?;
     Ok(())
 }
 
