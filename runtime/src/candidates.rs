@@ -125,8 +125,8 @@ impl Context<'_> {
         action.kind.allows(node, open)
     }
 
-    /// Per node: the earliest open assignment (deadline, value) and the
-    /// value of all pending assignments, in one pass over O.
+    /// Per node: the earliest open assignment (its index) and the value of
+    /// all pending assignments, in one pass over O.
     fn fill_tables(&self, tables: &mut Tables<'_>) {
         for (k, a) in self.mission.assignments.iter().enumerate() {
             if a.deadline < self.t || self.finished.contains(k) {
@@ -309,7 +309,7 @@ impl Context<'_> {
     /// copied there.
     pub fn candidates_into(&self, out: &mut Vec<Candidate, MAX_CANDIDATES>) {
         out.clear();
-        // Filled where it lies (2 KB), not returned by value.
+        // Filled where it lies (1.5 KB at 256 nodes), not returned by value.
         let mut tables = Tables {
             log_growth: self.mission.incident.log_growth(),
             assignments: &self.mission.assignments,
