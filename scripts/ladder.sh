@@ -12,15 +12,18 @@
 #   true      the belief and the true P_j (full information, a reference)
 # Needs the shipped runs of reproduce.sh. About 35 minutes on 2 cores.
 # SKIP_TRAINING=1 evaluates the runs there are.
+# SITES (default all three) says which sites to train; the evaluation
+# covers every site.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
+SITES=${SITES:-"storage factory airport"}
 RUNGS="p-maddpg-belief p-maddpg-analytic p-maddpg-true"
 . scripts/common.sh
 cargo build --release -p trainer
 mkdir -p models/ladder
 if [ -z "${SKIP_TRAINING:-}" ]; then
-  for site in storage factory airport; do
+  for site in $SITES; do
     for algo in $RUNGS; do
       stage "$algo $site: warm start and training"
       EPISODES=$EPISODES scripts/train-run.sh "$algo" "$site" 1 "models/ladder/$site-$algo"

@@ -6,15 +6,18 @@
 # same training seed (models/seeds/results.md). ALGOS (default both) says
 # which algorithms to train; the evaluation needs both.
 # About 50 minutes on 2 cores.
+# SITES (default all three) says which sites to train; the evaluation
+# covers every site.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EPISODES=${EPISODES:-400}
+SITES=${SITES:-"storage factory airport"}
 SEEDS=${SEEDS:-"2 3"}
 ALGOS=${ALGOS:-"p-maddpg maddpg"}
 . scripts/common.sh
 cargo build --release -p trainer
 mkdir -p models/seeds
-for site in storage factory airport; do
+for site in $SITES; do
   for seed in $SEEDS; do
     for algo in $ALGOS; do
       stage "$algo $site seed $seed: warm start and training"

@@ -10,7 +10,10 @@
 //! there an incident may burn unseen, or arrive within the horizon.
 //! One set of actor weights serves every site because the actor scores each
 //! candidate from its own features with shared weights; at most
-//! [`MAX_CANDIDATES`] candidates are scored, the nearest ones.
+//! [`MAX_CANDIDATES`] candidates are scored: the nearest ones, and among
+//! them the [`FAR_SERVES`] serves of most value per step of travel and
+//! service that can be made in time, however far (so that a full list of
+//! nearby work does not hide an assignment worth the trip).
 //!
 //! Feature row (all about [0, 1] or [-1, 1]):
 //!
@@ -45,6 +48,10 @@ use crate::world::{
 pub const ACTOR_FEATURES: usize = 16;
 /// Most candidates scored per decision.
 pub const MAX_CANDIDATES: usize = 32;
+/// Most far serves kept beside the nearest candidates: the serves of most
+/// value per step of travel and service that can be made before their
+/// deadline.
+pub const FAR_SERVES: usize = 8;
 /// Most guard candidates taken from the belief's risk per decision.
 pub const MAX_GUARDS: usize = 12;
 /// Least risk (chance to burn within the horizon) of a guard candidate
@@ -293,11 +300,16 @@ impl Context<'_> {
     /// vehicles rescue in CT / n). Salvage is offered where one vehicle could
     /// not put the incident out before the node is destroyed. Guard is
     /// offered only with prediction, at the normal nodes of T_{t+1} and at
-    /// the belief's guards ([`MAX_GUARDS`] at most).
+    /// the belief's guards ([`MAX_GUARDS`] at most). When more candidates
+    /// are valid than the list holds, the [`FAR_SERVES`] serves of most
+    /// value per step (assignment value over route length plus service
+    /// steps; among those that can be done by the deadline; ties nearest
+    /// first) take the places of the farthest others.
     ///
     /// Cost: one pass over the nodes, one over the assignments per node with
-    /// an open assignment, and an insertion into a list of at most
-    /// [`MAX_CANDIDATES`] per valid candidate.
+    /// an open assignment, an insertion into a list of at most
+    /// [`MAX_CANDIDATES`] per valid candidate and one into a list of at most
+    /// [`FAR_SERVES`] per serve that can be made in time.
     pub fn candidates(&self) -> Vec<Candidate, MAX_CANDIDATES> {
         let mut out = Vec::new();
         self.candidates_into(&mut out);
@@ -341,6 +353,30 @@ impl Context<'_> {
                 let _ = best.insert(position, (key, distance, action));
             }
         };
+        // The serves of most value per step that can still be made in
+        // time, kept apart so that a far assignment worth the trip stays a
+        // candidate when the nearest list is full.
+        let mut far: Vec<(f32, u64, u16, Action), FAR_SERVES> = Vec::new();
+        let service = f32::from(self.mission.service_steps);
+        let t = self.t;
+        let mut offer_far = |action: Action, distance: u16, deadline: u16, value: u32| {
+            let steps = f32::from(distance) + service;
+            if f32::from(deadline) - f32::from(t) < steps {
+                return;
+            }
+            let rate = value as f32 / max(steps, 1.0);
+            let key = order(distance, action);
+            let position = far
+                .iter()
+                .position(|b| b.0 < rate || (b.0 == rate && b.1 > key))
+                .unwrap_or(far.len());
+            if position < FAR_SERVES {
+                if far.is_full() {
+                    far.pop();
+                }
+                let _ = far.insert(position, (rate, key, distance, action));
+            }
+        };
         let taken = |action: &Action| {
             self.teammates
                 .iter()
@@ -376,9 +412,12 @@ impl Context<'_> {
                 target: id,
                 kind: ActionKind::Serve,
             };
-            let has_open = tables.open(id).is_some();
-            if node.state != NodeState::Scrapped && has_open && !taken(&serve) {
+            if let Some((deadline, value)) = tables.open(id)
+                && node.state != NodeState::Scrapped
+                && !taken(&serve)
+            {
                 offer(serve, distance);
+                offer_far(serve, distance, deadline, value);
             }
             let guard = Action {
                 target: id,
@@ -387,6 +426,15 @@ impl Context<'_> {
             if guards.contains(id) && node.state == NodeState::Normal && !taken(&guard) {
                 offer(guard, distance);
             }
+        }
+        // The far serves not among the nearest take the places of the
+        // farthest of the nearest; the list stays in (distance, kind, node)
+        // order.
+        best.retain(|b| !far.iter().any(|f| f.1 == b.0));
+        best.truncate(MAX_CANDIDATES - far.len());
+        for (_, key, distance, action) in far {
+            let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
+            let _ = best.insert(position, (key, distance, action));
         }
         for (_, distance, action) in best {
             let _ = out.push(Candidate {

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use runtime::candidates::{GUARD_RISK, MAX_GUARDS};
+use runtime::candidates::{Candidate, FAR_SERVES, GUARD_RISK, MAX_GUARDS};
 use runtime::decision::{Budget, Options, Prediction, Runtime};
 use runtime::message::{DecisionReason, VehicleInput};
 use runtime::mission::Mission;
@@ -518,4 +518,105 @@ fn the_cost_model_grows_with_the_sizes_and_budgets_convert_from_time() {
     assert_eq!(Budget::worst_case().instructions, worst.instructions());
     assert_eq!(Budget::from_micros(4_000, 31).instructions, 124_000);
     assert_eq!(Budget::from_micros(u32::MAX, 200).instructions, u32::MAX);
+}
+
+/// The serves vehicle 0 could make in time at step `input.t`, by the
+/// assignments, the finished set and its routes: (value per step of travel
+/// and service, node, route length), most value per step first (ties
+/// nearest first, then by node). Assumes no node is scrapped.
+fn serves_by_value_per_step(
+    plan: &Mission,
+    input: &VehicleInput,
+    routes: &runtime::route::Routes,
+) -> Vec<(f32, u16, u16)> {
+    let t = input.t;
+    let service = f32::from(plan.service_steps);
+    let mut serves = Vec::new();
+    for node in 0..plan.site.node_count() as u16 {
+        // The node's earliest open assignment.
+        let open = plan
+            .assignments
+            .iter()
+            .enumerate()
+            .filter(|(k, a)| {
+                a.node == NodeId(node)
+                    && a.release <= t
+                    && a.deadline >= t
+                    && !input.finished.contains(*k)
+            })
+            .min_by_key(|(_, a)| a.deadline);
+        let (Some((_, a)), Some(d)) = (open, routes.distance(NodeId(node))) else {
+            continue;
+        };
+        let steps = f32::from(d) + service;
+        if f32::from(a.deadline) - f32::from(t) >= steps {
+            serves.push((a.value as f32 / steps.max(1.0), node, d));
+        }
+    }
+    serves.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.2, a.1).cmp(&(b.2, b.1))));
+    serves
+}
+
+/// When more candidates are valid than the list holds, the [`FAR_SERVES`]
+/// serves of most value per step (travel and service) that can be made in
+/// time stay in it, however far; the list stays in (distance, kind, node)
+/// order. Checked on every step of vehicle 0 of a storage episode until a
+/// node is scrapped (so that every node with an open assignment may be
+/// served), and the episode must have steps where such a serve is farther
+/// than every other candidate (the nearest list alone would have left it
+/// out).
+#[test]
+fn far_serves_worth_the_trip_stay_candidates() {
+    let scenario = resolve("storage").unwrap();
+    let mut policy = sim_host::policy::GreedyPolicy;
+    let mut episode = Episode::new(&scenario, 4, 8, 3, false);
+    let plan = Arc::new(mission(
+        &scenario,
+        episode.assignments().0,
+        initial_incidents(&episode.observation()),
+    ));
+    let mut rt = runtime(&plan, Budget::worst_case());
+    let (mut full, mut beyond) = (0, 0);
+    let scrapped = |e: &Episode| {
+        e.nodes()
+            .iter()
+            .any(|n| n.state == runtime::world::NodeState::Scrapped)
+    };
+    while !episode.is_done() && !scrapped(&episode) {
+        episode.perceive();
+        let input = vehicle_input(&episode.observation(), 0, &[], &[]);
+        let Ok(prepared) = rt.prepare(&input) else {
+            episode.step(&mut policy);
+            continue;
+        };
+        let list = &prepared.candidates;
+        let key = |c: &Candidate| (c.distance, c.action.kind as u8, c.action.target.0);
+        assert!(
+            list.windows(2).all(|w| key(&w[0]) < key(&w[1])),
+            "out of order"
+        );
+        if list.is_full() {
+            full += 1;
+            let serves = serves_by_value_per_step(&plan, &input, &prepared.routes);
+            for (_, node, d) in serves.iter().take(FAR_SERVES) {
+                let serve = |c: &Candidate| {
+                    c.action.kind == ActionKind::Serve && c.action.target.0 == *node
+                };
+                assert!(
+                    list.iter().any(serve),
+                    "t {}: the serve at node {node} ({d} away) is left out",
+                    input.t
+                );
+                let others = list.iter().filter(|c| c.action.target.0 != *node);
+                if others.map(|c| c.distance).all(|other| other < *d) {
+                    beyond += 1;
+                }
+            }
+        }
+        episode.step(&mut policy);
+    }
+    assert!(
+        full > 0 && beyond > 0,
+        "{full} full lists, {beyond} far serves beyond the rest"
+    );
 }
