@@ -167,11 +167,12 @@ fn the_compiled_trained_actor_decides_as_its_float_network_on_held_out_states() 
         }
     }
     assert!(total > 1000, "only {total} decisions");
+    println!("the compiled actor agrees with the float one on {agree} of {total} decisions");
     // 98.5%: with the belief's guard candidates a decision has more close
     // calls (serve or guard at nodes of equal risk, a rescue beside a serve
     // at a node next to it), which per-tensor int8 cannot always resolve;
-    // the shipped storage P-MADDPG actor agrees on 98.9% (99.5% before the
-    // belief).
+    // the shipped storage P-MADDPG actor agrees on 99.5% (the one before
+    // it, trained without far serves, on 98.9%).
     assert!(
         agree * 1000 >= 985 * total,
         "the compiled actor agrees with the float one on {agree} of {total} decisions"
