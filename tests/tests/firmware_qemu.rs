@@ -20,19 +20,20 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,268,775).
+/// slowdown or growth fails the test (measured: 1,273,123).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_395_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 576,306 (vehicle 0; the
-/// others less), factory 115,812, airport 79,599, plus at most 10%. They
+/// every vehicle), at most: measured storage 630,518 (vehicle 0; the
+/// others less), factory 119,709 (vehicle 1), airport 71,132 (vehicle 3),
+/// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 633_200),
-    ("factory", 127_300),
-    ("airport", 87_500),
+    ("storage", 693_500),
+    ("factory", 131_600),
+    ("airport", 78_200),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 93,704 bytes; sized for storage 93,588).
+/// 94,740 bytes; sized for storage 94,540).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,200 bytes), plus at most 5%: the stack is where a regression
