@@ -429,12 +429,15 @@ impl Context<'_> {
         }
         // The far serves not among the nearest take the places of the
         // farthest of the nearest; the list stays in (distance, kind, node)
-        // order.
-        best.retain(|b| !far.iter().any(|f| f.1 == b.0));
-        best.truncate(MAX_CANDIDATES - far.len());
-        for (_, key, distance, action) in far {
-            let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
-            let _ = best.insert(position, (key, distance, action));
+        // order. A list that is not full holds every candidate offered, the
+        // far serves among them: nothing to do.
+        if best.is_full() {
+            best.retain(|b| !far.iter().any(|f| f.1 == b.0));
+            best.truncate(MAX_CANDIDATES - far.len());
+            for (_, key, distance, action) in far {
+                let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
+                let _ = best.insert(position, (key, distance, action));
+            }
         }
         for (_, distance, action) in best {
             let _ = out.push(Candidate {

@@ -20,20 +20,20 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 1,273,123).
+/// slowdown or growth fails the test (measured: 1,273,593).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_395_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 630,518 (vehicle 0; the
-/// others less), factory 119,709 (vehicle 1), airport 71,132 (vehicle 3),
+/// every vehicle), at most: measured storage 629,515 (vehicle 0; the
+/// others less), factory 118,328 (vehicle 1), airport 70,479 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 693_500),
-    ("factory", 131_600),
-    ("airport", 78_200),
+    ("storage", 692_400),
+    ("factory", 130_100),
+    ("airport", 77_500),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 94,740 bytes; sized for storage 94,540).
+/// 94,688 bytes; sized for storage 94,536).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,200 bytes), plus at most 5%: the stack is where a regression
