@@ -99,14 +99,23 @@ fn network_source(file: &str, constant: &str, model: &tflite_mlp::QuantizedMlp) 
     for l in &model.layers {
         let bias_scale = input_scale * l.weight_scale;
         let ratio = bias_scale / l.output_scale;
+        // Each row widened to i16 and packed in pairs, as SMLAD takes them
+        // (an odd row's last weight pairs with 0).
         let rows: Vec<String> = l
             .weights
             .chunks(l.inputs.max(1))
             .map(|row| {
-                format!(
-                    "[{}]",
-                    row.iter().map(i8::to_string).collect::<Vec<_>>().join(", ")
-                )
+                let pairs: Vec<String> = row
+                    .chunks(2)
+                    .map(|pair| {
+                        let high = pair.get(1).copied().unwrap_or(0);
+                        format!(
+                            "{:#010x}",
+                            runtime_dsp::pack_i16(pair[0].into(), high.into())
+                        )
+                    })
+                    .collect();
+                format!("[{}]", pairs.join(", "))
             })
             .collect();
         let offsets: Vec<String> = l
@@ -123,7 +132,7 @@ fn network_source(file: &str, constant: &str, model: &tflite_mlp::QuantizedMlp) 
             })
             .collect();
         layers.push(format!(
-            "Layer {{ weights: [{}], offset: [{}], scale: {}, correction: [{}], zero_point: {}, relu: {} }}",
+            "Layer {{ pairs: [{}], offset: [{}], scale: {}, correction: [{}], zero_point: {}, relu: {} }}",
             rows.join(", "),
             offsets.join(", "),
             float(input_scale * l.weight_scale / l.output_scale),

@@ -40,13 +40,19 @@ mod kernel {
     include!(concat!(env!("OUT_DIR"), "/actor_kernel.rs"));
 }
 
-/// One int8 fully-connected layer with `IN` inputs and `OUT` outputs, and
-/// microflow's precomputed constants: output j is
+/// One int8 fully-connected layer with `2 PAIRS` inputs and `OUT` outputs,
+/// and microflow's precomputed constants: output j is
 /// `roundf(offset[j] + scale * (sum_k w[j][k] x[k] - correction[j]))`,
 /// saturated to int8, then ReLU (at the zero point) if `relu`.
-pub struct Layer<const IN: usize, const OUT: usize> {
-    /// Weights `[outputs][inputs]` (zero point 0).
-    pub weights: [[i8; IN]; OUT],
+///
+/// The weights and inputs are int8 values widened to i16 and packed in
+/// pairs ([`runtime_dsp::pack_i16`]), so that the sum takes one `SMLAD`
+/// (two multiply-adds) per pair on the Cortex-M4. The sum is exact in i32
+/// (at most 2 PAIRS x 127 x 128 in magnitude), so its order does not
+/// matter: the same outputs as microflow's (`tests/tests/actor_kernel.rs`).
+pub struct Layer<const PAIRS: usize, const OUT: usize> {
+    /// Weights `[outputs][input pairs]` (zero point 0).
+    pub pairs: [[u32; PAIRS]; OUT],
     /// Per output: the output zero point plus the bias at output scale.
     pub offset: [f32; OUT],
     /// Input scale times weight scale over output scale.
@@ -59,15 +65,15 @@ pub struct Layer<const IN: usize, const OUT: usize> {
     pub relu: bool,
 }
 
-impl<const IN: usize, const OUT: usize> Layer<IN, OUT> {
-    fn apply(&self, x: &[i8; IN]) -> [i8; OUT] {
+impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
+    /// The layer's int8 outputs for the packed inputs `x`.
+    fn apply(&self, x: &[u32; PAIRS]) -> [i8; OUT] {
         let mut out = [0i8; OUT];
-        let parts = self.weights.iter().zip(&self.offset).zip(&self.correction);
+        let parts = self.pairs.iter().zip(&self.offset).zip(&self.correction);
         for (y, ((w, offset), correction)) in out.iter_mut().zip(parts) {
-            let acc = w
-                .iter()
-                .zip(x)
-                .fold(0i32, |acc, (w, x)| acc + i32::from(*w) * i32::from(*x));
+            let acc = w.iter().zip(x).fold(0i32, |acc, (w, x)| {
+                runtime_dsp::dual_multiply_add(*w, *x, acc)
+            });
             let q = round_to_i8(*offset + self.scale * (acc - *correction) as f32);
             *y = if self.relu { q.max(self.zero_point) } else { q };
         }
@@ -75,11 +81,18 @@ impl<const IN: usize, const OUT: usize> Layer<IN, OUT> {
     }
 }
 
-/// `libm::roundf(v) as i8`, exactly, without the call: roundf is
-/// `truncf(v + copysign(0.5 - 0.25 * EPSILON, v))`, and the float-to-int
-/// conversion truncates the same sum toward zero (one instruction on the
-/// Cortex-M4F), saturating as `as i8` does (NaN is 0). About 25 instructions
-/// less per rounding, 49 roundings per candidate row.
+/// `x` widened to i16 and packed in pairs, as [`Layer::apply`] takes it.
+#[inline(always)]
+fn packed<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
+    let mut out = [0u32; PAIRS];
+    for (word, pair) in out.iter_mut().zip(x.chunks(2)) {
+        let low = pair.first().copied().unwrap_or(0);
+        let high = pair.get(1).copied().unwrap_or(0);
+        *word = runtime_dsp::pack_i16(low.into(), high.into());
+    }
+    out
+}
+
 #[inline]
 fn round_to_i8(v: f32) -> i8 {
     let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
@@ -97,11 +110,11 @@ pub struct Network {
     /// Output zero point.
     pub output_zero_point: i8,
     /// The first hidden layer.
-    pub first: Layer<ACTOR_FEATURES, ACTOR_HIDDEN>,
+    pub first: Layer<{ ACTOR_FEATURES.div_ceil(2) }, ACTOR_HIDDEN>,
     /// The second hidden layer.
-    pub second: Layer<ACTOR_HIDDEN, ACTOR_HIDDEN>,
+    pub second: Layer<{ ACTOR_HIDDEN.div_ceil(2) }, ACTOR_HIDDEN>,
     /// The output layer (no activation).
-    pub output: Layer<ACTOR_HIDDEN, 1>,
+    pub output: Layer<{ ACTOR_HIDDEN.div_ceil(2) }, 1>,
 }
 
 impl Network {
@@ -114,7 +127,9 @@ impl Network {
         for (q, v) in x.iter_mut().zip(row) {
             *q = round_to_i8(*v / self.input_scale + zero);
         }
-        let [q] = self.output.apply(&self.second.apply(&self.first.apply(&x)));
+        let first = self.first.apply(&packed(&x));
+        let second = self.second.apply(&packed(&first));
+        let [q] = self.output.apply(&packed(&second));
         self.output_scale * (f32::from(q) - f32::from(self.output_zero_point))
     }
 }

@@ -79,7 +79,7 @@ pub fn node_features_with(
     // The sources' arrays are the caller's locals, filled where they lie
     // (a `Sources` returned by value was built beside its copy: 1.8 KB
     // more stack), and each node's F_xi is made as its row is, not kept.
-    let mut cells = [Cell::default(); MAX_NODES];
+    let mut cells = [0u16; MAX_NODES];
     let mut severities = [0.0f32; MAX_NODES];
     let sources = Sources::collect(nodes, &mut cells, &mut severities);
     for (i, node) in nodes.iter().take(MAX_NODES).enumerate() {
@@ -104,12 +104,19 @@ pub fn node_features_with(
 /// always in range.
 const RECIPROCALS: usize = 512;
 
-/// The nodes on incident, in id order: their cells and severities, in
-/// two arrays of the same length (6 bytes a source, where a struct of both
-/// took 8).
+/// The nodes on incident, in id order: their cells (packed as
+/// [`runtime_dsp::pack_cell`] packs them, the form its distance takes) and
+/// severities, in two arrays of the same length (6 bytes a source, where a
+/// struct of both took 8).
 struct Sources<'a> {
-    cells: &'a [Cell],
+    cells: &'a [u16],
     severities: &'a [f32],
+}
+
+/// A cell as [`runtime_dsp::pack_cell`] packs it.
+#[inline(always)]
+fn packed(cell: Cell) -> u16 {
+    runtime_dsp::pack_cell(cell.x, cell.y)
 }
 
 impl<'a> Sources<'a> {
@@ -117,13 +124,13 @@ impl<'a> Sources<'a> {
     /// `severities`.
     fn collect(
         nodes: &[Node],
-        cells: &'a mut [Cell; MAX_NODES],
+        cells: &'a mut [u16; MAX_NODES],
         severities: &'a mut [f32; MAX_NODES],
     ) -> Self {
         let mut len = 0;
         let incidents = nodes.iter().filter(|n| n.state == NodeState::Incident);
         for ((cell, severity), node) in cells.iter_mut().zip(severities.iter_mut()).zip(incidents) {
-            *cell = node.cell;
+            *cell = packed(node.cell);
             *severity = node.severity;
             len += 1;
         }
@@ -153,10 +160,13 @@ impl<'a> Sources<'a> {
     /// 0 a view holds, and adding it leaves a sum unchanged. So no source
     /// is compared with the node (a test checks this against leaving the
     /// node's own source out).
+    ///
+    /// The distance is one `USAD8` on the Cortex-M4 ([`runtime_dsp::sad_u8x2`]).
     #[inline(always)]
     fn exposure(&self, cell: Cell, reciprocal: &[f32; RECIPROCALS]) -> f32 {
-        let term = |source: &Cell, severity: f32| {
-            let d = usize::from(cell.x.abs_diff(source.x)) + usize::from(cell.y.abs_diff(source.y));
+        let cell = packed(cell);
+        let term = |source: &u16, severity: f32| {
+            let d = runtime_dsp::sad_u8x2(cell, *source) as usize;
             severity
                 * reciprocal
                     .get(d & (RECIPROCALS - 1))
@@ -207,7 +217,7 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
     let Some(node) = nodes.get(i) else {
         return 0.0;
     };
-    let mut cells = [Cell::default(); MAX_NODES];
+    let mut cells = [0u16; MAX_NODES];
     let mut severities = [0.0f32; MAX_NODES];
     Sources::collect(nodes, &mut cells, &mut severities).vulnerability(node)
 }
@@ -217,7 +227,7 @@ pub fn vulnerability(nodes: &[Node], i: usize) -> f32 {
 /// Cost: |nodes| x |V^f| multiply-adds (distances from a table of
 /// reciprocals), skipping nodes without assets.
 pub fn vulnerabilities(nodes: &[Node], out: &mut [f32]) {
-    let mut cells = [Cell::default(); MAX_NODES];
+    let mut cells = [0u16; MAX_NODES];
     let mut severities = [0.0f32; MAX_NODES];
     let sources = Sources::collect(nodes, &mut cells, &mut severities);
     for (slot, node) in out.iter_mut().zip(nodes.iter()) {

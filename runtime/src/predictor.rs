@@ -268,22 +268,30 @@ impl Predictor {
 }
 
 /// One gate group (reset, update or new) of the weights, widened to i16
-/// (pairs of them are what the Cortex-M4's dual multiply-add takes).
+/// and packed in pairs ([`pack4`]): what the Cortex-M4's dual multiply-add
+/// takes.
 #[derive(Clone, Debug, PartialEq)]
 struct Group {
-    input: [[i16; GRU_INPUTS]; GRU_HIDDEN],
-    recurrent: [[i16; GRU_HIDDEN]; GRU_HIDDEN],
+    input: [[u32; 2]; GRU_HIDDEN],
+    recurrent: [[u32; 2]; GRU_HIDDEN],
     input_bias: [i32; GRU_HIDDEN],
     recurrent_bias: [i32; GRU_HIDDEN],
 }
 
-/// The dot product of two rows of four, in i32 (exact: at most
-/// 4 x 127 x 128 in magnitude).
+/// Four int8 values widened to i16 and packed in two pairs
+/// ([`runtime_dsp::pack_i16`]).
 #[inline(always)]
-fn dot4(w: &[i16; 4], v: &[i16; 4]) -> i32 {
-    let [w0, w1, w2, w3] = w.map(i32::from);
-    let [v0, v1, v2, v3] = v.map(i32::from);
-    (w0 * v0 + w1 * v1) + (w2 * v2 + w3 * v3)
+fn pack4(v: &[i8; 4]) -> [u32; 2] {
+    let [a, b, c, d] = v.map(i16::from);
+    [runtime_dsp::pack_i16(a, b), runtime_dsp::pack_i16(c, d)]
+}
+
+/// `bias` plus the dot product of two rows of four packed by [`pack4`], in
+/// i32: two dual multiply-adds (exact: at most 4 x 127 x 128 in magnitude
+/// besides the bias, so no order of the sum changes it).
+#[inline(always)]
+fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
+    runtime_dsp::dual_multiply_add(w[1], v[1], runtime_dsp::dual_multiply_add(w[0], v[0], bias))
 }
 
 /// The weights laid out for the kernel, with the products of scales.
@@ -307,8 +315,8 @@ impl Kernel {
         sigmoid: &Table,
         tanh: &Table,
     ) -> ([i8; GRU_HIDDEN], f32) {
-        let xq: [i16; GRU_INPUTS] = xq.map(i16::from);
-        let hq: [i16; GRU_HIDDEN] = h.map(i16::from);
+        let xq = pack4(xq);
+        let hq = pack4(h);
         // Pre-activations of the three gate groups: (input part, recurrent part).
         let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
             let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
@@ -318,8 +326,8 @@ impl Kernel {
                 .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
             {
                 *o = (
-                    (dot4(wx, &xq) + bx) as f32 * self.input_product,
-                    (dot4(uh, &hq) + bh) as f32 * self.recurrent_product,
+                    dot4(wx, &xq, *bx) as f32 * self.input_product,
+                    dot4(uh, &hq, *bh) as f32 * self.recurrent_product,
                 );
             }
             out
@@ -352,15 +360,9 @@ impl Kernel {
         let group = |g: usize| {
             let row = |j: usize| g * GRU_HIDDEN + j;
             Group {
-                input: core::array::from_fn(|j| {
-                    w.input_weights
-                        .get(row(j))
-                        .map_or([0; GRU_INPUTS], |r| r.map(i16::from))
-                }),
+                input: core::array::from_fn(|j| w.input_weights.get(row(j)).map_or([0; 2], pack4)),
                 recurrent: core::array::from_fn(|j| {
-                    w.recurrent_weights
-                        .get(row(j))
-                        .map_or([0; GRU_HIDDEN], |r| r.map(i16::from))
+                    w.recurrent_weights.get(row(j)).map_or([0; 2], pack4)
                 }),
                 input_bias: core::array::from_fn(|j| {
                     w.input_bias.get(row(j)).copied().unwrap_or(0)

@@ -1,0 +1,11 @@
+//! Sets `cfg(dsp)` on targets with the Armv7E-M DSP extension (the
+//! Cortex-M4 and M7, `thumbv7em-*`), where the functions are single
+//! instructions; elsewhere they are the portable twins.
+fn main() {
+    println!("cargo::rustc-check-cfg=cfg(dsp)");
+    println!("cargo::rerun-if-env-changed=TARGET");
+    let target = std::env::var("TARGET").unwrap_or_default();
+    if target.starts_with("thumbv7em-") {
+        println!("cargo::rustc-cfg=dsp");
+    }
+}

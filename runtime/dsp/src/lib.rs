@@ -1,0 +1,131 @@
+//! The Armv7E-M SIMD instructions the runtime's kernels are built on, each
+//! behind a safe function with a portable twin of the same result.
+//!
+//! On `thumbv7em-*` targets (Cortex-M4, M7), each function is its one
+//! instruction (stable inline assembly: the intrinsics of `core::arch::arm`
+//! are not stable); elsewhere it is plain Rust. The two give the same value
+//! for every input: the instructions are exact integer arithmetic, and
+//! the firmware's parity test (`tests/tests/firmware_qemu.rs`) checks the
+//! runtime's decisions on the target against the host's, byte for byte.
+//!
+//! ```
+//! use runtime_dsp::{dual_multiply_add, pack_cell, pack_i16, sad_u8x2};
+//! // |3 - 7| + |9 - 2|: the Manhattan distance of two cells.
+//! assert_eq!(sad_u8x2(pack_cell(3, 9), pack_cell(7, 2)), 11);
+//! // 2 * -3 + -4 * 5 + 100.
+//! assert_eq!(dual_multiply_add(pack_i16(2, -4), pack_i16(-3, 5), 100), 74);
+//! ```
+#![no_std]
+#![deny(missing_docs)]
+#![deny(unsafe_op_in_unsafe_fn)]
+
+/// Two bytes (a cell's column `x` in the low byte, its row `y` in the
+/// high), the form [`sad_u8x2`] takes.
+#[inline(always)]
+pub const fn pack_cell(x: u8, y: u8) -> u16 {
+    x as u16 | (y as u16) << 8
+}
+
+/// Two halfwords in a word, `low` in bits 0-15: the form
+/// [`dual_multiply_add`] takes.
+#[inline(always)]
+pub const fn pack_i16(low: i16, high: i16) -> u32 {
+    low as u16 as u32 | (high as u16 as u32) << 16
+}
+
+/// |a0 - b0| + |a1 - b1| of the bytes of `a` and `b` (cells packed by
+/// [`pack_cell`]): the Manhattan distance of two cells, at most 510.
+///
+/// On Armv7E-M, `USAD8` (which adds the absolute differences of the four
+/// bytes of two words; the upper two are zero here).
+#[inline(always)]
+pub fn sad_u8x2(a: u16, b: u16) -> u32 {
+    #[cfg(dsp)]
+    {
+        let d: u32;
+        // SAFETY: USAD8 reads and writes only the named registers: no
+        // memory, no stack, no flags.
+        unsafe {
+            core::arch::asm!(
+                "usad8 {d}, {a}, {b}",
+                d = lateout(reg) d,
+                a = in(reg) u32::from(a),
+                b = in(reg) u32::from(b),
+                options(pure, nomem, nostack, preserves_flags)
+            );
+        }
+        d
+    }
+    #[cfg(not(dsp))]
+    {
+        let [a0, a1] = a.to_le_bytes();
+        let [b0, b1] = b.to_le_bytes();
+        u32::from(a0.abs_diff(b0)) + u32::from(a1.abs_diff(b1))
+    }
+}
+
+/// `acc + a_low * b_low + a_high * b_high`, the halves of `a` and `b`
+/// signed 16-bit (words of [`pack_i16`]), wrapping in i32 as the
+/// instruction does (callers keep their sums in range, where it is exact).
+///
+/// On Armv7E-M, `SMLAD`: two multiply-adds in one instruction.
+#[inline(always)]
+pub fn dual_multiply_add(a: u32, b: u32, acc: i32) -> i32 {
+    #[cfg(dsp)]
+    {
+        let d: i32;
+        // SAFETY: SMLAD reads and writes only the named registers (it sets
+        // the Q flag on overflow, which nothing here reads).
+        unsafe {
+            core::arch::asm!(
+                "smlad {d}, {a}, {b}, {acc}",
+                d = lateout(reg) d,
+                a = in(reg) a,
+                b = in(reg) b,
+                acc = in(reg) acc,
+                options(pure, nomem, nostack)
+            );
+        }
+        d
+    }
+    #[cfg(not(dsp))]
+    {
+        let half = |w: u32, shift: u32| i32::from((w >> shift) as u16 as i16);
+        acc.wrapping_add(half(a, 0).wrapping_mul(half(b, 0)))
+            .wrapping_add(half(a, 16).wrapping_mul(half(b, 16)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_distance_of_two_cells() {
+        for (ax, ay, bx, by) in [
+            (0, 0, 0, 0),
+            (255, 0, 0, 255),
+            (10, 200, 200, 10),
+            (7, 7, 8, 6),
+        ] {
+            let want = u32::from(u8::abs_diff(ax, bx)) + u32::from(u8::abs_diff(ay, by));
+            assert_eq!(sad_u8x2(pack_cell(ax, ay), pack_cell(bx, by)), want);
+        }
+        assert_eq!(sad_u8x2(pack_cell(255, 255), pack_cell(0, 0)), 510);
+    }
+
+    #[test]
+    fn two_multiply_adds_of_signed_halves() {
+        let values = [i16::MIN, -128, -1, 0, 1, 127, i16::MAX];
+        for a in values {
+            for b in values {
+                for (c, d) in [(3, -5), (-128, 127), (i16::MAX, i16::MIN)] {
+                    let want = 7i32
+                        .wrapping_add(i32::from(a) * i32::from(c))
+                        .wrapping_add(i32::from(b) * i32::from(d));
+                    assert_eq!(dual_multiply_add(pack_i16(a, b), pack_i16(c, d), 7), want);
+                }
+            }
+        }
+    }
+}
