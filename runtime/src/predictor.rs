@@ -50,6 +50,9 @@ static TANH_TABLE: Table = Table {
     values: include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")),
 };
 
+/// The bits of 1.0f32: an f32 whose bits are below them lies in [+0, 1).
+const ONE_BITS: u32 = 0x3F80_0000;
+
 impl Table {
     /// The value at `x`: the point below it and the fraction of the way to
     /// the next (NaN and points below -8 read the first point, points
@@ -63,7 +66,15 @@ impl Table {
     fn eval(&self, x: f32) -> f32 {
         let pos = (x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT;
         let i = (pos as usize).min(LUT_POINTS - 2);
-        let frac = min(max(pos - i as f32, 0.0), 1.0);
+        let frac = pos - i as f32;
+        // A fraction in [+0, 1) (its bits below those of 1.0: no sign, no
+        // NaN) is its own clamp; one integer comparison instead of four
+        // float ones for what nearly every read holds.
+        let frac = if frac.to_bits() < ONE_BITS {
+            frac
+        } else {
+            min(max(frac, 0.0), 1.0)
+        };
         let a = self.values.get(i).copied().unwrap_or(0.0);
         let b = self.values.get(i + 1).copied().unwrap_or(a);
         a + (b - a) * frac
