@@ -10,7 +10,7 @@
 #   analytic  the belief and Eq. Pj over the vehicle's view
 #   GRU       the belief and the GRU (models/<site>-p-maddpg)
 #   true      the belief and the true P_j (full information, a reference)
-# Needs the shipped runs of reproduce.sh. About 35 minutes on 2 cores.
+# Needs the shipped runs of reproduce.sh. About 40 minutes on 2 cores.
 # SKIP_TRAINING=1 evaluates the runs there are.
 # SITES (default all three) says which sites to train; the evaluation
 # covers every site.

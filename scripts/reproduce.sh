@@ -12,11 +12,11 @@
 #     the baselines on all nine configurations over held-out seeds 0..50
 #     (models/results.md);
 #  6. P-MADDPG's and MADDPG's training seeds 2 and 3 on each site's default team
-#     (scripts/seeds.sh: models/seeds, about 50 minutes; SKIP_SEEDS=1 skips);
+#     (scripts/seeds.sh: models/seeds, about 60 minutes; SKIP_SEEDS=1 skips);
 #  7. the ablation ladder of the prediction on each site's default team
-#     (scripts/ladder.sh: models/ladder, about 26 minutes; SKIP_LADDER=1
+#     (scripts/ladder.sh: models/ladder, about 40 minutes; SKIP_LADDER=1
 #     skips).
-# Prints the time of each stage. About 115 minutes on 2 cores.
+# Prints the time of each stage. About 2 hours on 2 cores (docs/RESULTS.md).
 # SKIP_PREDICTOR=1 keeps the shipped imitation weights and GRU (stages 1-2,
 # about 15 minutes) and starts at stage 3.
 set -euo pipefail

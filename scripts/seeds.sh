@@ -5,7 +5,7 @@
 # 0..50, paired against `assignment` and P-MADDPG against MADDPG of the
 # same training seed (models/seeds/results.md). ALGOS (default both) says
 # which algorithms to train; the evaluation needs both.
-# About 50 minutes on 2 cores.
+# About 60 minutes on 2 cores.
 # SITES (default all three) says which sites to train; the evaluation
 # covers every site.
 set -euo pipefail
