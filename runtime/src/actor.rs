@@ -93,6 +93,11 @@ fn packed<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
     out
 }
 
+/// `libm::roundf(v) as i8`, exactly, without the call: roundf is
+/// `truncf(v + copysign(0.5 - 0.25 * EPSILON, v))`, and the float-to-int
+/// conversion truncates the same sum toward zero (one instruction on the
+/// Cortex-M4F), saturating as `as i8` does (NaN is 0). About 25 instructions
+/// less per rounding, 49 roundings per candidate row.
 #[inline]
 fn round_to_i8(v: f32) -> i8 {
     let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
