@@ -16,7 +16,7 @@
 #  7. the ablation ladder of the prediction on each site's default team
 #     (scripts/ladder.sh: models/ladder, about 40 minutes; SKIP_LADDER=1
 #     skips).
-# Prints the time of each stage. About 2 hours on 2 cores (docs/RESULTS.md).
+# Prints the time of each stage. About 2 to 2.5 hours on 2 cores (docs/RESULTS.md).
 # SKIP_PREDICTOR=1 keeps the shipped imitation weights and GRU (stages 1-2,
 # about 15 minutes) and starts at stage 3.
 set -euo pipefail
