@@ -101,6 +101,25 @@ pub struct Context<'a> {
     pub assets_scale: f32,
 }
 
+/// Inserts `item` into the ranked `list` before its first entry that
+/// `ranks_below` says ranks below the item (at the end if none does); a
+/// full list drops its last entry to make room, and stays as it is when
+/// the item would come last. The bounded sorted insert of every ranked
+/// list here (the candidates, the far serves, the belief's guards).
+fn insert_ranked<T, const N: usize>(
+    list: &mut Vec<T, N>,
+    item: T,
+    ranks_below: impl Fn(&T) -> bool,
+) {
+    let position = list.iter().position(ranks_below).unwrap_or(list.len());
+    if position < N {
+        if list.is_full() {
+            list.pop();
+        }
+        let _ = list.insert(position, item);
+    }
+}
+
 impl Context<'_> {
     fn node(&self, id: NodeId) -> Option<&Node> {
         self.view.get(id.index())
@@ -184,13 +203,7 @@ impl Context<'_> {
             }
             let pending = tables.pending.get(i).copied().unwrap_or(0);
             let stake = risk * (node.assets as f32 + pending as f32);
-            let position = best.iter().position(|b| b.0 < stake).unwrap_or(best.len());
-            if position < MAX_GUARDS {
-                if best.is_full() {
-                    best.pop();
-                }
-                let _ = best.insert(position, (stake, i as u16));
-            }
+            insert_ranked(&mut best, (stake, i as u16), |b| b.0 < stake);
         }
         let mut set = NodeSet::default();
         for (_, i) in best {
@@ -345,13 +358,7 @@ impl Context<'_> {
             if best.is_full() && best.last().is_some_and(|b| b.0 <= key) {
                 return;
             }
-            let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
-            if position < MAX_CANDIDATES {
-                if best.is_full() {
-                    best.pop();
-                }
-                let _ = best.insert(position, (key, distance, action));
-            }
+            insert_ranked(&mut best, (key, distance, action), |b| b.0 > key);
         };
         // The serves of most value per step that can still be made in
         // time, kept apart so that a far assignment worth the trip stays a
@@ -366,16 +373,9 @@ impl Context<'_> {
             }
             let rate = value as f32 / max(steps, 1.0);
             let key = order(distance, action);
-            let position = far
-                .iter()
-                .position(|b| b.0 < rate || (b.0 == rate && b.1 > key))
-                .unwrap_or(far.len());
-            if position < FAR_SERVES {
-                if far.is_full() {
-                    far.pop();
-                }
-                let _ = far.insert(position, (rate, key, distance, action));
-            }
+            insert_ranked(&mut far, (rate, key, distance, action), |b| {
+                b.0 < rate || (b.0 == rate && b.1 > key)
+            });
         };
         let taken = |action: &Action| {
             self.teammates
@@ -435,8 +435,7 @@ impl Context<'_> {
             best.retain(|b| !far.iter().any(|f| f.1 == b.0));
             best.truncate(MAX_CANDIDATES - far.len());
             for (_, key, distance, action) in far {
-                let position = best.iter().position(|b| b.0 > key).unwrap_or(best.len());
-                let _ = best.insert(position, (key, distance, action));
+                insert_ranked(&mut best, (key, distance, action), |b| b.0 > key);
             }
         }
         for (_, distance, action) in best {
