@@ -28,6 +28,7 @@
 //! candidates.
 
 use crate::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
+use runtime_dsp::pack_i8_pairs;
 
 mod network {
     #![allow(missing_docs, clippy::all)]
@@ -46,7 +47,7 @@ mod kernel {
 /// saturated to int8, then ReLU (at the zero point) if `relu`.
 ///
 /// The weights and inputs are int8 values widened to i16 and packed in
-/// pairs ([`runtime_dsp::pack_i16`]), so that the sum takes one `SMLAD`
+/// pairs ([`runtime_dsp::pack_i8_pairs`]), so that the sum takes one `SMLAD`
 /// (two multiply-adds) per pair on the Cortex-M4. The sum is exact in i32
 /// (at most 2 PAIRS x 127 x 128 in magnitude), so its order does not
 /// matter: the same outputs as microflow's (`tests/tests/actor_kernel.rs`).
@@ -79,18 +80,6 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         }
         out
     }
-}
-
-/// `x` widened to i16 and packed in pairs, as [`Layer::apply`] takes it.
-#[inline(always)]
-fn packed<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
-    let mut out = [0u32; PAIRS];
-    for (word, pair) in out.iter_mut().zip(x.chunks(2)) {
-        let low = pair.first().copied().unwrap_or(0);
-        let high = pair.get(1).copied().unwrap_or(0);
-        *word = runtime_dsp::pack_i16(low.into(), high.into());
-    }
-    out
 }
 
 /// `libm::roundf(v) as i8`, exactly, without the call: roundf is
@@ -132,9 +121,9 @@ impl Network {
         for (q, v) in x.iter_mut().zip(row) {
             *q = round_to_i8(*v / self.input_scale + zero);
         }
-        let first = self.first.apply(&packed(&x));
-        let second = self.second.apply(&packed(&first));
-        let [q] = self.output.apply(&packed(&second));
+        let first = self.first.apply(&pack_i8_pairs(&x));
+        let second = self.second.apply(&pack_i8_pairs(&first));
+        let [q] = self.output.apply(&pack_i8_pairs(&second));
         self.output_scale * (f32::from(q) - f32::from(self.output_zero_point))
     }
 }

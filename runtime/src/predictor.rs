@@ -290,11 +290,10 @@ struct Group {
 }
 
 /// Four int8 values widened to i16 and packed in two pairs
-/// ([`runtime_dsp::pack_i16`]).
+/// ([`runtime_dsp::pack_i8_pairs`]).
 #[inline(always)]
 fn pack4(v: &[i8; 4]) -> [u32; 2] {
-    let [a, b, c, d] = v.map(i16::from);
-    [runtime_dsp::pack_i16(a, b), runtime_dsp::pack_i16(c, d)]
+    runtime_dsp::pack_i8_pairs(v)
 }
 
 /// `bias` plus the dot product of two rows of four packed by [`pack4`], in

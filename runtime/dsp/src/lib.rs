@@ -33,6 +33,25 @@ pub const fn pack_i16(low: i16, high: i16) -> u32 {
     low as u16 as u32 | (high as u16 as u32) << 16
 }
 
+/// int8 values widened to i16 and packed in pairs ([`pack_i16`]), as
+/// [`dual_multiply_add`] takes them: `x[2k]` low and `x[2k + 1]` high in
+/// word k; a missing value (an odd length, or fewer than 2 PAIRS values)
+/// is 0, values beyond 2 PAIRS are left out.
+///
+/// ```
+/// assert_eq!(runtime_dsp::pack_i8_pairs::<2>(&[1, -1, 2]), [0xffff_0001, 0x0000_0002]);
+/// ```
+#[inline(always)]
+pub fn pack_i8_pairs<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
+    let mut out = [0u32; PAIRS];
+    for (word, pair) in out.iter_mut().zip(x.chunks(2)) {
+        let low = pair.first().copied().unwrap_or(0);
+        let high = pair.get(1).copied().unwrap_or(0);
+        *word = pack_i16(low.into(), high.into());
+    }
+    out
+}
+
 /// |a0 - b0| + |a1 - b1| of the bytes of `a` and `b` (cells packed by
 /// [`pack_cell`]): the Manhattan distance of two cells, at most 510.
 ///
