@@ -20,20 +20,20 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 941,861).
+/// slowdown or growth fails the test (measured: 941,822).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_036_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 546,342 (vehicle 0; the
-/// others less), factory 105,618 (vehicle 1), airport 64,287 (vehicle 3),
+/// every vehicle), at most: measured storage 546,202 (vehicle 0; the
+/// others less), factory 105,610 (vehicle 1), airport 64,284 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 600_900),
+    ("storage", 600_800),
     ("factory", 116_100),
     ("airport", 70_700),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 94,888 bytes; sized for storage 94,700).
+/// 95,008 bytes; sized for storage 94,828).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,200 bytes), plus at most 5%: the stack is where a regression
