@@ -59,7 +59,7 @@
 
 use crate::float::min;
 use crate::message::NodeSet;
-use crate::spread::IncidentParams;
+use crate::spread::{IncidentClock, IncidentParams};
 use crate::world::{MAX_NODES, Node, NodeId, NodeState, Site};
 
 /// Steps ahead a risk looks by default: about the time a vehicle needs to
@@ -97,18 +97,19 @@ pub struct View<'a> {
 
 impl View<'_> {
     /// The severity of known incident `i` now: its last seen severity grown
-    /// (unfought) for the steps since it was seen, or `None` when that
-    /// passes tau (it has probably destroyed the node by now).
-    pub fn estimated_severity(&self, i: NodeId) -> Option<f32> {
+    /// (unfought) for the steps since it was seen (`clock`, the incident
+    /// model's), or `None` when that passes tau (it has probably destroyed
+    /// the node by now).
+    pub fn estimated_severity(&self, i: NodeId, clock: &IncidentClock) -> Option<f32> {
         let seen = self.seen_at.get(i.index()).copied()?.min(self.t);
         let age = self.t - seen;
         let seen_severity = self.nodes.get(i.index())?.severity;
-        // Seen this step (the common case): no growth to add, and powf is
-        // dear on a controller (x^0 is exactly 1, so the result is the same).
+        // Seen this step (the common case): no growth to add (x^0 is
+        // exactly 1, so the result is the same).
         let severity = if age == 0 {
             seen_severity
         } else {
-            seen_severity * libm::powf(1.0 + self.incident.growth, f32::from(age))
+            clock.grown(seen_severity, age)
         };
         (severity <= self.incident.tau).then_some(severity)
     }
@@ -152,6 +153,9 @@ pub struct Belief {
     severity: [f32; MAX_NODES],
     /// The step it was brought to last.
     t: Option<u16>,
+    /// The incident model's timing tables (made again when a view brings
+    /// another model).
+    clock: Option<IncidentClock>,
 }
 
 impl Default for Belief {
@@ -161,13 +165,30 @@ impl Default for Belief {
 }
 
 impl Belief {
-    /// A belief before the first step.
+    /// A belief before the first step. Its first step makes the incident
+    /// model's [`IncidentClock`]; [`Belief::for_incident`] makes it ahead.
     pub const fn new() -> Self {
         Self {
             hidden: [0.0; MAX_NODES],
             severity: [0.0; MAX_NODES],
             t: None,
+            clock: None,
         }
+    }
+
+    /// A belief before the first step, its timing tables made for
+    /// `incident` (so that no step makes them: a vehicle's belief).
+    pub fn for_incident(incident: &IncidentParams) -> Self {
+        Self {
+            clock: Some(IncidentClock::new(*incident)),
+            ..Self::new()
+        }
+    }
+
+    /// The incident model's timing tables, once made (by
+    /// [`Belief::for_incident`] or the first update).
+    pub fn clock(&self) -> Option<&IncidentClock> {
+        self.clock.as_ref()
     }
 
     /// Probability that node `i` burns unseen (0 out of range).
@@ -185,6 +206,9 @@ impl Belief {
     /// unseen growth and spread of the steps since the last call (at most
     /// [`MAX_CATCH_UP`]), and clears the nodes seen this step.
     pub fn update(&mut self, view: &View<'_>, prior: Prior<'_>) {
+        if self.clock.as_ref().map(IncidentClock::params) != Some(view.incident) {
+            self.clock = Some(IncidentClock::new(*view.incident));
+        }
         match self.t {
             Some(t) if t == view.t => return,
             Some(t) if t < view.t => {
@@ -220,7 +244,9 @@ impl Belief {
     /// One step of unseen growth and spread.
     fn spread(&mut self, view: &View<'_>) {
         let params = view.incident;
-        let hazard = self.exposure(view, |_, _| 1.0, |_| 1.0);
+        let hazard = self.with_clock(view.incident, |clock| {
+            self.exposure(view, clock, |_, _| 1.0, |_| 1.0)
+        });
         let n = view.nodes.len().min(MAX_NODES);
         let f0 = params.initial_severity;
         for (i, node) in view.nodes.iter().enumerate().take(n) {
@@ -254,6 +280,16 @@ impl Belief {
         }
     }
 
+    /// `f` of the incident model's clock: the belief's own, or (before
+    /// the first update, or for another model) one without tables, which
+    /// computes every call.
+    fn with_clock<R>(&self, incident: &IncidentParams, f: impl FnOnce(&IncidentClock) -> R) -> R {
+        match &self.clock {
+            Some(clock) if clock.params() == incident => f(clock),
+            _ => f(&IncidentClock::untabulated(*incident)),
+        }
+    }
+
     /// Per node, the spread hazard from every source: each known incident
     /// (at its estimated severity, weighted by `known(node, severity)`),
     /// then each unseen one (weighted by its probability times
@@ -261,6 +297,7 @@ impl Belief {
     fn exposure(
         &self,
         view: &View<'_>,
+        clock: &IncidentClock,
         known: impl Fn(NodeId, f32) -> f32,
         unseen: impl Fn(f32) -> f32,
     ) -> [f32; MAX_NODES] {
@@ -272,7 +309,7 @@ impl Belief {
         }
         let flammability = |to: NodeId| flammability.get(to.index()).copied().unwrap_or(0.0);
         for source in view.known_incidents() {
-            if let Some(severity) = view.estimated_severity(source) {
+            if let Some(severity) = view.estimated_severity(source, clock) {
                 let weight = known(source, severity);
                 view.add_hazard(source, severity, weight, &mut hazard, flammability);
             }
@@ -309,17 +346,17 @@ impl Belief {
         out: &mut [f32],
     ) {
         let params = view.incident;
-        let log_growth = params.log_growth();
-        let lasts = |severity: f32| params.steps_to_destruction_by(severity, log_growth);
-        let known = |source: NodeId, severity: f32| {
-            let burns = params
-                .steps_to_extinguish(severity, rescuers(source))
-                .min(lasts(severity))
-                .min(horizon);
-            f32::from(burns)
-        };
-        let unseen = |severity: f32| f32::from(lasts(severity).min(horizon));
-        let exposure = self.exposure(view, known, unseen);
+        let exposure = self.with_clock(params, |clock| {
+            let lasts = |severity: f32| clock.steps_to_destruction_within(severity, horizon);
+            let known = |source: NodeId, severity: f32| {
+                let burns = params
+                    .steps_to_extinguish(severity, rescuers(source))
+                    .min(lasts(severity));
+                f32::from(burns)
+            };
+            let unseen = |severity: f32| f32::from(lasts(severity));
+            self.exposure(view, clock, known, unseen)
+        });
         let n = view.nodes.len().min(MAX_NODES);
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
             *r = if node.state == NodeState::Normal {

@@ -40,6 +40,7 @@ use crate::float::{max, min};
 use crate::message::{AssignmentSet, NodeSet};
 use crate::mission::Mission;
 use crate::route::Routes;
+use crate::spread::IncidentClock;
 use crate::world::{
     Action, ActionKind, Assignment, MAX_NODES, MAX_VEHICLES, Node, NodeId, NodeState,
 };
@@ -99,6 +100,10 @@ pub struct Context<'a> {
     pub use_prediction: bool,
     /// Assets that map to feature value 1.
     pub assets_scale: f32,
+    /// The timing tables of the mission's incident model, when made
+    /// ([`crate::belief::Belief::clock`]; the caller checks that they are
+    /// the mission's model's); without them each call computes.
+    pub clock: Option<&'a IncidentClock>,
 }
 
 /// Inserts `item` into the ranked `list` before its first entry that
@@ -121,6 +126,15 @@ fn insert_ranked<T, const N: usize>(
 }
 
 impl Context<'_> {
+    /// [`crate::spread::IncidentParams::steps_to_destruction`] of the
+    /// mission's incident model, by its clock when there is one.
+    fn steps_to_destruction(&self, severity: f32) -> u16 {
+        match self.clock {
+            Some(clock) => clock.steps_to_destruction(severity),
+            None => self.mission.incident.steps_to_destruction(severity),
+        }
+    }
+
     fn node(&self, id: NodeId) -> Option<&Node> {
         self.view.get(id.index())
     }
@@ -241,14 +255,12 @@ impl Context<'_> {
                 (slack, value as f32, f32::from(mission.service_steps))
             }
             ActionKind::Rescue => {
-                let lasts =
-                    f32::from(params.steps_to_destruction_by(node.severity, tables.log_growth));
+                let lasts = f32::from(self.steps_to_destruction(node.severity));
                 let work = f32::from(params.steps_to_extinguish(node.severity, 1));
                 (lasts - d, pending as f32, work)
             }
             ActionKind::Salvage => {
-                let lasts =
-                    f32::from(params.steps_to_destruction_by(node.severity, tables.log_growth));
+                let lasts = f32::from(self.steps_to_destruction(node.severity));
                 let work = 2.0 * f32::from(mission.load_steps);
                 (lasts - d, pending as f32, work)
             }
@@ -336,7 +348,6 @@ impl Context<'_> {
         out.clear();
         // Filled where it lies (1.5 KB at 256 nodes), not returned by value.
         let mut tables = Tables {
-            log_growth: self.mission.incident.log_growth(),
             assignments: &self.mission.assignments,
             open: [NO_ASSIGNMENT; MAX_NODES],
             pending: [0; MAX_NODES],
@@ -397,7 +408,7 @@ impl Context<'_> {
                     },
                     distance,
                 );
-                let lasts = params.steps_to_destruction_by(node.severity, tables.log_growth);
+                let lasts = self.steps_to_destruction(node.severity);
                 if node.assets > 0 && lasts < params.steps_to_extinguish(node.severity, 1) {
                     offer(
                         Action {
@@ -459,12 +470,8 @@ fn order(distance: u16, action: Action) -> u64 {
 /// of each node, and the value of all its pending assignments. Kept as
 /// plain arrays (1.5 KB at 256 nodes, where an array of
 /// `Option<(u16, u32)>` takes 3 KB of the step's stack; each node's open
-/// assignment as its index, 0.5 KB, where its deadline and value took 1.5). With them the
-/// incident model's ln(1 + growth), taken once for every
-/// `steps_to_destruction_by` of the step (the same result, bit for bit, as
-/// `steps_to_destruction`).
+/// assignment as its index, 0.5 KB, where its deadline and value took 1.5).
 struct Tables<'a> {
-    log_growth: f32,
     assignments: &'a [Assignment],
     /// Per node, the index of its open assignment with the earliest
     /// deadline (the first of them), [`NO_ASSIGNMENT`] where none is open:

@@ -30,6 +30,7 @@ use crate::mission::Mission;
 use crate::predictor::Predictor;
 use crate::probe::{PARTS, Part, Probe};
 use crate::route::Routes;
+use crate::spread::IncidentClock;
 use crate::spread::ignition_probabilities;
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruWeights};
 use crate::world::{
@@ -375,6 +376,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         for (slot, node) in view.iter_mut().zip(mission.borrow().site.nodes.iter()) {
             *slot = *node;
         }
+        let belief = Belief::for_incident(&mission.borrow().incident);
         Self {
             mission,
             options,
@@ -384,9 +386,17 @@ impl<M: Borrow<Mission>> Runtime<M> {
             last_t: None,
             predicted: [0.0; MAX_NODES],
             seen_at: [u16::MAX; MAX_NODES],
-            belief: Belief::new(),
+            belief,
             last_cost: Cost::default(),
         }
+    }
+
+    /// The timing tables of the mission's incident model (the belief's).
+    fn clock(&self) -> Option<&IncidentClock> {
+        let incident = &self.mission().incident;
+        self.belief
+            .clock()
+            .filter(|clock| clock.params() == incident)
     }
 
     /// The options in force.
@@ -634,6 +644,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             current: input.position.current,
             use_prediction: self.options.prediction.is_on(),
             assets_scale,
+            clock: self.clock(),
         };
         context.candidates_into(prepared.candidates);
         probe.done(Part::Candidates);
@@ -869,6 +880,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             current: p.current,
             use_prediction: false,
             assets_scale: 1.0,
+            clock: self.clock(),
         };
         let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
         let decision = keep.or_else(|| {

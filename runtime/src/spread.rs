@@ -146,6 +146,203 @@ impl IncidentParams {
     }
 }
 
+/// Steps that [`IncidentClock`] tabulates: the growth factor over fewer
+/// steps of age, and the severities that last fewer steps than this.
+pub const CLOCK_STEPS: usize = 32;
+
+/// The timing of one incident model, tabulated once: the same numbers as
+/// [`IncidentParams::steps_to_destruction`] and as `powf(1 + growth, age)`,
+/// bit for bit, without a logarithm or a power per call where the tables
+/// answer (about 30 steps ahead, what the belief's horizon looks at).
+///
+/// `steps_to_destruction` is ceil(logf(tau / f) / ln(1 + growth)): a
+/// non-increasing step function of the severity f. The table holds, per
+/// k in 1..=[`CLOCK_STEPS`], the largest severity that lasts at least k
+/// steps, found by bisection over the bits of the positive floats (their
+/// order is the integers' order). A bisection is only right if the
+/// function is monotone, which holds for the exact logarithm but is not
+/// promised for `logf` (below one unit in the last place from it): so each
+/// step of the table is checked on every float within a window of units
+/// around it, wide enough that outside it the rounding errors of `logf`,
+/// the quotient and the division by ln(1 + growth) cannot carry the value
+/// across the step (the window grows with ln(1 + growth); see
+/// `window`). A table that fails a check, or a growth too fast for the
+/// argument, is not used: every call then computes.
+///
+/// ```
+/// use runtime::spread::{IncidentClock, IncidentParams};
+///
+/// let params = IncidentParams { initial_severity: 5.0, growth: 0.05, tau: 100.0,
+///     spread_rate: 0.5, rescue_rate: 5.0, extinguish_below: 1.0 };
+/// let clock = IncidentClock::new(params);
+/// for f in [0.0, 1.0, 22.0, 60.0, 99.9, 100.0, 101.0] {
+///     assert_eq!(clock.steps_to_destruction(f), params.steps_to_destruction(f));
+///     assert_eq!(clock.steps_to_destruction_within(f, 30),
+///                params.steps_to_destruction(f).min(30));
+/// }
+/// assert_eq!(clock.grown(10.0, 3), 10.0 * libm::powf(1.05, 3.0));
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct IncidentClock {
+    params: IncidentParams,
+    log_growth: f32,
+    /// `powers[a]`: (1 + growth)^a by `libm::powf`.
+    powers: [f32; CLOCK_STEPS],
+    /// `lasting[k - 1]`: the largest severity that lasts at least k steps
+    /// (non-increasing in k); used only when `tabulated`.
+    lasting: [f32; CLOCK_STEPS],
+    tabulated: bool,
+}
+
+impl IncidentClock {
+    /// The clock of `params` (about 32 x 110 logarithms, once: made with
+    /// the mission, not in a step).
+    pub fn new(params: IncidentParams) -> Self {
+        let base = 1.0 + params.growth;
+        let mut clock = Self::untabulated(params);
+        clock.tabulated = clock.tabulate();
+        if clock.tabulated {
+            clock.powers = core::array::from_fn(|a| libm::powf(base, a as f32));
+        }
+        clock
+    }
+
+    /// A clock of `params` without tables: every call computes (what a
+    /// step that has no made clock at hand uses).
+    pub fn untabulated(params: IncidentParams) -> Self {
+        Self {
+            params,
+            log_growth: params.log_growth(),
+            powers: [0.0; CLOCK_STEPS],
+            lasting: [0.0; CLOCK_STEPS],
+            tabulated: false,
+        }
+    }
+
+    /// The incident model it was made for.
+    pub fn params(&self) -> &IncidentParams {
+        &self.params
+    }
+
+    /// ln(1 + growth), as [`IncidentParams::log_growth`] gives it.
+    pub fn log_growth(&self) -> f32 {
+        self.log_growth
+    }
+
+    /// `severity` grown unchecked for `age` steps: `severity * powf(1 +
+    /// growth, age)`, the power from the table below [`CLOCK_STEPS`].
+    #[inline]
+    pub fn grown(&self, severity: f32, age: u16) -> f32 {
+        let power = match self.powers.get(usize::from(age)) {
+            Some(p) if self.tabulated => *p,
+            _ => libm::powf(1.0 + self.params.growth, f32::from(age)),
+        };
+        severity * power
+    }
+
+    /// [`IncidentParams::steps_to_destruction`] of `severity`, from the
+    /// table when it is below [`CLOCK_STEPS`].
+    #[inline]
+    pub fn steps_to_destruction(&self, severity: f32) -> u16 {
+        self.steps_to_destruction_within(severity, u16::MAX)
+    }
+
+    /// `steps_to_destruction(severity).min(cap)`, from the table when
+    /// either is below [`CLOCK_STEPS`] (`cap` at most [`CLOCK_STEPS`]: no
+    /// logarithm at all).
+    #[inline]
+    pub fn steps_to_destruction_within(&self, severity: f32, cap: u16) -> u16 {
+        let direct = || {
+            self.params
+                .steps_to_destruction_by(severity, self.log_growth)
+                .min(cap)
+        };
+        // NaN: the table would say 0, the formula may not (growth <= 0).
+        if !self.tabulated || severity.is_nan() {
+            return direct();
+        }
+        let k = usize::from(cap).min(CLOCK_STEPS);
+        let lasting = self.lasting.get(..k).unwrap_or(&[]);
+        match lasting.last() {
+            // It lasts at least k steps: the cap, or compute past the table.
+            Some(last) if severity <= *last => {
+                if usize::from(cap) <= CLOCK_STEPS {
+                    cap
+                } else {
+                    direct()
+                }
+            }
+            // The number of steps it lasts at least.
+            _ => lasting.partition_point(|t| severity <= *t) as u16,
+        }
+    }
+
+    /// Steps of severity `f` by the formula.
+    fn steps(&self, f: f32) -> u16 {
+        self.params.steps_to_destruction_by(f, self.log_growth)
+    }
+
+    /// Fills `lasting` by bisection and checks each step's window; false
+    /// when the table cannot be trusted (then it is not used).
+    fn tabulate(&mut self) -> bool {
+        let tau = self.params.tau;
+        if !(tau > 0.0 && tau.is_finite()) {
+            return false;
+        }
+        let Some(window) = window(self.log_growth, self.params.growth) else {
+            return false;
+        };
+        let top = tau.to_bits();
+        let mut previous = top;
+        for k in 1..=CLOCK_STEPS as u16 {
+            // lasts(bits 1, the least positive float) >= k; lasts(tau) = 0.
+            let (mut yes, mut no) = (1u32, top);
+            if self.steps(f32::from_bits(yes)) < k {
+                return false;
+            }
+            while no - yes > 1 {
+                let mid = yes + (no - yes) / 2;
+                if self.steps(f32::from_bits(mid)) >= k {
+                    yes = mid;
+                } else {
+                    no = mid;
+                }
+            }
+            let below = yes.saturating_sub(window).max(1)..=yes;
+            let above = no..=no.saturating_add(window).min(top);
+            let steps = |bits: u32| self.steps(f32::from_bits(bits));
+            let stepped =
+                below.into_iter().all(|b| steps(b) >= k) && above.into_iter().all(|b| steps(b) < k);
+            if yes > previous || !stepped {
+                return false;
+            }
+            previous = yes;
+            if let Some(slot) = self.lasting.get_mut(usize::from(k - 1)) {
+                *slot = f32::from_bits(yes);
+            }
+        }
+        true
+    }
+}
+
+/// Units in the last place around a step of [`IncidentClock`]'s table to
+/// check, or `None` for a growth too fast to tabulate.
+///
+/// y = logf(tau / f) / g (g = ln(1 + growth) as a float, y < 33 in the
+/// table) is off the exact ln(tau / f) / g by less than 2^-24 / g (the
+/// quotient's rounding) + 33 g 2^-23 / g (`logf`'s error, below one unit
+/// in the last place) + 33 x 2^-24 (the division's rounding): under
+/// 2^-24 (99 + 1 / g). A move of w units of f moves the exact value by
+/// at least w 2^-24 / g. So past w = 2 (99 g + 1) units from a step
+/// (where y is within its error of an integer) y is on its side of the
+/// integer; the window is twice that, plus 16.
+fn window(log_growth: f32, growth: f32) -> Option<u32> {
+    if !(growth > 0.0 && log_growth > 0.0 && log_growth <= 1.0) {
+        return None;
+    }
+    Some(16 + libm::ceilf(4.0 * (99.0 * log_growth + 1.0)) as u32)
+}
+
 /// Eq. Pj literally: P = 1 - prod (1 - g) over the given spread probabilities.
 pub fn superpose(spread_probabilities: impl IntoIterator<Item = f32>) -> f32 {
     1.0 - spread_probabilities
@@ -330,6 +527,84 @@ mod tests {
                 < 1e-7
         );
         assert_eq!(matrix.get(&site, NodeId(9), NodeId(0)), 0.0);
+    }
+
+    /// The incident models of the shipped sites, and others of every pace.
+    fn models() -> impl Iterator<Item = IncidentParams> {
+        let sites = [(5.0, 0.008, 100.0), (10.0, 0.04, 100.0), (5.0, 0.18, 100.0)];
+        let others = [
+            (1.0, 0.0005, 10.0),
+            (0.3, 0.3, 1.0),
+            (50.0, 1.5, 400.0),
+            (5.0, 2.0, 100.0),
+        ];
+        sites
+            .into_iter()
+            .chain(others)
+            .map(|(initial_severity, growth, tau)| IncidentParams {
+                initial_severity,
+                growth,
+                tau,
+                ..params()
+            })
+    }
+
+    /// A clock's answer against the formula's, capped and not.
+    fn check(clock: &IncidentClock, f: f32) {
+        let p = clock.params();
+        let exact = p.steps_to_destruction(f);
+        assert_eq!(clock.steps_to_destruction(f), exact, "{p:?} at {f:e}");
+        for cap in [0, 1, 7, 29, 30, 31, 32, 33, 500] {
+            let within = clock.steps_to_destruction_within(f, cap);
+            assert_eq!(within, exact.min(cap), "{p:?} at {f:e}, cap {cap}");
+        }
+    }
+
+    #[test]
+    fn the_clock_answers_as_the_formula_does() {
+        let mut seed = 0x2545_f491u32;
+        for p in models() {
+            let clock = IncidentClock::new(p);
+            // Tabulated where the argument holds (ln(1 + growth) <= 1).
+            assert_eq!(clock.tabulated, p.log_growth() <= 1.0, "{p:?}");
+            // Every float around each step of the table, far past its window.
+            for last in clock.lasting.iter().filter(|_| clock.tabulated) {
+                let bits = last.to_bits();
+                for b in bits - 4096..=bits + 4096 {
+                    check(&clock, f32::from_bits(b));
+                }
+            }
+            for f in [
+                f32::NAN,
+                0.0,
+                -0.0,
+                -1.0,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                1e-40,
+                p.tau,
+            ] {
+                check(&clock, f);
+            }
+            for _ in 0..20_000 {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                check(&clock, (seed as f32 / u32::MAX as f32) * 2.0 * p.tau - 0.1);
+            }
+            for age in 0..40 {
+                let power = libm::powf(1.0 + p.growth, f32::from(age));
+                assert_eq!(clock.grown(3.5, age), 3.5 * power);
+            }
+        }
+        // No growth: nothing to tabulate, every call computes.
+        let still = IncidentClock::new(IncidentParams {
+            growth: 0.0,
+            ..params()
+        });
+        assert!(!still.tabulated);
+        check(&still, 5.0);
+        check(&still, f32::NAN);
     }
 
     #[test]
