@@ -304,8 +304,11 @@ impl Belief {
         let mut hazard = [0.0f32; MAX_NODES];
         // Each node's flammability once, not once per edge into it.
         let mut flammability = [0.0f32; MAX_NODES];
-        for (f, id) in flammability.iter_mut().zip(view.site.node_ids()) {
-            *f = view.site.flammability(id);
+        let categories = &view.site.categories;
+        for (f, node) in flammability.iter_mut().zip(view.site.nodes.iter()) {
+            *f = categories
+                .get(usize::from(node.category))
+                .map_or(0.0, |c| c.flammability);
         }
         let flammability = |to: NodeId| flammability.get(to.index()).copied().unwrap_or(0.0);
         for source in view.known_incidents() {

@@ -121,7 +121,18 @@ fn insert_ranked<T, const N: usize>(
         if list.is_full() {
             list.pop();
         }
-        let _ = list.insert(position, item);
+        // Pushed at the end and moved down into place, one entry at a
+        // time: for lists this short cheaper than the library's insert,
+        // which calls `memmove` (about 180 instructions a call on the
+        // Cortex-M4).
+        if list.push(item).is_ok() {
+            let entries = list.as_mut_slice();
+            for k in (position + 1..entries.len()).rev() {
+                if let Some([before, at]) = entries.get_mut(k - 1..=k) {
+                    core::mem::swap(before, at);
+                }
+            }
+        }
     }
 }
 
@@ -217,6 +228,13 @@ impl Context<'_> {
             }
             let pending = tables.pending.get(i).copied().unwrap_or(0);
             let stake = risk * (node.assets as f32 + pending as f32);
+            // A full list whose last entry is at least this stake keeps it
+            // out, as the search would find: no search. (The numbers of
+            // the list descend, wherever a NaN lies among them, so its last
+            // entry, when a number, is their least.)
+            if best.is_full() && best.last().is_some_and(|b| b.0 >= stake) {
+                continue;
+            }
             insert_ranked(&mut best, (stake, i as u16), |b| b.0 < stake);
         }
         let mut set = NodeSet::default();

@@ -282,7 +282,8 @@ pub struct Prepared {
 /// can merge its changes straight into its output ([`Runtime::step_into`]).
 struct Place<'a> {
     candidates: &'a mut Vec<Candidate, MAX_CANDIDATES>,
-    routes: &'a mut Routes,
+    /// Where to copy the step's routes (the runtime keeps its own).
+    routes: Option<&'a mut Routes>,
     predicted: &'a mut NodeSet,
     changes: &'a mut Vec<NodeReport, MAX_CHANGES>,
 }
@@ -302,7 +303,7 @@ impl Prepared {
     fn place(&mut self) -> Place<'_> {
         Place {
             candidates: &mut self.candidates,
-            routes: &mut self.routes,
+            routes: Some(&mut self.routes),
             predicted: &mut self.predicted,
             changes: &mut self.changes,
         }
@@ -362,6 +363,9 @@ pub struct Runtime<M: Borrow<Mission>> {
     /// Per node, the last step the team is known to have seen it.
     seen_at: [u16; MAX_NODES],
     belief: Belief,
+    /// Routes from the vehicle, kept from step to step: searched again
+    /// only when their source changes ([`Routes::follow`]).
+    routes: Routes,
     last_cost: Cost,
 }
 
@@ -387,6 +391,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             predicted: [0.0; MAX_NODES],
             seen_at: [u16::MAX; MAX_NODES],
             belief,
+            routes: Routes::none(),
             last_cost: Cost::default(),
         }
     }
@@ -452,19 +457,18 @@ impl<M: Borrow<Mission>> Runtime<M> {
         probe: &mut impl Probe,
         output: &mut VehicleOutput,
     ) {
-        // The step's preparation (3 KB) where it lies, not returned and
-        // moved.
+        // The step's preparation (2 KB) where it lies, not returned and
+        // moved; the routes are the runtime's own.
         let mut candidates = Vec::new();
-        let mut routes = Routes::none();
         let mut predicted = NodeSet::default();
         let place = Place {
             candidates: &mut candidates,
-            routes: &mut routes,
+            routes: None,
             predicted: &mut predicted,
             changes: &mut output.changes,
         };
         if let Err(reason) = self.prepare_into(input, probe, place) {
-            self.safe_into(input, reason, &mut routes, &mut candidates, output);
+            self.safe_into(input, reason, &mut candidates, output);
             probe.done(Part::Safe);
             return;
         }
@@ -479,7 +483,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             .map(|(_, a)| a);
         output.t = input.t;
         output.decision = decision;
-        output.next = decision.and_then(|a| next_move(&routes, input, a.target));
+        output.next = decision.and_then(|a| next_move(&self.routes, input, a.target));
         output.reason = DecisionReason::Policy;
         output.predicted = predicted;
         probe.done(Part::Actor);
@@ -531,10 +535,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
                     changes: prepared.changes.clone(),
                     ..VehicleOutput::none(input.t)
                 };
-                let Prepared {
-                    routes, candidates, ..
-                } = &mut prepared;
-                self.safe_into(input, reason, routes, candidates, &mut output);
+                self.safe_into(input, reason, &mut prepared.candidates, &mut output);
                 Err(output)
             }
         }
@@ -613,12 +614,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
             return Err(DecisionReason::Delivering);
         }
 
-        prepared.routes.search(
-            &self.mission().site,
-            input.position.at,
-            input.position.heading,
-            input.position.travelled,
-        );
+        let p = &input.position;
+        self.routes
+            .follow(&self.mission.borrow().site, p.at, p.heading, p.travelled);
+        if let Some(routes) = prepared.routes {
+            routes.clone_from(&self.routes);
+        }
         probe.done(Part::Routes);
         let team = teammates(input, self.options.vehicle);
         let mut risk = [0.0f32; MAX_NODES];
@@ -635,7 +636,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             view: self.view.get(..n).unwrap_or(&[]),
             finished: &input.finished,
             t: input.t,
-            routes: prepared.routes,
+            routes: &self.routes,
             predicted: self.predicted.get(..n).unwrap_or(&[]),
             predicted_set: &predicted_set,
             risk: risk.get(..n).unwrap_or(&[]),
@@ -838,12 +839,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// decision while it is valid, else take the nearest open assignment or
     /// known incident that no teammate holds. With an unusable position the
     /// vehicle stops (no decision). Writes every field of `output` but its
-    /// changes; `routes` and `candidates` are the rule's room (overwritten).
+    /// changes; the runtime's routes and `candidates` are the rule's room
+    /// (overwritten).
     fn safe_into(
-        &self,
+        &mut self,
         input: &VehicleInput,
         reason: DecisionReason,
-        routes: &mut Routes,
         candidates: &mut Vec<Candidate, MAX_CANDIDATES>,
         output: &mut VehicleOutput,
     ) {
@@ -859,7 +860,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
         if !usable {
             return;
         }
-        routes.search(&self.mission().site, p.at, p.heading, p.travelled);
+        self.routes
+            .follow(&self.mission.borrow().site, p.at, p.heading, p.travelled);
+        let routes = &self.routes;
         let team = if reason == DecisionReason::InvalidInput {
             [None; MAX_VEHICLES]
         } else {

@@ -1,7 +1,9 @@
 //! Shortest routes over the operation graph G from where a vehicle is, on
-//! board: one Dijkstra per decision over a fixed-capacity heap.
+//! board: one Dijkstra over a fixed-capacity heap, when the route's source
+//! changes ([`Routes::follow`]).
 //!
-//! Cost: at most 2|E| + 1 heap pushes and pops, each O(log |E|).
+//! Cost of a search: at most 2|E| + 1 heap pushes and pops, each
+//! O(log |E|); a step that keeps its source costs none.
 
 use heapless::BinaryHeap;
 use heapless::binary_heap::Min;
@@ -23,11 +25,23 @@ fn unpack(entry: u32) -> (u16, u16) {
 }
 
 /// Distances and a shortest-path tree from a vehicle's position.
+///
+/// The tree is searched from the route's source (the vehicle's node, or
+/// the end of its lane) and the rest of the lane is added to every
+/// distance as it is read: Dijkstra's search from a source that starts at
+/// a distance s gives every node s plus what it gives from 0, and the same
+/// tree (the entries keep their order), so a vehicle whose source has not
+/// changed since the last step keeps its tree ([`Routes::follow`]).
 #[derive(Clone, Debug)]
 pub struct Routes {
     source: NodeId,
+    /// Added to every distance as it is read: the rest of the lane.
+    start: u16,
+    /// From the source (the start not included).
     distance: [u16; MAX_NODES],
     parent: [u16; MAX_NODES],
+    /// Whether `distance` and `parent` hold a search from `source`.
+    searched: bool,
 }
 
 impl Routes {
@@ -37,8 +51,10 @@ impl Routes {
     pub fn none() -> Self {
         Self {
             source: NodeId(0),
+            start: 0,
             distance: [UNREACHED; MAX_NODES],
             parent: [UNREACHED; MAX_NODES],
+            searched: false,
         }
     }
 
@@ -51,27 +67,48 @@ impl Routes {
         routes
     }
 
-    /// [`Routes::from_position`], into `self` (all of it is rewritten):
-    /// the step's routes are searched where they are kept, not returned
-    /// and copied there.
-    pub fn search(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
-        let (source, start) = match heading {
+    /// Where routes from a position start, and the distance they start at.
+    fn start_of(site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) -> (NodeId, u16) {
+        match heading {
             Some(next) => {
                 let lane = site.operation.lane_length(at, next).unwrap_or(0);
                 (next, lane.saturating_sub(travelled))
             }
             None => (at, 0),
-        };
+        }
+    }
+
+    /// [`Routes::search`] for a caller that searches the same `site` each
+    /// time (a vehicle's runtime): the tree is searched again only when
+    /// the source differs from the last search's, else only the start is
+    /// updated. The same routes as `search`; a step that keeps its source
+    /// (on a lane, or staying at a node) costs no search.
+    pub fn follow(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
+        let (source, start) = Self::start_of(site, at, heading, travelled);
+        if self.searched && self.source == source {
+            self.start = start;
+        } else {
+            self.search(site, at, heading, travelled);
+        }
+    }
+
+    /// [`Routes::from_position`], into `self` (all of it is rewritten):
+    /// the step's routes are searched where they are kept, not returned
+    /// and copied there.
+    pub fn search(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
+        let (source, start) = Self::start_of(site, at, heading, travelled);
         let routes = self;
         routes.source = source;
+        routes.start = start;
+        routes.searched = true;
         routes.distance = [UNREACHED; MAX_NODES];
         routes.parent = [UNREACHED; MAX_NODES];
         // Entries are (distance, node) packed into one u32, distance high:
         // the same order as the pair's, in one comparison.
         let mut heap: BinaryHeap<u32, Min, HEAP> = BinaryHeap::new();
         if let Some(d) = routes.distance.get_mut(source.index()) {
-            *d = start;
-            let _ = heap.push(entry(start, source.0));
+            *d = 0;
+            let _ = heap.push(entry(0, source.0));
         }
         while let Some(packed) = heap.pop() {
             let (d, node) = unpack(packed);
@@ -100,11 +137,15 @@ impl Routes {
         }
     }
 
-    /// Route length in cells to `node`, if reachable.
+    /// Route length in cells to `node`, if reachable (within `u16::MAX - 1`
+    /// cells: a longer one is unreached, as the search from the start would
+    /// have found it).
     pub fn distance(&self, node: NodeId) -> Option<u16> {
+        // An unreached node (UNREACHED) stays unreached: with a start it
+        // overflows, without one it is UNREACHED.
         self.distance
             .get(node.index())
-            .copied()
+            .and_then(|d| d.checked_add(self.start))
             .filter(|d| *d != UNREACHED)
     }
 
@@ -148,6 +189,178 @@ mod tests {
                     entry(a.0, a.1).cmp(&entry(b.0, b.1)),
                     a.cmp(&b),
                     "{a:?} {b:?}"
+                );
+            }
+        }
+    }
+
+    /// 0 - 1 - 2 in a row, and a long way 0 - 3 - 2.
+    fn square() -> Site {
+        let nodes = [(0, 0), (2, 0), (4, 0), (2, 3)].map(|(x, y)| Node {
+            cell: Cell::new(x, y),
+            ..Node::default()
+        });
+        let lane = |a, b, length| OperationEdge {
+            a: NodeId(a),
+            b: NodeId(b),
+            length,
+        };
+        Site::new(
+            5,
+            4,
+            &nodes,
+            &[AssetCategory { flammability: 1.0 }],
+            &[lane(0, 1, 2), lane(1, 2, 2), lane(0, 3, 5), lane(3, 2, 5)],
+            &[],
+        )
+        .unwrap()
+    }
+
+    /// The search as it was written before the start moved out of it:
+    /// Dijkstra from the source at the start's distance, saturating.
+    fn started_search(site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) -> Routes {
+        let (source, start) = Routes::start_of(site, at, heading, travelled);
+        let mut routes = Routes::none();
+        routes.source = source;
+        let mut heap: BinaryHeap<u32, Min, HEAP> = BinaryHeap::new();
+        if let Some(d) = routes.distance.get_mut(source.index()) {
+            *d = start;
+            let _ = heap.push(entry(start, source.0));
+        }
+        while let Some(packed) = heap.pop() {
+            let (d, node) = unpack(packed);
+            if routes.distance[usize::from(node)] < d {
+                continue;
+            }
+            for &(next, length) in site.operation.neighbours(NodeId(node)) {
+                let candidate = d.saturating_add(length);
+                if candidate < routes.distance[next.index()] {
+                    routes.distance[next.index()] = candidate;
+                    routes.parent[next.index()] = node;
+                    let _ = heap.push(entry(candidate, next.0));
+                }
+            }
+        }
+        routes.searched = true;
+        routes
+    }
+
+    /// A grid of `side` x `side` nodes, lanes to the right and down of
+    /// lengths drawn from `seed` (some very long, so that sums saturate).
+    fn grid(side: u8, seed: &mut u32) -> Site {
+        let mut draw = || {
+            *seed ^= *seed << 13;
+            *seed ^= *seed >> 17;
+            *seed ^= *seed << 5;
+            *seed
+        };
+        let nodes: heapless::Vec<Node, 256> = (0..side * side)
+            .map(|i| Node {
+                cell: Cell::new(i % side, i / side),
+                ..Node::default()
+            })
+            .collect();
+        let mut lanes: heapless::Vec<OperationEdge, 512> = heapless::Vec::new();
+        for i in 0..u16::from(side) * u16::from(side) {
+            let length = |r: u32| {
+                if r % 3 != 0 {
+                    16_383
+                } else {
+                    1 + (r % 4) as u16
+                }
+            };
+            if (i + 1) % u16::from(side) != 0 {
+                let _ = lanes.push(OperationEdge {
+                    a: NodeId(i),
+                    b: NodeId(i + 1),
+                    length: length(draw()),
+                });
+            }
+            if i + u16::from(side) < u16::from(side) * u16::from(side) {
+                let b = NodeId(i + u16::from(side));
+                let _ = lanes.push(OperationEdge {
+                    a: NodeId(i),
+                    b,
+                    length: length(draw()),
+                });
+            }
+        }
+        let category = [AssetCategory { flammability: 1.0 }];
+        let side = u16::from(side);
+        Site::new(side, side, &nodes, &category, &lanes, &[]).unwrap()
+    }
+
+    #[test]
+    fn the_start_added_on_reading_gives_the_started_search() {
+        let mut seed = 0x9e37_79b9u32;
+        for _ in 0..20 {
+            let site = grid(9, &mut seed);
+            let n = site.nodes.len() as u32;
+            let mut followed = Routes::none();
+            for _ in 0..40 {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                let at = NodeId((seed % n) as u16);
+                let heading = site.operation.neighbours(at).first().map(|(next, _)| *next);
+                let heading = heading.filter(|_| seed % 3 != 0);
+                let travelled = (seed >> 8) as u16 % 5;
+                let reference = started_search(&site, at, heading, travelled);
+                followed.follow(&site, at, heading, travelled);
+                for node in site.node_ids() {
+                    let at = (at, heading, travelled);
+                    assert_eq!(
+                        followed.distance(node),
+                        reference.distance(node),
+                        "{at:?} {node:?}"
+                    );
+                    assert_eq!(
+                        followed.first_hop(node),
+                        reference.first_hop(node),
+                        "{at:?} {node:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn followed_routes_are_the_searched_ones() {
+        let site = square();
+        // Along lanes, staying, turning back, and positions that do not
+        // exist (a lane that is not there, an unknown node).
+        let moves = [
+            (0, None, 0),
+            (0, Some(3), 1),
+            (0, Some(3), 4),
+            (3, None, 0),
+            (3, None, 0),
+            (3, Some(2), 2),
+            (2, Some(1), 0),
+            (2, Some(1), 1),
+            (1, Some(0), 9),
+            (1, Some(2), u16::MAX),
+            (9, None, 0),
+            (0, Some(2), 1),
+            (0, None, 0),
+        ];
+        let mut followed = Routes::none();
+        for (at, heading, travelled) in moves {
+            let (at, heading) = (NodeId(at), heading.map(NodeId));
+            followed.follow(&site, at, heading, travelled);
+            let searched = Routes::from_position(&site, at, heading, travelled);
+            assert_eq!(followed.source(), searched.source());
+            for node in (0..6).map(NodeId) {
+                let at = (at, heading, travelled);
+                assert_eq!(
+                    followed.distance(node),
+                    searched.distance(node),
+                    "{at:?} {node:?}"
+                );
+                assert_eq!(
+                    followed.first_hop(node),
+                    searched.first_hop(node),
+                    "{at:?} {node:?}"
                 );
             }
         }

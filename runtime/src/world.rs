@@ -312,6 +312,7 @@ impl<E: Copy, const CAP: usize> Adjacency<E, CAP> {
         Ok(())
     }
 
+    #[inline]
     fn of(&self, node: NodeId) -> &[E] {
         let start = self.offsets.get(node.index()).copied().unwrap_or(0);
         let end = self.offsets.get(node.index() + 1).copied().unwrap_or(0);
@@ -478,6 +479,7 @@ impl SpreadGraph {
     }
 
     /// Edges leaving `node`: `(target, coupling)`; none for a bad id.
+    #[inline]
     pub fn out_edges(
         &self,
         node: NodeId,
