@@ -11,6 +11,8 @@ use heapless::binary_heap::Min;
 use crate::world::{MAX_NODES, MAX_OPERATION_EDGES, NodeId, Site};
 
 const UNREACHED: u16 = u16::MAX;
+// Node ids fit the parents' bytes.
+const _: () = assert!(MAX_NODES <= 256);
 const HEAP: usize = 2 * MAX_OPERATION_EDGES + 1;
 
 /// A heap entry: `distance` in the high half, `node` in the low, so that
@@ -39,7 +41,9 @@ pub struct Routes {
     start: u16,
     /// From the source (the start not included).
     distance: [u16; MAX_NODES],
-    parent: [u16; MAX_NODES],
+    /// Each reached node's predecessor, as a byte: node ids are below
+    /// [`MAX_NODES`], at most 256 (the wire format's node sets).
+    parent: [u8; MAX_NODES],
     /// Whether `distance` and `parent` hold a search from `source`.
     searched: bool,
 }
@@ -53,7 +57,7 @@ impl Routes {
             source: NodeId(0),
             start: 0,
             distance: [UNREACHED; MAX_NODES],
-            parent: [UNREACHED; MAX_NODES],
+            parent: [0; MAX_NODES],
             searched: false,
         }
     }
@@ -102,7 +106,7 @@ impl Routes {
         routes.start = start;
         routes.searched = true;
         routes.distance = [UNREACHED; MAX_NODES];
-        routes.parent = [UNREACHED; MAX_NODES];
+        routes.parent = [0; MAX_NODES];
         // Entries are (distance, node) packed into one u32, distance high:
         // the same order as the pair's, in one comparison.
         let mut heap: BinaryHeap<u32, Min, HEAP> = BinaryHeap::new();
@@ -126,7 +130,11 @@ impl Routes {
                 };
                 if candidate < *best {
                     *best = candidate;
-                    if let Some(p) = routes.parent.get_mut(next.index()) {
+                    // `node` is below MAX_NODES (its distance was read), so
+                    // it fits a byte.
+                    if let (Some(p), Ok(node)) =
+                        (routes.parent.get_mut(next.index()), u8::try_from(node))
+                    {
                         *p = node;
                     }
                     // The heap holds at most one entry per lane direction, so
@@ -159,7 +167,7 @@ impl Routes {
         }
         let mut node = target;
         for _ in 0..MAX_NODES {
-            let parent = NodeId(*self.parent.get(node.index())?);
+            let parent = NodeId(u16::from(*self.parent.get(node.index())?));
             if parent == self.source {
                 return Some(node);
             }
@@ -236,7 +244,7 @@ mod tests {
                 let candidate = d.saturating_add(length);
                 if candidate < routes.distance[next.index()] {
                     routes.distance[next.index()] = candidate;
-                    routes.parent[next.index()] = node;
+                    routes.parent[next.index()] = node as u8;
                     let _ = heap.push(entry(candidate, next.0));
                 }
             }
@@ -263,7 +271,7 @@ mod tests {
         let mut lanes: heapless::Vec<OperationEdge, 512> = heapless::Vec::new();
         for i in 0..u16::from(side) * u16::from(side) {
             let length = |r: u32| {
-                if r % 3 != 0 {
+                if !r.is_multiple_of(3) {
                     16_383
                 } else {
                     1 + (r % 4) as u16
@@ -303,7 +311,7 @@ mod tests {
                 seed ^= seed << 5;
                 let at = NodeId((seed % n) as u16);
                 let heading = site.operation.neighbours(at).first().map(|(next, _)| *next);
-                let heading = heading.filter(|_| seed % 3 != 0);
+                let heading = heading.filter(|_| !seed.is_multiple_of(3));
                 let travelled = (seed >> 8) as u16 % 5;
                 let reference = started_search(&site, at, heading, travelled);
                 followed.follow(&site, at, heading, travelled);

@@ -277,7 +277,9 @@ impl IncidentClock {
         }
     }
 
-    /// Steps of severity `f` by the formula.
+    /// Steps of severity `f` by the formula (out of line: the table is
+    /// made once, and its many calls need not each hold the logarithm).
+    #[inline(never)]
     fn steps(&self, f: f32) -> u16 {
         self.params.steps_to_destruction_by(f, self.log_growth)
     }

@@ -1,12 +1,19 @@
 //! One runtime decision at 224 nodes (the storage site), on the host: a
-//! typical state (an episode driven by the runtime, at step 300) and the
-//! worst case (every node on incident, every candidate slot full).
+//! typical state (an episode driven by the runtime, at step 300, decided
+//! by a runtime that starts there), the worst case (every node on
+//! incident, every candidate slot full), and the mean over a whole
+//! recorded episode (vehicle 0 of storage seed 0, one runtime deciding
+//! its 700 inputs in turn, as the QEMU figures are taken: the time per
+//! iteration divided by its decisions is the mean decision).
 
 use std::sync::Arc;
 
-use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use runtime::decision::{Options, Runtime};
+use runtime::frame::{MAX_FRAME, decode_cobs};
 use runtime::message::NodeReport;
+use runtime::message::VehicleInput;
+use runtime::mission::Mission;
 use runtime::weights::GruWeights;
 use runtime::world::{NodeId, NodeState};
 use sim_host::Episode;
@@ -63,5 +70,42 @@ fn decision(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, decision);
+/// The mean decision over vehicle 0's inputs of a recorded storage episode.
+fn episode(c: &mut Criterion) {
+    let scenario = resolve("storage").unwrap_or_else(|e| panic!("{e}"));
+    let (agents, incidents) = scenario.default_team;
+    let recorded =
+        sim_host::record::record(&scenario, agents, incidents, 0).unwrap_or_else(|e| panic!("{e}"));
+    let plan = Arc::new(Mission::from_bytes(&recorded.mission).unwrap_or_else(|e| panic!("{e}")));
+    let mut scratch = vec![0u8; MAX_FRAME];
+    let inputs: Vec<VehicleInput> = recorded.vehicles[0]
+        .inputs
+        .split(|b| *b == 0)
+        .filter(|frame| !frame.is_empty())
+        .map(|frame| {
+            decode_cobs::<VehicleInput>(frame, &mut scratch)
+                .unwrap_or_else(|e| panic!("{e}"))
+                .1
+        })
+        .collect();
+    let weights = GruWeights::embedded().unwrap_or_else(|e| panic!("{e}"));
+    let runtime = Runtime::new(plan, weights, Options::deployed(0));
+    let mut group = c.benchmark_group("decision_224_nodes_episode");
+    group.throughput(Throughput::Elements(inputs.len() as u64));
+    group.sample_size(20);
+    group.bench_function("mean_of_vehicle_0", |b| {
+        b.iter_batched(
+            || runtime.clone(),
+            |mut rt| {
+                for input in &inputs {
+                    std::hint::black_box(rt.step(input));
+                }
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, decision, episode);
 criterion_main!(benches);

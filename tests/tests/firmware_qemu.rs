@@ -20,28 +20,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 941,822).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 1_036_000;
+/// slowdown or growth fails the test (measured: 864,703).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 951_100;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 546,202 (vehicle 0; the
-/// others less), factory 105,610 (vehicle 1), airport 64,284 (vehicle 3),
+/// every vehicle), at most: measured storage 470,373 (vehicle 0; the
+/// others less), factory 95,159 (vehicle 1), airport 57,424 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 600_800),
-    ("factory", 116_100),
-    ("airport", 70_700),
+    ("storage", 517_400),
+    ("factory", 104_600),
+    ("airport", 63_100),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 95,008 bytes; sized for storage 94,828).
+/// 99,376 bytes; sized for storage 99,288).
 const FLASH_BUDGET: u64 = 99_500;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,200 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,232 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_800;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 48,540 bytes; 5% more would pass the goal).
+/// 48,960 bytes: 192 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {
