@@ -376,25 +376,7 @@ mod tests {
 
     #[test]
     fn routes_follow_the_lanes() {
-        // 0 - 1 - 2 in a row, and a long way 0 - 3 - 2.
-        let nodes = [(0, 0), (2, 0), (4, 0), (2, 3)].map(|(x, y)| Node {
-            cell: Cell::new(x, y),
-            ..Node::default()
-        });
-        let lane = |a, b, length| OperationEdge {
-            a: NodeId(a),
-            b: NodeId(b),
-            length,
-        };
-        let site = Site::new(
-            5,
-            4,
-            &nodes,
-            &[AssetCategory { flammability: 1.0 }],
-            &[lane(0, 1, 2), lane(1, 2, 2), lane(0, 3, 5), lane(3, 2, 5)],
-            &[],
-        )
-        .unwrap();
+        let site = square();
         let r = Routes::from_position(&site, NodeId(0), None, 0);
         assert_eq!(r.distance(NodeId(2)), Some(4));
         assert_eq!(r.first_hop(NodeId(2)), Some(NodeId(1)));
