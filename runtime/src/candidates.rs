@@ -111,7 +111,7 @@ pub struct Context<'a> {
 /// full list drops its last entry to make room, and stays as it is when
 /// the item would come last. The bounded sorted insert of every ranked
 /// list here (the candidates, the far serves, the belief's guards).
-fn insert_ranked<T, const N: usize>(
+fn insert_ranked<T: Copy, const N: usize>(
     list: &mut Vec<T, N>,
     item: T,
     ranks_below: impl Fn(&T) -> bool,
@@ -121,16 +121,19 @@ fn insert_ranked<T, const N: usize>(
         if list.is_full() {
             list.pop();
         }
-        // Pushed at the end and moved down into place, one entry at a
-        // time: for lists this short cheaper than the library's insert,
-        // which calls `memmove` (about 180 instructions a call on the
-        // Cortex-M4).
+        // The entries from `position` on move up one place each, the item
+        // takes its place: for lists this short cheaper than the
+        // library's insert, which calls `memmove` (about 180 instructions
+        // a call on the Cortex-M4).
         if list.push(item).is_ok() {
             let entries = list.as_mut_slice();
             for k in (position + 1..entries.len()).rev() {
                 if let Some([before, at]) = entries.get_mut(k - 1..=k) {
-                    core::mem::swap(before, at);
+                    *at = *before;
                 }
+            }
+            if let Some(slot) = entries.get_mut(position) {
+                *slot = item;
             }
         }
     }
