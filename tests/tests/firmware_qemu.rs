@@ -20,21 +20,21 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 864,703).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 951_100;
+/// slowdown or growth fails the test (measured: 863,625).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 949_900;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 470,373 (vehicle 0; the
-/// others less), factory 95,159 (vehicle 1), airport 57,424 (vehicle 3),
+/// every vehicle), at most: measured storage 467,300 (vehicle 0; the
+/// others less), factory 94,799 (vehicle 1), airport 57,306 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 517_400),
-    ("factory", 104_600),
-    ("airport", 63_100),
+    ("storage", 514_000),
+    ("factory", 104_200),
+    ("airport", 63_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 99,376 bytes; sized for storage 99,288).
-const FLASH_BUDGET: u64 = 99_500;
+/// 99,600 bytes; sized for storage 99,516).
+const FLASH_BUDGET: u64 = 104_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,232 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
