@@ -195,8 +195,10 @@ pub struct IncidentClock {
 }
 
 impl IncidentClock {
-    /// The clock of `params` (about 32 x 110 logarithms, once: made with
-    /// the mission, not in a step).
+    /// The clock of `params`, made once with the mission, not in a step:
+    /// about 32 x 110 logarithms for the shipped sites' growth, at most
+    /// about 32 x 860 for the fastest growth it tabulates (the window
+    /// widens with ln(1 + growth)).
     pub fn new(params: IncidentParams) -> Self {
         let base = 1.0 + params.growth;
         let mut clock = Self::untabulated(params);
