@@ -89,11 +89,10 @@ impl Routes {
     /// (on a lane, or staying at a node) costs no search.
     pub fn follow(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
         let (source, start) = Self::start_of(site, at, heading, travelled);
-        if self.searched && self.source == source {
-            self.start = start;
-        } else {
-            self.search(site, at, heading, travelled);
+        if !(self.searched && self.source == source) {
+            self.search_from(site, source);
         }
+        self.start = start;
     }
 
     /// [`Routes::from_position`], into `self` (all of it is rewritten):
@@ -101,9 +100,14 @@ impl Routes {
     /// and copied there.
     pub fn search(&mut self, site: &Site, at: NodeId, heading: Option<NodeId>, travelled: u16) {
         let (source, start) = Self::start_of(site, at, heading, travelled);
+        self.search_from(site, source);
+        self.start = start;
+    }
+
+    /// The tree and the distances from `source` (the start not included).
+    fn search_from(&mut self, site: &Site, source: NodeId) {
         let routes = self;
         routes.source = source;
-        routes.start = start;
         routes.searched = true;
         routes.distance = [UNREACHED; MAX_NODES];
         routes.parent = [0; MAX_NODES];
@@ -253,15 +257,18 @@ mod tests {
         routes
     }
 
+    /// The next number of a xorshift sequence.
+    fn xorshift(seed: &mut u32) -> u32 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 17;
+        *seed ^= *seed << 5;
+        *seed
+    }
+
     /// A grid of `side` x `side` nodes, lanes to the right and down of
     /// lengths drawn from `seed` (some very long, so that sums saturate).
     fn grid(side: u8, seed: &mut u32) -> Site {
-        let mut draw = || {
-            *seed ^= *seed << 13;
-            *seed ^= *seed >> 17;
-            *seed ^= *seed << 5;
-            *seed
-        };
+        let mut draw = || xorshift(seed);
         let nodes: heapless::Vec<Node, 256> = (0..side * side)
             .map(|i| Node {
                 cell: Cell::new(i % side, i / side),
@@ -306,9 +313,7 @@ mod tests {
             let n = site.nodes.len() as u32;
             let mut followed = Routes::none();
             for _ in 0..40 {
-                seed ^= seed << 13;
-                seed ^= seed >> 17;
-                seed ^= seed << 5;
+                let seed = xorshift(&mut seed);
                 let at = NodeId((seed % n) as u16);
                 let heading = site.operation.neighbours(at).first().map(|(next, _)| *next);
                 let heading = heading.filter(|_| !seed.is_multiple_of(3));
