@@ -23,8 +23,8 @@ use sim_host::record::{Recorded, record, worst_case};
 /// slowdown or growth fails the test (measured: 863,625).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 949_900;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 467,300 (vehicle 0; the
-/// others less), factory 94,799 (vehicle 1), airport 57,306 (vehicle 3),
+/// every vehicle), at most: measured storage 467,288 (vehicle 0; the
+/// others less), factory 94,788 (vehicle 1), airport 57,298 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
@@ -33,10 +33,10 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 63_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 99,600 bytes; sized for storage 99,516).
+/// 99,352 bytes; sized for storage 99,288).
 const FLASH_BUDGET: u64 = 104_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,232 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,264 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_800;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
