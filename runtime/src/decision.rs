@@ -21,7 +21,7 @@ use heapless::Vec;
 use crate::actor::{Actor, ActorModel};
 use crate::belief::{Belief, HORIZON, Prior, View};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
-use crate::features::node_features_with;
+use crate::features::Exposures;
 use crate::message::{
     DecisionReason, MAX_CHANGES, MAX_INCIDENTS, MAX_PERCEIVED, NodeReport, NodeSet, VehicleInput,
     VehicleOutput,
@@ -363,6 +363,8 @@ pub struct Runtime<M: Borrow<Mission>> {
     /// Per node, the last step the team is known to have seen it.
     seen_at: [u16; MAX_NODES],
     belief: Belief,
+    /// F_xi of every node, kept from step to step for the GRU's rows.
+    exposures: Exposures,
     /// Routes from the vehicle, kept from step to step: searched again
     /// only when their source changes ([`Routes::follow`]).
     routes: Routes,
@@ -381,16 +383,23 @@ impl<M: Borrow<Mission>> Runtime<M> {
             *slot = *node;
         }
         let belief = Belief::for_incident(&mission.borrow().incident);
+        let predictor = Predictor::new(weights);
+        let exposures = Exposures::new(
+            mission.borrow().incident.tau,
+            predictor.weights().assets_scale,
+            predictor.inverse_input_scale(),
+        );
         Self {
             mission,
             options,
-            predictor: Predictor::new(weights),
+            predictor,
             actor: Actor::new(options.actor),
             view,
             last_t: None,
             predicted: [0.0; MAX_NODES],
             seen_at: [u16::MAX; MAX_NODES],
             belief,
+            exposures,
             routes: Routes::none(),
             last_cost: Cost::default(),
         }
@@ -592,15 +601,16 @@ impl<M: Borrow<Mission>> Runtime<M> {
         {
             let mut rows = [[0i8; GRU_INPUTS]; MAX_NODES];
             let view = self.view.get(..n).unwrap_or(&[]);
-            let predictor = &self.predictor;
-            node_features_with(
-                &self.mission().site,
+            let mission = self.mission.borrow();
+            self.exposures.rows(
+                &mission.site,
                 view,
-                self.mission().incident.tau,
+                mission.incident.tau,
                 assets_scale,
+                self.predictor.inverse_input_scale(),
                 |i, row| {
                     if let Some(slot) = rows.get_mut(i) {
-                        *slot = predictor.quantize(&row);
+                        *slot = row;
                     }
                 },
             );

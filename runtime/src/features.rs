@@ -19,7 +19,10 @@
 //! weight file carries.
 
 use crate::float::min;
+
+mod exposure;
 use crate::world::{Cell, MAX_NODES, Node, NodeState, Site};
+pub use exposure::{Exposures, XiLevels};
 
 /// The feature schema, in words; its hash is checked against weight files.
 pub const FEATURE_SCHEMA: &str = "edei-features-v2: F_f=f/tau (scrapped 1); f_c=phi; \
@@ -71,11 +74,7 @@ pub fn node_features_with(
     assets_scale: f32,
     mut put: impl FnMut(usize, [f32; FEATURES]),
 ) {
-    let scale = if assets_scale > 0.0 {
-        assets_scale
-    } else {
-        1.0
-    };
+    let scale = nonzero_scale(assets_scale);
     // The sources' arrays are the caller's locals, filled where they lie
     // (a `Sources` returned by value was built beside its copy: 1.8 KB
     // more stack), and each node's F_xi is made as its row is, not kept.
@@ -83,20 +82,70 @@ pub fn node_features_with(
     let mut severities = [0.0f32; MAX_NODES];
     let sources = Sources::collect(nodes, &mut cells, &mut severities);
     for (i, node) in nodes.iter().take(MAX_NODES).enumerate() {
-        let xi = sources.vulnerability(node);
-        let f_f = match node.state {
-            NodeState::Normal => 0.0,
-            NodeState::Incident => (node.severity / tau).clamp(0.0, 1.0),
-            NodeState::Scrapped => 1.0,
-        };
-        let phi = site
-            .categories
-            .get(usize::from(node.category))
-            .map_or(0.0, |c| c.flammability);
-        let w = min(node.assets as f32 / scale, 1.0);
-        let xi = (libm::log1pf(1000.0 * xi / (scale * tau)) / 8.0).clamp(0.0, 1.0);
-        put(i, [f_f, phi, w, xi]);
+        let [f_f, phi, w] = plain_features(site, node, tau, scale);
+        put(
+            i,
+            [
+                f_f,
+                phi,
+                w,
+                xi_feature(sources.vulnerability(node), scale, tau),
+            ],
+        );
     }
+}
+
+/// The assets' scale a feature row divides by: `assets_scale`, or 1 when
+/// it is not positive.
+#[inline]
+fn nonzero_scale(assets_scale: f32) -> f32 {
+    if assets_scale > 0.0 {
+        assets_scale
+    } else {
+        1.0
+    }
+}
+
+/// F_f, f_c and w_i of `node` (the row but F_xi), with `scale` from
+/// [`nonzero_scale`].
+#[inline(always)]
+fn plain_features(site: &Site, node: &Node, tau: f32, scale: f32) -> [f32; 3] {
+    [
+        incident_feature(node, tau),
+        category_feature(site, node.category),
+        assets_feature(node.assets, scale),
+    ]
+}
+
+/// F_f of `node`.
+#[inline(always)]
+fn incident_feature(node: &Node, tau: f32) -> f32 {
+    match node.state {
+        NodeState::Normal => 0.0,
+        NodeState::Incident => (node.severity / tau).clamp(0.0, 1.0),
+        NodeState::Scrapped => 1.0,
+    }
+}
+
+/// f_c of a node of `category` (0 for a category the site lacks).
+#[inline(always)]
+fn category_feature(site: &Site, category: u8) -> f32 {
+    site.categories
+        .get(usize::from(category))
+        .map_or(0.0, |c| c.flammability)
+}
+
+/// w_i of a node with `assets`, with `scale` from [`nonzero_scale`].
+#[inline(always)]
+fn assets_feature(assets: u32, scale: f32) -> f32 {
+    min(assets as f32 / scale, 1.0)
+}
+
+/// The F_xi feature of a vulnerability `xi` (the table above), with
+/// `scale` from [`nonzero_scale`].
+#[inline(always)]
+fn xi_feature(xi: f32, scale: f32, tau: f32) -> f32 {
+    (libm::log1pf(1000.0 * xi / (scale * tau)) / 8.0).clamp(0.0, 1.0)
 }
 
 /// Entries of the table of reciprocal distances: a power of two above the

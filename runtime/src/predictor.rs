@@ -108,7 +108,7 @@ fn quantize(x: f32, scale: f32) -> i8 {
 /// truncation to i8 give what a saturating conversion to i8 gives, without
 /// its range checks.
 #[inline]
-fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
+pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
     let y = (x * inverse_scale).clamp(-127.0, 127.0);
     let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
     // In range by the clamp (see above): no bits are lost.
@@ -226,6 +226,12 @@ impl Predictor {
         }
         let n = features.len().min(MAX_NODES);
         self.step_quantized(rows.get(..n).unwrap_or(&[]), out);
+    }
+
+    /// What the GRU's input is multiplied by before it is rounded to int8
+    /// (the reciprocal of its quantization scale).
+    pub fn inverse_input_scale(&self) -> f32 {
+        self.kernel.inverse_input_scale
     }
 
     /// A feature row as the GRU's int8 input (what [`Predictor::step`]

@@ -1,0 +1,737 @@
+//! F_xi kept from step to step, for the GRU's int8 input.
+//!
+//! The GRU reads a node's F_xi as an int8 level,
+//! Q(v) = quantize(min(1, ln(1 + 1000 v / (scale tau)) / 8)) of its
+//! vulnerability v = w_i sum_j f_j / d_ij ([`super::node_features`]).
+//! Computed as written, v costs |nodes| x |V^f| multiply-adds a step,
+//! although a step changes only a few sources: the f32 sum in its fixed
+//! order cannot be updated, as rounding depends on the order.
+//!
+//! [`Exposures`] gives the same levels, bit for bit, from two things kept
+//! instead:
+//!
+//! 1. **An exact integer sum per node** of every source's severity times
+//!    the reciprocal of its distance, both in fixed point (rounded down),
+//!    updated by the sources that changed: a source's change adds its
+//!    difference times the reciprocal to every node, and integers add in
+//!    any order. So the f32 sum the formula computes is known to lie in an
+//!    interval around it (the error bound is in `Bounds`).
+//! 2. **The vulnerabilities where Q steps up** ([`XiLevels`]): found by
+//!    bisection and checked, as [`crate::spread::IncidentClock`]'s table
+//!    is, so that Q(v) is the number of steps at or below v for every v.
+//!
+//! When both ends of a node's interval have the same level, that is its
+//! level. When they do not (rare: the interval is about 10^-5 of v wide),
+//! the node's F_xi is computed as written. A view that the fixed point
+//! cannot hold (a severity of 2^e or more, e from tau) is computed as
+//! written for every node, and the sums are rebuilt at the next step that
+//! can hold it.
+
+use super::{
+    FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, incident_feature,
+    nonzero_scale, packed, xi_feature,
+};
+use crate::predictor::quantize_by;
+use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeState, Site};
+
+// The sums stay below 2^64: MAX_NODES x 2^31 x 2^24 (see `Exposures::sums`).
+const _: () = assert!(MAX_NODES <= 256);
+
+/// Levels of the GRU's int8 input above 0.
+const LEVELS: usize = 127;
+
+/// Buckets of [`XiLevels`]' index: eight per octave of v from the first
+/// step, enough for the 16.5 octaves from x = e^(4 / 127) - 1 (the
+/// lowest first step) to x = e^8 - 1 (the last).
+const BUCKETS: usize = 144;
+
+/// Bits below a bucket's: the floats' exponent and three bits of their
+/// fraction name it.
+const BUCKET_SHIFT: u32 = 20;
+
+/// Bits of the fixed-point reciprocals: `FIXED_RECIPROCAL[d]` is 1 / d in
+/// units of 2^-24.
+const RECIPROCAL_BITS: i32 = 24;
+
+/// Bits of a source's fixed-point severity (below 2^31, so that a change
+/// is an `i32`).
+const SEVERITY_BITS: i32 = 31;
+
+/// [`RECIPROCAL`] in units of 2^-24, rounded down (the float times 2^24
+/// is exact; the conversion truncates). Entry 0 is 0, as a node's own
+/// incident does not expose it.
+// Evaluated by the compiler: an index out of range fails the build.
+#[allow(clippy::indexing_slicing)]
+const FIXED_RECIPROCAL: [u32; RECIPROCALS] = {
+    let mut r = [0u32; RECIPROCALS];
+    let mut d = 0;
+    while d < RECIPROCALS {
+        r[d] = (RECIPROCAL[d] * (1u32 << RECIPROCAL_BITS) as f32) as u32;
+        d += 1;
+    }
+    r
+};
+
+/// 2^k as a float, for k in -126..=127.
+const fn power_of_two(k: i32) -> f32 {
+    f32::from_bits(((127 + k) as u32) << 23)
+}
+
+/// The bits of +infinity: every non-negative float is at or below them,
+/// in the integers' order.
+const INFINITY_BITS: u32 = 0x7f80_0000;
+
+/// Q(v) of [`exposure`](self) as the feature rows compute it: the F_xi
+/// feature of `v`, rounded to the GRU's int8.
+#[inline]
+fn level_of(v: f32, scale: f32, tau: f32, inverse_scale: f32) -> i8 {
+    quantize_by(xi_feature(v, scale, tau), inverse_scale)
+}
+
+/// The GRU's int8 level of a vulnerability, from a table of the
+/// vulnerabilities where it steps up.
+///
+/// Q(v) (see [`exposure`](self)) is a non-decreasing step function of
+/// v >= 0 for the exact logarithm; `log1pf` is within one unit in the last
+/// place of it, which does not promise that. So, as for
+/// [`crate::spread::IncidentClock`]: per level k, the least v with
+/// Q(v) >= k is found by bisection over the bits of the non-negative
+/// floats (their order is the integers'), and Q is checked on every float
+/// within a window of units on both sides of it. Outside the window the
+/// rounding errors cannot carry Q across the step (`window`), so Q(v) is
+/// the number of steps at or below v, for every v. A table that fails a
+/// check is not used ([`XiLevels::tabulated`]).
+///
+/// ```
+/// use runtime::features::XiLevels;
+///
+/// let levels = XiLevels::new(100.0, 50.0, 127.0);
+/// assert!(levels.tabulated());
+/// for v in [0.0, 1e-4, 0.2, 3.0, 1e3, 1e9, f32::INFINITY] {
+///     assert_eq!(levels.level(v), levels.computed(v));
+/// }
+/// ```
+#[derive(Clone, Debug)]
+pub struct XiLevels {
+    /// tau, the nonzero assets' scale and the GRU's inverse input scale,
+    /// as bits: what the table was made for.
+    key: [u32; 3],
+    /// Per level k (from 1), the least vulnerability of level k or more;
+    /// NaN past the last level (and one more), so that no v is at or
+    /// above them.
+    steps: [f32; LEVELS + 1],
+    /// Levels in `steps`: Q(+infinity).
+    count: u8,
+    /// The bucket of the first step (v's bits shifted by `BUCKET_SHIFT`).
+    base: u32,
+    /// Per bucket, the steps below its first float: where a search of v
+    /// in it starts.
+    start: [u8; BUCKETS],
+    tabulated: bool,
+}
+
+impl XiLevels {
+    /// The table of Q for an incident model's `tau`, the predictor's
+    /// `assets_scale` and its `inverse_scale`
+    /// ([`crate::predictor::Predictor::inverse_input_scale`]).
+    ///
+    /// Cost: made once, not in a step; at most about 127 x (32 + 300)
+    /// evaluations of Q.
+    pub fn new(tau: f32, assets_scale: f32, inverse_scale: f32) -> Self {
+        let scale = nonzero_scale(assets_scale);
+        let mut levels = Self {
+            key: [tau.to_bits(), scale.to_bits(), inverse_scale.to_bits()],
+            steps: [f32::NAN; LEVELS + 1],
+            count: 0,
+            base: 0,
+            start: [0; BUCKETS],
+            tabulated: false,
+        };
+        levels.tabulated = levels.tabulate();
+        levels
+    }
+
+    /// Whether the table holds Q (else [`XiLevels::level`] computes).
+    pub fn tabulated(&self) -> bool {
+        self.tabulated
+    }
+
+    /// Whether the table was made for these parameters.
+    fn serves(&self, tau: f32, scale: f32, inverse_scale: f32) -> bool {
+        self.tabulated && self.key == [tau.to_bits(), scale.to_bits(), inverse_scale.to_bits()]
+    }
+
+    /// Q(v) as the feature rows compute it.
+    pub fn computed(&self, v: f32) -> i8 {
+        let [tau, scale, inverse] = self.key.map(f32::from_bits);
+        level_of(v, scale, tau, inverse)
+    }
+
+    /// Q(v): from the table when it is tabulated and `v` is a number.
+    pub fn level(&self, v: f32) -> i8 {
+        if !self.tabulated || v.is_nan() {
+            return self.computed(v);
+        }
+        self.index(v) as i8
+    }
+
+    /// The number of steps at or below `v` (not NaN): counted on from the
+    /// start of its bucket (a step or two).
+    #[inline]
+    fn index(&self, v: f32) -> usize {
+        // A negative v (its bits negative as an i32) starts at bucket 0.
+        let bucket = ((v.to_bits() as i32 >> BUCKET_SHIFT) - self.base as i32).max(0) as usize;
+        let from = self
+            .start
+            .get(bucket)
+            .or(self.start.last())
+            .map_or(0, |s| usize::from(*s));
+        // The NaNs past the steps end the count.
+        let rest = self.steps.get(from..).unwrap_or(&[]);
+        from + rest.iter().take_while(|s| **s <= v).count()
+    }
+
+    /// The level of every v in `low..=high`, if it is one (from the table:
+    /// the caller has checked that it serves).
+    #[inline]
+    fn level_within(&self, low: f32, high: f32) -> Option<i8> {
+        let k = self.index(low);
+        match self.steps.get(k) {
+            Some(next) if *next <= high => None,
+            _ => Some(k as i8),
+        }
+    }
+
+    /// Fills `steps` by bisection and checks each step's window; false
+    /// when the table cannot be trusted.
+    fn tabulate(&mut self) -> bool {
+        let [tau, scale, inverse] = self.key.map(f32::from_bits);
+        if !(tau.is_normal() && tau > 0.0 && inverse.is_finite() && inverse > 0.0) {
+            return false;
+        }
+        let q = |bits: u32| self.computed(f32::from_bits(bits));
+        let top = q(INFINITY_BITS);
+        if q(0) != 0 || !(1..=LEVELS as i8).contains(&top) {
+            return false;
+        }
+        let c = scale * tau;
+        let mut previous = 0u32;
+        let mut steps = [f32::NAN; LEVELS + 1];
+        for (k, slot) in (1..=top).zip(steps.iter_mut()) {
+            // q(0) < k <= q(+infinity).
+            let (mut below, mut at) = (0u32, INFINITY_BITS);
+            while at - below > 1 {
+                let mid = below + (at - below) / 2;
+                if q(mid) >= k {
+                    at = mid;
+                } else {
+                    below = mid;
+                }
+            }
+            let Some(window) = window(k, 1000.0 * f32::from_bits(at) / c) else {
+                return false;
+            };
+            let under = below.saturating_sub(window)..=below;
+            let over = at..=at.saturating_add(window).min(INFINITY_BITS);
+            let stepped =
+                under.into_iter().all(|b| q(b) < k) && over.into_iter().all(|b| q(b) >= k);
+            if at < previous || !stepped {
+                return false;
+            }
+            previous = at;
+            *slot = f32::from_bits(at);
+        }
+        self.steps = steps;
+        self.count = top as u8;
+        self.base = steps[0].to_bits() >> BUCKET_SHIFT;
+        for (b, start) in self.start.iter_mut().enumerate() {
+            let first = f32::from_bits((self.base + b as u32) << BUCKET_SHIFT);
+            *start = steps
+                .get(..top as usize)
+                .unwrap_or(&[])
+                .partition_point(|s| *s < first) as u8;
+        }
+        true
+    }
+}
+
+/// Units in the last place around level `k`'s step (where
+/// x = 1000 v / (scale tau) is `x`) to check, or `None` when the argument
+/// does not hold there.
+///
+/// The step is where y = ln(1 + x) / 8 x inverse_scale crosses k - 1/2.
+/// The computed y is off by less than 5 units of 2^-24 relative (x's two
+/// roundings, `log1pf`'s unit in the last place, the product's rounding;
+/// the division by 8 is exact), and the rounding of y + 1/2 moves the
+/// crossing by less than k 2^-24: below 8 (y + 1) 2^-24 in all, near the
+/// step. A move of n units of v moves v by at least n 2^-24 v, and y by at
+/// least y x / ((1 + x) ln(1 + x)) of that, relatively. So past
+/// n = 8 (y + 1) / y x (1 + x) ln(1 + x) / x units from the step, y is on
+/// its side; the window is twice that, plus 16.
+fn window(k: i8, x: f32) -> Option<u32> {
+    let y = f32::from(k) - 0.5;
+    let ratio = if x < 1e-3 {
+        1.0 + x
+    } else {
+        (1.0 + x) * libm::log1pf(x) / x
+    };
+    let units = 8.0 * (y + 1.0) / y * ratio;
+    if !(units.is_finite() && units > 0.0 && units < 2048.0) {
+        return None;
+    }
+    Some(16 + 2 * libm::ceilf(units) as u32)
+}
+
+/// F_xi of every node kept from step to step (see [`exposure`](self)):
+/// the GRU's int8 input rows, bit for bit those of
+/// [`super::node_features_with`] quantized, for a fraction of the cost.
+///
+/// ```
+/// use runtime::features::{Exposures, node_features};
+/// use runtime::world::{Cell, Node, NodeState, Site};
+///
+/// let mut nodes = [Node::default(); 3];
+/// for (i, node) in nodes.iter_mut().enumerate() {
+///     node.cell = Cell::new(2 * i as u8, 0);
+///     node.assets = 40;
+/// }
+/// nodes[1].state = NodeState::Incident;
+/// nodes[1].severity = 12.0;
+/// let site = Site::EMPTY;
+/// let (tau, scale, inverse) = (100.0, 50.0, 127.0);
+/// let mut exposures = Exposures::new(tau, scale, inverse);
+/// let mut rows = [[0i8; 4]; 3];
+/// exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| rows[i] = row);
+///
+/// let mut want = [[0.0f32; 4]; 3];
+/// node_features(&site, &nodes, tau, scale, &mut want);
+/// let quantized = |x: f32| (x * inverse + 0.5) as i8;
+/// assert_eq!(rows[0], want[0].map(quantized));
+/// assert_eq!(exposures.computed_last_step(), 0);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Exposures {
+    levels: XiLevels,
+    /// Per node, sum_j F_j R(d_ij) over the sources in `held`, exact: F_j
+    /// below 2^31, R at most 2^24, at most 256 sources, so below 2^63
+    /// (kept with wrapping adds of signed changes, exact as the result is
+    /// in range). In units of 2^-(55 - e) of severity per cell.
+    sums: [u64; MAX_NODES],
+    /// Per node, the F it adds to `sums` as a source (0: none): its
+    /// severity in units of 2^(e - 31), rounded down.
+    held: [u32; MAX_NODES],
+    /// Whether `sums` hold `held` (else they are rebuilt at the next step).
+    valid: bool,
+    /// e: a source's severity must be below 2^e (4 tau or more).
+    exponent: i32,
+    /// Nodes whose F_xi the last step computed as written.
+    computed: u16,
+}
+
+impl Exposures {
+    /// Exposures for an incident model's `tau` and the predictor's
+    /// `assets_scale` and `inverse_scale`.
+    pub fn new(tau: f32, assets_scale: f32, inverse_scale: f32) -> Self {
+        // tau < 2^(t + 1) for its exponent t; so 4 tau < 2^(t + 3).
+        let t = ((tau.to_bits() >> 23) & 0xff) as i32 - 127;
+        let mut levels = XiLevels::new(tau, assets_scale, inverse_scale);
+        let exponent = t + 3;
+        if !(-20..=60).contains(&exponent) {
+            levels.tabulated = false;
+        }
+        Self {
+            levels,
+            sums: [0; MAX_NODES],
+            held: [0; MAX_NODES],
+            valid: false,
+            exponent,
+            computed: 0,
+        }
+    }
+
+    /// Nodes of the last step whose F_xi was computed as written, not
+    /// known from its interval (every node when the table or the fixed
+    /// point could not serve).
+    pub fn computed_last_step(&self) -> u16 {
+        self.computed
+    }
+
+    /// The GRU's int8 input row of every node of `nodes` (a view over
+    /// `site`), handed to `put` with its index in node order: the rows of
+    /// [`super::node_features_with`], each value quantized by
+    /// `inverse_scale` as [`crate::predictor::Predictor::quantize`] does.
+    ///
+    /// Cost: a pass over the nodes per source whose severity changed, one
+    /// per node for its interval and level, and |V^f| per node computed as
+    /// written (none, mostly).
+    pub fn rows(
+        &mut self,
+        site: &Site,
+        nodes: &[Node],
+        tau: f32,
+        assets_scale: f32,
+        inverse_scale: f32,
+        mut put: impl FnMut(usize, [i8; FEATURES]),
+    ) {
+        let nodes = nodes.get(..MAX_NODES).unwrap_or(nodes);
+        let scale = nonzero_scale(assets_scale);
+        let quantize = |x: f32| quantize_by(x, inverse_scale);
+        let limit = power_of_two(self.exponent);
+        let mut fits = self.levels.serves(tau, scale, inverse_scale);
+        let (mut sources, mut total) = (0usize, 0.0f32);
+        for node in nodes.iter().filter(|n| n.state == NodeState::Incident) {
+            sources += 1;
+            total += node.severity;
+            fits &= node.severity >= 0.0 && node.severity < limit;
+        }
+        if !fits {
+            self.valid = false;
+            self.computed = nodes.len() as u16;
+            super::node_features_with(site, nodes, tau, assets_scale, |i, row| {
+                put(i, row.map(quantize))
+            });
+            return;
+        }
+        self.follow(nodes);
+        let bounds = Bounds::new(sources, total, self.exponent);
+        let mut phis = [0i8; MAX_CATEGORIES];
+        for (c, phi) in phis.iter_mut().enumerate() {
+            *phi = quantize(category_feature(site, c as u8));
+        }
+        let outside = quantize(category_feature(site, u8::MAX));
+        let mut computed = 0u16;
+        for ((i, node), sum) in nodes.iter().enumerate().zip(self.sums.iter()) {
+            let f_f = match node.state {
+                NodeState::Normal => 0,
+                _ => quantize(incident_feature(node, tau)),
+            };
+            let phi = phis
+                .get(usize::from(node.category))
+                .copied()
+                .unwrap_or(outside);
+            let w = quantize(assets_feature(node.assets, scale));
+            let assets = node.assets as f32;
+            let (low, high) = bounds.of(*sum);
+            let xi = match self.levels.level_within(assets * low, assets * high) {
+                Some(level) => level,
+                None => {
+                    computed += 1;
+                    let v = assets * exposure_in(nodes, node.cell);
+                    level_of(v, scale, tau, inverse_scale)
+                }
+            };
+            put(i, [f_f, phi, w, xi]);
+        }
+        self.computed = computed;
+    }
+
+    /// Brings `sums` and `held` to the sources of `nodes`: each node whose
+    /// F changed adds the change to every node's sum.
+    fn follow(&mut self, nodes: &[Node]) {
+        if !self.valid {
+            self.sums = [0; MAX_NODES];
+            self.held = [0; MAX_NODES];
+            self.valid = true;
+        }
+        let to_fixed = power_of_two(SEVERITY_BITS - self.exponent);
+        for (node, held) in nodes.iter().zip(self.held.iter_mut()) {
+            // Below 2^31 (the caller checked the severity), rounded down.
+            let fixed = match node.state {
+                NodeState::Incident => (node.severity * to_fixed) as u32,
+                _ => 0,
+            };
+            if fixed != *held {
+                let change = (fixed as i32).wrapping_sub(*held as i32);
+                add(&mut self.sums, nodes, packed(node.cell), change);
+                *held = fixed;
+            }
+        }
+    }
+}
+
+/// Adds `change` x R(d) to every node's sum, d the distance from `source`.
+#[inline(never)]
+fn add(sums: &mut [u64; MAX_NODES], nodes: &[Node], source: u16, change: i32) {
+    // Signed 32 x 32 + 64 bits: one `SMLAL` (r is below 2^25).
+    let change = i64::from(change);
+    for (sum, node) in sums.iter_mut().zip(nodes) {
+        let d = runtime_dsp::sad_u8x2(packed(node.cell), source) as usize;
+        let r = FIXED_RECIPROCAL
+            .get(d & (RECIPROCALS - 1))
+            .copied()
+            .unwrap_or(0) as i32;
+        *sum = (*sum as i64).wrapping_add(change * i64::from(r)) as u64;
+    }
+}
+
+/// The exposure sum_j f_j / d(cell, j) of a cell over the view's sources,
+/// as [`super::Sources::exposure`] computes it, bit for bit: the k-th
+/// source (in id order) in partial sum k mod 4, the four added pairwise.
+fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
+    let cell = packed(cell);
+    let mut acc = [0.0f32; 4];
+    let sources = nodes.iter().filter(|n| n.state == NodeState::Incident);
+    for (k, source) in sources.enumerate() {
+        let d = runtime_dsp::sad_u8x2(cell, packed(source.cell)) as usize;
+        let r = RECIPROCAL
+            .get(d & (RECIPROCALS - 1))
+            .copied()
+            .unwrap_or(0.0);
+        if let Some(a) = acc.get_mut(k % 4) {
+            *a += source.severity * r;
+        }
+    }
+    let [a, b, c, d] = acc;
+    (a + b) + (c + d)
+}
+
+/// Where the f32 exposure of a node lies, given its exact fixed-point sum.
+///
+/// With n sources, S = sum_j fl(f_j r_j) summed in four partial sums of
+/// at most m = ceil(n / 4) terms, then pairwise: every term passes at most
+/// h = m + 1 roundings, so |S - sum_j fl(f_j r_j)| <= gamma_h sum_j
+/// fl(f_j r_j) (gamma_h = h u / (1 - h u), u = 2^-24; all terms >= 0), and
+/// each fl(f r) is within u of f r (or 2^-150, below the normal range).
+/// The fixed point rounds f down to units of 2^(e - 31) and r down to units
+/// of 2^-24, so sum_j f_j r_j lies in [P, P + A] with P the sum read in
+/// severity and A = 2^-24 sum_j f_j + n 2^(e - 31).
+///
+/// The interval is [P (1 - delta) - 2^-100, (P + A) (1 + delta) + 2^-100]
+/// with delta = (h + 8) 2^-21: eight times gamma_h and every rounding of
+/// reading P and of this arithmetic (a few units of 2^-24), and A widened
+/// by (n + 8) 2^-22 for the f32 sum of the severities.
+struct Bounds {
+    /// 2^-(55 - e): a unit of the sums, in severity.
+    unit: f32,
+    down: f32,
+    up: f32,
+    /// A, widened.
+    slack: f32,
+}
+
+/// Room for what the bounds neglect below the normal range.
+const TINY: f32 = power_of_two(-100);
+
+impl Bounds {
+    fn new(sources: usize, total: f32, exponent: i32) -> Self {
+        let n = sources as f32;
+        let h = libm::ceilf(n / 4.0) + 1.0;
+        let delta = (h + 8.0) * power_of_two(-21);
+        let slack = (total * power_of_two(-RECIPROCAL_BITS)
+            + n * power_of_two(exponent - SEVERITY_BITS))
+            * (1.0 + (n + 8.0) * power_of_two(-22));
+        Self {
+            unit: power_of_two(exponent - SEVERITY_BITS - RECIPROCAL_BITS),
+            down: 1.0 - delta,
+            up: 1.0 + delta,
+            slack,
+        }
+    }
+
+    /// The interval of a node's f32 exposure whose sum is `sum`.
+    #[inline(always)]
+    fn of(&self, sum: u64) -> (f32, f32) {
+        let p = approximate(sum) * self.unit;
+        (p * self.down - TINY, (p + self.slack) * self.up + TINY)
+    }
+}
+
+/// `x` as a float within 2^-23 of it, relatively (its top 32 bits,
+/// converted): without the soft 64-bit conversion.
+#[inline(always)]
+fn approximate(x: u64) -> f32 {
+    let high = (x >> 32) as u32;
+    if high == 0 {
+        x as u32 as f32
+    } else {
+        let shift = 32 - high.leading_zeros();
+        ((x >> shift) as u32 as f32) * power_of_two(shift as i32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::node_features_with;
+
+    /// Q on every float within `around` units of each step, and on special
+    /// and random values: the table's answer is the formula's.
+    fn check_levels(levels: &XiLevels, around: u32) {
+        assert!(levels.tabulated());
+        let check = |v: f32| assert_eq!(levels.level(v), levels.computed(v), "at {v:e}");
+        for step in &levels.steps[..usize::from(levels.count)] {
+            let bits = step.to_bits();
+            for b in bits.saturating_sub(around)..=bits.saturating_add(around).min(INFINITY_BITS) {
+                check(f32::from_bits(b));
+            }
+        }
+        for v in [0.0, -0.0, f32::MIN_POSITIVE, 1e-45, f32::MAX, f32::INFINITY] {
+            check(v);
+        }
+        let mut state = 0x9e37_79b9_u32;
+        for _ in 0..20_000 {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            check(f32::from_bits(state % INFINITY_BITS));
+        }
+    }
+
+    #[test]
+    fn the_levels_are_the_formulas() {
+        for (tau, scale, inverse) in [
+            (100.0, 50.0, 127.0),
+            (60.0, 120.0, 127.0),
+            (100.0, 0.0, 63.5),
+            (3.0, 1.0, 126.3),
+            (1000.0, 800.0, 12.0),
+        ] {
+            check_levels(&XiLevels::new(tau, scale, inverse), 2048);
+        }
+    }
+
+    #[test]
+    fn levels_that_cannot_be_tabulated_are_computed() {
+        for (tau, inverse) in [(0.0, 127.0), (f32::NAN, 127.0), (100.0, 0.0), (100.0, -3.0)] {
+            let levels = XiLevels::new(tau, 50.0, inverse);
+            assert!(!levels.tabulated());
+            for v in [0.0, 0.5, 1e3, f32::INFINITY] {
+                assert_eq!(levels.level(v), levels.computed(v));
+            }
+        }
+    }
+
+    /// A pseudo-random view step after step: sources appear, grow, go out
+    /// and are scrapped; assets change; now and then a severity the fixed
+    /// point cannot hold. Every row equals the one computed as written.
+    #[test]
+    fn rows_are_the_rows_computed_as_written() {
+        let mut state = 0x2545_f491_u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state
+        };
+        let site = Site::EMPTY;
+        let (tau, scale, inverse) = (100.0, 50.0, 127.0);
+        let mut exposures = Exposures::new(tau, scale, inverse);
+        let mut nodes = [Node::default(); MAX_NODES];
+        for (i, node) in nodes.iter_mut().enumerate() {
+            node.cell = Cell::new((i % 16 * 13) as u8, (i / 16 * 17) as u8);
+            node.assets = next() % 4 * 40;
+        }
+        let (mut computed, mut total) = (0u32, 0u32);
+        for step in 0..300 {
+            for _ in 0..1 + next() % 8 {
+                let node = &mut nodes[next() as usize % MAX_NODES];
+                let r = next();
+                (node.state, node.severity) = match r % 5 {
+                    0 => (NodeState::Normal, 0.0),
+                    1 => (NodeState::Scrapped, tau),
+                    _ => (NodeState::Incident, (r >> 16) as f32 / 65536.0 * tau * 1.3),
+                };
+                if r % 7 == 0 {
+                    node.assets = r >> 20;
+                }
+            }
+            // One step in 50, a severity out of the fixed point's range.
+            let out_of_range = step % 50 == 49;
+            let kept = nodes[7];
+            if out_of_range {
+                (nodes[7].state, nodes[7].severity) = (NodeState::Incident, 1e6);
+            }
+            let mut want = [[0i8; FEATURES]; MAX_NODES];
+            node_features_with(&site, &nodes, tau, scale, |i, row| {
+                want[i] = row.map(|x| quantize_by(x, inverse))
+            });
+            let mut got = [[0i8; FEATURES]; MAX_NODES];
+            exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
+            assert_eq!(got, want, "step {step}");
+            nodes[7] = kept;
+            computed += u32::from(exposures.computed_last_step());
+            total += MAX_NODES as u32;
+        }
+        // The interval decides almost every node (the steps with a
+        // severity out of range compute all of theirs).
+        assert!(computed * 10 < total, "{computed} of {total} computed");
+    }
+
+    /// Views whose vulnerability lands within a few units of a step of Q:
+    /// one node, one source whose severity runs over the floats around
+    /// where the node's level steps up, and two more sources at other
+    /// distances. Every row equals the one computed as written, and some
+    /// are decided by their intervals, some computed.
+    #[test]
+    fn rows_at_the_steps_are_the_rows_computed_as_written() {
+        let site = Site::EMPTY;
+        let (tau, scale, inverse) = (100.0, 50.0, 127.0);
+        let levels = XiLevels::new(tau, scale, inverse);
+        let mut exposures = Exposures::new(tau, scale, inverse);
+        let mut nodes = [Node::default(); 4];
+        for (node, (x, y)) in nodes.iter_mut().zip([(0, 0), (3, 0), (0, 7), (40, 50)]) {
+            node.cell = Cell::new(x, y);
+            node.state = NodeState::Incident;
+            node.severity = 2.5;
+        }
+        nodes[0].state = NodeState::Normal;
+        let (mut decided, mut computed) = (0, 0);
+        for k in (0..usize::from(levels.count)).step_by(3) {
+            let assets = 1 + 40 * k as u32;
+            nodes[0].assets = assets;
+            // w (f / 3 + 2.5 / 7 + 2.5 / 90) = the step, for f.
+            let f = (levels.steps[k] / assets as f32 - 2.5 / 7.0 - 2.5 / 90.0) * 3.0;
+            if !(0.0..4.0 * tau).contains(&f) {
+                continue;
+            }
+            for b in f.to_bits().saturating_sub(40)..=f.to_bits() + 40 {
+                nodes[1].severity = f32::from_bits(b);
+                let mut want = [[0i8; FEATURES]; 4];
+                node_features_with(&site, &nodes, tau, scale, |i, row| {
+                    want[i] = row.map(|x| quantize_by(x, inverse))
+                });
+                let mut got = [[0i8; FEATURES]; 4];
+                exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
+                assert_eq!(
+                    got,
+                    want,
+                    "level {}, severity {:e}",
+                    k + 1,
+                    nodes[1].severity
+                );
+                computed += exposures.computed_last_step();
+                decided += 4 - exposures.computed_last_step();
+            }
+        }
+        assert!(
+            computed > 0 && decided > 0,
+            "{decided} decided, {computed} computed"
+        );
+    }
+
+    #[test]
+    fn fixed_reciprocals_round_down() {
+        for d in 1..RECIPROCALS {
+            let r = f64::from(RECIPROCAL[d]) * f64::from(1u32 << RECIPROCAL_BITS);
+            assert_eq!(f64::from(FIXED_RECIPROCAL[d]), r.floor(), "d = {d}");
+        }
+        assert_eq!(FIXED_RECIPROCAL[0], 0);
+    }
+
+    #[test]
+    fn approximate_is_within_its_bound() {
+        for x in [
+            0u64,
+            1,
+            1 << 24,
+            (1 << 32) - 1,
+            1 << 32,
+            u64::MAX,
+            0x1234_5678_9abc_def1,
+        ] {
+            let got = f64::from(approximate(x));
+            let want = x as f64;
+            assert!((got - want).abs() <= want * 2f64.powi(-23), "{x}");
+        }
+    }
+}
