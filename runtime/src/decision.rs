@@ -359,7 +359,6 @@ pub struct Runtime<M: Borrow<Mission>> {
     actor: Actor,
     view: [Node; MAX_NODES],
     last_t: Option<u16>,
-    predicted: [f32; MAX_NODES],
     /// Per node, the last step the team is known to have seen it.
     seen_at: [u16; MAX_NODES],
     belief: Belief,
@@ -396,7 +395,6 @@ impl<M: Borrow<Mission>> Runtime<M> {
             actor: Actor::new(options.actor),
             view,
             last_t: None,
-            predicted: [0.0; MAX_NODES],
             seen_at: [u16::MAX; MAX_NODES],
             belief,
             exposures,
@@ -426,7 +424,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// The predicted probability of an incident at t+1 per node, from the
     /// last step.
     pub fn predicted(&self) -> &[f32] {
-        self.predicted.get(..self.node_count()).unwrap_or(&[])
+        let predicted = self.predictor.probabilities();
+        predicted.get(..self.node_count()).unwrap_or(&[])
     }
 
     /// The vehicle's view of every node: what it perceived and was told,
@@ -647,7 +646,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             finished: &input.finished,
             t: input.t,
             routes: &self.routes,
-            predicted: self.predicted.get(..n).unwrap_or(&[]),
+            predicted: self.predictor.probabilities().get(..n).unwrap_or(&[]),
             predicted_set: &predicted_set,
             risk: risk.get(..n).unwrap_or(&[]),
             vehicle: self.options.vehicle,
@@ -670,17 +669,18 @@ impl<M: Borrow<Mission>> Runtime<M> {
     fn predict(&mut self, rows: &[[i8; GRU_INPUTS]]) {
         let n = rows.len();
         match self.options.prediction {
-            Prediction::Off | Prediction::Gru => {
-                self.predictor.step_quantized(rows, &mut self.predicted)
-            }
-            Prediction::Belief => self.predicted.fill(0.0),
+            Prediction::Off | Prediction::Gru => self.predictor.step_in_place(rows),
+            Prediction::Belief => self.predictor.probabilities_mut().fill(0.0),
             Prediction::Analytic => {
                 let mission = self.mission.borrow();
                 ignition_probabilities(
                     &mission.site,
                     self.view.get(..n).unwrap_or(&[]),
                     &mission.incident,
-                    self.predicted.get_mut(..n).unwrap_or(&mut []),
+                    self.predictor
+                        .probabilities_mut()
+                        .get_mut(..n)
+                        .unwrap_or(&mut []),
                 );
             }
             Prediction::Given => {}
@@ -693,7 +693,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// Under the other sources the next step overwrites them.
     pub fn give_prediction(&mut self, p: &[f32]) {
         let n = self.node_count();
-        for (i, slot) in self.predicted.iter_mut().enumerate() {
+        for (i, slot) in self.predictor.probabilities_mut().iter_mut().enumerate() {
             let value = p.get(i).copied().filter(|_| i < n).unwrap_or(0.0);
             *slot = if value.is_nan() {
                 0.0
@@ -770,7 +770,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
         let threshold = self.predictor.weights().threshold;
         let mut set = NodeSet::default();
         for (i, (p, node)) in self
-            .predicted
+            .predictor
+            .probabilities()
             .iter()
             .zip(self.view.iter())
             .take(self.node_count())
@@ -818,30 +819,43 @@ impl<M: Borrow<Mission>> Runtime<M> {
         let mut listed = NodeSet::default();
         for report in &input.incidents {
             listed.insert(report.node);
-            if let Some(node) = self.view.get_mut(report.node.index()) {
-                node.state = report.state;
-                node.severity = report.severity;
-                node.assets = report.assets;
-            }
+            self.write(report);
         }
         let n = self.node_count();
-        for (i, node) in self.view.iter_mut().enumerate().take(n) {
+        for i in 0..n {
+            let Some(node) = self.view.get_mut(i) else {
+                break;
+            };
             if node.state == NodeState::Incident && !listed.contains(NodeId(i as u16)) {
+                let before = (node.state, node.severity);
                 node.state = NodeState::Normal;
                 node.severity = 0.0;
+                let view = self.view.get(..n).unwrap_or(&[]);
+                self.exposures.changed(view, i, before);
             }
         }
         for report in &input.perceived {
-            if let Some(node) = self.view.get_mut(report.node.index()) {
+            if let Some(node) = self.view.get(report.node.index()) {
                 let is_incident = report.state != NodeState::Normal;
                 if node.state != report.state && (is_incident || node.state == NodeState::Incident)
                 {
                     let _ = changes.push(*report);
                 }
-                node.state = report.state;
-                node.severity = report.severity;
-                node.assets = report.assets;
             }
+            self.write(report);
+        }
+    }
+
+    /// Writes a report into the view, and tells the exposures.
+    fn write(&mut self, report: &NodeReport) {
+        let i = report.node.index();
+        if let Some(node) = self.view.get_mut(i) {
+            let before = (node.state, node.severity);
+            node.state = report.state;
+            node.severity = report.severity;
+            node.assets = report.assets;
+            let view = self.view.get(..self.node_count()).unwrap_or(&[]);
+            self.exposures.changed(view, i, before);
         }
     }
 

@@ -212,7 +212,12 @@ pub struct TeammateReport {
 }
 
 /// A vehicle's inputs for one step.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+///
+/// Its `Deserialize` decodes in place element by element
+/// ([`Deserialize::deserialize_in_place`]): serde's derived decoder built
+/// each list whole on the stack and then copied it (3.6 KB for a sized
+/// storage build's V^f), which the decoder's frame no longer holds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct VehicleInput {
     /// The step these inputs are for.
     pub t: u16,
@@ -253,6 +258,212 @@ impl VehicleInput {
             incidents: Vec::new(),
             teammates: Vec::new(),
             finished: AssignmentSet([0; WIRE_ASSIGNMENTS / 32]),
+        }
+    }
+}
+
+/// The fields of [`VehicleInput`], in wire order.
+const VEHICLE_INPUT_FIELDS: &[&str] = &[
+    "t",
+    "position",
+    "perceived",
+    "incidents",
+    "teammates",
+    "finished",
+];
+
+impl<'de> Deserialize<'de> for VehicleInput {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut input = Self::empty();
+        Self::deserialize_in_place(deserializer, &mut input)?;
+        Ok(input)
+    }
+
+    fn deserialize_in_place<D: serde::Deserializer<'de>>(
+        deserializer: D,
+        place: &mut Self,
+    ) -> Result<(), D::Error> {
+        deserializer.deserialize_struct(
+            "VehicleInput",
+            VEHICLE_INPUT_FIELDS,
+            in_place::Input(place),
+        )
+    }
+}
+
+/// [`VehicleInput`]'s decoder in place: the struct's visitor, and seeds
+/// that decode a field where it lies (a list element by element).
+mod in_place {
+    use core::fmt;
+
+    use heapless::Vec;
+    use serde::de::{DeserializeSeed, Error, MapAccess, SeqAccess, Visitor};
+    use serde::{Deserialize, Deserializer};
+
+    use super::{VEHICLE_INPUT_FIELDS, VehicleInput};
+
+    /// Decodes a `T` into the place it borrows.
+    pub(super) struct Field<'a, T>(pub(super) &'a mut T);
+
+    impl<'de, T: Deserialize<'de>> DeserializeSeed<'de> for Field<'_, T> {
+        type Value = ();
+
+        fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            T::deserialize_in_place(deserializer, self.0)
+        }
+    }
+
+    /// Decodes a list into the `Vec` it borrows, one element at a time
+    /// (more than `N` elements is an error, as for a `Vec` decoded whole).
+    pub(super) struct List<'a, T, const N: usize>(pub(super) &'a mut Vec<T, N>);
+
+    impl<'de, T: Deserialize<'de>, const N: usize> DeserializeSeed<'de> for List<'_, T, N> {
+        type Value = ();
+
+        fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            deserializer.deserialize_seq(self)
+        }
+    }
+
+    impl<'de, T: Deserialize<'de>, const N: usize> Visitor<'de> for List<'_, T, N> {
+        type Value = ();
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            write!(f, "a list of at most {N} elements")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+            self.0.clear();
+            while let Some(element) = seq.next_element()? {
+                if self.0.push(element).is_err() {
+                    return Err(A::Error::invalid_length(N + 1, &self));
+                }
+            }
+            Ok(())
+        }
+    }
+
+    /// The visitor of a [`VehicleInput`] decoded into the one it borrows:
+    /// a sequence (postcard) or a map by field name.
+    pub(super) struct Input<'a>(pub(super) &'a mut VehicleInput);
+
+    impl Input<'_> {
+        /// Field `i` (wire order) decoded by `next`, which gets its seed.
+        fn field<E>(
+            &mut self,
+            i: usize,
+            next: &mut dyn FnMut(Seed<'_>) -> Result<Option<()>, E>,
+        ) -> Result<Option<()>, E> {
+            let p = &mut *self.0;
+            match i {
+                0 => next(Seed::T(Field(&mut p.t))),
+                1 => next(Seed::Position(Field(&mut p.position))),
+                2 => next(Seed::Perceived(List(&mut p.perceived))),
+                3 => next(Seed::Incidents(List(&mut p.incidents))),
+                4 => next(Seed::Teammates(List(&mut p.teammates))),
+                _ => next(Seed::Finished(Field(&mut p.finished))),
+            }
+        }
+    }
+
+    /// The seed of one field of [`VehicleInput`].
+    pub(super) enum Seed<'a> {
+        T(Field<'a, u16>),
+        Position(Field<'a, super::Position>),
+        Perceived(List<'a, super::NodeReport, { super::MAX_PERCEIVED }>),
+        Incidents(List<'a, super::NodeReport, { super::MAX_INCIDENTS }>),
+        Teammates(List<'a, super::TeammateReport, { super::MAX_VEHICLES - 1 }>),
+        Finished(Field<'a, super::AssignmentSet>),
+    }
+
+    impl<'de> DeserializeSeed<'de> for Seed<'_> {
+        type Value = ();
+
+        fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<(), D::Error> {
+            match self {
+                Seed::T(s) => s.deserialize(deserializer),
+                Seed::Position(s) => s.deserialize(deserializer),
+                Seed::Perceived(s) => s.deserialize(deserializer),
+                Seed::Incidents(s) => s.deserialize(deserializer),
+                Seed::Teammates(s) => s.deserialize(deserializer),
+                Seed::Finished(s) => s.deserialize(deserializer),
+            }
+        }
+    }
+
+    impl<'de> Visitor<'de> for Input<'_> {
+        type Value = ();
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("struct VehicleInput")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(mut self, mut seq: A) -> Result<(), A::Error> {
+            for i in 0..VEHICLE_INPUT_FIELDS.len() {
+                let got = self.field(i, &mut |seed| seq.next_element_seed(seed))?;
+                if got.is_none() {
+                    return Err(A::Error::invalid_length(i, &self));
+                }
+            }
+            Ok(())
+        }
+
+        fn visit_map<A: MapAccess<'de>>(mut self, mut map: A) -> Result<(), A::Error> {
+            let mut seen = 0u8;
+            while let Some(FieldName(name)) = map.next_key::<FieldName>()? {
+                // An unknown field is skipped, as serde's derive does.
+                let Some(i) = name else {
+                    map.next_value::<serde::de::IgnoredAny>()?;
+                    continue;
+                };
+                if seen & 1 << i != 0 {
+                    return Err(A::Error::duplicate_field(field_name(i)));
+                }
+                seen |= 1 << i;
+                self.field(i, &mut |seed| map.next_value_seed(seed).map(Some))?;
+            }
+            match (0..VEHICLE_INPUT_FIELDS.len()).find(|i| seen & 1 << i == 0) {
+                Some(i) => Err(A::Error::missing_field(field_name(i))),
+                None => Ok(()),
+            }
+        }
+    }
+
+    /// The name of field `i` (wire order).
+    fn field_name(i: usize) -> &'static str {
+        VEHICLE_INPUT_FIELDS.get(i).copied().unwrap_or("")
+    }
+
+    /// A field's name in a map, as its index in wire order (`None`: not
+    /// a field of [`VehicleInput`]).
+    struct FieldName(Option<usize>);
+
+    impl<'de> Deserialize<'de> for FieldName {
+        fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+            deserializer.deserialize_identifier(FieldNameVisitor)
+        }
+    }
+
+    struct FieldNameVisitor;
+
+    impl Visitor<'_> for FieldNameVisitor {
+        type Value = FieldName;
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a field of VehicleInput")
+        }
+
+        fn visit_str<E: Error>(self, name: &str) -> Result<FieldName, E> {
+            Ok(FieldName(
+                VEHICLE_INPUT_FIELDS.iter().position(|f| *f == name),
+            ))
+        }
+
+        fn visit_u64<E: Error>(self, i: u64) -> Result<FieldName, E> {
+            let i = usize::try_from(i)
+                .ok()
+                .filter(|i| *i < VEHICLE_INPUT_FIELDS.len());
+            Ok(FieldName(i))
         }
     }
 }

@@ -117,6 +117,9 @@ pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
     q
 }
 
+/// [`Predictor`]'s mark of a node that is not at a fixed point.
+const UNFIXED: [i8; GRU_INPUTS] = [i8::MIN; GRU_INPUTS];
+
 /// Entries of the predictor's cache of node updates (a power of two).
 const CACHE_ENTRIES: usize = 64;
 
@@ -165,12 +168,13 @@ pub struct Predictor {
     weights: GruWeights,
     kernel: Kernel,
     hidden: [[i8; GRU_HIDDEN]; MAX_NODES],
-    /// Per node, the quantized input of its last update.
+    /// Per node, the quantized input of its last update if that update
+    /// left the hidden state as it was (a fixed point), else [`UNFIXED`]
+    /// (an input of -128 first, which quantizing never gives: a node
+    /// given one is never skipped).
     last_input: [[i8; GRU_INPUTS]; MAX_NODES],
     /// Per node, the probability of its last update.
     last_p: [f32; MAX_NODES],
-    /// Per node, whether its last update left the hidden state as it was.
-    fixed: [bool; MAX_NODES],
     cache: [Cached; CACHE_ENTRIES],
 }
 
@@ -189,9 +193,8 @@ impl Predictor {
             kernel,
             weights,
             hidden: [[0; GRU_HIDDEN]; MAX_NODES],
-            last_input: [[0; GRU_INPUTS]; MAX_NODES],
+            last_input: [UNFIXED; MAX_NODES],
             last_p: [0.0; MAX_NODES],
-            fixed: [false; MAX_NODES],
             cache: [zero_update; CACHE_ENTRIES],
         }
     }
@@ -204,7 +207,7 @@ impl Predictor {
     /// Forgets every node's hidden state (a new episode).
     pub fn reset(&mut self) {
         self.hidden = [[0; GRU_HIDDEN]; MAX_NODES];
-        self.fixed = [false; MAX_NODES];
+        self.last_input = [UNFIXED; MAX_NODES];
     }
 
     /// The int8 hidden state of node `i` (zeros out of range).
@@ -247,20 +250,21 @@ impl Predictor {
     /// that keeps its rows as int8 (a quarter of the memory of the f32
     /// rows; the runtime's step does).
     pub fn step_quantized(&mut self, rows: &[[i8; GRU_INPUTS]], out: &mut [f32]) {
-        let memo = self
-            .last_input
-            .iter_mut()
-            .zip(self.last_p.iter_mut())
-            .zip(self.fixed.iter_mut());
-        for (((xq, p), h), ((last_input, last_p), fixed)) in rows
-            .iter()
-            .zip(out.iter_mut())
-            .zip(self.hidden.iter_mut())
-            .zip(memo)
-        {
+        self.step_in_place(rows);
+        let n = rows.len().min(MAX_NODES);
+        for (slot, p) in out.iter_mut().zip(self.last_p.iter().take(n)) {
+            *slot = *p;
+        }
+    }
+
+    /// [`Predictor::step_quantized`] keeping the probabilities in the
+    /// predictor only ([`Predictor::probabilities`]): the runtime reads
+    /// them there, so they are not held twice.
+    pub(crate) fn step_in_place(&mut self, rows: &[[i8; GRU_INPUTS]]) {
+        let memo = self.last_input.iter_mut().zip(self.last_p.iter_mut());
+        for ((xq, h), (last_input, last_p)) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
             let xq = *xq;
-            if *fixed && xq == *last_input {
-                *p = *last_p;
+            if xq == *last_input && xq[0] != i8::MIN {
                 continue;
             }
             let key = cache_key(&xq, h);
@@ -275,12 +279,25 @@ impl Predictor {
                     (next, p)
                 }
             };
-            *fixed = next == *h;
+            *last_input = if next == *h { xq } else { UNFIXED };
             *h = next;
-            *last_input = xq;
             *last_p = probability;
-            *p = probability;
         }
+    }
+
+    /// The probability of every node from its last update (0 for a node
+    /// never updated), as [`Predictor::step_quantized`] gave them.
+    pub(crate) fn probabilities(&self) -> &[f32; MAX_NODES] {
+        &self.last_p
+    }
+
+    /// The probabilities as storage for predictions from elsewhere (the
+    /// runtime's other sources of [`crate::decision::Prediction`]): every
+    /// node is marked as not at a fixed point, so that a later update
+    /// computes and does not reuse what is written here.
+    pub(crate) fn probabilities_mut(&mut self) -> &mut [f32; MAX_NODES] {
+        self.last_input = [UNFIXED; MAX_NODES];
+        &mut self.last_p
     }
 }
 
@@ -648,7 +665,12 @@ mod tests {
                     let phase = (t / (10 + i as u32)) as f32;
                     [0.0, 0.8, (i % 4) as f32 / 4.0, (phase * 0.13) % 1.0]
                 });
-                let fixed_before = predictor.fixed.iter().take(16).filter(|f| **f).count();
+                let fixed_before = predictor
+                    .last_input
+                    .iter()
+                    .take(16)
+                    .filter(|x| **x != UNFIXED)
+                    .count();
                 let mut p = [0.0f32; 16];
                 predictor.step(&rows, &mut p);
                 for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).enumerate() {

@@ -312,15 +312,12 @@ fn window(k: i8, x: f32) -> Option<u32> {
 #[derive(Clone, Debug)]
 pub struct Exposures {
     levels: XiLevels,
-    /// Per node, sum_j F_j R(d_ij) over the sources in `held`, exact: F_j
-    /// below 2^31, R at most 2^24, at most 256 sources, so below 2^63
-    /// (kept with wrapping adds of signed changes, exact as the result is
-    /// in range). In units of 2^-(55 - e) of severity per cell.
-    sums: [u64; MAX_NODES],
-    /// Per node, the F it adds to `sums` as a source (0: none): its
-    /// severity in units of 2^(e - 31), rounded down.
-    held: [u32; MAX_NODES],
-    /// Whether `sums` hold `held` (else they are rebuilt at the next step).
+    /// Per node, sum_j T(F_j, R(d_ij)) over the view's sources, exact
+    /// (wrapping adds of exact differences; the sum is in range, see
+    /// [`term`]). In units of 2^(e - 26) of severity per cell.
+    sums: [u32; MAX_NODES],
+    /// Whether `sums` hold the view's sources (else they are rebuilt at
+    /// the next [`Exposures::rows`]).
     valid: bool,
     /// e: a source's severity must be below 2^e (4 tau or more).
     exponent: i32,
@@ -342,7 +339,6 @@ impl Exposures {
         Self {
             levels,
             sums: [0; MAX_NODES],
-            held: [0; MAX_NODES],
             valid: false,
             exponent,
             computed: 0,
@@ -356,14 +352,55 @@ impl Exposures {
         self.computed
     }
 
+    /// Node `j` of the view `nodes` was `before` (its state and severity)
+    /// and is now as `nodes` holds it: its change is added to every sum.
+    ///
+    /// The sums follow the view through these calls: the view given to
+    /// [`Exposures::rows`] must be the last one, changed since only as
+    /// told here (else call [`Exposures::forget`]).
+    pub fn changed(&mut self, nodes: &[Node], j: usize, before: (NodeState, f32)) {
+        let Some(node) = nodes.get(j) else {
+            return;
+        };
+        if !self.valid {
+            return;
+        }
+        match (self.fixed(before), self.fixed((node.state, node.severity))) {
+            (Some(old), Some(new)) if old != new => {
+                change(&mut self.sums, nodes, packed(node.cell), old, new)
+            }
+            (Some(_), Some(_)) => {}
+            _ => self.valid = false,
+        }
+    }
+
+    /// Forgets the sums: the next [`Exposures::rows`] builds them again
+    /// from its view.
+    pub fn forget(&mut self) {
+        self.valid = false;
+    }
+
+    /// F of a node in `state` with `severity`: its severity in units of
+    /// 2^(e - 31), rounded down, when on incident (else 0); `None` when
+    /// the fixed point cannot hold it (NaN, negative, 2^e or more).
+    #[inline]
+    fn fixed(&self, (state, severity): (NodeState, f32)) -> Option<u32> {
+        if state != NodeState::Incident {
+            return Some(0);
+        }
+        let fits = severity >= 0.0 && severity < power_of_two(self.exponent);
+        // Below 2^31 when it fits; the conversion rounds down.
+        fits.then(|| (severity * power_of_two(SEVERITY_BITS - self.exponent)) as u32)
+    }
+
     /// The GRU's int8 input row of every node of `nodes` (a view over
     /// `site`), handed to `put` with its index in node order: the rows of
     /// [`super::node_features_with`], each value quantized by
     /// `inverse_scale` as [`crate::predictor::Predictor::quantize`] does.
     ///
-    /// Cost: a pass over the nodes per source whose severity changed, one
-    /// per node for its interval and level, and |V^f| per node computed as
-    /// written (none, mostly).
+    /// Cost: one pass over the nodes for the sources, one per node for its
+    /// interval and level, |V^f| per node computed as written (none,
+    /// mostly), and |V^f| passes when the sums are built again.
     pub fn rows(
         &mut self,
         site: &Site,
@@ -376,23 +413,18 @@ impl Exposures {
         let nodes = nodes.get(..MAX_NODES).unwrap_or(nodes);
         let scale = nonzero_scale(assets_scale);
         let quantize = |x: f32| quantize_by(x, inverse_scale);
-        let limit = power_of_two(self.exponent);
         let mut fits = self.levels.serves(tau, scale, inverse_scale);
         let (mut sources, mut total) = (0usize, 0.0f32);
         for node in nodes.iter().filter(|n| n.state == NodeState::Incident) {
             sources += 1;
             total += node.severity;
-            fits &= node.severity >= 0.0 && node.severity < limit;
+            fits &= self.fixed((node.state, node.severity)).is_some();
         }
         if !fits {
             self.valid = false;
-            self.computed = nodes.len() as u16;
-            super::node_features_with(site, nodes, tau, assets_scale, |i, row| {
-                put(i, row.map(quantize))
-            });
-            return;
+        } else if !self.valid {
+            self.build(nodes);
         }
-        self.follow(nodes);
         let bounds = Bounds::new(sources, total, self.exponent);
         let mut phis = [0i8; MAX_CATEGORIES];
         for (c, phi) in phis.iter_mut().enumerate() {
@@ -412,55 +444,58 @@ impl Exposures {
             let w = quantize(assets_feature(node.assets, scale));
             let assets = node.assets as f32;
             let (low, high) = bounds.of(*sum);
-            let xi = match self.levels.level_within(assets * low, assets * high) {
-                Some(level) => level,
-                None => {
-                    computed += 1;
-                    let v = assets * exposure_in(nodes, node.cell);
-                    level_of(v, scale, tau, inverse_scale)
-                }
+            let known = match fits {
+                true => self.levels.level_within(assets * low, assets * high),
+                false => None,
             };
+            let xi = known.unwrap_or_else(|| {
+                computed += 1;
+                let v = assets * exposure_in(nodes, node.cell);
+                level_of(v, scale, tau, inverse_scale)
+            });
             put(i, [f_f, phi, w, xi]);
         }
         self.computed = computed;
     }
 
-    /// Brings `sums` and `held` to the sources of `nodes`: each node whose
-    /// F changed adds the change to every node's sum.
-    fn follow(&mut self, nodes: &[Node]) {
-        if !self.valid {
-            self.sums = [0; MAX_NODES];
-            self.held = [0; MAX_NODES];
-            self.valid = true;
-        }
-        let to_fixed = power_of_two(SEVERITY_BITS - self.exponent);
-        for (node, held) in nodes.iter().zip(self.held.iter_mut()) {
-            // Below 2^31 (the caller checked the severity), rounded down.
-            let fixed = match node.state {
-                NodeState::Incident => (node.severity * to_fixed) as u32,
-                _ => 0,
-            };
-            if fixed != *held {
-                let change = (fixed as i32).wrapping_sub(*held as i32);
-                add(&mut self.sums, nodes, packed(node.cell), change);
-                *held = fixed;
+    /// Builds the sums from the sources of `nodes` (each fits).
+    fn build(&mut self, nodes: &[Node]) {
+        self.sums = [0; MAX_NODES];
+        for node in nodes {
+            if let Some(f) = self.fixed((node.state, node.severity)).filter(|f| *f > 0) {
+                change(&mut self.sums, nodes, packed(node.cell), 0, f);
             }
         }
+        self.valid = true;
     }
 }
 
-/// Adds `change` x R(d) to every node's sum, d the distance from `source`.
+/// The bits a term drops: T(F, R) = F R / 2^29, rounded down.
+const TERM_SHIFT: i32 = 29;
+
+/// T(F, R): a source's term in a sum, F R in units of 2^29 (rounded down).
+///
+/// The sums stay below 2^32: F < 2^31, and over at most 256 sources on
+/// distinct cells the R add up to at most 2^24 x 45 (at most 4 d cells lie
+/// at distance d, so the nearest 255 are within 11 cells and sum_j 1 / d_j
+/// <= 44, plus 0 for a node's own); so sum_j F_j R_j < 2^61 and the sum of
+/// the T below 2^32.
+#[inline(always)]
+fn term(f: u32, r: u32) -> u32 {
+    ((u64::from(f) * u64::from(r)) >> TERM_SHIFT) as u32
+}
+
+/// Changes a source's F from `old` to `new` in every node's sum, at the
+/// distance from `source`.
 #[inline(never)]
-fn add(sums: &mut [u64; MAX_NODES], nodes: &[Node], source: u16, change: i32) {
-    // Signed 32 x 32 + 64 bits: one `SMLAL` (r is below 2^25).
-    let change = i64::from(change);
+fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, new: u32) {
     for (sum, node) in sums.iter_mut().zip(nodes) {
         let d = runtime_dsp::sad_u8x2(packed(node.cell), source) as usize;
         let r = FIXED_RECIPROCAL
             .get(d & (RECIPROCALS - 1))
             .copied()
-            .unwrap_or(0) as i32;
-        *sum = (*sum as i64).wrapping_add(change * i64::from(r)) as u64;
+            .unwrap_or(0);
+        *sum = sum.wrapping_add(term(new, r)).wrapping_sub(term(old, r));
     }
 }
 
@@ -492,16 +527,17 @@ fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
 /// h = m + 1 roundings, so |S - sum_j fl(f_j r_j)| <= gamma_h sum_j
 /// fl(f_j r_j) (gamma_h = h u / (1 - h u), u = 2^-24; all terms >= 0), and
 /// each fl(f r) is within u of f r (or 2^-150, below the normal range).
-/// The fixed point rounds f down to units of 2^(e - 31) and r down to units
-/// of 2^-24, so sum_j f_j r_j lies in [P, P + A] with P the sum read in
-/// severity and A = 2^-24 sum_j f_j + n 2^(e - 31).
+/// The fixed point rounds f down to units of 2^(e - 31), r down to units
+/// of 2^-24 and each term down to units of 2^(e - 26), so sum_j f_j r_j
+/// lies in [P, P + A] with P the sum read in severity and
+/// A = 2^-24 sum_j f_j + n 2^(e - 31) + n 2^(e - 26).
 ///
 /// The interval is [P (1 - delta) - 2^-100, (P + A) (1 + delta) + 2^-100]
 /// with delta = (h + 8) 2^-21: eight times gamma_h and every rounding of
 /// reading P and of this arithmetic (a few units of 2^-24), and A widened
 /// by (n + 8) 2^-22 for the f32 sum of the severities.
 struct Bounds {
-    /// 2^-(55 - e): a unit of the sums, in severity.
+    /// 2^(e - 26): a unit of the sums, in severity.
     unit: f32,
     down: f32,
     up: f32,
@@ -517,11 +553,13 @@ impl Bounds {
         let n = sources as f32;
         let h = libm::ceilf(n / 4.0) + 1.0;
         let delta = (h + 8.0) * power_of_two(-21);
+        let unit = power_of_two(exponent - SEVERITY_BITS - RECIPROCAL_BITS + TERM_SHIFT);
         let slack = (total * power_of_two(-RECIPROCAL_BITS)
-            + n * power_of_two(exponent - SEVERITY_BITS))
+            + n * power_of_two(exponent - SEVERITY_BITS)
+            + n * unit)
             * (1.0 + (n + 8.0) * power_of_two(-22));
         Self {
-            unit: power_of_two(exponent - SEVERITY_BITS - RECIPROCAL_BITS),
+            unit,
             down: 1.0 - delta,
             up: 1.0 + delta,
             slack,
@@ -530,22 +568,10 @@ impl Bounds {
 
     /// The interval of a node's f32 exposure whose sum is `sum`.
     #[inline(always)]
-    fn of(&self, sum: u64) -> (f32, f32) {
-        let p = approximate(sum) * self.unit;
+    fn of(&self, sum: u32) -> (f32, f32) {
+        // Within 2^-24 of the sum, relatively (the conversion rounds).
+        let p = sum as f32 * self.unit;
         (p * self.down - TINY, (p + self.slack) * self.up + TINY)
-    }
-}
-
-/// `x` as a float within 2^-23 of it, relatively (its top 32 bits,
-/// converted): without the soft 64-bit conversion.
-#[inline(always)]
-fn approximate(x: u64) -> f32 {
-    let high = (x >> 32) as u32;
-    if high == 0 {
-        x as u32 as f32
-    } else {
-        let shift = 32 - high.leading_zeros();
-        ((x >> shift) as u32 as f32) * power_of_two(shift as i32)
     }
 }
 
@@ -624,7 +650,9 @@ mod tests {
         let (mut computed, mut total) = (0u32, 0u32);
         for step in 0..300 {
             for _ in 0..1 + next() % 8 {
-                let node = &mut nodes[next() as usize % MAX_NODES];
+                let j = next() as usize % MAX_NODES;
+                let node = &mut nodes[j];
+                let before = (node.state, node.severity);
                 let r = next();
                 (node.state, node.severity) = match r % 5 {
                     0 => (NodeState::Normal, 0.0),
@@ -634,12 +662,14 @@ mod tests {
                 if r % 7 == 0 {
                     node.assets = r >> 20;
                 }
+                exposures.changed(&nodes, j, before);
             }
             // One step in 50, a severity out of the fixed point's range.
             let out_of_range = step % 50 == 49;
             let kept = nodes[7];
             if out_of_range {
                 (nodes[7].state, nodes[7].severity) = (NodeState::Incident, 1e6);
+                exposures.changed(&nodes, 7, (kept.state, kept.severity));
             }
             let mut want = [[0i8; FEATURES]; MAX_NODES];
             node_features_with(&site, &nodes, tau, scale, |i, row| {
@@ -648,7 +678,10 @@ mod tests {
             let mut got = [[0i8; FEATURES]; MAX_NODES];
             exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
             assert_eq!(got, want, "step {step}");
-            nodes[7] = kept;
+            if out_of_range {
+                nodes[7] = kept;
+                exposures.changed(&nodes, 7, (NodeState::Incident, 1e6));
+            }
             computed += u32::from(exposures.computed_last_step());
             total += MAX_NODES as u32;
         }
@@ -685,7 +718,9 @@ mod tests {
                 continue;
             }
             for b in f.to_bits().saturating_sub(40)..=f.to_bits() + 40 {
+                let before = (nodes[1].state, nodes[1].severity);
                 nodes[1].severity = f32::from_bits(b);
+                exposures.changed(&nodes, 1, before);
                 let mut want = [[0i8; FEATURES]; 4];
                 node_features_with(&site, &nodes, tau, scale, |i, row| {
                     want[i] = row.map(|x| quantize_by(x, inverse))
@@ -716,22 +751,5 @@ mod tests {
             assert_eq!(f64::from(FIXED_RECIPROCAL[d]), r.floor(), "d = {d}");
         }
         assert_eq!(FIXED_RECIPROCAL[0], 0);
-    }
-
-    #[test]
-    fn approximate_is_within_its_bound() {
-        for x in [
-            0u64,
-            1,
-            1 << 24,
-            (1 << 32) - 1,
-            1 << 32,
-            u64::MAX,
-            0x1234_5678_9abc_def1,
-        ] {
-            let got = f64::from(approximate(x));
-            let want = x as f64;
-            assert!((got - want).abs() <= want * 2f64.powi(-23), "{x}");
-        }
     }
 }
