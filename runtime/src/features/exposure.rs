@@ -50,14 +50,20 @@ const BUCKETS: usize = 144;
 const BUCKET_SHIFT: u32 = 20;
 
 /// Bits of the fixed-point reciprocals: `FIXED_RECIPROCAL[d]` is 1 / d in
-/// units of 2^-24.
-const RECIPROCAL_BITS: i32 = 24;
+/// units of 2^-27 (at most 2^27).
+const RECIPROCAL_BITS: i32 = 27;
 
-/// Bits of a source's fixed-point severity (below 2^31, so that a change
-/// is an `i32`).
+/// Bits of a source's fixed-point severity F (severities below 2^e in
+/// units of 2^(e - 31): below 2^31, so that F and R multiply as `i32`s).
 const SEVERITY_BITS: i32 = 31;
 
-/// [`RECIPROCAL`] in units of 2^-24, rounded down (the float times 2^24
+/// Passes over the nodes that [`Exposures::changed`] makes between two
+/// [`Exposures::rows`] before it stops and leaves the sums to be built
+/// again: so that a step's cost stays within about |V^f| / 3 + 16 passes
+/// when every source changes.
+const MAX_PASSES: u16 = 16;
+
+/// [`RECIPROCAL`] in units of 2^-27, rounded down (the float times 2^27
 /// is exact; the conversion truncates). Entry 0 is 0, as a node's own
 /// incident does not expose it.
 // Evaluated by the compiler: an index out of range fails the build.
@@ -314,8 +320,12 @@ pub struct Exposures {
     levels: XiLevels,
     /// Per node, sum_j T(F_j, R(d_ij)) over the view's sources, exact
     /// (wrapping adds of exact differences; the sum is in range, see
-    /// [`term`]). In units of 2^(e - 26) of severity per cell.
+    /// [`term`]). In units of 2^(e - 26) of severity per cell. While the
+    /// sums are not valid and a step computes F_xi as written, its list of
+    /// sources ([`listed_exposure`]).
     sums: [u32; MAX_NODES],
+    /// Passes [`Exposures::changed`] made since the last rows.
+    passes: u16,
     /// Whether `sums` hold the view's sources (else they are rebuilt at
     /// the next [`Exposures::rows`]).
     valid: bool,
@@ -339,6 +349,7 @@ impl Exposures {
         Self {
             levels,
             sums: [0; MAX_NODES],
+            passes: 0,
             valid: false,
             exponent,
             computed: 0,
@@ -366,10 +377,11 @@ impl Exposures {
             return;
         }
         match (self.fixed(before), self.fixed((node.state, node.severity))) {
-            (Some(old), Some(new)) if old != new => {
+            (Some(old), Some(new)) if old != new && self.passes < MAX_PASSES => {
+                self.passes += 1;
                 change(&mut self.sums, nodes, packed(node.cell), old, new)
             }
-            (Some(_), Some(_)) => {}
+            (Some(old), Some(new)) if old == new => {}
             _ => self.valid = false,
         }
     }
@@ -420,11 +432,16 @@ impl Exposures {
             total += node.severity;
             fits &= self.fixed((node.state, node.severity)).is_some();
         }
-        if !fits {
-            self.valid = false;
-        } else if !self.valid {
-            self.build(nodes);
-        }
+        // Without sums, their room lists the sources for the exact sums.
+        let listed = match (fits, self.valid) {
+            (false, _) => self.list(nodes),
+            (true, false) => {
+                self.build(nodes);
+                0
+            }
+            (true, true) => 0,
+        };
+        self.passes = 0;
         let bounds = Bounds::new(sources, total, self.exponent);
         let mut phis = [0i8; MAX_CATEGORIES];
         for (c, phi) in phis.iter_mut().enumerate() {
@@ -450,7 +467,14 @@ impl Exposures {
             };
             let xi = known.unwrap_or_else(|| {
                 computed += 1;
-                let v = assets * exposure_in(nodes, node.cell);
+                let v = match (node.assets, fits) {
+                    (0, _) => 0.0,
+                    (_, true) => assets * exposure_in(nodes, node.cell),
+                    (_, false) => {
+                        let list = self.sums.get(..listed).unwrap_or(&[]);
+                        assets * listed_exposure(list, nodes, node.cell)
+                    }
+                };
                 level_of(v, scale, tau, inverse_scale)
             });
             put(i, [f_f, phi, w, xi]);
@@ -458,31 +482,88 @@ impl Exposures {
         self.computed = computed;
     }
 
-    /// Builds the sums from the sources of `nodes` (each fits).
+    /// Lists the sources of `nodes` in the room of the sums (which it
+    /// leaves not valid), in id order: cell (packed) in the low half of
+    /// each word, node id in the high; the number listed.
+    fn list(&mut self, nodes: &[Node]) -> usize {
+        self.valid = false;
+        let sources = nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.state == NodeState::Incident);
+        let mut listed = 0;
+        for (slot, (j, node)) in self.sums.iter_mut().zip(sources) {
+            *slot = u32::from(packed(node.cell)) | (j as u32) << 16;
+            listed += 1;
+        }
+        listed
+    }
+
+    /// Builds the sums from the sources of `nodes` (each fits), a
+    /// [`GROUP`] of sources a pass.
     fn build(&mut self, nodes: &[Node]) {
         self.sums = [0; MAX_NODES];
+        let mut group = ([0u16; GROUP], [0u32; GROUP], 0);
         for node in nodes {
-            if let Some(f) = self.fixed((node.state, node.severity)).filter(|f| *f > 0) {
-                change(&mut self.sums, nodes, packed(node.cell), 0, f);
+            let Some(f) = self.fixed((node.state, node.severity)).filter(|f| *f > 0) else {
+                continue;
+            };
+            let (cells, fs, k) = &mut group;
+            if let (Some(c), Some(slot)) = (cells.get_mut(*k), fs.get_mut(*k)) {
+                (*c, *slot) = (packed(node.cell), f);
+                *k += 1;
             }
+            if *k == GROUP {
+                add_group(&mut self.sums, nodes, cells, fs);
+                group = ([0; GROUP], [0; GROUP], 0);
+            }
+        }
+        if group.2 > 0 {
+            add_group(&mut self.sums, nodes, &group.0, &group.1);
         }
         self.valid = true;
     }
 }
 
-/// The bits a term drops: T(F, R) = F R / 2^29, rounded down.
-const TERM_SHIFT: i32 = 29;
+/// The bits a term drops: T(F, R) = F R / 2^32, rounded down.
+const TERM_SHIFT: i32 = 32;
 
-/// T(F, R): a source's term in a sum, F R in units of 2^29 (rounded down).
+/// T(F, R): a source's term in a sum, F R in units of 2^32 (rounded down):
+/// the high word of a signed product of two non-negative `i32`s, which the
+/// Cortex-M4 adds to a sum in one `SMMLA`.
 ///
 /// The sums stay below 2^32: F < 2^31, and over at most 256 sources on
-/// distinct cells the R add up to at most 2^24 x 45 (at most 4 d cells lie
+/// distinct cells the R add up to at most 2^27 x 45 (at most 4 d cells lie
 /// at distance d, so the nearest 255 are within 11 cells and sum_j 1 / d_j
-/// <= 44, plus 0 for a node's own); so sum_j F_j R_j < 2^61 and the sum of
-/// the T below 2^32.
+/// <= 44, plus 0 for a node's own); so the sum of the T is below
+/// 2^26 x 45 < 2^32.
 #[inline(always)]
 fn term(f: u32, r: u32) -> u32 {
-    ((u64::from(f) * u64::from(r)) >> TERM_SHIFT) as u32
+    ((i64::from(f as i32) * i64::from(r as i32)) >> TERM_SHIFT) as u32
+}
+
+/// Sources a pass of [`Exposures::build`] adds: as many as the
+/// Cortex-M4's registers hold beside the loop's (four spill).
+const GROUP: usize = 3;
+
+/// Adds a group of sources (cells packed, F; an F of 0 adds nothing) to
+/// every node's sum: one pass for the group.
+#[inline(never)]
+fn add_group(sums: &mut [u32; MAX_NODES], nodes: &[Node], cells: &[u16; GROUP], fs: &[u32; GROUP]) {
+    let r = |here: u16, source: u16| {
+        let d = runtime_dsp::sad_u8x2(here, source) as usize;
+        FIXED_RECIPROCAL
+            .get(d & (RECIPROCALS - 1))
+            .copied()
+            .unwrap_or(0)
+    };
+    for (sum, node) in sums.iter_mut().zip(nodes) {
+        let here = packed(node.cell);
+        *sum = cells
+            .iter()
+            .zip(fs)
+            .fold(*sum, |acc, (c, f)| acc.wrapping_add(term(*f, r(here, *c))));
+    }
 }
 
 /// Changes a source's F from `old` to `new` in every node's sum, at the
@@ -520,6 +601,26 @@ fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
     (a + b) + (c + d)
 }
 
+/// [`exposure_in`] over a list of the sources made by [`Exposures::list`]:
+/// the same sum, bit for bit, in |V^f| steps instead of |nodes|.
+fn listed_exposure(list: &[u32], nodes: &[Node], cell: Cell) -> f32 {
+    let cell = packed(cell);
+    let mut acc = [0.0f32; 4];
+    for (k, word) in list.iter().enumerate() {
+        let severity = nodes.get((word >> 16) as usize).map_or(0.0, |n| n.severity);
+        let d = runtime_dsp::sad_u8x2(cell, *word as u16) as usize;
+        let r = RECIPROCAL
+            .get(d & (RECIPROCALS - 1))
+            .copied()
+            .unwrap_or(0.0);
+        if let Some(a) = acc.get_mut(k % 4) {
+            *a += severity * r;
+        }
+    }
+    let [a, b, c, d] = acc;
+    (a + b) + (c + d)
+}
+
 /// Where the f32 exposure of a node lies, given its exact fixed-point sum.
 ///
 /// With n sources, S = sum_j fl(f_j r_j) summed in four partial sums of
@@ -528,9 +629,9 @@ fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
 /// fl(f_j r_j) (gamma_h = h u / (1 - h u), u = 2^-24; all terms >= 0), and
 /// each fl(f r) is within u of f r (or 2^-150, below the normal range).
 /// The fixed point rounds f down to units of 2^(e - 31), r down to units
-/// of 2^-24 and each term down to units of 2^(e - 26), so sum_j f_j r_j
+/// of 2^-27 and each term down to units of 2^(e - 26), so sum_j f_j r_j
 /// lies in [P, P + A] with P the sum read in severity and
-/// A = 2^-24 sum_j f_j + n 2^(e - 31) + n 2^(e - 26).
+/// A = 2^-27 sum_j f_j + n 2^(e - 31) + n 2^(e - 26).
 ///
 /// The interval is [P (1 - delta) - 2^-100, (P + A) (1 + delta) + 2^-100]
 /// with delta = (h + 8) 2^-21: eight times gamma_h and every rounding of
@@ -649,7 +750,9 @@ mod tests {
         }
         let (mut computed, mut total) = (0u32, 0u32);
         for step in 0..300 {
-            for _ in 0..1 + next() % 8 {
+            // Now and then more changes than the passes allowed.
+            let changes = if step % 37 == 36 { 100 } else { 1 + next() % 8 };
+            for _ in 0..changes {
                 let j = next() as usize % MAX_NODES;
                 let node = &mut nodes[j];
                 let before = (node.state, node.severity);
@@ -668,7 +771,9 @@ mod tests {
             let out_of_range = step % 50 == 49;
             let kept = nodes[7];
             if out_of_range {
-                (nodes[7].state, nodes[7].severity) = (NodeState::Incident, 1e6);
+                // Past the fixed point; at f32::MAX, products overflow.
+                let severity = if step % 100 == 49 { 1e6 } else { f32::MAX };
+                (nodes[7].state, nodes[7].severity) = (NodeState::Incident, severity);
                 exposures.changed(&nodes, 7, (kept.state, kept.severity));
             }
             let mut want = [[0i8; FEATURES]; MAX_NODES];
@@ -679,8 +784,9 @@ mod tests {
             exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
             assert_eq!(got, want, "step {step}");
             if out_of_range {
+                let before = (nodes[7].state, nodes[7].severity);
                 nodes[7] = kept;
-                exposures.changed(&nodes, 7, (NodeState::Incident, 1e6));
+                exposures.changed(&nodes, 7, before);
             }
             computed += u32::from(exposures.computed_last_step());
             total += MAX_NODES as u32;
@@ -742,6 +848,36 @@ mod tests {
             computed > 0 && decided > 0,
             "{decided} decided, {computed} computed"
         );
+    }
+
+    /// Severities the fixed point cannot hold, whose exposure overflows:
+    /// the rows are still those computed as written (a node without assets
+    /// has no vulnerability, not infinity times zero).
+    #[test]
+    fn overflowing_sources_give_the_rows_computed_as_written() {
+        let site = Site::EMPTY;
+        let (tau, scale, inverse) = (100.0, 50.0, 127.0);
+        let mut exposures = Exposures::new(tau, scale, inverse);
+        let mut nodes = [Node::default(); 4];
+        for (node, (x, y)) in nodes.iter_mut().zip([(0, 0), (1, 0), (0, 1), (5, 5)]) {
+            node.cell = Cell::new(x, y);
+            node.state = NodeState::Incident;
+            node.severity = f32::MAX;
+        }
+        nodes[0] = Node::default();
+        nodes[3].assets = 30;
+        for severity in [f32::MAX, 1e30, 12.0] {
+            nodes[1].severity = severity;
+            let mut want = [[0i8; FEATURES]; 4];
+            node_features_with(&site, &nodes, tau, scale, |i, row| {
+                want[i] = row.map(|x| quantize_by(x, inverse))
+            });
+            let mut got = [[0i8; FEATURES]; 4];
+            exposures.forget();
+            exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
+            assert_eq!(got, want, "severity {severity:e}");
+            assert_eq!(exposures.computed_last_step(), 4);
+        }
     }
 
     #[test]
