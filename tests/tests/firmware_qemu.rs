@@ -20,28 +20,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 863,625).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 949_900;
+/// slowdown or growth fails the test (measured: 845,095).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 920_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 467,288 (vehicle 0; the
-/// others less), factory 94,788 (vehicle 1), airport 57,298 (vehicle 3),
+/// every vehicle), at most: measured storage 380,994 (vehicle 0; the
+/// others less), factory 90,984 (vehicle 1), airport 56,182 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 514_000),
-    ("factory", 104_200),
-    ("airport", 63_000),
+    ("storage", 415_000),
+    ("factory", 99_000),
+    ("airport", 61_000),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 99,352 bytes; sized for storage 99,288).
-const FLASH_BUDGET: u64 = 104_000;
+/// 105,912 bytes; sized for storage 105,684).
+const FLASH_BUDGET: u64 = 110_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,264 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,712 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_800;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 48,960 bytes: 192 below it).
+/// 49,092 bytes: 60 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {
