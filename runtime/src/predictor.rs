@@ -36,19 +36,40 @@ use crate::activation::{LUT_HALF_RANGE, LUT_POINTS, LUT_STEPS_PER_UNIT, tanh};
 /// interpolation and clamped outside.
 #[derive(Clone, Debug, PartialEq)]
 struct Table {
+    /// The points (kept for the tests' plain reads).
+    #[cfg(test)]
     values: [f32; LUT_POINTS],
+    /// Per point but the last, the point and the difference to the next
+    /// (`fl(values[i + 1] - values[i])`, what an interpolation computes),
+    /// side by side: one place to read both from.
+    steps: [[f32; 2]; LUT_POINTS - 1],
+}
+
+impl Table {
+    /// The table of the points `values`.
+    // Evaluated by the compiler: an index out of range fails the build.
+    #[allow(clippy::indexing_slicing)]
+    const fn of(values: [f32; LUT_POINTS]) -> Self {
+        let mut steps = [[0.0f32; 2]; LUT_POINTS - 1];
+        let mut i = 0;
+        while i + 1 < LUT_POINTS {
+            steps[i] = [values[i], values[i + 1] - values[i]];
+            i += 1;
+        }
+        Self {
+            #[cfg(test)]
+            values,
+            steps,
+        }
+    }
 }
 
 /// The sigmoid's table, made at build time from
 /// [`crate::activation::sigmoid`] (a test checks every point against it):
 /// in flash, where a table made at boot took 1 KB of RAM.
-static SIGMOID_TABLE: Table = Table {
-    values: include!(concat!(env!("OUT_DIR"), "/sigmoid_points.rs")),
-};
+static SIGMOID_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/sigmoid_points.rs")));
 /// The table of tanh, likewise.
-static TANH_TABLE: Table = Table {
-    values: include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")),
-};
+static TANH_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")));
 
 /// The bits of 1.0f32: an f32 whose bits are below them lies in [+0, 1).
 const ONE_BITS: u32 = 0x3F80_0000;
@@ -75,9 +96,9 @@ impl Table {
         } else {
             min(max(frac, 0.0), 1.0)
         };
-        let a = self.values.get(i).copied().unwrap_or(0.0);
-        let b = self.values.get(i + 1).copied().unwrap_or(a);
-        a + (b - a) * frac
+        // i <= LUT_POINTS - 2: a step is always there.
+        let [a, d] = self.steps.get(i).copied().unwrap_or([0.0; 2]);
+        a + d * frac
     }
 
     /// [`Table::eval`] the plain way: the position clamped to the table,
@@ -341,7 +362,59 @@ struct Kernel {
 
 impl Kernel {
     /// One node's update: the next hidden state and the probability.
+    ///
+    /// Unit by unit: each unit's six dot products, its gates and its next
+    /// state, with no arrays of pre-activations between them (the same
+    /// operations on the same values, in the same order for each unit, as
+    /// the gate-group form the tests keep as its reference).
     fn update(
+        &self,
+        xq: &[i8; GRU_INPUTS],
+        h: &[i8; GRU_HIDDEN],
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> ([i8; GRU_HIDDEN], f32) {
+        let xq = pack4(xq);
+        let hq = pack4(h);
+        let [reset, update, new] = &self.groups;
+        let pre = |group: &Group, j: usize| -> (f32, f32) {
+            let (Some(wx), Some(bx), Some(uh), Some(bh)) = (
+                group.input.get(j),
+                group.input_bias.get(j),
+                group.recurrent.get(j),
+                group.recurrent_bias.get(j),
+            ) else {
+                return (0.0, 0.0);
+            };
+            (
+                dot4(wx, &xq, *bx) as f32 * self.input_product,
+                dot4(uh, &hq, *bh) as f32 * self.recurrent_product,
+            )
+        };
+        let mut next = [0i8; GRU_HIDDEN];
+        for (j, (slot, old)) in next.iter_mut().zip(h.iter()).enumerate() {
+            let (r0, r1) = pre(reset, j);
+            let (z0, z1) = pre(update, j);
+            let (n0, n1) = pre(new, j);
+            let r = sigmoid.eval(r0 + r1);
+            let z = sigmoid.eval(z0 + z1);
+            let n = tanh.eval(n0 + r * n1);
+            *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
+        }
+        let acc: i32 = self
+            .head
+            .iter()
+            .zip(next.iter())
+            .map(|(a, b)| a * i32::from(*b))
+            .sum();
+        let p = sigmoid.eval((acc + self.head_bias) as f32 * self.head_product);
+        (next, p)
+    }
+
+    /// The update as it was first written, gate group by gate group: the
+    /// tests' reference for [`Kernel::update`].
+    #[cfg(test)]
+    fn update_by_groups(
         &self,
         xq: &[i8; GRU_INPUTS],
         h: &[i8; GRU_HIDDEN],
@@ -690,6 +763,42 @@ mod tests {
                 skipped > 100,
                 "seed {seed}: only {skipped} node-steps at a fixed point"
             );
+        }
+    }
+
+    /// The update unit by unit is the update gate group by gate group,
+    /// bit for bit, on random inputs and hidden states (the extremes
+    /// included) of several networks.
+    #[test]
+    fn the_update_by_units_is_the_update_by_groups() {
+        let mut state = 0x1234_5678_u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state
+        };
+        for seed in 0..6 {
+            let kernel =
+                Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0)).kernel;
+            let (sigmoid, tanh) = (&SIGMOID_TABLE, &TANH_TABLE);
+            for k in 0..20_000u32 {
+                let bytes = |r: u32| {
+                    core::array::from_fn(|i| match k % 5 {
+                        0 => [i8::MIN, i8::MAX, 0, -127][(r >> (2 * i) & 3) as usize],
+                        _ => (r >> (8 * i)) as u8 as i8,
+                    })
+                };
+                let xq: [i8; GRU_INPUTS] = bytes(next());
+                let h: [i8; GRU_HIDDEN] = bytes(next());
+                let (a, p) = kernel.update(&xq, &h, sigmoid, tanh);
+                let (b, q) = kernel.update_by_groups(&xq, &h, sigmoid, tanh);
+                assert_eq!(
+                    (a, p.to_bits()),
+                    (b, q.to_bits()),
+                    "seed {seed}: {xq:?} {h:?}"
+                );
+            }
         }
     }
 
