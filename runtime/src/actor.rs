@@ -67,18 +67,48 @@ pub struct Layer<const PAIRS: usize, const OUT: usize> {
 }
 
 impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
-    /// The layer's int8 outputs for the packed inputs `x`.
+    /// The layer's int8 outputs for the packed inputs `x`: two outputs a
+    /// pass over the inputs, so that each input word is read once for both
+    /// (the sums are exact, so this is the same as one output at a time).
     fn apply(&self, x: &[u32; PAIRS]) -> [i8; OUT] {
         let mut out = [0i8; OUT];
-        let parts = self.pairs.iter().zip(&self.offset).zip(&self.correction);
-        for (y, ((w, offset), correction)) in out.iter_mut().zip(parts) {
+        let mut rows = self.pairs.chunks_exact(2);
+        let mut j = 0;
+        for two in &mut rows {
+            if let [w0, w1] = two {
+                let (a0, a1) = x.iter().zip(w0.iter().zip(w1)).fold(
+                    (0i32, 0i32),
+                    |(a0, a1), (x, (w0, w1))| {
+                        (
+                            runtime_dsp::dual_multiply_add(*w0, *x, a0),
+                            runtime_dsp::dual_multiply_add(*w1, *x, a1),
+                        )
+                    },
+                );
+                self.finish(j, a0, &mut out);
+                self.finish(j + 1, a1, &mut out);
+            }
+            j += 2;
+        }
+        for w in rows.remainder() {
             let acc = w.iter().zip(x).fold(0i32, |acc, (w, x)| {
                 runtime_dsp::dual_multiply_add(*w, *x, acc)
             });
-            let q = round_to_i8(*offset + self.scale * (acc - *correction) as f32);
-            *y = if self.relu { q.max(self.zero_point) } else { q };
+            self.finish(j, acc, &mut out);
         }
         out
+    }
+
+    /// Output `j` from its sum: requantized, saturated, ReLU if fused.
+    #[inline(always)]
+    fn finish(&self, j: usize, acc: i32, out: &mut [i8; OUT]) {
+        let (Some(offset), Some(correction), Some(y)) =
+            (self.offset.get(j), self.correction.get(j), out.get_mut(j))
+        else {
+            return;
+        };
+        let q = round_to_i8(*offset + self.scale * (acc - *correction) as f32);
+        *y = if self.relu { q.max(self.zero_point) } else { q };
     }
 }
 
