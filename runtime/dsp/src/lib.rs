@@ -83,6 +83,46 @@ pub fn sad_u8x2(a: u16, b: u16) -> u32 {
     }
 }
 
+/// The sum of the absolute differences of the four bytes of `a` and `b`:
+/// for cells packed by [`pack_cell`] (upper bytes zero), the same as
+/// [`sad_u8x2`], for a caller that keeps them in words.
+///
+/// ```
+/// use runtime_dsp::{pack_cell, sad_u8x2, sad_u8x4};
+/// let (a, b) = (pack_cell(3, 250), pack_cell(200, 7));
+/// assert_eq!(sad_u8x4(a.into(), b.into()), sad_u8x2(a, b));
+/// assert_eq!(sad_u8x4(0x0102_0304, 0x0403_0201), 3 + 1 + 1 + 3);
+/// ```
+///
+/// On Armv7E-M, `USAD8`.
+#[inline(always)]
+pub fn sad_u8x4(a: u32, b: u32) -> u32 {
+    #[cfg(dsp)]
+    {
+        let d: u32;
+        // SAFETY: USAD8 reads and writes only the named registers: no
+        // memory, no stack, no flags.
+        unsafe {
+            core::arch::asm!(
+                "usad8 {d}, {a}, {b}",
+                d = lateout(reg) d,
+                a = in(reg) a,
+                b = in(reg) b,
+                options(pure, nomem, nostack, preserves_flags)
+            );
+        }
+        d
+    }
+    #[cfg(not(dsp))]
+    {
+        a.to_le_bytes()
+            .iter()
+            .zip(b.to_le_bytes())
+            .map(|(x, y)| u32::from(x.abs_diff(y)))
+            .sum()
+    }
+}
+
 /// `acc + a_low * b_low + a_high * b_high`, the halves of `a` and `b`
 /// signed 16-bit (words of [`pack_i16`]), wrapping in i32 as the
 /// instruction does (callers keep their sums in range, where it is exact).

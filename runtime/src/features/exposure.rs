@@ -59,9 +59,9 @@ const SEVERITY_BITS: i32 = 31;
 
 /// Passes over the nodes that [`Exposures::changed`] makes between two
 /// [`Exposures::rows`] before it stops and leaves the sums to be built
-/// again: so that a step's cost stays within about |V^f| / 3 + 16 passes
-/// when every source changes.
-const MAX_PASSES: u16 = 16;
+/// again: so that a step's cost stays within about 8 passes and a build
+/// of the sums when every source changes.
+const MAX_PASSES: u16 = 8;
 
 /// [`RECIPROCAL`] in units of 2^-27, rounded down (the float times 2^27
 /// is exact; the conversion truncates). Entry 0 is 0, as a node's own
@@ -499,28 +499,27 @@ impl Exposures {
         listed
     }
 
-    /// Builds the sums from the sources of `nodes` (each fits), a
-    /// [`GROUP`] of sources a pass.
+    /// Builds the sums from the sources of `nodes` (each fits): a
+    /// [`BLOCK`] of sources at a time is listed on the stack, then each
+    /// node adds the block's terms in registers.
     fn build(&mut self, nodes: &[Node]) {
         self.sums = [0; MAX_NODES];
-        let mut group = ([0u16; GROUP], [0u32; GROUP], 0);
+        let mut block = [(0u32, 0u32); BLOCK];
+        let mut k = 0;
         for node in nodes {
             let Some(f) = self.fixed((node.state, node.severity)).filter(|f| *f > 0) else {
                 continue;
             };
-            let (cells, fs, k) = &mut group;
-            if let (Some(c), Some(slot)) = (cells.get_mut(*k), fs.get_mut(*k)) {
-                (*c, *slot) = (packed(node.cell), f);
-                *k += 1;
+            if let Some(slot) = block.get_mut(k) {
+                *slot = (u32::from(packed(node.cell)), f);
+                k += 1;
             }
-            if *k == GROUP {
-                add_group(&mut self.sums, nodes, cells, fs);
-                group = ([0; GROUP], [0; GROUP], 0);
+            if k == BLOCK {
+                add_block(&mut self.sums, nodes, &block);
+                k = 0;
             }
         }
-        if group.2 > 0 {
-            add_group(&mut self.sums, nodes, &group.0, &group.1);
-        }
+        add_block(&mut self.sums, nodes, block.get(..k).unwrap_or(&[]));
         self.valid = true;
     }
 }
@@ -542,27 +541,34 @@ fn term(f: u32, r: u32) -> u32 {
     ((i64::from(f as i32) * i64::from(r as i32)) >> TERM_SHIFT) as u32
 }
 
-/// Sources a pass of [`Exposures::build`] adds: as many as the
-/// Cortex-M4's registers hold beside the loop's (four spill).
-const GROUP: usize = 3;
+/// Sources [`Exposures::build`] lists at a time (8 bytes each on the
+/// stack).
+const BLOCK: usize = 32;
 
-/// Adds a group of sources (cells packed, F; an F of 0 adds nothing) to
-/// every node's sum: one pass for the group.
+/// Adds a block of sources (cell packed, F) to every node's sum, four
+/// sources at a time (each an `LDRD`, a `USAD8`, the reciprocal's load and
+/// an `SMMLA` on the Cortex-M4).
 #[inline(never)]
-fn add_group(sums: &mut [u32; MAX_NODES], nodes: &[Node], cells: &[u16; GROUP], fs: &[u32; GROUP]) {
-    let r = |here: u16, source: u16| {
-        let d = runtime_dsp::sad_u8x2(here, source) as usize;
-        FIXED_RECIPROCAL
+fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)]) {
+    let add = |here: u32, acc: u32, (cell, f): &(u32, u32)| {
+        let d = runtime_dsp::sad_u8x4(here, *cell) as usize;
+        let r = FIXED_RECIPROCAL
             .get(d & (RECIPROCALS - 1))
             .copied()
-            .unwrap_or(0)
+            .unwrap_or(0);
+        acc.wrapping_add(term(*f, r))
     };
+    let fours = block.chunks_exact(4);
+    let rest = fours.remainder();
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let here = packed(node.cell);
-        *sum = cells
-            .iter()
-            .zip(fs)
-            .fold(*sum, |acc, (c, f)| acc.wrapping_add(term(*f, r(here, *c))));
+        let here = u32::from(packed(node.cell));
+        let mut acc = *sum;
+        for four in fours.clone() {
+            if let [a, b, c, d] = four {
+                acc = add(here, add(here, add(here, add(here, acc, a), b), c), d);
+            }
+        }
+        *sum = rest.iter().fold(acc, |acc, s| add(here, acc, s));
     }
 }
 
