@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [3092, 141, 47, 172, 2, 147, 63, 1491];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1799, 129, 89, 172, 2, 147, 59, 1490];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [2139, 3671, 11181, 3111, 44580, 9165, 843, 1281];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [2300, 3726, 6041, 3111, 44580, 9165, 611, 1281];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most

@@ -346,13 +346,7 @@ mod tests {
     fn a_nodes_own_incident_adds_exactly_nothing() {
         // A pseudo-random site: distinct cells on a 256 x 256 grid, about
         // half the nodes on incident, severities and assets of every size.
-        let mut state = 0x2545_f491_u32;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state
-        };
+        let mut next = crate::testing::xorshift_from(0x2545_f491_u32);
         for _ in 0..20 {
             let mut nodes = [Node::default(); MAX_NODES];
             for (i, node) in nodes.iter_mut().enumerate() {

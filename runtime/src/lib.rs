@@ -52,6 +52,9 @@ pub mod spread;
 pub mod weights;
 pub mod world;
 
+#[cfg(test)]
+mod testing;
+
 pub use world::{
     Action, ActionKind, AssetCategory, Assignment, AssignmentStatus, Cell, Node, NodeId, NodeState,
     OperationEdge, OperationGraph, Site, SpreadEdge, SpreadGraph, VehicleId, VehicleState,

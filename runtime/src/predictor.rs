@@ -581,13 +581,9 @@ mod tests {
 
     fn float_model(seed: u32) -> FloatGru {
         // A small deterministic generator: weights in [-1.5, 1.5].
-        let mut state = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            (state % 3001) as f32 / 1000.0 - 1.5
-        };
+        let mut draw =
+            crate::testing::xorshift_from(seed.wrapping_mul(2_654_435_761).wrapping_add(1));
+        let mut next = move || (draw() % 3001) as f32 / 1000.0 - 1.5;
         FloatGru {
             input_weights: core::array::from_fn(|_| core::array::from_fn(|_| next())),
             recurrent_weights: core::array::from_fn(|_| core::array::from_fn(|_| next())),
@@ -771,13 +767,7 @@ mod tests {
     /// included) of several networks.
     #[test]
     fn the_update_by_units_is_the_update_by_groups() {
-        let mut state = 0x1234_5678_u32;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state
-        };
+        let mut next = crate::testing::xorshift_from(0x1234_5678_u32);
         for seed in 0..6 {
             let kernel =
                 Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0)).kernel;

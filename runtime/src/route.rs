@@ -189,6 +189,7 @@ impl Routes {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::xorshift;
     use crate::world::{AssetCategory, Cell, Node, OperationEdge};
 
     #[test]
@@ -255,14 +256,6 @@ mod tests {
         }
         routes.searched = true;
         routes
-    }
-
-    /// The next number of a xorshift sequence.
-    fn xorshift(seed: &mut u32) -> u32 {
-        *seed ^= *seed << 13;
-        *seed ^= *seed >> 17;
-        *seed ^= *seed << 5;
-        *seed
     }
 
     /// A grid of `side` x `side` nodes, lanes to the right and down of

@@ -59,28 +59,7 @@ pub fn pack_i8_pairs<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
 /// bytes of two words; the upper two are zero here).
 #[inline(always)]
 pub fn sad_u8x2(a: u16, b: u16) -> u32 {
-    #[cfg(dsp)]
-    {
-        let d: u32;
-        // SAFETY: USAD8 reads and writes only the named registers: no
-        // memory, no stack, no flags.
-        unsafe {
-            core::arch::asm!(
-                "usad8 {d}, {a}, {b}",
-                d = lateout(reg) d,
-                a = in(reg) u32::from(a),
-                b = in(reg) u32::from(b),
-                options(pure, nomem, nostack, preserves_flags)
-            );
-        }
-        d
-    }
-    #[cfg(not(dsp))]
-    {
-        let [a0, a1] = a.to_le_bytes();
-        let [b0, b1] = b.to_le_bytes();
-        u32::from(a0.abs_diff(b0)) + u32::from(a1.abs_diff(b1))
-    }
+    sad_u8x4(u32::from(a), u32::from(b))
 }
 
 /// The sum of the absolute differences of the four bytes of `a` and `b`:

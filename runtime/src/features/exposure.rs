@@ -587,34 +587,28 @@ fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, ne
 }
 
 /// The exposure sum_j f_j / d(cell, j) of a cell over the view's sources,
-/// as [`super::Sources::exposure`] computes it, bit for bit: the k-th
-/// source (in id order) in partial sum k mod 4, the four added pairwise.
+/// as [`super::Sources::exposure`] computes it, bit for bit.
 fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
-    let cell = packed(cell);
-    let mut acc = [0.0f32; 4];
     let sources = nodes.iter().filter(|n| n.state == NodeState::Incident);
-    for (k, source) in sources.enumerate() {
-        let d = runtime_dsp::sad_u8x2(cell, packed(source.cell)) as usize;
-        let r = RECIPROCAL
-            .get(d & (RECIPROCALS - 1))
-            .copied()
-            .unwrap_or(0.0);
-        if let Some(a) = acc.get_mut(k % 4) {
-            *a += source.severity * r;
-        }
-    }
-    let [a, b, c, d] = acc;
-    (a + b) + (c + d)
+    exposure_over(sources.map(|n| (packed(n.cell), n.severity)), cell)
 }
 
 /// [`exposure_in`] over a list of the sources made by [`Exposures::list`]:
 /// the same sum, bit for bit, in |V^f| steps instead of |nodes|.
 fn listed_exposure(list: &[u32], nodes: &[Node], cell: Cell) -> f32 {
+    let severity = |word: u32| nodes.get((word >> 16) as usize).map_or(0.0, |n| n.severity);
+    exposure_over(list.iter().map(|w| (*w as u16, severity(*w))), cell)
+}
+
+/// The exposure of `cell` to `sources` (packed cells and severities, in
+/// id order): the k-th source in partial sum k mod 4, the four added
+/// pairwise, as [`super::Sources::exposure`] adds them.
+#[inline(always)]
+fn exposure_over(sources: impl Iterator<Item = (u16, f32)>, cell: Cell) -> f32 {
     let cell = packed(cell);
     let mut acc = [0.0f32; 4];
-    for (k, word) in list.iter().enumerate() {
-        let severity = nodes.get((word >> 16) as usize).map_or(0.0, |n| n.severity);
-        let d = runtime_dsp::sad_u8x2(cell, *word as u16) as usize;
+    for (k, (source, severity)) in sources.enumerate() {
+        let d = runtime_dsp::sad_u8x2(cell, source) as usize;
         let r = RECIPROCAL
             .get(d & (RECIPROCALS - 1))
             .copied()
@@ -701,12 +695,9 @@ mod tests {
         for v in [0.0, -0.0, f32::MIN_POSITIVE, 1e-45, f32::MAX, f32::INFINITY] {
             check(v);
         }
-        let mut state = 0x9e37_79b9_u32;
+        let mut next = crate::testing::xorshift_from(0x9e37_79b9);
         for _ in 0..20_000 {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            check(f32::from_bits(state % INFINITY_BITS));
+            check(f32::from_bits(next() % INFINITY_BITS));
         }
     }
 
@@ -739,13 +730,7 @@ mod tests {
     /// point cannot hold. Every row equals the one computed as written.
     #[test]
     fn rows_are_the_rows_computed_as_written() {
-        let mut state = 0x2545_f491_u32;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state
-        };
+        let mut next = crate::testing::xorshift_from(0x2545_f491_u32);
         let site = Site::EMPTY;
         let (tau, scale, inverse) = (100.0, 50.0, 127.0);
         let mut exposures = Exposures::new(tau, scale, inverse);
@@ -768,7 +753,7 @@ mod tests {
                     1 => (NodeState::Scrapped, tau),
                     _ => (NodeState::Incident, (r >> 16) as f32 / 65536.0 * tau * 1.3),
                 };
-                if r % 7 == 0 {
+                if r.is_multiple_of(7) {
                     node.assets = r >> 20;
                 }
                 exposures.changed(&nodes, j, before);
