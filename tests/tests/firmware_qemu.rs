@@ -20,11 +20,11 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 782,650).
+/// slowdown or growth fails the test (measured: 781,972).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 860_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 370,407 (vehicle 0; the
-/// others less), factory 87,242 (vehicle 1), airport 54,266 (vehicle 3),
+/// every vehicle), at most: measured storage 369,733 (vehicle 0; the
+/// others less), factory 87,119 (vehicle 1), airport 54,171 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
@@ -33,7 +33,7 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 59_500),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 108,248 bytes; sized for storage 108,016).
+/// 106,228 bytes; sized for storage 106,008).
 const FLASH_BUDGET: u64 = 110_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,712 bytes), plus at most 5%: the stack is where a regression

@@ -87,8 +87,8 @@ const fn power_of_two(k: i32) -> f32 {
 /// in the integers' order.
 const INFINITY_BITS: u32 = 0x7f80_0000;
 
-/// Q(v) of [`exposure`](self) as the feature rows compute it: the F_xi
-/// feature of `v`, rounded to the GRU's int8.
+/// Q(v), the GRU's level of a vulnerability, as the feature rows compute
+/// it: the F_xi feature of `v`, rounded to the GRU's int8.
 #[inline]
 fn level_of(v: f32, scale: f32, tau: f32, inverse_scale: f32) -> i8 {
     quantize_by(xi_feature(v, scale, tau), inverse_scale)
@@ -97,7 +97,7 @@ fn level_of(v: f32, scale: f32, tau: f32, inverse_scale: f32) -> i8 {
 /// The GRU's int8 level of a vulnerability, from a table of the
 /// vulnerabilities where it steps up.
 ///
-/// Q(v) (see [`exposure`](self)) is a non-decreasing step function of
+/// Q(v) (the GRU's level of a vulnerability, see [`Exposures`]) is a non-decreasing step function of
 /// v >= 0 for the exact logarithm; `log1pf` is within one unit in the last
 /// place of it, which does not promise that. So, as for
 /// [`crate::spread::IncidentClock`]: per level k, the least v with
@@ -288,9 +288,19 @@ fn window(k: i8, x: f32) -> Option<u32> {
     Some(16 + 2 * libm::ceilf(units) as u32)
 }
 
-/// F_xi of every node kept from step to step (see [`exposure`](self)):
-/// the GRU's int8 input rows, bit for bit those of
-/// [`super::node_features_with`] quantized, for a fraction of the cost.
+/// F_xi of every node kept from step to step: the GRU's int8 input rows,
+/// bit for bit those of [`super::node_features_with`] quantized, for a
+/// fraction of the cost.
+///
+/// The GRU reads F_xi as an int8 level Q(v) of the vulnerability
+/// v = w_i sum_j f_j / d_ij. The exposures keep, per node, an exact
+/// integer sum of the sources' severities over their distances in fixed
+/// point, which the view's changes update ([`Exposures::changed`]); the f32
+/// sum the formula computes lies in a stated interval around it, and
+/// [`XiLevels`] says where Q steps up. A node whose interval holds no step
+/// has its level from the table; one whose interval holds a step (rare)
+/// is computed as written, and so is every node when the table or the
+/// fixed point cannot serve.
 ///
 /// ```
 /// use runtime::features::{Exposures, node_features};
