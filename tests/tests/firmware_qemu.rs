@@ -20,10 +20,10 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 781,972).
+/// slowdown or growth fails the test (measured: 781,973).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 860_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 369,733 (vehicle 0; the
+/// every vehicle), at most: measured storage 369,865 (vehicle 0; the
 /// others less), factory 87,119 (vehicle 1), airport 54,171 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.

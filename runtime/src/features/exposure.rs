@@ -34,7 +34,7 @@ use super::{
 use crate::predictor::quantize_by;
 use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeState, Site};
 
-// The sums stay below 2^64: MAX_NODES x 2^31 x 2^24 (see `Exposures::sums`).
+// The sums stay below 2^32 for at most 256 sources (see `term`).
 const _: () = assert!(MAX_NODES <= 256);
 
 /// Levels of the GRU's int8 input above 0.
@@ -54,8 +54,9 @@ const BUCKET_SHIFT: u32 = 20;
 const RECIPROCAL_BITS: i32 = 27;
 
 /// Bits of a source's fixed-point severity F (severities below 2^e in
-/// units of 2^(e - 31): below 2^31, so that F and R multiply as `i32`s).
-const SEVERITY_BITS: i32 = 31;
+/// units of 2^(e - 29): below 2^29, so that F and R multiply as `i32`s
+/// and a term is below 2^24, see [`term`]).
+const SEVERITY_BITS: i32 = 29;
 
 /// Passes over the nodes that [`Exposures::changed`] makes between two
 /// [`Exposures::rows`] before it stops and leaves the sums to be built
@@ -330,7 +331,7 @@ pub struct Exposures {
     levels: XiLevels,
     /// Per node, sum_j T(F_j, R(d_ij)) over the view's sources, exact
     /// (wrapping adds of exact differences; the sum is in range, see
-    /// [`term`]). In units of 2^(e - 26) of severity per cell. While the
+    /// [`term`]). In units of 2^(e - 24) of severity per cell. While the
     /// sums are not valid and a step computes F_xi as written, its list of
     /// sources ([`listed_exposure`]).
     sums: [u32; MAX_NODES],
@@ -403,7 +404,7 @@ impl Exposures {
     }
 
     /// F of a node in `state` with `severity`: its severity in units of
-    /// 2^(e - 31), rounded down, when on incident (else 0); `None` when
+    /// 2^(e - 29), rounded down, when on incident (else 0); `None` when
     /// the fixed point cannot hold it (NaN, negative, 2^e or more).
     #[inline]
     fn fixed(&self, (state, severity): (NodeState, f32)) -> Option<u32> {
@@ -411,7 +412,7 @@ impl Exposures {
             return Some(0);
         }
         let fits = severity >= 0.0 && severity < power_of_two(self.exponent);
-        // Below 2^31 when it fits; the conversion rounds down.
+        // Below 2^29 when it fits; the conversion rounds down.
         fits.then(|| (severity * power_of_two(SEVERITY_BITS - self.exponent)) as u32)
     }
 
@@ -541,11 +542,8 @@ const TERM_SHIFT: i32 = 32;
 /// the high word of a signed product of two non-negative `i32`s, which the
 /// Cortex-M4 adds to a sum in one `SMMLA`.
 ///
-/// The sums stay below 2^32: F < 2^31, and over at most 256 sources on
-/// distinct cells the R add up to at most 2^27 x 45 (at most 4 d cells lie
-/// at distance d, so the nearest 255 are within 11 cells and sum_j 1 / d_j
-/// <= 44, plus 0 for a node's own); so the sum of the T is below
-/// 2^26 x 45 < 2^32.
+/// The sums stay below 2^32 whatever the cells: F < 2^29 and R <= 2^27,
+/// so a term is below 2^24, and 256 of them below 2^32.
 #[inline(always)]
 fn term(f: u32, r: u32) -> u32 {
     ((i64::from(f as i32) * i64::from(r as i32)) >> TERM_SHIFT) as u32
@@ -638,17 +636,17 @@ fn exposure_over(sources: impl Iterator<Item = (u16, f32)>, cell: Cell) -> f32 {
 /// h = m + 1 roundings, so |S - sum_j fl(f_j r_j)| <= gamma_h sum_j
 /// fl(f_j r_j) (gamma_h = h u / (1 - h u), u = 2^-24; all terms >= 0), and
 /// each fl(f r) is within u of f r (or 2^-150, below the normal range).
-/// The fixed point rounds f down to units of 2^(e - 31), r down to units
-/// of 2^-27 and each term down to units of 2^(e - 26), so sum_j f_j r_j
+/// The fixed point rounds f down to units of 2^(e - 29), r down to units
+/// of 2^-27 and each term down to units of 2^(e - 24), so sum_j f_j r_j
 /// lies in [P, P + A] with P the sum read in severity and
-/// A = 2^-27 sum_j f_j + n 2^(e - 31) + n 2^(e - 26).
+/// A = 2^-27 sum_j f_j + n 2^(e - 29) + n 2^(e - 24).
 ///
 /// The interval is [P (1 - delta) - 2^-100, (P + A) (1 + delta) + 2^-100]
 /// with delta = (h + 8) 2^-21: eight times gamma_h and every rounding of
 /// reading P and of this arithmetic (a few units of 2^-24), and A widened
 /// by (n + 8) 2^-22 for the f32 sum of the severities.
 struct Bounds {
-    /// 2^(e - 26): a unit of the sums, in severity.
+    /// 2^(e - 24): a unit of the sums, in severity.
     unit: f32,
     down: f32,
     up: f32,
@@ -879,6 +877,35 @@ mod tests {
             assert_eq!(got, want, "severity {severity:e}");
             assert_eq!(exposures.computed_last_step(), 4);
         }
+    }
+
+    /// The sums cannot wrap whatever the cells: 255 sources of the largest
+    /// severity the fixed point holds, all on one cell next to a node (a
+    /// view a site would refuse), give the rows computed as written.
+    #[test]
+    fn sources_sharing_a_cell_give_the_rows_computed_as_written() {
+        let site = Site::EMPTY;
+        // An assets' scale that puts node 0's level mid-range.
+        let (tau, scale, inverse) = (100.0, 1e5, 127.0);
+        let mut exposures = Exposures::new(tau, scale, inverse);
+        let mut nodes = [Node::default(); MAX_NODES];
+        let largest = f32::from_bits(power_of_two(exposures.exponent).to_bits() - 1);
+        for node in nodes.iter_mut().skip(1) {
+            node.cell = Cell::new(1, 0);
+            node.state = NodeState::Incident;
+            node.severity = largest;
+        }
+        nodes[0].assets = 1;
+        let mut want = [[0i8; FEATURES]; MAX_NODES];
+        node_features_with(&site, &nodes, tau, scale, |i, row| {
+            want[i] = row.map(|x| quantize_by(x, inverse))
+        });
+        let mut got = [[0i8; FEATURES]; MAX_NODES];
+        exposures.rows(&site, &nodes, tau, scale, inverse, |i, row| got[i] = row);
+        assert_eq!(got[0], want[0], "the node next to the sources");
+        assert_eq!(got, want);
+        assert!((20..100).contains(&got[0][3]), "level {}", got[0][3]);
+        assert!(exposures.valid, "the sums hold the view");
     }
 
     #[test]
