@@ -401,14 +401,20 @@ impl Kernel {
             let n = tanh.eval(n0 + r * n1);
             *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
         }
+        (next, self.probability(&next, sigmoid))
+    }
+
+    /// The head: the probability of a node whose next hidden state is
+    /// `next`.
+    #[inline(always)]
+    fn probability(&self, next: &[i8; GRU_HIDDEN], sigmoid: &Table) -> f32 {
         let acc: i32 = self
             .head
             .iter()
             .zip(next.iter())
             .map(|(a, b)| a * i32::from(*b))
             .sum();
-        let p = sigmoid.eval((acc + self.head_bias) as f32 * self.head_product);
-        (next, p)
+        sigmoid.eval((acc + self.head_bias) as f32 * self.head_product)
     }
 
     /// The update as it was first written, gate group by gate group: the
@@ -451,14 +457,7 @@ impl Kernel {
             let n = tanh.eval(n.0 + r * n.1);
             *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
         }
-        let acc: i32 = self
-            .head
-            .iter()
-            .zip(next.iter())
-            .map(|(a, b)| a * i32::from(*b))
-            .sum();
-        let p = sigmoid.eval((acc + self.head_bias) as f32 * self.head_product);
-        (next, p)
+        (next, self.probability(&next, sigmoid))
     }
 
     fn of(w: &GruWeights) -> Self {
