@@ -19,9 +19,9 @@
 //! weight file carries.
 
 use crate::float::min;
+use crate::world::{Cell, MAX_NODES, Node, NodeState, Site};
 
 mod exposure;
-use crate::world::{Cell, MAX_NODES, Node, NodeState, Site};
 pub use exposure::{Exposures, XiLevels};
 
 /// The feature schema, in words; its hash is checked against weight files.
@@ -195,7 +195,7 @@ impl<'a> Sources<'a> {
         if node.assets == 0 {
             0.0
         } else {
-            node.assets as f32 * self.exposure(node.cell, &RECIPROCAL)
+            node.assets as f32 * self.exposure(node.cell)
         }
     }
 
@@ -212,31 +212,35 @@ impl<'a> Sources<'a> {
     ///
     /// The distance is one `USAD8` on the Cortex-M4 ([`runtime_dsp::sad_u8x2`]).
     #[inline(always)]
-    fn exposure(&self, cell: Cell, reciprocal: &[f32; RECIPROCALS]) -> f32 {
-        let cell = packed(cell);
-        let term = |source: &u16, severity: f32| {
-            let d = runtime_dsp::sad_u8x2(cell, *source) as usize;
-            severity
-                * reciprocal
-                    .get(d & (RECIPROCALS - 1))
-                    .copied()
-                    .unwrap_or(0.0)
-        };
-        let mut acc = [0.0f32; 4];
-        let mut cells = self.cells.chunks_exact(4);
-        let mut severities = self.severities.chunks_exact(4);
-        for (cells, severities) in (&mut cells).zip(&mut severities) {
-            for ((a, c), f) in acc.iter_mut().zip(cells).zip(severities) {
-                *a += term(c, *f);
-            }
-        }
-        let rest = cells.remainder().iter().zip(severities.remainder());
-        for (a, (c, f)) in acc.iter_mut().zip(rest) {
-            *a += term(c, *f);
-        }
-        let [a, b, c, d] = acc;
-        (a + b) + (c + d)
+    fn exposure(&self, cell: Cell) -> f32 {
+        let sources = self
+            .cells
+            .iter()
+            .copied()
+            .zip(self.severities.iter().copied());
+        exposure_over(sources, cell)
     }
+}
+
+/// The exposure of `cell` to `sources` (packed cells and severities, in
+/// id order): the k-th source in partial sum k mod 4, the four added
+/// pairwise (the order [`Sources::exposure`] documents).
+#[inline(always)]
+fn exposure_over(sources: impl Iterator<Item = (u16, f32)>, cell: Cell) -> f32 {
+    let cell = packed(cell);
+    let mut acc = [0.0f32; 4];
+    for (k, (source, severity)) in sources.enumerate() {
+        let d = runtime_dsp::sad_u8x2(cell, source) as usize;
+        let r = RECIPROCAL
+            .get(d & (RECIPROCALS - 1))
+            .copied()
+            .unwrap_or(0.0);
+        if let Some(a) = acc.get_mut(k % 4) {
+            *a += severity * r;
+        }
+    }
+    let [a, b, c, d] = acc;
+    (a + b) + (c + d)
 }
 
 /// 1 / d for every distance d >= 1; entry 0 is 0, so that a node's own

@@ -1,4 +1,7 @@
-//! `f32` minimum and maximum by comparisons.
+//! `f32` minimum and maximum by comparisons, and the step of a predicate
+//! over the non-negative floats (the tables made at start-up that replace
+//! a function of a float: [`crate::spread::IncidentClock`] and
+//! [`crate::features::XiLevels`]).
 //!
 //! The Cortex-M4F has no VMINNM/VMAXNM, so `f32::min` and `f32::max` are
 //! calls to `fminf` and `fmaxf` there (about fifteen instructions with the
@@ -28,6 +31,38 @@ pub fn min(x: f32, y: f32) -> f32 {
 #[inline(always)]
 pub fn max(x: f32, y: f32) -> f32 {
     if x < y || x.is_nan() { y } else { x }
+}
+
+/// Where `holds` stops holding between the bits `low` (where it holds)
+/// and `high` (where it does not), by bisection over the bits of the
+/// non-negative floats, whose order is the integers': the adjacent pair
+/// (the last bits it holds at, the first it does not). Right when `holds`
+/// steps once in between; [`step_checked`] checks a window around it.
+pub(crate) fn float_step(low: u32, high: u32, holds: impl Fn(u32) -> bool) -> (u32, u32) {
+    let (mut yes, mut no) = (low, high);
+    while no.saturating_sub(yes) > 1 {
+        let mid = yes + (no - yes) / 2;
+        if holds(mid) {
+            yes = mid;
+        } else {
+            no = mid;
+        }
+    }
+    (yes, no)
+}
+
+/// Whether `holds` holds on every bits within `window` below `yes` (and
+/// at it) and on none from `no` to `window` above it, within
+/// `low..=high`: the step [`float_step`] found, checked around.
+pub(crate) fn step_checked(
+    (yes, no): (u32, u32),
+    window: u32,
+    (low, high): (u32, u32),
+    holds: impl Fn(u32) -> bool,
+) -> bool {
+    let below = yes.saturating_sub(window).max(low)..=yes;
+    let above = no..=no.saturating_add(window).min(high);
+    below.into_iter().all(&holds) && !above.into_iter().any(&holds)
 }
 
 #[cfg(test)]

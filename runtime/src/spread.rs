@@ -24,7 +24,7 @@
 //! All arithmetic is `f32` through `libm`, so the host and a Cortex-M target
 //! compute the same bits.
 
-use crate::float::max;
+use crate::float::{float_step, max, step_checked};
 use crate::world::{MAX_NODES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, Site};
 
 /// The incident model of a site (Sec. IV-B, Def. 4). All severities are in the
@@ -300,23 +300,12 @@ impl IncidentClock {
         let mut previous = top;
         for k in 1..=CLOCK_STEPS as u16 {
             // lasts(bits 1, the least positive float) >= k; lasts(tau) = 0.
-            let (mut yes, mut no) = (1u32, top);
-            if self.steps(f32::from_bits(yes)) < k {
+            let lasts = |bits: u32| self.steps(f32::from_bits(bits)) >= k;
+            if !lasts(1) {
                 return false;
             }
-            while no - yes > 1 {
-                let mid = yes + (no - yes) / 2;
-                if self.steps(f32::from_bits(mid)) >= k {
-                    yes = mid;
-                } else {
-                    no = mid;
-                }
-            }
-            let below = yes.saturating_sub(window).max(1)..=yes;
-            let above = no..=no.saturating_add(window).min(top);
-            let steps = |bits: u32| self.steps(f32::from_bits(bits));
-            let stepped =
-                below.into_iter().all(|b| steps(b) >= k) && above.into_iter().all(|b| steps(b) < k);
+            let (yes, no) = float_step(1, top, lasts);
+            let stepped = step_checked((yes, no), window, (1, top), lasts);
             if yes > previous || !stepped {
                 return false;
             }

@@ -33,7 +33,7 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 59_500),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 106,228 bytes; sized for storage 106,008).
+/// 106,500 bytes; sized for storage 106,272).
 const FLASH_BUDGET: u64 = 110_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,712 bytes), plus at most 5%: the stack is where a regression

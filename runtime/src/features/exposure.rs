@@ -28,9 +28,10 @@
 //! can hold it.
 
 use super::{
-    FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, incident_feature,
-    nonzero_scale, packed, xi_feature,
+    FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, exposure_over,
+    incident_feature, nonzero_scale, packed, xi_feature,
 };
+use crate::float::{float_step, step_checked};
 use crate::predictor::quantize_by;
 use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeState, Site};
 
@@ -98,9 +99,10 @@ fn level_of(v: f32, scale: f32, tau: f32, inverse_scale: f32) -> i8 {
 /// The GRU's int8 level of a vulnerability, from a table of the
 /// vulnerabilities where it steps up.
 ///
-/// Q(v) (the GRU's level of a vulnerability, see [`Exposures`]) is a non-decreasing step function of
-/// v >= 0 for the exact logarithm; `log1pf` is within one unit in the last
-/// place of it, which does not promise that. So, as for
+/// Q(v) (the GRU's level of a vulnerability, see [`Exposures`]) is a
+/// non-decreasing step function of v >= 0 for the exact logarithm;
+/// `log1pf` is within one unit in the last place of it, which does not
+/// promise that. So, as for
 /// [`crate::spread::IncidentClock`]: per level k, the least v with
 /// Q(v) >= k is found by bisection over the bits of the non-negative
 /// floats (their order is the integers'), and Q is checked on every float
@@ -226,22 +228,12 @@ impl XiLevels {
         let mut steps = [f32::NAN; LEVELS + 1];
         for (k, slot) in (1..=top).zip(steps.iter_mut()) {
             // q(0) < k <= q(+infinity).
-            let (mut below, mut at) = (0u32, INFINITY_BITS);
-            while at - below > 1 {
-                let mid = below + (at - below) / 2;
-                if q(mid) >= k {
-                    at = mid;
-                } else {
-                    below = mid;
-                }
-            }
+            let below_k = |bits: u32| q(bits) < k;
+            let (below, at) = float_step(0, INFINITY_BITS, below_k);
             let Some(window) = window(k, 1000.0 * f32::from_bits(at) / c) else {
                 return false;
             };
-            let under = below.saturating_sub(window)..=below;
-            let over = at..=at.saturating_add(window).min(INFINITY_BITS);
-            let stepped =
-                under.into_iter().all(|b| q(b) < k) && over.into_iter().all(|b| q(b) >= k);
+            let stepped = step_checked((below, at), window, (0, INFINITY_BITS), below_k);
             if at < previous || !stepped {
                 return false;
             }
@@ -606,27 +598,6 @@ fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
 fn listed_exposure(list: &[u32], nodes: &[Node], cell: Cell) -> f32 {
     let severity = |word: u32| nodes.get((word >> 16) as usize).map_or(0.0, |n| n.severity);
     exposure_over(list.iter().map(|w| (*w as u16, severity(*w))), cell)
-}
-
-/// The exposure of `cell` to `sources` (packed cells and severities, in
-/// id order): the k-th source in partial sum k mod 4, the four added
-/// pairwise, as [`super::Sources::exposure`] adds them.
-#[inline(always)]
-fn exposure_over(sources: impl Iterator<Item = (u16, f32)>, cell: Cell) -> f32 {
-    let cell = packed(cell);
-    let mut acc = [0.0f32; 4];
-    for (k, (source, severity)) in sources.enumerate() {
-        let d = runtime_dsp::sad_u8x2(cell, source) as usize;
-        let r = RECIPROCAL
-            .get(d & (RECIPROCALS - 1))
-            .copied()
-            .unwrap_or(0.0);
-        if let Some(a) = acc.get_mut(k % 4) {
-            *a += severity * r;
-        }
-    }
-    let [a, b, c, d] = acc;
-    (a + b) + (c + d)
 }
 
 /// Where the f32 exposure of a node lies, given its exact fixed-point sum.
