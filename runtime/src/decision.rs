@@ -728,12 +728,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 *seen = t;
             }
         }
+        let radius = mission.perception_radius;
         for mate in &input.teammates {
             let Some(here) = site.node(mate.at).map(|node| node.cell) else {
                 continue;
             };
             for (node, seen) in site.nodes.iter().zip(self.seen_at.iter_mut()) {
-                if here.manhattan(node.cell) <= mission.perception_radius {
+                if here.manhattan(node.cell) <= radius {
                     *seen = t;
                 }
             }

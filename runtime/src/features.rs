@@ -162,12 +162,6 @@ struct Sources<'a> {
     severities: &'a [f32],
 }
 
-/// A cell as [`runtime_dsp::pack_cell`] packs it.
-#[inline(always)]
-fn packed(cell: Cell) -> u16 {
-    runtime_dsp::pack_cell(cell.x, cell.y)
-}
-
 impl<'a> Sources<'a> {
     /// The sources among `nodes`, written to the front of `cells` and
     /// `severities`.
@@ -179,7 +173,7 @@ impl<'a> Sources<'a> {
         let mut len = 0;
         let incidents = nodes.iter().filter(|n| n.state == NodeState::Incident);
         for ((cell, severity), node) in cells.iter_mut().zip(severities.iter_mut()).zip(incidents) {
-            *cell = packed(node.cell);
+            *cell = node.cell.packed();
             *severity = node.severity;
             len += 1;
         }
@@ -227,7 +221,7 @@ impl<'a> Sources<'a> {
 /// pairwise (the order [`Sources::exposure`] documents).
 #[inline(always)]
 fn exposure_over(sources: impl Iterator<Item = (u16, f32)>, cell: Cell) -> f32 {
-    let cell = packed(cell);
+    let cell = cell.packed();
     let mut acc = [0.0f32; 4];
     for (k, (source, severity)) in sources.enumerate() {
         let d = runtime_dsp::sad_u8x2(cell, source) as usize;

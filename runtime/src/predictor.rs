@@ -124,17 +124,19 @@ fn quantize(x: f32, scale: f32) -> i8 {
 /// Rounds x * inverse_scale to the nearest int8 in [-127, 127] (halves away
 /// from zero); NaN gives 0. The kernel's form: a multiply, no division.
 ///
-/// After the clamp the rounded value lies in [-127.5, 127.5], so the
-/// conversion to i32 (which takes NaN to 0, as one to i8 would) and the
-/// truncation to i8 give what a saturating conversion to i8 gives, without
-/// its range checks.
+/// The clamp is made on the integer: rounding first and clamping after
+/// give the same int8 as clamping the product to [-127, 127] first (a
+/// product beyond either end rounds to that end or past it; the
+/// conversion to i32 saturates and takes NaN to 0), and an integer clamp
+/// is two comparisons where a float one is two and two flag moves (the
+/// tests check it against the float clamp's saturating conversion).
 #[inline]
 pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
-    let y = (x * inverse_scale).clamp(-127.0, 127.0);
+    let y = x * inverse_scale;
     let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
-    // In range by the clamp (see above): no bits are lost.
+    // In range by the clamp: no bits are lost.
     #[allow(clippy::cast_possible_truncation)]
-    let q = rounded as i32 as i8;
+    let q = (rounded as i32).clamp(-127, 127) as i8;
     q
 }
 
@@ -669,7 +671,7 @@ mod tests {
     #[test]
     fn quantizing_equals_the_saturating_conversion() {
         for x in probes() {
-            for inverse in [127.0, 1.0, 3.5] {
+            for inverse in [127.0, 1.0, 3.5, 1e-30, 1e30] {
                 let y = (x * inverse).clamp(-127.0, 127.0);
                 let saturating = (if y >= 0.0 { y + 0.5 } else { y - 0.5 }) as i8;
                 assert_eq!(quantize_by(x, inverse), saturating, "at {x:e}");

@@ -77,8 +77,15 @@ impl Cell {
     /// Manhattan distance in cells: the length of a shortest lane between two
     /// cells on the grid, and the distance `d_ij` used by F_xi (Eq. 5-1).
     #[inline]
-    pub const fn manhattan(self, other: Cell) -> u16 {
-        (self.x.abs_diff(other.x) as u16) + (self.y.abs_diff(other.y) as u16)
+    pub fn manhattan(self, other: Cell) -> u16 {
+        // One `USAD8` on the Cortex-M4; at most 510, so the cast is exact.
+        runtime_dsp::sad_u8x2(self.packed(), other.packed()) as u16
+    }
+
+    /// The cell in two bytes, `x` low ([`runtime_dsp::pack_cell`]).
+    #[inline(always)]
+    pub const fn packed(self) -> u16 {
+        runtime_dsp::pack_cell(self.x, self.y)
     }
 }
 

@@ -29,7 +29,7 @@
 
 use super::{
     FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, exposure_over,
-    incident_feature, nonzero_scale, packed, xi_feature,
+    incident_feature, nonzero_scale, xi_feature,
 };
 use crate::float::{float_step, step_checked};
 use crate::predictor::quantize_by;
@@ -382,7 +382,7 @@ impl Exposures {
         match (self.fixed(before), self.fixed((node.state, node.severity))) {
             (Some(old), Some(new)) if old != new && self.passes < MAX_PASSES => {
                 self.passes += 1;
-                change(&mut self.sums, nodes, packed(node.cell), old, new)
+                change(&mut self.sums, nodes, node.cell.packed(), old, new)
             }
             (Some(old), Some(new)) if old == new => {}
             _ => self.valid = false,
@@ -496,7 +496,7 @@ impl Exposures {
             .filter(|(_, n)| n.state == NodeState::Incident);
         let mut listed = 0;
         for (slot, (j, node)) in self.sums.iter_mut().zip(sources) {
-            *slot = u32::from(packed(node.cell)) | (j as u32) << 16;
+            *slot = u32::from(node.cell.packed()) | (j as u32) << 16;
             listed += 1;
         }
         listed
@@ -514,7 +514,7 @@ impl Exposures {
                 continue;
             };
             if let Some(slot) = block.get_mut(k) {
-                *slot = (u32::from(packed(node.cell)), f);
+                *slot = (u32::from(node.cell.packed()), f);
                 k += 1;
             }
             if k == BLOCK {
@@ -561,7 +561,7 @@ fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)]) 
     let fours = block.chunks_exact(4);
     let rest = fours.remainder();
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let here = u32::from(packed(node.cell));
+        let here = u32::from(node.cell.packed());
         let mut acc = *sum;
         for four in fours.clone() {
             if let [a, b, c, d] = four {
@@ -577,7 +577,7 @@ fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)]) 
 #[inline(never)]
 fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, new: u32) {
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let d = runtime_dsp::sad_u8x2(packed(node.cell), source) as usize;
+        let d = runtime_dsp::sad_u8x2(node.cell.packed(), source) as usize;
         let r = FIXED_RECIPROCAL
             .get(d & (RECIPROCALS - 1))
             .copied()
@@ -590,7 +590,7 @@ fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, ne
 /// as [`super::Sources::exposure`] computes it, bit for bit.
 fn exposure_in(nodes: &[Node], cell: Cell) -> f32 {
     let sources = nodes.iter().filter(|n| n.state == NodeState::Incident);
-    exposure_over(sources.map(|n| (packed(n.cell), n.severity)), cell)
+    exposure_over(sources.map(|n| (n.cell.packed(), n.severity)), cell)
 }
 
 /// [`exposure_in`] over a list of the sources made by [`Exposures::list`]:
