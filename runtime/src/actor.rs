@@ -146,12 +146,25 @@ impl Network {
     /// (`roundf(x / scale + zero point)`, saturated), the three layers, and
     /// the output dequantized (`scale * (q - zero point)`).
     pub fn score(&self, row: &[f32; ACTOR_FEATURES]) -> f32 {
+        self.score_quantized(&self.quantize(row))
+    }
+
+    /// A candidate row quantized as the network reads it (microflow's
+    /// `roundf(x / scale + zero point)`, saturated): 16 bytes where the
+    /// row takes 64, for a caller that keeps rows to score later.
+    pub fn quantize(&self, row: &[f32; ACTOR_FEATURES]) -> [i8; ACTOR_FEATURES] {
         let zero = f32::from(self.input_zero_point);
         let mut x = [0i8; ACTOR_FEATURES];
         for (q, v) in x.iter_mut().zip(row) {
             *q = round_to_i8(*v / self.input_scale + zero);
         }
-        let first = self.first.apply(&pack_i8_pairs(&x));
+        x
+    }
+
+    /// The score of a row quantized by [`Network::quantize`]:
+    /// `score(row)` is `score_quantized(&quantize(row))`.
+    pub fn score_quantized(&self, x: &[i8; ACTOR_FEATURES]) -> f32 {
+        let first = self.first.apply(&pack_i8_pairs(x));
         let second = self.second.apply(&pack_i8_pairs(&first));
         let [q] = self.output.apply(&pack_i8_pairs(&second));
         self.output_scale * (f32::from(q) - f32::from(self.output_zero_point))

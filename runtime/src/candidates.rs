@@ -367,6 +367,19 @@ impl Context<'_> {
     /// copied there.
     pub fn candidates_into(&self, out: &mut Vec<Candidate, MAX_CANDIDATES>) {
         out.clear();
+        self.each_candidate(|action, distance, features| {
+            let _ = out.push(Candidate {
+                action,
+                distance,
+                features: *features,
+            });
+        });
+    }
+
+    /// The candidates of [`Context::candidates`], in their order, each
+    /// given to `emit` as it is made (action, distance, feature row): for
+    /// a caller that keeps less of each than the whole candidate.
+    pub fn each_candidate(&self, mut emit: impl FnMut(Action, u16, &[f32; ACTOR_FEATURES])) {
         // Filled where it lies (1.5 KB at 256 nodes), not returned by value.
         let mut tables = Tables {
             assignments: &self.mission.assignments,
@@ -471,11 +484,7 @@ impl Context<'_> {
             }
         }
         for (_, distance, action) in best {
-            let _ = out.push(Candidate {
-                action,
-                distance,
-                features: self.features(action, distance, &tables),
-            });
+            emit(action, distance, &self.features(action, distance, &tables));
         }
     }
 }

@@ -18,7 +18,7 @@ use core::borrow::Borrow;
 
 use heapless::Vec;
 
-use crate::actor::{Actor, ActorModel};
+use crate::actor::{Actor, ActorModel, Network};
 use crate::belief::{Belief, HORIZON, Prior, View};
 use crate::candidates::{ACTOR_FEATURES, Candidate, Context, MAX_CANDIDATES, TeamDecisions};
 use crate::features::Exposures;
@@ -281,11 +281,46 @@ pub struct Prepared {
 /// Where a step is prepared: each part in its own place, so that a step
 /// can merge its changes straight into its output ([`Runtime::step_into`]).
 struct Place<'a> {
-    candidates: &'a mut Vec<Candidate, MAX_CANDIDATES>,
+    candidates: Rows<'a>,
     /// Where to copy the step's routes (the runtime keeps its own).
     routes: Option<&'a mut Routes>,
     predicted: &'a mut NodeSet,
     changes: &'a mut Vec<NodeReport, MAX_CHANGES>,
+}
+
+/// Where a step's candidates go.
+enum Rows<'a> {
+    /// Whole, for a trainer's preparation ([`Runtime::prepare`]).
+    Whole(&'a mut Vec<Candidate, MAX_CANDIDATES>),
+    /// Each action with its row quantized as the actor reads it, for the
+    /// step's own decision: 20 bytes a candidate where a whole one takes
+    /// 72 (1.6 KB of the step's stack at 32 candidates).
+    Quantized(
+        &'a mut Vec<(Action, [i8; ACTOR_FEATURES]), MAX_CANDIDATES>,
+        &'static Network,
+    ),
+}
+
+impl Rows<'_> {
+    fn clear(&mut self) {
+        match self {
+            Self::Whole(list) => list.clear(),
+            Self::Quantized(list, _) => list.clear(),
+        }
+    }
+
+    /// This step's candidates from `context`, in their order.
+    fn fill(&mut self, context: &Context<'_>) {
+        match self {
+            Self::Whole(list) => context.candidates_into(list),
+            Self::Quantized(list, network) => {
+                list.clear();
+                context.each_candidate(|action, _, features| {
+                    let _ = list.push((action, network.quantize(features)));
+                });
+            }
+        }
+    }
 }
 
 impl Prepared {
@@ -302,7 +337,7 @@ impl Prepared {
     /// Its parts, as the place to prepare a step into.
     fn place(&mut self) -> Place<'_> {
         Place {
-            candidates: &mut self.candidates,
+            candidates: Rows::Whole(&mut self.candidates),
             routes: Some(&mut self.routes),
             predicted: &mut self.predicted,
             changes: &mut self.changes,
@@ -467,23 +502,23 @@ impl<M: Borrow<Mission>> Runtime<M> {
     ) {
         // The step's preparation (2 KB) where it lies, not returned and
         // moved; the routes are the runtime's own.
+        let network = self.actor.network();
         let mut candidates = Vec::new();
         let mut predicted = NodeSet::default();
         let place = Place {
-            candidates: &mut candidates,
+            candidates: Rows::Quantized(&mut candidates, network),
             routes: None,
             predicted: &mut predicted,
             changes: &mut output.changes,
         };
         if let Err(reason) = self.prepare_into(input, probe, place) {
-            self.safe_into(input, reason, &mut candidates, output);
+            self.safe_into(input, reason, output);
             probe.done(Part::Safe);
             return;
         }
-        let network = self.actor.network();
         let decision = candidates
             .iter()
-            .map(|c| (network.score(&c.features), c.action))
+            .map(|(action, row)| (network.score_quantized(row), *action))
             .fold(None::<(f32, Action)>, |best, (s, action)| match best {
                 Some((b, _)) if b >= s => best,
                 _ => Some((s, action)),
@@ -543,7 +578,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
                     changes: prepared.changes.clone(),
                     ..VehicleOutput::none(input.t)
                 };
-                self.safe_into(input, reason, &mut prepared.candidates, &mut output);
+                self.safe_into(input, reason, &mut output);
                 Err(output)
             }
         }
@@ -557,7 +592,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         &mut self,
         input: &VehicleInput,
         probe: &mut impl Probe,
-        prepared: Place<'_>,
+        mut prepared: Place<'_>,
     ) -> Result<(), DecisionReason> {
         prepared.candidates.clear();
         prepared.changes.clear();
@@ -656,7 +691,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             assets_scale,
             clock: self.clock(),
         };
-        context.candidates_into(prepared.candidates);
+        prepared.candidates.fill(&context);
         probe.done(Part::Candidates);
         Ok(())
     }
@@ -870,7 +905,6 @@ impl<M: Borrow<Mission>> Runtime<M> {
         &mut self,
         input: &VehicleInput,
         reason: DecisionReason,
-        candidates: &mut Vec<Candidate, MAX_CANDIDATES>,
         output: &mut VehicleOutput,
     ) {
         output.t = input.t;
@@ -912,11 +946,13 @@ impl<M: Borrow<Mission>> Runtime<M> {
         };
         let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
         let decision = keep.or_else(|| {
-            context.candidates_into(candidates);
-            candidates
-                .iter()
-                .find(|c| c.action.kind != crate::world::ActionKind::Salvage)
-                .map(|c| c.action)
+            let mut first = None;
+            context.each_candidate(|action, _, _| {
+                if first.is_none() && action.kind != crate::world::ActionKind::Salvage {
+                    first = Some(action);
+                }
+            });
+            first
         });
         output.decision = decision;
         output.next = decision.and_then(|a| next_move(routes, input, a.target));
