@@ -244,8 +244,9 @@ impl Belief {
     /// One step of unseen growth and spread.
     fn spread(&mut self, view: &View<'_>) {
         let params = view.incident;
-        let hazard = self.with_clock(view.incident, |clock| {
-            self.exposure(view, clock, |_, _| 1.0, |_| 1.0)
+        let mut hazard = [0.0f32; MAX_NODES];
+        self.with_clock(view.incident, |clock| {
+            self.exposure(view, clock, |_, _| 1.0, |_| 1.0, &mut hazard);
         });
         let n = view.nodes.len().min(MAX_NODES);
         let f0 = params.initial_severity;
@@ -293,15 +294,16 @@ impl Belief {
     /// Per node, the spread hazard from every source: each known incident
     /// (at its estimated severity, weighted by `known(node, severity)`),
     /// then each unseen one (weighted by its probability times
-    /// `unseen(severity)`).
+    /// `unseen(severity)`), added into `hazard` (zero at the call; filled
+    /// where it lies, for a returned array was copied, 1 KB a call).
     fn exposure(
         &self,
         view: &View<'_>,
         clock: &IncidentClock,
         known: impl Fn(NodeId, f32) -> f32,
         unseen: impl Fn(f32) -> f32,
-    ) -> [f32; MAX_NODES] {
-        let mut hazard = [0.0f32; MAX_NODES];
+        hazard: &mut [f32; MAX_NODES],
+    ) {
         // Each node's flammability once, not once per edge into it.
         let mut flammability = [0.0f32; MAX_NODES];
         let categories = &view.site.categories;
@@ -314,7 +316,7 @@ impl Belief {
         for source in view.known_incidents() {
             if let Some(severity) = view.estimated_severity(source, clock) {
                 let weight = known(source, severity);
-                view.add_hazard(source, severity, weight, &mut hazard, flammability);
+                view.add_hazard(source, severity, weight, hazard, flammability);
             }
         }
         for i in 0..view.nodes.len().min(MAX_NODES) {
@@ -322,16 +324,9 @@ impl Belief {
             if h > 0.0 {
                 let severity = self.hidden_severity(i);
                 let weight = h * unseen(severity);
-                view.add_hazard(
-                    NodeId(i as u16),
-                    severity,
-                    weight,
-                    &mut hazard,
-                    flammability,
-                );
+                view.add_hazard(NodeId(i as u16), severity, weight, hazard, flammability);
             }
         }
-        hazard
     }
 
     /// Per node of the view, the chance that it burns within `horizon`
@@ -349,7 +344,8 @@ impl Belief {
         out: &mut [f32],
     ) {
         let params = view.incident;
-        let exposure = self.with_clock(params, |clock| {
+        let mut exposure = [0.0f32; MAX_NODES];
+        self.with_clock(params, |clock| {
             let lasts = |severity: f32| clock.steps_to_destruction_within(severity, horizon);
             let known = |source: NodeId, severity: f32| {
                 let burns = params
@@ -358,7 +354,7 @@ impl Belief {
                 f32::from(burns)
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
-            self.exposure(view, clock, known, unseen)
+            self.exposure(view, clock, known, unseen, &mut exposure);
         });
         let n = view.nodes.len().min(MAX_NODES);
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {

@@ -150,6 +150,12 @@ impl IncidentParams {
 /// steps of age, and the severities that last fewer steps than this.
 pub const CLOCK_STEPS: usize = 32;
 
+/// Ages of the growth table of [`IncidentClock::grown`]: a known incident
+/// last seen this many steps ago or more has its growth computed
+/// (`powf`, about 240 instructions on the Cortex-M4F). More than
+/// [`CLOCK_STEPS`], for a known incident may go unseen for long.
+pub const POWER_STEPS: usize = 128;
+
 /// The timing of one incident model, tabulated once: the same numbers as
 /// [`IncidentParams::steps_to_destruction`] and as `powf(1 + growth, age)`,
 /// bit for bit, without a logarithm or a power per call where the tables
@@ -187,7 +193,7 @@ pub struct IncidentClock {
     params: IncidentParams,
     log_growth: f32,
     /// `powers[a]`: (1 + growth)^a by `libm::powf`.
-    powers: [f32; CLOCK_STEPS],
+    powers: [f32; POWER_STEPS],
     /// `lasting[k - 1]`: the largest severity that lasts at least k steps
     /// (non-increasing in k); used only when `tabulated`.
     lasting: [f32; CLOCK_STEPS],
@@ -198,7 +204,7 @@ impl IncidentClock {
     /// The clock of `params`, made once with the mission, not in a step:
     /// about 32 x 110 logarithms for the shipped sites' growth, at most
     /// about 32 x 860 for the fastest growth it tabulates (the window
-    /// widens with ln(1 + growth)).
+    /// widens with ln(1 + growth)), and [`POWER_STEPS`] powers.
     pub fn new(params: IncidentParams) -> Self {
         let base = 1.0 + params.growth;
         let mut clock = Self::untabulated(params);
@@ -215,7 +221,7 @@ impl IncidentClock {
         Self {
             params,
             log_growth: params.log_growth(),
-            powers: [0.0; CLOCK_STEPS],
+            powers: [0.0; POWER_STEPS],
             lasting: [0.0; CLOCK_STEPS],
             tabulated: false,
         }
@@ -232,7 +238,7 @@ impl IncidentClock {
     }
 
     /// `severity` grown unchecked for `age` steps: `severity * powf(1 +
-    /// growth, age)`, the power from the table below [`CLOCK_STEPS`].
+    /// growth, age)`, the power from the table below [`POWER_STEPS`].
     #[inline]
     pub fn grown(&self, severity: f32, age: u16) -> f32 {
         let power = match self.powers.get(usize::from(age)) {
@@ -585,7 +591,8 @@ mod tests {
                 seed ^= seed << 5;
                 check(&clock, (seed as f32 / u32::MAX as f32) * 2.0 * p.tau - 0.1);
             }
-            for age in 0..40 {
+            // Both sides of the table's end.
+            for age in 0..POWER_STEPS as u16 + 8 {
                 let power = libm::powf(1.0 + p.growth, f32::from(age));
                 assert_eq!(clock.grown(3.5, age), 3.5 * power);
             }
