@@ -367,7 +367,7 @@ impl Context<'_> {
     /// copied there.
     pub fn candidates_into(&self, out: &mut Vec<Candidate, MAX_CANDIDATES>) {
         out.clear();
-        self.each_candidate(|action, distance, features| {
+        self.each_candidate(&mut |action, distance, features| {
             let _ = out.push(Candidate {
                 action,
                 distance,
@@ -378,8 +378,9 @@ impl Context<'_> {
 
     /// The candidates of [`Context::candidates`], in their order, each
     /// given to `emit` as it is made (action, distance, feature row): for
-    /// a caller that keeps less of each than the whole candidate.
-    pub fn each_candidate(&self, mut emit: impl FnMut(Action, u16, &[f32; ACTOR_FEATURES])) {
+    /// a caller that keeps less of each than the whole candidate. One body
+    /// for every caller (`dyn`): a copy per caller took 7 KB of flash.
+    pub fn each_candidate(&self, emit: &mut dyn FnMut(Action, u16, &[f32; ACTOR_FEATURES])) {
         // Filled where it lies (1.5 KB at 256 nodes), not returned by value.
         let mut tables = Tables {
             assignments: &self.mission.assignments,

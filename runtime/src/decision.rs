@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1799, 129, 89, 172, 2, 147, 59, 1490];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1800, 129, 142, 167, 2, 207, 52, 1506];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [2300, 3726, 6041, 3111, 44580, 9165, 611, 1281];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [2289, 3716, 513, 3131, 39640, 9370, 842, 1294];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most
@@ -315,7 +315,7 @@ impl Rows<'_> {
             Self::Whole(list) => context.candidates_into(list),
             Self::Quantized(list, network) => {
                 list.clear();
-                context.each_candidate(|action, _, features| {
+                context.each_candidate(&mut |action, _, features| {
                     let _ = list.push((action, network.quantize(features)));
                 });
             }
@@ -947,7 +947,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
         let keep = p.current.filter(|a| p.load > 0 || context.is_valid(a));
         let decision = keep.or_else(|| {
             let mut first = None;
-            context.each_candidate(|action, _, _| {
+            context.each_candidate(&mut |action, _, _| {
                 if first.is_none() && action.kind != crate::world::ActionKind::Salvage {
                     first = Some(action);
                 }

@@ -20,28 +20,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 781,973).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 860_000;
+/// slowdown or growth fails the test (measured: 778,309).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 856_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 369,865 (vehicle 0; the
-/// others less), factory 87,119 (vehicle 1), airport 54,171 (vehicle 3),
+/// every vehicle), at most: measured storage 357,533 (vehicle 0; the
+/// others less), factory 85,571 (vehicle 1), airport 52,251 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 405_000),
-    ("factory", 95_000),
-    ("airport", 59_500),
+    ("storage", 393_000),
+    ("factory", 94_000),
+    ("airport", 57_400),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 106,500 bytes; sized for storage 106,272).
+/// 105,656 bytes; sized for storage 105,316).
 const FLASH_BUDGET: u64 = 110_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,712 bytes), plus at most 5%: the stack is where a regression
+/// (measured 71,456 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
-const RAM_BUDGET: u64 = 75_800;
+const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 49,092 bytes: 60 below it).
+/// 47,836 bytes: 1,316 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {
