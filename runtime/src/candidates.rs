@@ -149,6 +149,18 @@ impl Context<'_> {
         }
     }
 
+    /// `steps_to_destruction(severity).min(cap)`.
+    fn steps_to_destruction_within(&self, severity: f32, cap: u16) -> u16 {
+        match self.clock {
+            Some(clock) => clock.steps_to_destruction_within(severity, cap),
+            None => self
+                .mission
+                .incident
+                .steps_to_destruction(severity)
+                .min(cap),
+        }
+    }
+
     fn node(&self, id: NodeId) -> Option<&Node> {
         self.view.get(id.index())
     }
@@ -443,8 +455,11 @@ impl Context<'_> {
                     },
                     distance,
                 );
-                let lasts = self.steps_to_destruction(node.severity);
-                if node.assets > 0 && lasts < params.steps_to_extinguish(node.severity, 1) {
+                // Only whether it lasts less than the work: its steps
+                // capped at the work, which the clock's table answers
+                // without a logarithm when the work is short.
+                let work = params.steps_to_extinguish(node.severity, 1);
+                if node.assets > 0 && self.steps_to_destruction_within(node.severity, work) < work {
                     offer(
                         Action {
                             target: id,
