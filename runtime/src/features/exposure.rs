@@ -32,8 +32,9 @@ use super::{
     incident_feature, nonzero_scale, xi_feature,
 };
 use crate::float::{float_step, step_checked};
+use crate::message::NodeSet;
 use crate::predictor::quantize_by;
-use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeState, Site};
+use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeId, NodeState, Site};
 
 // The sums stay below 2^32 for at most 256 sources (see `term`).
 const _: () = assert!(MAX_NODES <= 256);
@@ -502,29 +503,225 @@ impl Exposures {
         listed
     }
 
-    /// Builds the sums from the sources of `nodes` (each fits): a
-    /// [`BLOCK`] of sources at a time is listed on the stack, then each
-    /// node adds the block's terms in registers.
+    /// Builds the sums from the sources of `nodes` (each fits), a
+    /// [`BLOCK`] of sources at a time listed on the stack.
+    ///
+    /// A node that is not a source sums the sources a block at a time
+    /// ([`add_block`]). Two sources take each other's terms from one
+    /// distance and one reciprocal ([`add_across`], [`add_within`]): half
+    /// the distances and reciprocals of every node summing every source,
+    /// for a view where every node burns. Integers add in any order, so
+    /// the sums are the same.
     fn build(&mut self, nodes: &[Node]) {
         self.sums = [0; MAX_NODES];
-        let mut block = [(0u32, 0u32); BLOCK];
-        let mut k = 0;
-        for node in nodes {
-            let Some(f) = self.fixed((node.state, node.severity)).filter(|f| *f > 0) else {
-                continue;
-            };
-            if let Some(slot) = block.get_mut(k) {
-                *slot = (u32::from(node.cell.packed()), f);
-                k += 1;
-            }
-            if k == BLOCK {
-                add_block(&mut self.sums, nodes, &block);
-                k = 0;
+        let (mut sources, mut count) = (NodeSet::default(), 0);
+        for (i, node) in nodes.iter().enumerate() {
+            if self.source(node).is_some() {
+                sources.insert(NodeId(i as u16));
+                count += 1;
             }
         }
-        add_block(&mut self.sums, nodes, block.get(..k).unwrap_or(&[]));
+        // Where every node is a source, no node sums by blocks.
+        let others = count < nodes.len();
+        // Two blocks at a time against each block after them, so that a
+        // block is listed again about half as often.
+        let (mut a0, mut a1, mut b) = (Block::new(), Block::new(), Block::new());
+        let mut next_a = 0;
+        loop {
+            next_a = self.list_block(nodes, next_a, &mut a0);
+            if a0.len == 0 {
+                break;
+            }
+            next_a = self.list_block(nodes, next_a, &mut a1);
+            if others {
+                add_block(&mut self.sums, nodes, a0.entries(), &sources);
+                add_block(&mut self.sums, nodes, a1.entries(), &sources);
+            }
+            add_within(&mut a0);
+            add_within(&mut a1);
+            add_across(&mut a0, &mut a1);
+            let mut next_b = next_a;
+            loop {
+                next_b = self.list_block(nodes, next_b, &mut b);
+                if b.len == 0 {
+                    break;
+                }
+                add_across(&mut a0, &mut b);
+                add_across(&mut a1, &mut b);
+                b.flush(&mut self.sums);
+            }
+            a0.flush(&mut self.sums);
+            a1.flush(&mut self.sums);
+        }
         self.valid = true;
     }
+
+    /// F of `node` when it is a source the sums hold (F above 0).
+    #[inline]
+    fn source(&self, node: &Node) -> Option<u32> {
+        self.fixed((node.state, node.severity)).filter(|f| *f > 0)
+    }
+
+    /// Lists in `block` the next sources of `nodes` from index `from`, at
+    /// most [`BLOCK`] (none at the end); the index after the last listed.
+    fn list_block(&self, nodes: &[Node], from: usize, block: &mut Block) -> usize {
+        block.len = 0;
+        let mut next = from;
+        for node in nodes.get(from..).unwrap_or(&[]) {
+            if block.len == BLOCK {
+                break;
+            }
+            if let Some(f) = self.source(node)
+                && let (Some(entry), Some(id), Some(acc)) = (
+                    block.entry.get_mut(block.len),
+                    block.id.get_mut(block.len),
+                    block.acc.get_mut(block.len),
+                )
+            {
+                *entry = (u32::from(node.cell.packed()), f);
+                *id = next as u16;
+                *acc = 0;
+                block.len += 1;
+            }
+            next += 1;
+        }
+        next
+    }
+}
+
+/// Sources of [`Exposures::build`], a block at a time: their cells
+/// (packed) and F, node ids, and the terms they gathered from other
+/// sources (on the stack: 14 bytes a source).
+struct Block {
+    entry: [(u32, u32); BLOCK],
+    id: [u16; BLOCK],
+    acc: [u32; BLOCK],
+    len: usize,
+}
+
+impl Block {
+    fn new() -> Self {
+        Self {
+            entry: [(0, 0); BLOCK],
+            id: [0; BLOCK],
+            acc: [0; BLOCK],
+            len: 0,
+        }
+    }
+
+    fn entries(&self) -> &[(u32, u32)] {
+        self.entry.get(..self.len).unwrap_or(&[])
+    }
+
+    /// The sources and their gathered terms.
+    fn parts(&mut self) -> (&[(u32, u32)], &mut [u32]) {
+        let n = self.len;
+        (
+            self.entry.get(..n).unwrap_or(&[]),
+            self.acc.get_mut(..n).unwrap_or(&mut []),
+        )
+    }
+
+    /// Adds the gathered terms to the sources' sums.
+    fn flush(&self, sums: &mut [u32; MAX_NODES]) {
+        for (id, acc) in self.id.iter().zip(&self.acc).take(self.len) {
+            if let Some(sum) = sums.get_mut(usize::from(*id)) {
+                *sum = sum.wrapping_add(*acc);
+            }
+        }
+    }
+}
+
+/// R(d) in units of 2^-27: [`FIXED_RECIPROCAL`] at `d` (0 past it).
+#[inline(always)]
+fn reciprocal(d: u32) -> u32 {
+    FIXED_RECIPROCAL
+        .get(d as usize & (RECIPROCALS - 1))
+        .copied()
+        .unwrap_or(0)
+}
+
+/// Each of two sources' terms of the other (cells packed, F): one
+/// distance (a `USAD8`) and one reciprocal for both.
+#[inline(always)]
+fn pair_terms((cell_x, f_x): (u32, u32), (cell_y, f_y): (u32, u32)) -> (u32, u32) {
+    let r = reciprocal(runtime_dsp::sad_u8x4(cell_x, cell_y));
+    (term(f_y, r), term(f_x, r))
+}
+
+/// Every source of `a` gathers the terms of every source of `b`, and
+/// each of `b` those of `a`: two of `a` a pass over `b`.
+#[inline(never)]
+fn add_across(a: &mut Block, b: &mut Block) {
+    let (a_entries, a_acc) = a.parts();
+    let (ys, y_acc) = b.parts();
+    let mut xs = a_entries.chunks_exact(2).zip(a_acc.chunks_exact_mut(2));
+    for (x, acc) in &mut xs {
+        if let ([x0, x1], [acc0, acc1]) = (x, acc) {
+            let (g0, g1) = gather_two(*x0, *x1, ys, y_acc);
+            *acc0 = acc0.wrapping_add(g0);
+            *acc1 = acc1.wrapping_add(g1);
+        }
+    }
+    let last = a_entries.len() & !1;
+    if let (Some(x), Some(acc)) = (a_entries.get(last), a_acc.get_mut(last)) {
+        *acc = acc.wrapping_add(gather(*x, ys, y_acc));
+    }
+}
+
+/// Every source of `a` gathers the terms of the others, two a pass. A
+/// source's own term is 0 (R(0) is 0), so it adds none.
+#[inline(never)]
+fn add_within(a: &mut Block) {
+    let (entries, acc) = a.parts();
+    let mut k = 0;
+    while k < entries.len() {
+        let (Some(x0), Some(rest_acc)) = (entries.get(k).copied(), acc.get_mut(k..)) else {
+            break;
+        };
+        let Some((acc0, rest_acc)) = rest_acc.split_first_mut() else {
+            break;
+        };
+        match (entries.get(k + 1).copied(), rest_acc.split_first_mut()) {
+            (Some(x1), Some((acc1, rest_acc))) => {
+                let (to0, to1) = pair_terms(x0, x1);
+                let ys = entries.get(k + 2..).unwrap_or(&[]);
+                let (g0, g1) = gather_two(x0, x1, ys, rest_acc);
+                *acc0 = acc0.wrapping_add(to0).wrapping_add(g0);
+                *acc1 = acc1.wrapping_add(to1).wrapping_add(g1);
+            }
+            _ => {}
+        }
+        k += 2;
+    }
+}
+
+/// The terms `x` gathers from the sources `ys`; each of `ys` gathers
+/// its term of `x` into `acc`.
+#[inline(always)]
+fn gather(x: (u32, u32), ys: &[(u32, u32)], acc: &mut [u32]) -> u32 {
+    let mut gathered = 0u32;
+    for (y, acc_y) in ys.iter().zip(acc.iter_mut()) {
+        let (to_x, to_y) = pair_terms(x, *y);
+        gathered = gathered.wrapping_add(to_x);
+        *acc_y = acc_y.wrapping_add(to_y);
+    }
+    gathered
+}
+
+/// [`gather`] for two sources at once: each of `ys` read, and its
+/// gathered terms read and written, once for both.
+#[inline(always)]
+fn gather_two(x0: (u32, u32), x1: (u32, u32), ys: &[(u32, u32)], acc: &mut [u32]) -> (u32, u32) {
+    let (mut g0, mut g1) = (0u32, 0u32);
+    for (y, acc_y) in ys.iter().zip(acc.iter_mut()) {
+        let (to0, from0) = pair_terms(x0, *y);
+        let (to1, from1) = pair_terms(x1, *y);
+        g0 = g0.wrapping_add(to0);
+        g1 = g1.wrapping_add(to1);
+        *acc_y = acc_y.wrapping_add(from0).wrapping_add(from1);
+    }
+    (g0, g1)
 }
 
 /// The bits a term drops: T(F, R) = F R / 2^32, rounded down.
@@ -548,19 +745,18 @@ const BLOCK: usize = 32;
 /// Adds a block of sources (cell packed, F) to every node's sum, four
 /// sources at a time (each an `LDRD`, a `USAD8`, the reciprocal's load and
 /// an `SMMLA` on the Cortex-M4).
+/// The sources' own sums are made by pairs, not here: `skip` lists them.
 #[inline(never)]
-fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)]) {
+fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)], skip: &NodeSet) {
     let add = |here: u32, acc: u32, (cell, f): &(u32, u32)| {
-        let d = runtime_dsp::sad_u8x4(here, *cell) as usize;
-        let r = FIXED_RECIPROCAL
-            .get(d & (RECIPROCALS - 1))
-            .copied()
-            .unwrap_or(0);
-        acc.wrapping_add(term(*f, r))
+        acc.wrapping_add(term(*f, reciprocal(runtime_dsp::sad_u8x4(here, *cell))))
     };
     let fours = block.chunks_exact(4);
     let rest = fours.remainder();
-    for (sum, node) in sums.iter_mut().zip(nodes) {
+    for (i, (sum, node)) in sums.iter_mut().zip(nodes).enumerate() {
+        if skip.contains(NodeId(i as u16)) {
+            continue;
+        }
         let here = u32::from(node.cell.packed());
         let mut acc = *sum;
         for four in fours.clone() {
@@ -577,11 +773,7 @@ fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)]) 
 #[inline(never)]
 fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, new: u32) {
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let d = runtime_dsp::sad_u8x2(node.cell.packed(), source) as usize;
-        let r = FIXED_RECIPROCAL
-            .get(d & (RECIPROCALS - 1))
-            .copied()
-            .unwrap_or(0);
+        let r = reciprocal(runtime_dsp::sad_u8x2(node.cell.packed(), source));
         *sum = sum.wrapping_add(term(new, r)).wrapping_sub(term(old, r));
     }
 }
