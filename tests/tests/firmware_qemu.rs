@@ -362,15 +362,49 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
     }
 }
 
+/// The output frames a host runtime gives vehicle `vehicle` of `mission`
+/// for the input frames `inputs` (as the recording's are made).
+fn host_answers(mission: &Mission, vehicle: u8, inputs: &[u8]) -> Vec<u8> {
+    use runtime::decision::{Options, Runtime};
+    use runtime::frame::{self, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver};
+    use runtime::message::VehicleInput;
+    let weights = runtime::weights::GruWeights::embedded().unwrap();
+    let mut runtime = Box::new(Runtime::new(mission, weights, Options::deployed(vehicle)));
+    let mut receiver = Receiver::new(FrameKind::Input, vehicle);
+    let (mut scratch, mut wire) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_ENCODED]);
+    let mut answers = Vec::new();
+    for (seq, encoded) in inputs.split_inclusive(|b| *b == 0).enumerate() {
+        let (input, _) = receiver
+            .receive_cobs::<VehicleInput>(encoded, &mut scratch)
+            .unwrap();
+        let output = runtime.step(&input);
+        let header = Header {
+            kind: FrameKind::Output,
+            vehicle,
+            seq: seq as u32,
+        };
+        let n = frame::encode_cobs(header, &output, &mut scratch, &mut wire).unwrap();
+        answers.extend_from_slice(&wire[..n]);
+    }
+    answers
+}
+
+/// Six decisions of every node on incident, each with new severities (so
+/// each builds the exposures' sums from nothing): within the budget, and
+/// the host runtime's answers, byte for byte.
 #[test]
 fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
     let (recorded, dir) = recorded("storage", 1);
     let mission = Mission::from_bytes(&recorded.mission).unwrap();
     assert_eq!(mission.site.node_count(), 224);
     let inputs = worst_case(&mission, &recorded.vehicles[0].inputs, 0, 6).unwrap();
-    let (report, _) = run(&dir, 0, &inputs);
+    let (report, outputs) = run(&dir, 0, &inputs);
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(report.decided, 6, "{report:?}");
+    assert!(
+        outputs == host_answers(&mission, 0, &inputs),
+        "the worst case's output frames differ from the host runtime's"
+    );
     assert_eq!(
         report.by_policy, 6,
         "the worst case must be decided by the policy: {report:?}"
