@@ -33,6 +33,35 @@ pub fn max(x: f32, y: f32) -> f32 {
     if x < y || x.is_nan() { y } else { x }
 }
 
+/// `ceilf(x)` as a count of steps, at least `least`: `u16::MAX` when the
+/// ceiling is 65,535 or more, `least` when it is below `least` or `x` is
+/// NaN. The same count as `libm::ceilf` then the comparisons (tested on
+/// every kind of float), from the conversion's truncation: `ceilf` is a
+/// library call of about 90 instructions on the Cortex-M4F, which has no
+/// rounding instruction.
+///
+/// ```
+/// use runtime::float::ceil_steps;
+///
+/// assert_eq!(ceil_steps(2.25, 1), 3);
+/// assert_eq!(ceil_steps(0.0, 1), 1);
+/// assert_eq!(ceil_steps(65534.5, 0), u16::MAX);
+/// assert_eq!(ceil_steps(f32::NAN, 0), 0);
+/// ```
+#[inline]
+pub fn ceil_steps(x: f32, least: u16) -> u16 {
+    // The ceiling is 65,535 or more exactly when x is above 65,534.
+    if x > f32::from(u16::MAX - 1) {
+        return u16::MAX;
+    }
+    // At most 65,534 here (or NaN, or negative: both truncate to 0), so
+    // the truncation and its float are exact, and one comparison says
+    // whether x had a fraction to round up.
+    let t = x as u32;
+    let ceiling = t + u32::from((t as f32) < x);
+    u16::try_from(ceiling).unwrap_or(u16::MAX).max(least)
+}
+
 /// Where `holds` stops holding between the bits `low` (where it holds)
 /// and `high` (where it does not), by bisection over the bits of the
 /// non-negative floats, whose order is the integers': the adjacent pair
@@ -68,6 +97,44 @@ pub(crate) fn step_checked(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`ceil_steps`] as first written: `libm::ceilf`, then the
+    /// comparisons of `IncidentParams`' step counts.
+    fn ceil_steps_by_ceilf(x: f32, least: u16) -> u16 {
+        let steps = libm::ceilf(x);
+        if steps >= f32::from(u16::MAX) {
+            u16::MAX
+        } else {
+            max(steps, f32::from(least)) as u16
+        }
+    }
+
+    #[test]
+    fn step_counts_equal_those_of_ceilf() {
+        let patterns = (0..=u32::MAX).step_by(4093).map(f32::from_bits);
+        let near = (-70_000i32..=70_000)
+            .flat_map(|i| [i as f32, i as f32 + 0.5, i as f32 - 1e-3, i as f32 + 1e-3]);
+        let special = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            65534.0,
+            65534.004,
+            65535.0,
+            f32::MIN_POSITIVE,
+            f32::MAX,
+        ];
+        for x in patterns.chain(near).chain(special) {
+            for least in [0, 1, 7] {
+                assert_eq!(
+                    ceil_steps(x, least),
+                    ceil_steps_by_ceilf(x, least),
+                    "at {x:e}"
+                );
+            }
+        }
+    }
 
     /// Every pair of a set of values of every kind but two zeros of
     /// opposite sign (whose order `f32::min` leaves to the platform).

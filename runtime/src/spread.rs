@@ -24,7 +24,7 @@
 //! All arithmetic is `f32` through `libm`, so the host and a Cortex-M target
 //! compute the same bits.
 
-use crate::float::{float_step, max, step_checked};
+use crate::float::{ceil_steps, float_step, max, step_checked};
 use crate::world::{MAX_NODES, MAX_SPREAD_EDGES, Node, NodeId, NodeState, Site};
 
 /// The incident model of a site (Sec. IV-B, Def. 4). All severities are in the
@@ -122,12 +122,7 @@ impl IncidentParams {
         if severity <= 0.0 || self.growth <= 0.0 {
             return u16::MAX;
         }
-        let steps = libm::ceilf(libm::logf(self.tau / severity) / log_growth);
-        if steps >= f32::from(u16::MAX) {
-            u16::MAX
-        } else {
-            max(steps, 0.0) as u16
-        }
+        ceil_steps(libm::logf(self.tau / severity) / log_growth, 0)
     }
 
     /// Steps `vehicles` vehicles need to bring `severity` below m
@@ -137,12 +132,7 @@ impl IncidentParams {
             return u16::MAX;
         }
         let rate = self.rescue_rate * f32::from(vehicles);
-        let steps = libm::ceilf(max(severity - self.extinguish_below, 0.0) / rate);
-        if steps >= f32::from(u16::MAX) {
-            u16::MAX
-        } else {
-            max(steps, 1.0) as u16
-        }
+        ceil_steps(max(severity - self.extinguish_below, 0.0) / rate, 1)
     }
 }
 
