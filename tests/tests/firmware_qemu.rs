@@ -20,21 +20,21 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 778,309).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 856_000;
+/// slowdown or growth fails the test (measured: 673,735).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 741_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 357,533 (vehicle 0; the
-/// others less), factory 85,571 (vehicle 1), airport 52,251 (vehicle 3),
+/// every vehicle), at most: measured storage 351,812 (vehicle 0; the
+/// others less), factory 85,278 (vehicle 1), airport 52,158 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 393_000),
-    ("factory", 94_000),
-    ("airport", 57_400),
+    ("storage", 386_000),
+    ("factory", 93_500),
+    ("airport", 57_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 105,656 bytes; sized for storage 105,316).
-const FLASH_BUDGET: u64 = 110_000;
+/// 108,756 bytes; sized for storage 108,352).
+const FLASH_BUDGET: u64 = 114_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 71,456 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).

@@ -669,29 +669,24 @@ fn add_across(a: &mut Block, b: &mut Block) {
     }
 }
 
-/// Every source of `a` gathers the terms of the others, two a pass. A
+/// Every source of `a` gathers the terms of the others, two a pass (a
+/// last odd one has gathered them all from the pairs before it). A
 /// source's own term is 0 (R(0) is 0), so it adds none.
 #[inline(never)]
 fn add_within(a: &mut Block) {
     let (entries, acc) = a.parts();
     let mut k = 0;
-    while k < entries.len() {
-        let (Some(x0), Some(rest_acc)) = (entries.get(k).copied(), acc.get_mut(k..)) else {
+    while k + 1 < entries.len() {
+        let (Some(&[x0, x1]), Some([acc0, acc1, rest @ ..])) =
+            (entries.get(k..k + 2), acc.get_mut(k..))
+        else {
             break;
         };
-        let Some((acc0, rest_acc)) = rest_acc.split_first_mut() else {
-            break;
-        };
-        match (entries.get(k + 1).copied(), rest_acc.split_first_mut()) {
-            (Some(x1), Some((acc1, rest_acc))) => {
-                let (to0, to1) = pair_terms(x0, x1);
-                let ys = entries.get(k + 2..).unwrap_or(&[]);
-                let (g0, g1) = gather_two(x0, x1, ys, rest_acc);
-                *acc0 = acc0.wrapping_add(to0).wrapping_add(g0);
-                *acc1 = acc1.wrapping_add(to1).wrapping_add(g1);
-            }
-            _ => {}
-        }
+        let (to0, to1) = pair_terms(x0, x1);
+        let ys = entries.get(k + 2..).unwrap_or(&[]);
+        let (g0, g1) = gather_two(x0, x1, ys, rest);
+        *acc0 = acc0.wrapping_add(to0).wrapping_add(g0);
+        *acc1 = acc1.wrapping_add(to1).wrapping_add(g1);
         k += 2;
     }
 }
