@@ -739,8 +739,8 @@ const BLOCK: usize = 32;
 
 /// Adds a block of sources (cell packed, F) to every node's sum, four
 /// sources at a time (each an `LDRD`, a `USAD8`, the reciprocal's load and
-/// an `SMMLA` on the Cortex-M4).
-/// The sources' own sums are made by pairs, not here: `skip` lists them.
+/// an `SMMLA` on the Cortex-M4), but the nodes `skip` lists: the sources,
+/// whose sums are made by pairs.
 #[inline(never)]
 fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)], skip: &NodeSet) {
     let add = |here: u32, acc: u32, (cell, f): &(u32, u32)| {
@@ -887,6 +887,40 @@ mod tests {
             assert!(!levels.tabulated());
             for v in [0.0, 0.5, 1e3, f32::INFINITY] {
                 assert_eq!(levels.level(v), levels.computed(v));
+            }
+        }
+    }
+
+    /// The sums built by pairs of sources equal each node's sum of every
+    /// source's term, for numbers of sources on both sides of the blocks'
+    /// edges, with nodes that are not sources among them.
+    #[test]
+    fn built_sums_are_every_nodes_sum_of_every_sources_term() {
+        let mut next = crate::testing::xorshift_from(0x9e37_79b9_u32);
+        let (tau, scale, inverse) = (100.0, 50.0, 127.0);
+        for sources in [0, 1, 2, 31, 32, 33, 63, 64, 65, 96, 97, 129, 200, 255, 256] {
+            let mut exposures = Exposures::new(tau, scale, inverse);
+            let mut nodes = [Node::default(); MAX_NODES];
+            for (i, node) in nodes.iter_mut().enumerate() {
+                node.cell = Cell::new(next() as u8, next() as u8);
+                node.assets = 40;
+                if i < sources {
+                    node.state = NodeState::Incident;
+                    node.severity = (next() % 1000) as f32 / 1000.0 * tau * 1.3;
+                }
+            }
+            // The sources spread among the others.
+            for i in (1..MAX_NODES).rev() {
+                nodes.swap(i, next() as usize % (i + 1));
+            }
+            exposures.build(&nodes);
+            for (i, node) in nodes.iter().enumerate() {
+                let want = nodes.iter().fold(0u32, |sum, source| {
+                    let f = exposures.source(source).unwrap_or(0);
+                    let d = runtime_dsp::sad_u8x2(node.cell.packed(), source.cell.packed());
+                    sum.wrapping_add(term(f, reciprocal(d)))
+                });
+                assert_eq!(exposures.sums[i], want, "{sources} sources, node {i}");
             }
         }
     }
