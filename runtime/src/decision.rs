@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1800, 100, 142, 152, 2, 239, 52, 1481];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1718, 98, 142, 167, 2, 239, 52, 1482];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [2289, 4370, 513, 3188, 39634, 7499, 842, 1379];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4456, 513, 3131, 39634, 7498, 842, 1380];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most

@@ -20,11 +20,11 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 673,735).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 741_000;
+/// slowdown or growth fails the test (measured: 652,319).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 717_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 351,812 (vehicle 0; the
-/// others less), factory 85,278 (vehicle 1), airport 52,158 (vehicle 3),
+/// every vehicle), at most: measured storage 353,099 (vehicle 0; the
+/// others less), factory 85,516 (vehicle 1), airport 52,318 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
@@ -33,15 +33,15 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 57_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 108,756 bytes; sized for storage 108,352).
+/// 108,880 bytes; sized for storage 108,444).
 const FLASH_BUDGET: u64 = 114_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 71,456 bytes), plus at most 5%: the stack is where a regression
+/// (measured 71,552 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 47,836 bytes: 1,316 below it).
+/// 47,932 bytes: 1,220 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {

@@ -32,6 +32,8 @@ use super::{
     incident_feature, nonzero_scale, xi_feature,
 };
 use crate::float::{float_step, step_checked};
+use heapless::Vec;
+
 use crate::message::NodeSet;
 use crate::predictor::quantize_by;
 use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeId, NodeState, Site};
@@ -60,11 +62,12 @@ const RECIPROCAL_BITS: i32 = 27;
 /// and a term is below 2^24, see [`term`]).
 const SEVERITY_BITS: i32 = 29;
 
-/// Passes over the nodes that [`Exposures::changed`] makes between two
-/// [`Exposures::rows`] before it stops and leaves the sums to be built
-/// again: so that a step's cost stays within about 8 passes and a build
-/// of the sums when every source changes.
-const MAX_PASSES: u16 = 8;
+/// Changes of sources that [`Exposures::changed`] keeps between two
+/// [`Exposures::rows`], each a pass over the nodes when the rows are
+/// made; one more, and the sums are built again instead (none of the
+/// passes made): so that a step's cost stays within about 8 passes and a
+/// build of the sums when every source changes.
+const MAX_PASSES: usize = 8;
 
 /// [`RECIPROCAL`] in units of 2^-27, rounded down (the float times 2^27
 /// is exact; the conversion truncates). Entry 0 is 0, as a node's own
@@ -328,8 +331,9 @@ pub struct Exposures {
     /// sums are not valid and a step computes F_xi as written, its list of
     /// sources ([`listed_exposure`]).
     sums: [u32; MAX_NODES],
-    /// Passes [`Exposures::changed`] made since the last rows.
-    passes: u16,
+    /// The changes of sources since the last rows, not yet in the sums:
+    /// (node, old F, new F).
+    pending: Vec<(u16, u32, u32), MAX_PASSES>,
     /// Whether `sums` hold the view's sources (else they are rebuilt at
     /// the next [`Exposures::rows`]).
     valid: bool,
@@ -353,7 +357,7 @@ impl Exposures {
         Self {
             levels,
             sums: [0; MAX_NODES],
-            passes: 0,
+            pending: Vec::new(),
             valid: false,
             exponent,
             computed: 0,
@@ -368,7 +372,9 @@ impl Exposures {
     }
 
     /// Node `j` of the view `nodes` was `before` (its state and severity)
-    /// and is now as `nodes` holds it: its change is added to every sum.
+    /// and is now as `nodes` holds it: its change is added to every sum
+    /// when the next rows are made (past 8 changes, the sums
+    /// are built again then).
     ///
     /// The sums follow the view through these calls: the view given to
     /// [`Exposures::rows`] must be the last one, changed since only as
@@ -381,12 +387,13 @@ impl Exposures {
             return;
         }
         match (self.fixed(before), self.fixed((node.state, node.severity))) {
-            (Some(old), Some(new)) if old != new && self.passes < MAX_PASSES => {
-                self.passes += 1;
-                change(&mut self.sums, nodes, node.cell.packed(), old, new)
+            (Some(old), Some(new)) if old != new => {
+                if self.pending.push((j as u16, old, new)).is_err() {
+                    self.forget();
+                }
             }
             (Some(old), Some(new)) if old == new => {}
-            _ => self.valid = false,
+            _ => self.forget(),
         }
     }
 
@@ -394,6 +401,19 @@ impl Exposures {
     /// from its view.
     pub fn forget(&mut self) {
         self.valid = false;
+        self.pending.clear();
+    }
+
+    /// Adds the changes kept since the last rows to the sums, a pass over
+    /// the nodes each.
+    fn apply_pending(&mut self, nodes: &[Node]) {
+        let Self { pending, sums, .. } = self;
+        for &(j, old, new) in pending.iter() {
+            if let Some(source) = nodes.get(usize::from(j)) {
+                change(sums, nodes, source.cell.packed(), old, new);
+            }
+        }
+        pending.clear();
     }
 
     /// F of a node in `state` with `severity`: its severity in units of
@@ -438,14 +458,20 @@ impl Exposures {
         }
         // Without sums, their room lists the sources for the exact sums.
         let listed = match (fits, self.valid) {
-            (false, _) => self.list(nodes),
+            (false, _) => {
+                self.pending.clear();
+                self.list(nodes)
+            }
             (true, false) => {
+                self.pending.clear();
                 self.build(nodes);
                 0
             }
-            (true, true) => 0,
+            (true, true) => {
+                self.apply_pending(nodes);
+                0
+            }
         };
-        self.passes = 0;
         let bounds = Bounds::new(sources, total, self.exponent);
         let mut phis = [0i8; MAX_CATEGORIES];
         for (c, phi) in phis.iter_mut().enumerate() {
