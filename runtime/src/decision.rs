@@ -500,8 +500,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
         probe: &mut impl Probe,
         output: &mut VehicleOutput,
     ) {
-        // The step's preparation (2 KB) where it lies, not returned and
-        // moved; the routes are the runtime's own.
+        // The step's preparation (0.7 KB: the candidates as the actor
+        // reads them) where it lies, not returned and moved; the routes
+        // are the runtime's own.
         let network = self.actor.network();
         let mut candidates = Vec::new();
         let mut predicted = NodeSet::default();
@@ -899,8 +900,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// decision while it is valid, else take the nearest open assignment or
     /// known incident that no teammate holds. With an unusable position the
     /// vehicle stops (no decision). Writes every field of `output` but its
-    /// changes; the runtime's routes and `candidates` are the rule's room
-    /// (overwritten).
+    /// changes; the runtime's routes are the rule's room (overwritten), and
+    /// it keeps no candidate but the first it can take.
     fn safe_into(
         &mut self,
         input: &VehicleInput,
