@@ -576,10 +576,8 @@ mod tests {
                 check(&clock, f);
             }
             for _ in 0..20_000 {
-                seed ^= seed << 13;
-                seed ^= seed >> 17;
-                seed ^= seed << 5;
-                check(&clock, (seed as f32 / u32::MAX as f32) * 2.0 * p.tau - 0.1);
+                let r = crate::testing::xorshift(&mut seed);
+                check(&clock, (r as f32 / u32::MAX as f32) * 2.0 * p.tau - 0.1);
             }
             // Both sides of the table's end.
             for age in 0..POWER_STEPS as u16 + 8 {
