@@ -20,7 +20,7 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 652,319).
+/// slowdown or growth fails the test (measured: 652,317).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 717_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
 /// every vehicle), at most: measured storage 353,099 (vehicle 0; the
@@ -33,7 +33,7 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 57_300),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 108,880 bytes; sized for storage 108,444).
+/// 108,872 bytes; sized for storage 108,432).
 const FLASH_BUDGET: u64 = 114_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 71,552 bytes), plus at most 5%: the stack is where a regression

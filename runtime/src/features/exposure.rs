@@ -31,9 +31,9 @@ use super::{
     FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, exposure_over,
     incident_feature, nonzero_scale, xi_feature,
 };
-use crate::float::{float_step, step_checked};
 use heapless::Vec;
 
+use crate::float::{float_step, step_checked};
 use crate::message::NodeSet;
 use crate::predictor::quantize_by;
 use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeId, NodeState, Site};
@@ -332,7 +332,7 @@ pub struct Exposures {
     /// sources ([`listed_exposure`]).
     sums: [u32; MAX_NODES],
     /// The changes of sources since the last rows, not yet in the sums:
-    /// (node, old F, new F).
+    /// (node, old F, new F). Empty while the sums are not valid.
     pending: Vec<(u16, u32, u32), MAX_PASSES>,
     /// Whether `sums` hold the view's sources (else they are rebuilt at
     /// the next [`Exposures::rows`]).
@@ -457,13 +457,11 @@ impl Exposures {
             fits &= self.fixed((node.state, node.severity)).is_some();
         }
         // Without sums, their room lists the sources for the exact sums.
+        // Changes are kept only while the sums are valid (`forget` drops
+        // them), so a build has none to pass.
         let listed = match (fits, self.valid) {
-            (false, _) => {
-                self.pending.clear();
-                self.list(nodes)
-            }
+            (false, _) => self.list(nodes),
             (true, false) => {
-                self.pending.clear();
                 self.build(nodes);
                 0
             }
@@ -516,7 +514,7 @@ impl Exposures {
     /// leaves not valid), in id order: cell (packed) in the low half of
     /// each word, node id in the high; the number listed.
     fn list(&mut self, nodes: &[Node]) -> usize {
-        self.valid = false;
+        self.forget();
         let sources = nodes
             .iter()
             .enumerate()
