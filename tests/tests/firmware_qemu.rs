@@ -9,6 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use runtime::mission::Mission;
@@ -318,11 +319,15 @@ impl Run {
 }
 
 fn recorded(site: &str, seed: u64) -> (Recorded, PathBuf) {
+    // A folder per call: tests run at once, and two of them may replay the
+    // same episode (each writes its own input and output files there).
+    static CALLS: AtomicUsize = AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, Ordering::Relaxed);
     let scenario = resolve(site).unwrap();
     let (agents, incidents) = scenario.default_team;
     let recorded = record(&scenario, agents, incidents, seed).unwrap();
     let dir = std::env::temp_dir().join(format!(
-        "edei-firmware-{}-{site}-{seed}",
+        "edei-firmware-{}-{call}-{site}-{seed}",
         std::process::id()
     ));
     recorded.write(&dir).unwrap();
