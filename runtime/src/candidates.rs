@@ -47,8 +47,13 @@ use crate::world::{
 
 /// Features per candidate.
 pub const ACTOR_FEATURES: usize = 16;
-/// Most candidates scored per decision.
-pub const MAX_CANDIDATES: usize = 32;
+/// Most candidates scored per decision: the nearest, and the
+/// [`FAR_SERVES`] among them when the list is full.
+///
+/// 16, where it was 32: the deployed actor's choices were the same or as
+/// good (paired on seeds 0..100 of every site and team size of the
+/// evaluation, docs/RUNTIME.md), at half the actor's and the rows' cost.
+pub const MAX_CANDIDATES: usize = 16;
 /// Most far serves kept beside the nearest candidates: the serves of most
 /// value per step of travel and service that can be made before their
 /// deadline.

@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1718, 98, 142, 167, 2, 239, 52, 1482];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1715, 98, 142, 167, 2, 778, 63, 1461];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4456, 513, 3131, 39634, 7498, 842, 1380];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4455, 513, 3131, 39634, 3297, 0, 1360];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most
@@ -294,7 +294,7 @@ enum Rows<'a> {
     Whole(&'a mut Vec<Candidate, MAX_CANDIDATES>),
     /// Each action with its row quantized as the actor reads it, for the
     /// step's own decision: 20 bytes a candidate where a whole one takes
-    /// 72 (1.6 KB of the step's stack at 32 candidates).
+    /// 72 (832 bytes of the step's stack at 16 candidates).
     Quantized(
         &'a mut Vec<(Action, [i8; ACTOR_FEATURES]), MAX_CANDIDATES>,
         &'static Network,

@@ -21,28 +21,28 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 652,317).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 717_000;
+/// slowdown or growth fails the test (measured: 604,004).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 664_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 353,099 (vehicle 0; the
-/// others less), factory 85,516 (vehicle 1), airport 52,318 (vehicle 3),
+/// every vehicle), at most: measured storage 322,417 (vehicle 1; vehicle
+/// 0 319,502), factory 79,664 (vehicle 1), airport 49,931 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 386_000),
-    ("factory", 93_500),
-    ("airport", 57_300),
+    ("storage", 354_000),
+    ("factory", 87_600),
+    ("airport", 54_900),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 108,872 bytes; sized for storage 108,432).
+/// 108,836 bytes; sized for storage 108,396).
 const FLASH_BUDGET: u64 = 114_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 71,552 bytes), plus at most 5%: the stack is where a regression
+/// (measured 71,232 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 47,932 bytes: 1,220 below it).
+/// 47,612 bytes: 1,540 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {

@@ -505,7 +505,7 @@ fn the_cost_model_grows_with_the_sizes_and_budgets_convert_from_time() {
         incidents: 2,
         edges: 54,
         spread_edges: 60,
-        candidates: 32,
+        candidates: runtime::candidates::MAX_CANDIDATES,
         reports: 10,
         assignments: 40,
     });

@@ -14,7 +14,7 @@
 //!   actor's argmax.
 //! * Actor loss, per vehicle i: the exact expectation of the critic over
 //!   the vehicle's candidates, -sum_k pi_k Q(s, u_-i, row_k) with the
-//!   others' actions from the buffer (at most 32 candidates, so nothing is
+//!   others' actions from the buffer (at most 16 candidates, so nothing is
 //!   sampled and no estimator bias enters), minus an entropy bonus, plus
 //!   the cross-entropy to the teacher's label where the state has one (the
 //!   anchor that keeps the teacher as the floor) and a small penalty on the
