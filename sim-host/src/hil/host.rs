@@ -25,6 +25,16 @@ use crate::policy::Policy;
 /// simulator has gone (its own deadline is 1 s).
 pub const VEHICLE_EXIT_WAIT: Duration = Duration::from_secs(3);
 
+/// How long the simulator polls for a vehicle's answer after sending its
+/// input, yielding its core between polls, before it sleeps on the
+/// answer's wake-up event. A decision at 224 nodes takes about 40 us on a
+/// host, and the event's wake-up takes about 15 us more on a 2-core
+/// machine: polling took storage's lockstep with 4 vehicles from
+/// 2,380-2,930 to 2,460-3,512 steps/s, the airport's from 3,819-6,107 to
+/// 5,629-8,345 (docs/HIL.md). Past it the simulator sleeps: a slow
+/// vehicle, or one over a serial link, costs no more than this in polls.
+pub const ANSWER_POLL: Duration = Duration::from_micros(200);
+
 /// How a run meets its vehicles.
 #[derive(Clone, Debug)]
 pub struct HilSettings {
@@ -280,6 +290,7 @@ impl HilPolicy {
             return None;
         }
         let deadline = sent + self.settings.deadline;
+        let poll_until = sent + ANSWER_POLL;
         loop {
             while let Ok(Some(n)) = link.receive(buffer) {
                 match decode_cobs::<VehicleOutput>(&buffer[..n], scratch) {
@@ -304,6 +315,11 @@ impl HilPolicy {
             if now >= deadline {
                 stats.missed += 1;
                 return None;
+            }
+            // An answer within the poll is read without a wake-up's latency.
+            if now < poll_until {
+                std::thread::yield_now();
+                continue;
             }
             let _ = link.wait(deadline - now);
         }
