@@ -28,8 +28,11 @@ use runtime::actor::ACTOR_SIZES;
 /// from the first round's transitions and kept for the run), so one set of
 /// learning rates serves sites whose rewards differ by 20 times.
 const REWARD_STD: f64 = 0.1;
-/// Version of the checkpoint layout.
-const CHECKPOINT_FORMAT: u32 = 2;
+/// Version of the checkpoint layout. 3: the replay buffer holds each
+/// vehicle's candidate rows at the runtime's
+/// [`runtime::candidates::MAX_CANDIDATES`] (16; format 2 held 32), which
+/// the fingerprint also names, so a checkpoint of another list is refused.
+const CHECKPOINT_FORMAT: u32 = 3;
 /// Share of a validation episode's steps whose transitions the
 /// critic-quality figure is computed on.
 const QUALITY_KEEP: f32 = 0.05;
@@ -307,8 +310,9 @@ impl Config {
                 })
         });
         format!(
-            "{} {c:?} teacher {teacher:?} initial actor {start:x?}",
-            scenario.name
+            "{} {c:?} teacher {teacher:?} initial actor {start:x?} candidates {}",
+            scenario.name,
+            runtime::candidates::MAX_CANDIDATES
         )
     }
 }
