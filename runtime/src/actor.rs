@@ -67,48 +67,74 @@ pub struct Layer<const PAIRS: usize, const OUT: usize> {
 }
 
 impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
-    /// The layer's int8 outputs for the packed inputs `x`: two outputs a
-    /// pass over the inputs, so that each input word is read once for both
-    /// (the sums are exact, so this is the same as one output at a time).
+    /// The layer's int8 outputs for the packed inputs `x`. A ReLU at the
+    /// zero point -128 (every ReLU layer of the shipped actors) is the
+    /// saturation itself: no output is below -128.
     fn apply(&self, x: &[u32; PAIRS]) -> [i8; OUT] {
+        if self.relu && self.zero_point > i8::MIN {
+            self.apply_as::<true>(x)
+        } else {
+            self.apply_as::<false>(x)
+        }
+    }
+
+    /// [`Layer::apply`] with the ReLU known when compiled (`RELU` is
+    /// `self.relu`), so that no output tests it: two outputs a pass over
+    /// the inputs, so that each input word is read once for both. Each sum
+    /// starts at minus its correction: the sums wrap in i32 as `SMLAD`
+    /// does, and wrapping addition is exact in any order, so this is the
+    /// sum minus the correction, bit for bit.
+    fn apply_as<const RELU: bool>(&self, x: &[u32; PAIRS]) -> [i8; OUT] {
         let mut out = [0i8; OUT];
         let mut rows = self.pairs.chunks_exact(2);
         let mut j = 0;
         for two in &mut rows {
             if let [w0, w1] = two {
-                let (a0, a1) = x.iter().zip(w0.iter().zip(w1)).fold(
-                    (0i32, 0i32),
-                    |(a0, a1), (x, (w0, w1))| {
-                        (
-                            runtime_dsp::dual_multiply_add(*w0, *x, a0),
-                            runtime_dsp::dual_multiply_add(*w1, *x, a1),
-                        )
-                    },
-                );
-                self.finish(j, a0, &mut out);
-                self.finish(j + 1, a1, &mut out);
+                let start = (self.start(j), self.start(j + 1));
+                let (a0, a1) =
+                    x.iter()
+                        .zip(w0.iter().zip(w1))
+                        .fold(start, |(a0, a1), (x, (w0, w1))| {
+                            (
+                                runtime_dsp::dual_multiply_add(*w0, *x, a0),
+                                runtime_dsp::dual_multiply_add(*w1, *x, a1),
+                            )
+                        });
+                self.finish::<RELU>(j, a0, &mut out);
+                self.finish::<RELU>(j + 1, a1, &mut out);
             }
             j += 2;
         }
         for w in rows.remainder() {
-            let acc = w.iter().zip(x).fold(0i32, |acc, (w, x)| {
+            let acc = w.iter().zip(x).fold(self.start(j), |acc, (w, x)| {
                 runtime_dsp::dual_multiply_add(*w, *x, acc)
             });
-            self.finish(j, acc, &mut out);
+            self.finish::<RELU>(j, acc, &mut out);
         }
         out
     }
 
-    /// Output `j` from its sum: requantized, saturated, ReLU if fused.
+    /// Where output `j`'s sum starts: minus its correction.
     #[inline(always)]
-    fn finish(&self, j: usize, acc: i32, out: &mut [i8; OUT]) {
-        let (Some(offset), Some(correction), Some(y)) =
-            (self.offset.get(j), self.correction.get(j), out.get_mut(j))
-        else {
+    fn start(&self, j: usize) -> i32 {
+        self.correction.get(j).map_or(0, |c| c.wrapping_neg())
+    }
+
+    /// Output `j` from its corrected sum: requantized, saturated, and ReLU
+    /// (at the zero point) if `RELU`, in one clamp: the zero point lies in
+    /// int8, so clamping at it is saturating and then taking the maximum
+    /// with it.
+    #[inline(always)]
+    fn finish<const RELU: bool>(&self, j: usize, acc: i32, out: &mut [i8; OUT]) {
+        let (Some(offset), Some(y)) = (self.offset.get(j), out.get_mut(j)) else {
             return;
         };
-        let q = round_to_i8(*offset + self.scale * (acc - *correction) as f32);
-        *y = if self.relu { q.max(self.zero_point) } else { q };
+        let low = if RELU {
+            i32::from(self.zero_point)
+        } else {
+            i32::from(i8::MIN)
+        };
+        *y = round_clamped(*offset + self.scale * acc as f32, low);
     }
 }
 
@@ -119,8 +145,18 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
 /// less per rounding, 49 roundings per candidate row.
 #[inline]
 fn round_to_i8(v: f32) -> i8 {
+    round_clamped(v, i32::from(i8::MIN))
+}
+
+/// `round_to_i8(v).max(low)` for a `low` in int8 (-128 to 127), in one
+/// clamp.
+#[inline(always)]
+fn round_clamped(v: f32, low: i32) -> i8 {
     let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
-    (t as i32).clamp(i32::from(i8::MIN), i32::from(i8::MAX)) as i8
+    // In range by the clamp (low is at least -128): no bits are lost.
+    #[allow(clippy::cast_possible_truncation)]
+    let q = (t as i32).clamp(low, i32::from(i8::MAX)) as i8;
+    q
 }
 
 /// The int8 parameters of one actor file.
@@ -281,7 +317,54 @@ impl Actor {
 
 #[cfg(test)]
 mod tests {
-    use super::round_to_i8;
+    use super::{Layer, round_to_i8};
+
+    /// A layer's outputs are output j's formula as written, for every
+    /// zero point and either activation: `roundf(offset + scale * (sum -
+    /// correction))` saturated, then the maximum with the zero point if
+    /// ReLU (the shipped actors' ReLU layers all have zero point -128).
+    #[test]
+    fn layers_compute_the_formula_for_every_zero_point() {
+        let mut next = crate::testing::xorshift_from(0x1234_5678);
+        let mut byte = || next() as u8 as i8;
+        for zero_point in [i8::MIN, -100, -1, 0, 37, i8::MAX] {
+            for relu in [false, true] {
+                let mut layer = Layer::<3, 5> {
+                    pairs: [[0; 3]; 5],
+                    offset: [0.0; 5],
+                    scale: 0.03,
+                    correction: [0; 5],
+                    zero_point,
+                    relu,
+                };
+                for _ in 0..200 {
+                    let weights: [[i8; 6]; 5] =
+                        core::array::from_fn(|_| core::array::from_fn(|_| byte()));
+                    let x: [i8; 6] = core::array::from_fn(|_| byte());
+                    for (j, w) in weights.iter().enumerate() {
+                        layer.pairs[j] = runtime_dsp::pack_i8_pairs(w);
+                        layer.offset[j] = f32::from(byte()) / 2.0;
+                        layer.correction[j] = i32::from(byte()) * 50;
+                    }
+                    let got = layer.apply(&runtime_dsp::pack_i8_pairs(&x));
+                    for (j, (w, got)) in weights.iter().zip(got).enumerate() {
+                        let sum: i32 = w
+                            .iter()
+                            .zip(&x)
+                            .map(|(w, x)| i32::from(*w) * i32::from(*x))
+                            .sum();
+                        let v = layer.offset[j] + layer.scale * (sum - layer.correction[j]) as f32;
+                        let q = round_to_i8(v);
+                        let want = if relu { q.max(zero_point) } else { q };
+                        assert_eq!(
+                            got, want,
+                            "zero point {zero_point}, relu {relu}, output {j}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     /// The same as `libm::roundf(v) as i8` on every 97th f32 bit pattern
     /// (every sign, exponent and NaN class), on every value near the ties

@@ -21,20 +21,20 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 604,004).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 664_000;
+/// slowdown or growth fails the test (measured: 601,685).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 661_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 322,417 (vehicle 1; vehicle
-/// 0 319,502), factory 79,664 (vehicle 1), airport 49,931 (vehicle 3),
+/// every vehicle), at most: measured storage 320,354 (vehicle 1; vehicle
+/// 0 317,460), factory 77,784 (vehicle 1), airport 49,039 (vehicle 3),
 /// plus at most 10%. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 354_000),
-    ("factory", 87_600),
-    ("airport", 54_900),
+    ("storage", 352_000),
+    ("factory", 85_500),
+    ("airport", 53_900),
 ];
 /// Flash: vector table, code, constants and initialized data (measured
-/// 108,836 bytes; sized for storage 108,396).
+/// 109,200 bytes; sized for storage 108,756).
 const FLASH_BUDGET: u64 = 114_000;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 71,232 bytes), plus at most 5%: the stack is where a regression
