@@ -96,6 +96,40 @@ impl Replay {
         }
     }
 
+    /// Whether the buffer is laid out as [`Replay::new`] lays one out for
+    /// `agents` vehicles and `capacity` transitions, at this build's
+    /// candidates per vehicle and features per row, and holds only what
+    /// [`Replay::push`] writes (counts at most the candidates, a choice
+    /// and a label within the count): a buffer read back from a checkpoint
+    /// is used only then.
+    pub fn fits(&self, agents: usize, capacity: usize) -> bool {
+        let capacity = capacity.max(1);
+        let (slots, rows) = (capacity * agents, capacity * agents * K * X);
+        let counts = || self.counts.iter();
+        self.agents == agents
+            && self.capacity == capacity
+            && self.len <= capacity
+            && self.next < capacity
+            && self.rows.len() == rows
+            && self.next_rows.len() == rows
+            && [&self.counts, &self.chosen, &self.labels, &self.next_counts]
+                .iter()
+                .all(|v| v.len() == slots)
+            && [&self.rewards, &self.discounts, &self.to_go]
+                .iter()
+                .all(|v| v.len() == capacity)
+            && counts()
+                .chain(&self.next_counts)
+                .all(|n| usize::from(*n) <= K)
+            // A vehicle without candidates has choice 0 (push's clamp).
+            && counts()
+                .zip(&self.chosen)
+                .all(|(n, c)| c < n || *c == 0)
+            && counts()
+                .zip(&self.labels)
+                .all(|(n, l)| l < n || *l == NO_LABEL)
+    }
+
     /// Transitions held.
     pub fn len(&self) -> usize {
         self.len
@@ -254,6 +288,36 @@ mod tests {
         assert_eq!(&b.label[..3], &[1.0, 0.0, 0.0]);
         assert_eq!(b.next_rows[K * X + X], 10.0);
         assert_eq!(b.next_mask[K..K + 3], [1.0, 1.0, 0.0]);
+    }
+
+    /// A buffer fits the run it was made for, and not one of other
+    /// vehicles or capacity, nor one holding more candidates than the
+    /// runtime's (a checkpoint of a longer candidate list).
+    #[test]
+    fn a_buffer_fits_only_its_own_layout() {
+        let mut replay = Replay::new(2, 3);
+        replay.push(&Transition {
+            choices: vec![choice(3, 2, 1.0), Choice::default()],
+            reward: 0.5,
+            next: vec![choice(1, 0, 7.0), choice(2, 1, 9.0)],
+            discount: 0.0,
+            return_to_go: 2.0,
+        });
+        assert!(replay.fits(2, 3));
+        assert!(!replay.fits(3, 3));
+        assert!(!replay.fits(2, 4));
+        let mut longer = replay.clone();
+        longer.counts[0] = K as u8 + 1;
+        assert!(!longer.fits(2, 3));
+        let mut wider = replay.clone();
+        wider.rows.extend([0.0; X]);
+        assert!(!wider.fits(2, 3));
+        let mut chosen = replay.clone();
+        chosen.chosen[0] = 3;
+        assert!(!chosen.fits(2, 3));
+        let mut label = replay;
+        label.labels[0] = 3;
+        assert!(!label.fits(2, 3));
     }
 
     #[test]

@@ -30,8 +30,9 @@ use runtime::actor::ACTOR_SIZES;
 const REWARD_STD: f64 = 0.1;
 /// Version of the checkpoint layout. 3: the replay buffer holds each
 /// vehicle's candidate rows at the runtime's
-/// [`runtime::candidates::MAX_CANDIDATES`] (16; format 2 held 32), which
-/// the fingerprint also names, so a checkpoint of another list is refused.
+/// [`runtime::candidates::MAX_CANDIDATES`] (16; format 2 held 32). A
+/// buffer of another layout is refused when read
+/// ([`CheckpointError::ReplayLayout`]).
 const CHECKPOINT_FORMAT: u32 = 3;
 /// Share of a validation episode's steps whose transitions the
 /// critic-quality figure is computed on.
@@ -310,9 +311,8 @@ impl Config {
                 })
         });
         format!(
-            "{} {c:?} teacher {teacher:?} initial actor {start:x?} candidates {}",
-            scenario.name,
-            runtime::candidates::MAX_CANDIDATES
+            "{} {c:?} teacher {teacher:?} initial actor {start:x?}",
+            scenario.name
         )
     }
 }
@@ -435,6 +435,22 @@ pub enum CheckpointError {
         theirs: String,
         /// This run's fingerprint.
         ours: String,
+    },
+    /// The replay buffer is not laid out for this run: other vehicles or
+    /// capacity, or rows of another number of candidates than the
+    /// runtime's.
+    #[error(
+        "{} holds a replay buffer of another layout than this run's ({agents} vehicles, {capacity} transitions, at most {} candidates a vehicle)",
+        path.display(),
+        runtime::candidates::MAX_CANDIDATES
+    )]
+    ReplayLayout {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// This run's vehicles.
+        agents: usize,
+        /// This run's buffer capacity.
+        capacity: usize,
     },
     /// The learner's state could not be restored or saved.
     #[error(transparent)]
@@ -593,6 +609,14 @@ impl RunState {
                 .learner
                 .restore(&checkpoint.nets, &checkpoint.optimizers)
                 .map_err(CheckpointError::from)?;
+            if !checkpoint.replay.fits(config.agents(), config.capacity) {
+                return Err(CheckpointError::ReplayLayout {
+                    path: c.path.clone(),
+                    agents: config.agents(),
+                    capacity: config.capacity,
+                }
+                .into());
+            }
             state.replay = checkpoint.replay;
             state.curve = checkpoint.curve;
             first_round = checkpoint.round;
