@@ -78,8 +78,9 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         }
     }
 
-    /// [`Layer::apply`] with the ReLU known when compiled (`RELU` is
-    /// `self.relu`), so that no output tests it: two outputs a pass over
+    /// [`Layer::apply`] with the ReLU known when compiled (`RELU`: a ReLU
+    /// that clamps anything, at a zero point above -128), so that no
+    /// output tests it: two outputs a pass over
     /// the inputs, so that each input word is read once for both. Each sum
     /// starts at minus its correction: the sums wrap in i32 as `SMLAD`
     /// does, and wrapping addition is exact in any order, so this is the
