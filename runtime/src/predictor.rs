@@ -71,6 +71,9 @@ static SIGMOID_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/sigm
 /// The table of tanh, likewise.
 static TANH_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")));
 
+/// The index of a table's last step (its point below the last point).
+const LAST_STEP: i32 = LUT_POINTS as i32 - 2;
+
 /// The bits of 1.0f32: an f32 whose bits are below them lies in [+0, 1).
 const ONE_BITS: u32 = 0x3F80_0000;
 
@@ -83,10 +86,15 @@ impl Table {
     /// ([`Table::eval_clamped`], the tests check both agree): the
     /// float-to-integer conversion saturates (and takes NaN to 0), so only
     /// the fraction needs clamping, NaN going to 0 with it.
+    ///
+    /// The position (x + 8) x 16 is computed as 16 x + 128: the same float,
+    /// as scaling by a power of two is exact and commutes with rounding,
+    /// and one multiply-add on the Cortex-M4F. The point below it is the
+    /// saturating conversion to i32 clamped to the table, one `USAT`.
     #[inline]
     fn eval(&self, x: f32) -> f32 {
-        let pos = (x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT;
-        let i = (pos as usize).min(LUT_POINTS - 2);
+        let pos = x * LUT_STEPS_PER_UNIT + LUT_HALF_RANGE * LUT_STEPS_PER_UNIT;
+        let i = (pos as i32).clamp(0, LAST_STEP) as usize;
         let frac = pos - i as f32;
         // A fraction in [+0, 1) (its bits below those of 1.0: no sign, no
         // NaN) is its own clamp; one integer comparison instead of four
@@ -134,9 +142,11 @@ fn quantize(x: f32, scale: f32) -> i8 {
 pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
     let y = x * inverse_scale;
     let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
+    // Saturated to i8 (one `SSAT` on the Cortex-M4), then -128 to -127:
+    // the clamp to [-127, 127].
     // In range by the clamp: no bits are lost.
     #[allow(clippy::cast_possible_truncation)]
-    let q = (rounded as i32).clamp(-127, 127) as i8;
+    let q = runtime_dsp::saturate_i8(rounded as i32).max(-127) as i8;
     q
 }
 
@@ -324,15 +334,47 @@ impl Predictor {
     }
 }
 
-/// One gate group (reset, update or new) of the weights, widened to i16
-/// and packed in pairs ([`pack4`]): what the Cortex-M4's dual multiply-add
-/// takes.
+/// One hidden unit's weights, widened to i16 and packed in pairs
+/// ([`pack4`], what the Cortex-M4's dual multiply-add takes), gates in
+/// the order reset, update, new: the 18 words a unit's update reads, side
+/// by side, so that they load a few at a time (`LDRD`, `LDM`).
+#[derive(Clone, Debug, PartialEq)]
+#[repr(C)]
+struct Unit {
+    input: [[u32; 2]; 3],
+    recurrent: [[u32; 2]; 3],
+    input_bias: [i32; 3],
+    recurrent_bias: [i32; 3],
+}
+
+/// One gate group (reset, update or new) of the weights, packed as
+/// [`Unit`]s are: the layout of the tests' reference update.
+#[cfg(test)]
 #[derive(Clone, Debug, PartialEq)]
 struct Group {
     input: [[u32; 2]; GRU_HIDDEN],
     recurrent: [[u32; 2]; GRU_HIDDEN],
     input_bias: [i32; GRU_HIDDEN],
     recurrent_bias: [i32; GRU_HIDDEN],
+}
+
+/// The three gate groups of `w`, rows as the weight file holds them.
+#[cfg(test)]
+fn groups_of(w: &GruWeights) -> [Group; 3] {
+    let group = |g: usize| {
+        let row = |j: usize| g * GRU_HIDDEN + j;
+        Group {
+            input: core::array::from_fn(|j| w.input_weights.get(row(j)).map_or([0; 2], pack4)),
+            recurrent: core::array::from_fn(|j| {
+                w.recurrent_weights.get(row(j)).map_or([0; 2], pack4)
+            }),
+            input_bias: core::array::from_fn(|j| w.input_bias.get(row(j)).copied().unwrap_or(0)),
+            recurrent_bias: core::array::from_fn(|j| {
+                w.recurrent_bias.get(row(j)).copied().unwrap_or(0)
+            }),
+        }
+    };
+    [group(0), group(1), group(2)]
 }
 
 /// Four int8 values widened to i16 and packed in two pairs
@@ -353,7 +395,7 @@ fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
 /// The weights laid out for the kernel, with the products of scales.
 #[derive(Clone, Debug, PartialEq)]
 struct Kernel {
-    groups: [Group; 3],
+    units: [Unit; GRU_HIDDEN],
     head: [i32; GRU_HIDDEN],
     head_bias: i32,
     inverse_input_scale: f32,
@@ -365,10 +407,11 @@ struct Kernel {
 impl Kernel {
     /// One node's update: the next hidden state and the probability.
     ///
-    /// Unit by unit: each unit's six dot products, its gates and its next
-    /// state, with no arrays of pre-activations between them (the same
-    /// operations on the same values, in the same order for each unit, as
-    /// the gate-group form the tests keep as its reference).
+    /// Unit by unit, the four written out: each unit's six dot products,
+    /// its gates and its next state, with no arrays of pre-activations
+    /// between them (the same operations on the same values, in the same
+    /// order for each unit, as the gate-group form the tests keep as its
+    /// reference).
     fn update(
         &self,
         xq: &[i8; GRU_INPUTS],
@@ -378,32 +421,41 @@ impl Kernel {
     ) -> ([i8; GRU_HIDDEN], f32) {
         let xq = pack4(xq);
         let hq = pack4(h);
-        let [reset, update, new] = &self.groups;
-        let pre = |group: &Group, j: usize| -> (f32, f32) {
-            let (Some(wx), Some(bx), Some(uh), Some(bh)) = (
-                group.input.get(j),
-                group.input_bias.get(j),
-                group.recurrent.get(j),
-                group.recurrent_bias.get(j),
-            ) else {
-                return (0.0, 0.0);
-            };
-            (
-                dot4(wx, &xq, *bx) as f32 * self.input_product,
-                dot4(uh, &hq, *bh) as f32 * self.recurrent_product,
-            )
-        };
-        let mut next = [0i8; GRU_HIDDEN];
-        for (j, (slot, old)) in next.iter_mut().zip(h.iter()).enumerate() {
-            let (r0, r1) = pre(reset, j);
-            let (z0, z1) = pre(update, j);
-            let (n0, n1) = pre(new, j);
-            let r = sigmoid.eval(r0 + r1);
-            let z = sigmoid.eval(z0 + z1);
-            let n = tanh.eval(n0 + r * n1);
-            *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
-        }
+        let [u0, u1, u2, u3] = &self.units;
+        let [h0, h1, h2, h3] = *h;
+        let next = [
+            self.unit(u0, &xq, &hq, h0, sigmoid, tanh),
+            self.unit(u1, &xq, &hq, h1, sigmoid, tanh),
+            self.unit(u2, &xq, &hq, h2, sigmoid, tanh),
+            self.unit(u3, &xq, &hq, h3, sigmoid, tanh),
+        ];
         (next, self.probability(&next, sigmoid))
+    }
+
+    /// One unit's next state, from the packed input `xq` and hidden state
+    /// `hq` and the unit's own old state `old`.
+    #[inline(always)]
+    fn unit(
+        &self,
+        unit: &Unit,
+        xq: &[u32; 2],
+        hq: &[u32; 2],
+        old: i8,
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> i8 {
+        let Unit {
+            input: [wr, wz, wn],
+            recurrent: [ur, uz, un],
+            input_bias: [br, bz, bn],
+            recurrent_bias: [cr, cz, cn],
+        } = unit;
+        let input = |w: &[u32; 2], b: i32| dot4(w, xq, b) as f32 * self.input_product;
+        let recurrent = |u: &[u32; 2], c: i32| dot4(u, hq, c) as f32 * self.recurrent_product;
+        let r = sigmoid.eval(input(wr, *br) + recurrent(ur, *cr));
+        let z = sigmoid.eval(input(wz, *bz) + recurrent(uz, *cz));
+        let n = tanh.eval(input(wn, *bn) + r * recurrent(un, *cn));
+        quantize_by((1.0 - z) * n + z * (f32::from(old) * HIDDEN_SCALE), 127.0)
     }
 
     /// The head: the probability of a node whose next hidden state is
@@ -424,6 +476,7 @@ impl Kernel {
     #[cfg(test)]
     fn update_by_groups(
         &self,
+        groups: &[Group; 3],
         xq: &[i8; GRU_INPUTS],
         h: &[i8; GRU_HIDDEN],
         sigmoid: &Table,
@@ -446,7 +499,7 @@ impl Kernel {
             }
             out
         };
-        let [reset, update, new] = &self.groups;
+        let [reset, update, new] = groups;
         let (r, z, n) = (pre(reset), pre(update), pre(new));
         let mut next = [0i8; GRU_HIDDEN];
         for ((slot, old), ((r, z), n)) in next
@@ -464,23 +517,24 @@ impl Kernel {
 
     fn of(w: &GruWeights) -> Self {
         let q = w.quantization;
-        let group = |g: usize| {
-            let row = |j: usize| g * GRU_HIDDEN + j;
-            Group {
-                input: core::array::from_fn(|j| w.input_weights.get(row(j)).map_or([0; 2], pack4)),
-                recurrent: core::array::from_fn(|j| {
-                    w.recurrent_weights.get(row(j)).map_or([0; 2], pack4)
+        // Weight row `g * GRU_HIDDEN + j` is gate g of unit j.
+        let unit = |j: usize| {
+            let row = |g: usize| g * GRU_HIDDEN + j;
+            Unit {
+                input: core::array::from_fn(|g| w.input_weights.get(row(g)).map_or([0; 2], pack4)),
+                recurrent: core::array::from_fn(|g| {
+                    w.recurrent_weights.get(row(g)).map_or([0; 2], pack4)
                 }),
-                input_bias: core::array::from_fn(|j| {
-                    w.input_bias.get(row(j)).copied().unwrap_or(0)
+                input_bias: core::array::from_fn(|g| {
+                    w.input_bias.get(row(g)).copied().unwrap_or(0)
                 }),
-                recurrent_bias: core::array::from_fn(|j| {
-                    w.recurrent_bias.get(row(j)).copied().unwrap_or(0)
+                recurrent_bias: core::array::from_fn(|g| {
+                    w.recurrent_bias.get(row(g)).copied().unwrap_or(0)
                 }),
             }
         };
         Self {
-            groups: [group(0), group(1), group(2)],
+            units: core::array::from_fn(unit),
             head: w.head.map(i32::from),
             head_bias: w.head_bias,
             inverse_input_scale: 1.0 / q.input,
@@ -770,8 +824,9 @@ mod tests {
     fn the_update_by_units_is_the_update_by_groups() {
         let mut next = crate::testing::xorshift_from(0x1234_5678_u32);
         for seed in 0..6 {
-            let kernel =
-                Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0)).kernel;
+            let weights = float_model(seed).quantize(provenance(), 0.5, 100.0);
+            let groups = groups_of(&weights);
+            let kernel = Predictor::new(weights).kernel;
             let (sigmoid, tanh) = (&SIGMOID_TABLE, &TANH_TABLE);
             for k in 0..20_000u32 {
                 let bytes = |r: u32| {
@@ -783,7 +838,7 @@ mod tests {
                 let xq: [i8; GRU_INPUTS] = bytes(next());
                 let h: [i8; GRU_HIDDEN] = bytes(next());
                 let (a, p) = kernel.update(&xq, &h, sigmoid, tanh);
-                let (b, q) = kernel.update_by_groups(&xq, &h, sigmoid, tanh);
+                let (b, q) = kernel.update_by_groups(&groups, &xq, &h, sigmoid, tanh);
                 assert_eq!(
                     (a, p.to_bits()),
                     (b, q.to_bits()),

@@ -134,6 +134,39 @@ pub fn dual_multiply_add(a: u32, b: u32, acc: i32) -> i32 {
     }
 }
 
+/// `x` saturated to the range of i8, [-128, 127].
+///
+/// ```
+/// assert_eq!(runtime_dsp::saturate_i8(300), 127);
+/// assert_eq!(runtime_dsp::saturate_i8(-300), -128);
+/// assert_eq!(runtime_dsp::saturate_i8(-5), -5);
+/// ```
+///
+/// On Armv7E-M, `SSAT #8`: one instruction where a clamp is two
+/// comparisons and two moves.
+#[inline(always)]
+pub fn saturate_i8(x: i32) -> i32 {
+    #[cfg(dsp)]
+    {
+        let d: i32;
+        // SAFETY: SSAT reads and writes only the named registers (it sets
+        // the Q flag when it saturates, which nothing here reads).
+        unsafe {
+            core::arch::asm!(
+                "ssat {d}, #8, {x}",
+                d = lateout(reg) d,
+                x = in(reg) x,
+                options(pure, nomem, nostack)
+            );
+        }
+        d
+    }
+    #[cfg(not(dsp))]
+    {
+        x.clamp(-128, 127)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,6 +197,25 @@ mod tests {
                     assert_eq!(dual_multiply_add(pack_i16(a, b), pack_i16(c, d), 7), want);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn saturation_to_i8() {
+        for x in [
+            i32::MIN,
+            -129,
+            -128,
+            -127,
+            -1,
+            0,
+            1,
+            126,
+            127,
+            128,
+            i32::MAX,
+        ] {
+            assert_eq!(saturate_i8(x), x.clamp(-128, 127));
         }
     }
 }
