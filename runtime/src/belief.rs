@@ -57,7 +57,7 @@
 //! assert!(risk[1] > 0.0 && risk[1] < 1.0); // it may reach node 1 in 30 steps
 //! ```
 
-use crate::float::min;
+use crate::float::{exp_of_nonpositive, min};
 use crate::message::NodeSet;
 use crate::spread::{IncidentClock, IncidentParams};
 use crate::world::{MAX_NODES, Node, NodeId, NodeState, Site};
@@ -272,7 +272,7 @@ impl Belief {
             if *x == 0.0 {
                 continue;
             }
-            let caught = (1.0 - *h) * (1.0 - libm::expf(-*x));
+            let caught = (1.0 - *h) * (1.0 - exp_of_nonpositive(-*x));
             if caught > 0.0 {
                 let total = *h + caught;
                 *s = (*h * *s + caught * f0) / total;
@@ -365,7 +365,7 @@ impl Belief {
                 if x == 0.0 {
                     h
                 } else {
-                    h + (1.0 - h) * (1.0 - libm::expf(-x))
+                    h + (1.0 - h) * (1.0 - exp_of_nonpositive(-x))
                 }
             } else {
                 0.0

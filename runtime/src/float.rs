@@ -94,6 +94,62 @@ pub(crate) fn step_checked(
     below.into_iter().all(&holds) && !above.into_iter().any(&holds)
 }
 
+/// `libm::expf(x)`, the same bits for every `x` (a test checks every
+/// float that is not positive; a positive `x` is the library's call),
+/// written for the exponentials of the belief, whose arguments are minus
+/// a hazard: the library's steps for a non-positive argument (FreeBSD's
+/// `e_expf.c`: a reduction by k ln 2, a rational approximation, a scaling
+/// by 2^k), inlined, without its branches for a positive argument and for
+/// the floating-point flags, which nothing reads. About 30 instructions on
+/// the Cortex-M4F where the call takes about 45.
+#[inline(always)]
+pub fn exp_of_nonpositive(x: f32) -> f32 {
+    // The library's constants, by their bits.
+    const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+    const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+    const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+    const P1: f32 = f32::from_bits(0x3e2a_aa8f);
+    const P2: f32 = f32::from_bits(0xbb35_5215);
+    if x > 0.0 {
+        return libm::expf(x);
+    }
+    let hx = x.to_bits() & 0x7fff_ffff;
+    if hx >= 0x42ae_ac50 {
+        // NaN, or x <= -87.34 (a subnormal result; 0 from -103.97).
+        if hx > 0x7f80_0000 {
+            return x;
+        }
+        if hx >= 0x42cf_f1b5 {
+            return 0.0;
+        }
+    }
+    // x = k ln 2 + r, |r| <= ln 2 / 2: r as hi - lo.
+    let (k, hi, lo) = if hx > 0x3eb1_7218 {
+        let k = if hx > 0x3f85_1592 {
+            (INV_LN2 * x - 0.5) as i32
+        } else {
+            -1
+        };
+        let kf = k as f32;
+        (k, x - kf * LN2_HI, kf * LN2_LO)
+    } else if hx > 0x3900_0000 {
+        (0, x, 0.0)
+    } else {
+        return 1.0 + x;
+    };
+    let r = hi - lo;
+    let rr = r * r;
+    let c = r - rr * (P1 + rr * P2);
+    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+    // y 2^k as `scalbnf` makes it: below 2^-126 in two factors.
+    let power = |n: i32| f32::from_bits(((0x7f + n) as u32) << 23);
+    match k {
+        0 => y,
+        k if k < -126 => y * (power(-126) * power(24)) * power(k + 102),
+        k => y * power(k),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,5 +232,20 @@ mod tests {
         assert!(min(0.0, -0.0).is_sign_negative());
         assert!(max(-0.0, 0.0).is_sign_negative());
         assert!(max(0.0, -0.0).is_sign_positive());
+    }
+
+    /// The exponential of a non-positive float is the library's, bit for
+    /// bit, on every one of them (2^31 + 1: about 20 s; `libm` is
+    /// optimized in test builds), and on the special values.
+    #[test]
+    fn the_exponential_of_every_nonpositive_float_is_the_library_s() {
+        let same = |x: f32| {
+            let (a, b) = (exp_of_nonpositive(x), libm::expf(x));
+            a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+        };
+        let wrong = (0x8000_0000u32..=u32::MAX)
+            .chain([0, 0x3f80_0000, 0x7f80_0000, 0x7fc0_0000])
+            .find(|bits| !same(f32::from_bits(*bits)));
+        assert_eq!(wrong, None, "the first float whose exponential differs");
     }
 }
