@@ -135,6 +135,28 @@ impl View<'_> {
         }
     }
 
+    /// [`View::add_hazard`] into two arrays at once, each with its own
+    /// weight (the same hazard of each edge, computed once).
+    #[inline(always)]
+    fn add_hazard_twice(
+        &self,
+        from: NodeId,
+        severity: f32,
+        weights: (f32, f32),
+        hazards: (&mut [f32], &mut [f32]),
+        flammability: impl Fn(NodeId) -> f32,
+    ) {
+        for (to, coupling) in self.site.spread.out_edges(from) {
+            let h = self.incident.hazard(severity, coupling, flammability(to));
+            if let (Some(a), Some(b)) =
+                (hazards.0.get_mut(to.index()), hazards.1.get_mut(to.index()))
+            {
+                *a += weights.0 * h;
+                *b += weights.1 * h;
+            }
+        }
+    }
+
     fn known_incidents(&self) -> impl Iterator<Item = NodeId> + '_ {
         self.nodes
             .iter()
@@ -156,6 +178,13 @@ pub struct Belief {
     /// The incident model's timing tables (made again when a view brings
     /// another model).
     clock: Option<IncidentClock>,
+    /// The next step's spread hazard from the unseen incidents, per node,
+    /// made by [`Belief::risk_and_carry`] in its pass over their edges:
+    /// it reads the state the next update's spread reads.
+    carried: [f32; MAX_NODES],
+    /// The step and the number of nodes `carried` was made for, until the
+    /// next update takes it.
+    carried_for: Option<(u16, usize)>,
 }
 
 impl Default for Belief {
@@ -173,6 +202,8 @@ impl Belief {
             severity: [0.0; MAX_NODES],
             t: None,
             clock: None,
+            carried: [0.0; MAX_NODES],
+            carried_for: None,
         }
     }
 
@@ -208,6 +239,7 @@ impl Belief {
     pub fn update(&mut self, view: &View<'_>, prior: Prior<'_>) {
         if self.clock.as_ref().map(IncidentClock::params) != Some(view.incident) {
             self.clock = Some(IncidentClock::new(*view.incident));
+            self.carried_for = None;
         }
         match self.t {
             Some(t) if t == view.t => return,
@@ -218,6 +250,7 @@ impl Belief {
             }
             _ => self.start(view, prior),
         }
+        self.carried_for = None;
         let n = view.nodes.len().min(MAX_NODES);
         for (h, seen) in self.hidden.iter_mut().zip(view.seen_at).take(n) {
             if *seen == view.t {
@@ -242,13 +275,24 @@ impl Belief {
     }
 
     /// One step of unseen growth and spread.
+    ///
+    /// The hazard sums the unseen incidents' first, then the known ones':
+    /// the unseen part is what [`Belief::risk_and_carry`] kept when it was
+    /// made from this very state (the step before, the same nodes), else
+    /// computed here, the same numbers in the same order.
     fn spread(&mut self, view: &View<'_>) {
         let params = view.incident;
-        let mut hazard = [0.0f32; MAX_NODES];
-        self.with_clock(view.incident, |clock| {
-            self.exposure(view, clock, |_, _| 1.0, |_| 1.0, &mut hazard);
-        });
         let n = view.nodes.len().min(MAX_NODES);
+        let carried = self.carried_for.take() == self.t.map(|t| (t, n));
+        let flammability = Flammability::of(view.site);
+        let mut hazard = self.carried;
+        if !carried {
+            hazard = [0.0f32; MAX_NODES];
+            self.add_unseen(view, &flammability, |_| 1.0, &mut hazard);
+        }
+        self.with_clock(view.incident, |clock| {
+            self.add_known(view, clock, &flammability, |_, _| 1.0, &mut hazard);
+        });
         let f0 = params.initial_severity;
         for (i, node) in view.nodes.iter().enumerate().take(n) {
             let (Some(h), Some(s), Some(x)) = (
@@ -291,40 +335,41 @@ impl Belief {
         }
     }
 
-    /// Per node, the spread hazard from every source: each known incident
-    /// (at its estimated severity, weighted by `known(node, severity)`),
-    /// then each unseen one (weighted by its probability times
-    /// `unseen(severity)`), added into `hazard` (zero at the call; filled
-    /// where it lies, for a returned array was copied, 1 KB a call).
-    fn exposure(
+    /// Adds the spread hazard of each known incident (at its estimated
+    /// severity, weighted by `known(node, severity)`) into `hazard`.
+    fn add_known(
         &self,
         view: &View<'_>,
         clock: &IncidentClock,
+        flammability: &Flammability,
         known: impl Fn(NodeId, f32) -> f32,
-        unseen: impl Fn(f32) -> f32,
         hazard: &mut [f32; MAX_NODES],
     ) {
-        // Each node's flammability once, not once per edge into it.
-        let mut flammability = [0.0f32; MAX_NODES];
-        let categories = &view.site.categories;
-        for (f, node) in flammability.iter_mut().zip(view.site.nodes.iter()) {
-            *f = categories
-                .get(usize::from(node.category))
-                .map_or(0.0, |c| c.flammability);
-        }
-        let flammability = |to: NodeId| flammability.get(to.index()).copied().unwrap_or(0.0);
         for source in view.known_incidents() {
             if let Some(severity) = view.estimated_severity(source, clock) {
                 let weight = known(source, severity);
-                view.add_hazard(source, severity, weight, hazard, flammability);
+                view.add_hazard(source, severity, weight, hazard, |to| flammability.at(to));
             }
         }
+    }
+
+    /// Adds the spread hazard of each unseen incident (weighted by its
+    /// probability times `unseen(severity)`) into `hazard`.
+    fn add_unseen(
+        &self,
+        view: &View<'_>,
+        flammability: &Flammability,
+        unseen: impl Fn(f32) -> f32,
+        hazard: &mut [f32; MAX_NODES],
+    ) {
         for i in 0..view.nodes.len().min(MAX_NODES) {
             let h = self.hidden(i);
             if h > 0.0 {
                 let severity = self.hidden_severity(i);
                 let weight = h * unseen(severity);
-                view.add_hazard(NodeId(i as u16), severity, weight, hazard, flammability);
+                view.add_hazard(NodeId(i as u16), severity, weight, hazard, |to| {
+                    flammability.at(to)
+                });
             }
         }
     }
@@ -343,6 +388,37 @@ impl Belief {
         rescuers: impl Fn(NodeId) -> u16,
         out: &mut [f32],
     ) {
+        self.risk_into(view, horizon, rescuers, out, None);
+    }
+
+    /// [`Belief::risk`], keeping in the same pass over the unseen
+    /// incidents' edges their hazard for the next update's spread, which
+    /// reads the state this reads (the same numbers as that spread would
+    /// compute, the pass it saves): for a caller that brings the belief to
+    /// each step and asks its risk once a step, as a vehicle's runtime
+    /// does. `view` is the view of the step the belief was brought to.
+    pub fn risk_and_carry(
+        &mut self,
+        view: &View<'_>,
+        horizon: u16,
+        rescuers: impl Fn(NodeId) -> u16,
+        out: &mut [f32],
+    ) {
+        let mut carried = [0.0f32; MAX_NODES];
+        self.risk_into(view, horizon, rescuers, out, Some(&mut carried));
+        self.carried = carried;
+        let n = view.nodes.len().min(MAX_NODES);
+        self.carried_for = self.t.filter(|t| *t == view.t).map(|t| (t, n));
+    }
+
+    fn risk_into(
+        &self,
+        view: &View<'_>,
+        horizon: u16,
+        rescuers: impl Fn(NodeId) -> u16,
+        out: &mut [f32],
+        carry: Option<&mut [f32; MAX_NODES]>,
+    ) {
         let params = view.incident;
         let mut exposure = [0.0f32; MAX_NODES];
         self.with_clock(params, |clock| {
@@ -354,7 +430,14 @@ impl Belief {
                 f32::from(burns)
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
-            self.exposure(view, clock, known, unseen, &mut exposure);
+            let flammability = Flammability::of(view.site);
+            self.add_known(view, clock, &flammability, known, &mut exposure);
+            match carry {
+                Some(carried) => {
+                    self.add_unseen_twice(view, &flammability, unseen, (&mut exposure, carried));
+                }
+                None => self.add_unseen(view, &flammability, unseen, &mut exposure),
+            }
         });
         let n = view.nodes.len().min(MAX_NODES);
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
@@ -371,6 +454,55 @@ impl Belief {
                 0.0
             };
         }
+    }
+
+    /// [`Belief::add_unseen`] into `hazards.0`, and each unseen incident's
+    /// hazard weighted by its probability alone (the spread's weight) into
+    /// `hazards.1`.
+    fn add_unseen_twice(
+        &self,
+        view: &View<'_>,
+        flammability: &Flammability,
+        unseen: impl Fn(f32) -> f32,
+        hazards: (&mut [f32; MAX_NODES], &mut [f32; MAX_NODES]),
+    ) {
+        for i in 0..view.nodes.len().min(MAX_NODES) {
+            let h = self.hidden(i);
+            if h > 0.0 {
+                let severity = self.hidden_severity(i);
+                let weights = (h * unseen(severity), h * 1.0);
+                view.add_hazard_twice(
+                    NodeId(i as u16),
+                    severity,
+                    weights,
+                    (&mut *hazards.0, &mut *hazards.1),
+                    |to| flammability.at(to),
+                );
+            }
+        }
+    }
+}
+
+/// Each node's flammability, made once for many sources (not once per
+/// edge into the node).
+struct Flammability([f32; MAX_NODES]);
+
+impl Flammability {
+    fn of(site: &Site) -> Self {
+        let mut flammability = [0.0f32; MAX_NODES];
+        for (f, node) in flammability.iter_mut().zip(site.nodes.iter()) {
+            *f = site
+                .categories
+                .get(usize::from(node.category))
+                .map_or(0.0, |c| c.flammability);
+        }
+        Self(flammability)
+    }
+
+    /// The flammability of node `to` (0 out of range).
+    #[inline(always)]
+    fn at(&self, to: NodeId) -> f32 {
+        self.0.get(to.index()).copied().unwrap_or(0.0)
     }
 }
 
@@ -510,5 +642,91 @@ mod tests {
         capped.update(&view(0), prior);
         capped.update(&view(MAX_CATCH_UP), prior);
         assert_eq!(gap.hidden(1), capped.hidden(1));
+    }
+
+    /// A belief that keeps the unseen incidents' hazard from its risk
+    /// ([`Belief::risk_and_carry`]) goes through the same states and gives
+    /// the same risks, bit for bit, as one that computes it in each spread:
+    /// 12 nodes on a ring with chords, incidents seen and unseen coming and
+    /// going, a gap of three steps and steps without a risk.
+    #[test]
+    fn the_carried_hazard_is_the_hazard_the_spread_computes() {
+        let nodes: [Node; 12] = core::array::from_fn(|i| Node {
+            cell: Cell::new(i as u8, 0),
+            category: (i % 2) as u8,
+            assets: 10,
+            ..Node::default()
+        });
+        let edges: heapless::Vec<SpreadEdge, 48> = (0..12u16)
+            .flat_map(|i| {
+                [(i + 1) % 12, (i + 5) % 12].map(move |j| SpreadEdge {
+                    from: NodeId(i),
+                    to: NodeId(j),
+                    coupling: 0.3 + 0.05 * f32::from(i % 7),
+                })
+            })
+            .collect();
+        let category = [
+            AssetCategory { flammability: 1.0 },
+            AssetCategory { flammability: 0.6 },
+        ];
+        let site = Site::new(12, 1, &nodes, &category, &[], &edges).unwrap();
+        let world = (site, line().1);
+        let mut sites = NodeSet::default();
+        for i in [0, 3, 7] {
+            sites.insert(NodeId(i));
+        }
+        let prior = Prior {
+            sites: &sites,
+            count: 2,
+        };
+        let (mut carrying, mut computing) = (Belief::new(), Belief::new());
+        let mut view_nodes = nodes;
+        let mut seen = [u16::MAX; 12];
+        let mut carried_steps = 0;
+        for t in (0..60u16).filter(|t| !(20..23).contains(t)) {
+            for (i, node) in view_nodes.iter_mut().enumerate() {
+                if (usize::from(t) + i) % 5 == 0 {
+                    seen[i] = t;
+                    node.state = if (usize::from(t) * 7 + i) % 9 == 0 {
+                        NodeState::Incident
+                    } else {
+                        NodeState::Normal
+                    };
+                    node.severity = if node.state == NodeState::Incident {
+                        3.0 + f32::from(t)
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            let view = at(&world, &view_nodes, &seen, t);
+            carried_steps += usize::from(carrying.carried_for.is_some());
+            carrying.update(&view, prior);
+            computing.update(&view, prior);
+            for i in 0..12 {
+                assert_eq!(
+                    carrying.hidden(i).to_bits(),
+                    computing.hidden(i).to_bits(),
+                    "t {t} node {i}"
+                );
+                assert_eq!(
+                    carrying.hidden_severity(i).to_bits(),
+                    computing.hidden_severity(i).to_bits(),
+                    "t {t} node {i}"
+                );
+            }
+            if t % 11 != 4 {
+                let (mut a, mut b) = ([0.0f32; 12], [0.0f32; 12]);
+                carrying.risk_and_carry(&view, HORIZON, |_| 1, &mut a);
+                computing.risk(&view, HORIZON, |_| 1, &mut b);
+                assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "t {t}");
+            }
+        }
+        assert!(
+            carried_steps > 40,
+            "only {carried_steps} steps carried the hazard"
+        );
+        assert!((0..12).any(|i| carrying.hidden(i) > 0.0 && carrying.hidden(i) < 1.0));
     }
 }

@@ -799,7 +799,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 .count() as u16
         };
         let horizon = HORIZON.min(mission.steps.saturating_sub(t));
-        self.belief.risk(&view, horizon, rescuers, risk);
+        self.belief.risk_and_carry(&view, horizon, rescuers, risk);
     }
 
     /// Normal nodes whose predicted probability is above the threshold.
