@@ -169,10 +169,8 @@ impl View<'_> {
 /// The belief of one episode about unseen incidents.
 #[derive(Clone, Debug)]
 pub struct Belief {
-    /// Probability that the node burns unseen.
-    hidden: [f32; MAX_NODES],
-    /// Expected severity of that unseen incident.
-    severity: [f32; MAX_NODES],
+    /// Where the unseen incidents may burn.
+    unseen: Unseen,
     /// The step it was brought to last.
     t: Option<u16>,
     /// The incident model's timing tables (made again when a view brings
@@ -198,8 +196,10 @@ impl Belief {
     /// model's [`IncidentClock`]; [`Belief::for_incident`] makes it ahead.
     pub const fn new() -> Self {
         Self {
-            hidden: [0.0; MAX_NODES],
-            severity: [0.0; MAX_NODES],
+            unseen: Unseen {
+                hidden: [0.0; MAX_NODES],
+                severity: [0.0; MAX_NODES],
+            },
             t: None,
             clock: None,
             carried: [0.0; MAX_NODES],
@@ -224,12 +224,12 @@ impl Belief {
 
     /// Probability that node `i` burns unseen (0 out of range).
     pub fn hidden(&self, i: usize) -> f32 {
-        self.hidden.get(i).copied().unwrap_or(0.0)
+        self.unseen.hidden(i)
     }
 
     /// Expected severity of node `i`'s unseen incident.
     pub fn hidden_severity(&self, i: usize) -> f32 {
-        self.severity.get(i).copied().unwrap_or(0.0)
+        self.unseen.severity(i)
     }
 
     /// Brings the belief to the view's step: starts it at the first step
@@ -252,7 +252,7 @@ impl Belief {
         }
         self.carried_for = None;
         let n = view.nodes.len().min(MAX_NODES);
-        for (h, seen) in self.hidden.iter_mut().zip(view.seen_at).take(n) {
+        for (h, seen) in self.unseen.hidden.iter_mut().zip(view.seen_at).take(n) {
             if *seen == view.t {
                 *h = 0.0;
             }
@@ -261,12 +261,12 @@ impl Belief {
     }
 
     fn start(&mut self, view: &View<'_>, prior: Prior<'_>) {
-        self.hidden = [0.0; MAX_NODES];
-        self.severity = [view.incident.initial_severity; MAX_NODES];
+        self.unseen.hidden = [0.0; MAX_NODES];
+        self.unseen.severity = [view.incident.initial_severity; MAX_NODES];
         let sites = prior.sites.len();
         if sites > 0 {
             let p = min(f32::from(prior.count) / sites as f32, 1.0);
-            for (i, h) in self.hidden.iter_mut().enumerate() {
+            for (i, h) in self.unseen.hidden.iter_mut().enumerate() {
                 if prior.sites.contains(NodeId(i as u16)) {
                     *h = p;
                 }
@@ -285,19 +285,19 @@ impl Belief {
         let n = view.nodes.len().min(MAX_NODES);
         let carried = self.carried_for.take() == self.t.map(|t| (t, n));
         let flammability = Flammability::of(view.site);
-        let mut hazard = self.carried;
+        let hazard = &mut self.carried;
         if !carried {
-            hazard = [0.0f32; MAX_NODES];
-            self.add_unseen(view, &flammability, |_| 1.0, &mut hazard);
+            *hazard = [0.0f32; MAX_NODES];
+            self.unseen.add(view, &flammability, |_| 1.0, hazard);
         }
-        self.with_clock(view.incident, |clock| {
-            self.add_known(view, clock, &flammability, |_, _| 1.0, &mut hazard);
+        with_clock(&self.clock, view.incident, |clock| {
+            add_known(view, clock, &flammability, |_, _| 1.0, hazard);
         });
         let f0 = params.initial_severity;
         for (i, node) in view.nodes.iter().enumerate().take(n) {
             let (Some(h), Some(s), Some(x)) = (
-                self.hidden.get_mut(i),
-                self.severity.get_mut(i),
+                self.unseen.hidden.get_mut(i),
+                self.unseen.severity.get_mut(i),
                 hazard.get(i),
             ) else {
                 continue;
@@ -325,55 +325,6 @@ impl Belief {
         }
     }
 
-    /// `f` of the incident model's clock: the belief's own, or (before
-    /// the first update, or for another model) one without tables, which
-    /// computes every call.
-    fn with_clock<R>(&self, incident: &IncidentParams, f: impl FnOnce(&IncidentClock) -> R) -> R {
-        match &self.clock {
-            Some(clock) if clock.params() == incident => f(clock),
-            _ => f(&IncidentClock::untabulated(*incident)),
-        }
-    }
-
-    /// Adds the spread hazard of each known incident (at its estimated
-    /// severity, weighted by `known(node, severity)`) into `hazard`.
-    fn add_known(
-        &self,
-        view: &View<'_>,
-        clock: &IncidentClock,
-        flammability: &Flammability,
-        known: impl Fn(NodeId, f32) -> f32,
-        hazard: &mut [f32; MAX_NODES],
-    ) {
-        for source in view.known_incidents() {
-            if let Some(severity) = view.estimated_severity(source, clock) {
-                let weight = known(source, severity);
-                view.add_hazard(source, severity, weight, hazard, |to| flammability.at(to));
-            }
-        }
-    }
-
-    /// Adds the spread hazard of each unseen incident (weighted by its
-    /// probability times `unseen(severity)`) into `hazard`.
-    fn add_unseen(
-        &self,
-        view: &View<'_>,
-        flammability: &Flammability,
-        unseen: impl Fn(f32) -> f32,
-        hazard: &mut [f32; MAX_NODES],
-    ) {
-        for i in 0..view.nodes.len().min(MAX_NODES) {
-            let h = self.hidden(i);
-            if h > 0.0 {
-                let severity = self.hidden_severity(i);
-                let weight = h * unseen(severity);
-                view.add_hazard(NodeId(i as u16), severity, weight, hazard, |to| {
-                    flammability.at(to)
-                });
-            }
-        }
-    }
-
     /// Per node of the view, the chance that it burns within `horizon`
     /// steps: it burns unseen already (found on arrival), or it catches
     /// fire from the spread of the known incidents (each for the steps it
@@ -388,7 +339,12 @@ impl Belief {
         rescuers: impl Fn(NodeId) -> u16,
         out: &mut [f32],
     ) {
-        self.risk_into(view, horizon, rescuers, out, None);
+        let risk = Risk {
+            view,
+            horizon,
+            rescuers,
+        };
+        risk.write(&self.unseen, &self.clock, out, None);
     }
 
     /// [`Belief::risk`], keeping in the same pass over the unseen
@@ -404,45 +360,129 @@ impl Belief {
         rescuers: impl Fn(NodeId) -> u16,
         out: &mut [f32],
     ) {
-        let mut carried = [0.0f32; MAX_NODES];
-        self.risk_into(view, horizon, rescuers, out, Some(&mut carried));
-        self.carried = carried;
+        self.carried = [0.0f32; MAX_NODES];
+        let risk = Risk {
+            view,
+            horizon,
+            rescuers,
+        };
+        risk.write(&self.unseen, &self.clock, out, Some(&mut self.carried));
         let n = view.nodes.len().min(MAX_NODES);
         self.carried_for = self.t.filter(|t| *t == view.t).map(|t| (t, n));
     }
+}
 
-    fn risk_into(
+/// What the team believes of the incidents it has not seen, per node.
+#[derive(Clone, Debug)]
+struct Unseen {
+    /// Probability that the node burns unseen.
+    hidden: [f32; MAX_NODES],
+    /// Expected severity of that unseen incident.
+    severity: [f32; MAX_NODES],
+}
+
+impl Unseen {
+    /// Probability that node `i` burns unseen (0 out of range).
+    fn hidden(&self, i: usize) -> f32 {
+        self.hidden.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// Expected severity of node `i`'s unseen incident.
+    fn severity(&self, i: usize) -> f32 {
+        self.severity.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// Adds the spread hazard of each unseen incident (weighted by its
+    /// probability times `unseen(severity)`) into `hazard`.
+    fn add(
         &self,
         view: &View<'_>,
-        horizon: u16,
-        rescuers: impl Fn(NodeId) -> u16,
+        flammability: &Flammability,
+        unseen: impl Fn(f32) -> f32,
+        hazard: &mut [f32; MAX_NODES],
+    ) {
+        for i in 0..view.nodes.len().min(MAX_NODES) {
+            let h = self.hidden(i);
+            if h > 0.0 {
+                let severity = self.severity(i);
+                let weight = h * unseen(severity);
+                view.add_hazard(NodeId(i as u16), severity, weight, hazard, |to| {
+                    flammability.at(to)
+                });
+            }
+        }
+    }
+
+    /// [`Unseen::add`] into `hazards.0`, and each unseen incident's hazard
+    /// weighted by its probability alone (the spread's weight) into
+    /// `hazards.1`.
+    fn add_twice(
+        &self,
+        view: &View<'_>,
+        flammability: &Flammability,
+        unseen: impl Fn(f32) -> f32,
+        hazards: (&mut [f32; MAX_NODES], &mut [f32; MAX_NODES]),
+    ) {
+        for i in 0..view.nodes.len().min(MAX_NODES) {
+            let h = self.hidden(i);
+            if h > 0.0 {
+                let severity = self.severity(i);
+                let weights = (h * unseen(severity), h * 1.0);
+                view.add_hazard_twice(
+                    NodeId(i as u16),
+                    severity,
+                    weights,
+                    (&mut *hazards.0, &mut *hazards.1),
+                    |to| flammability.at(to),
+                );
+            }
+        }
+    }
+}
+
+/// One call's question of [`Belief::risk`]: the view, the horizon and the
+/// rescuers of each known incident.
+struct Risk<'v, 'a, R> {
+    view: &'v View<'a>,
+    horizon: u16,
+    rescuers: R,
+}
+
+impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
+    /// Writes the risks into `out`, and the unseen incidents' spread
+    /// hazard into `carry` when there is one (zero at the call).
+    fn write(
+        &self,
+        state: &Unseen,
+        clock: &Option<IncidentClock>,
         out: &mut [f32],
         carry: Option<&mut [f32; MAX_NODES]>,
     ) {
+        let view = self.view;
         let params = view.incident;
         let mut exposure = [0.0f32; MAX_NODES];
-        self.with_clock(params, |clock| {
-            let lasts = |severity: f32| clock.steps_to_destruction_within(severity, horizon);
+        with_clock(clock, params, |clock| {
+            let lasts = |severity: f32| clock.steps_to_destruction_within(severity, self.horizon);
             let known = |source: NodeId, severity: f32| {
                 let burns = params
-                    .steps_to_extinguish(severity, rescuers(source))
+                    .steps_to_extinguish(severity, (self.rescuers)(source))
                     .min(lasts(severity));
                 f32::from(burns)
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
             let flammability = Flammability::of(view.site);
-            self.add_known(view, clock, &flammability, known, &mut exposure);
+            add_known(view, clock, &flammability, known, &mut exposure);
             match carry {
                 Some(carried) => {
-                    self.add_unseen_twice(view, &flammability, unseen, (&mut exposure, carried));
+                    state.add_twice(view, &flammability, unseen, (&mut exposure, carried));
                 }
-                None => self.add_unseen(view, &flammability, unseen, &mut exposure),
+                None => state.add(view, &flammability, unseen, &mut exposure),
             }
         });
         let n = view.nodes.len().min(MAX_NODES);
         for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
             *r = if node.state == NodeState::Normal {
-                let h = self.hidden(i);
+                let h = state.hidden(i);
                 let x = exposure.get(i).copied().unwrap_or(0.0);
                 // Without hazard the chance is h itself, exactly.
                 if x == 0.0 {
@@ -455,30 +495,35 @@ impl Belief {
             };
         }
     }
+}
 
-    /// [`Belief::add_unseen`] into `hazards.0`, and each unseen incident's
-    /// hazard weighted by its probability alone (the spread's weight) into
-    /// `hazards.1`.
-    fn add_unseen_twice(
-        &self,
-        view: &View<'_>,
-        flammability: &Flammability,
-        unseen: impl Fn(f32) -> f32,
-        hazards: (&mut [f32; MAX_NODES], &mut [f32; MAX_NODES]),
-    ) {
-        for i in 0..view.nodes.len().min(MAX_NODES) {
-            let h = self.hidden(i);
-            if h > 0.0 {
-                let severity = self.hidden_severity(i);
-                let weights = (h * unseen(severity), h * 1.0);
-                view.add_hazard_twice(
-                    NodeId(i as u16),
-                    severity,
-                    weights,
-                    (&mut *hazards.0, &mut *hazards.1),
-                    |to| flammability.at(to),
-                );
-            }
+/// `f` of the incident model's clock: `clock` (a belief's own), or
+/// (before the first update, or for another model) one without tables,
+/// which computes every call.
+fn with_clock<R>(
+    clock: &Option<IncidentClock>,
+    incident: &IncidentParams,
+    f: impl FnOnce(&IncidentClock) -> R,
+) -> R {
+    match clock {
+        Some(clock) if clock.params() == incident => f(clock),
+        _ => f(&IncidentClock::untabulated(*incident)),
+    }
+}
+
+/// Adds the spread hazard of each known incident (at its estimated
+/// severity, weighted by `known(node, severity)`) into `hazard`.
+fn add_known(
+    view: &View<'_>,
+    clock: &IncidentClock,
+    flammability: &Flammability,
+    known: impl Fn(NodeId, f32) -> f32,
+    hazard: &mut [f32; MAX_NODES],
+) {
+    for source in view.known_incidents() {
+        if let Some(severity) = view.estimated_severity(source, clock) {
+            let weight = known(source, severity);
+            view.add_hazard(source, severity, weight, hazard, |to| flammability.at(to));
         }
     }
 }
