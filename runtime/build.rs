@@ -25,8 +25,8 @@ fn main() {
     let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
     fs::write(out.join("capacity.rs"), capacities()).expect("OUT_DIR is writable");
     for (file, f) in [
-        ("sigmoid_points.rs", activation::sigmoid as fn(f32) -> f32),
-        ("tanh_points.rs", activation::tanh),
+        ("sigmoid_cells.rs", activation::sigmoid as fn(f32) -> f32),
+        ("tanh_cells.rs", activation::tanh),
     ] {
         fs::write(out.join(file), table_source(f)).expect("OUT_DIR is writable");
     }
@@ -258,10 +258,10 @@ fn capacities() -> String {
     source
 }
 
-/// The points of a table of `f` as a Rust array expression, each point
+/// The cells of a table of `f` as a Rust array expression, each value
 /// by its bits (so the table holds exactly what `f` gave here).
 fn table_source(f: fn(f32) -> f32) -> String {
-    let points: Vec<String> = activation::points(f)
+    let points: Vec<String> = activation::cells(f)
         .iter()
         .map(|p| format!("f32::from_bits(0x{:08x})", p.to_bits()))
         .collect();

@@ -5,12 +5,12 @@
 //! that the tables sit in flash, not in RAM (`predictor::SIGMOID_TABLE`).
 //! Nothing here names the crate, so the build script can compile it too.
 
-/// Lower end of a table: its points run from -8 to 8.
+/// Half the range of a table: its cells cover [-8, 8].
 pub const LUT_HALF_RANGE: f32 = 8.0;
-/// Points per unit of the argument.
-pub const LUT_STEPS_PER_UNIT: f32 = 16.0;
-/// Points of a table.
-pub const LUT_POINTS: usize = 257;
+/// Cells per unit of the argument.
+pub const LUT_CELLS_PER_UNIT: f32 = 64.0;
+/// Cells of a table.
+pub const LUT_CELLS: usize = 1024;
 
 /// sigmoid(x) = 1 / (1 + exp(-x)), with `libm`.
 pub fn sigmoid(x: f32) -> f32 {
@@ -22,11 +22,12 @@ pub fn tanh(x: f32) -> f32 {
     libm::tanhf(x)
 }
 
-/// The `LUT_POINTS` points of a table of `f`: f(i / 16 - 8).
-pub fn points(f: fn(f32) -> f32) -> [f32; LUT_POINTS] {
-    let mut values = [0.0; LUT_POINTS];
+/// The `LUT_CELLS` values of a table of `f`: f at the middle of each cell,
+/// f((i + 1/2) / 64 - 8).
+pub fn cells(f: fn(f32) -> f32) -> [f32; LUT_CELLS] {
+    let mut values = [0.0; LUT_CELLS];
     for (i, v) in values.iter_mut().enumerate() {
-        *v = f(i as f32 / LUT_STEPS_PER_UNIT - LUT_HALF_RANGE);
+        *v = f((i as f32 + 0.5) / LUT_CELLS_PER_UNIT - LUT_HALF_RANGE);
     }
     values
 }

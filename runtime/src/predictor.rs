@@ -21,105 +21,68 @@
 //! bit. [`FloatGru`] is the f32 reference of the same network.
 
 use crate::features::FEATURES;
-use crate::float::{max, min};
 use crate::weights::{GRU_GATES, GRU_HIDDEN, GRU_INPUTS, GruQuantization, GruWeights, Provenance};
 use crate::world::MAX_NODES;
 
 /// Scale of the int8 hidden state: h = h_q / 127.
 pub const HIDDEN_SCALE: f32 = 1.0 / 127.0;
 #[cfg(test)]
-use crate::activation::points;
+use crate::activation::cells;
 pub use crate::activation::sigmoid;
-use crate::activation::{LUT_HALF_RANGE, LUT_POINTS, LUT_STEPS_PER_UNIT, tanh};
+use crate::activation::{LUT_CELLS, LUT_CELLS_PER_UNIT, LUT_HALF_RANGE, tanh};
 
-/// A function tabulated on [-8, 8] in steps of 1/16, read with linear
-/// interpolation and clamped outside.
+/// A function tabulated on [-8, 8] in 1,024 cells of 1/64, each holding
+/// the function at its middle; read at the cell of the argument, clamped
+/// outside (error at most max|f'| / 128).
 #[derive(Clone, Debug, PartialEq)]
 struct Table {
-    /// The points (kept for the tests' plain reads).
-    #[cfg(test)]
-    values: [f32; LUT_POINTS],
-    /// Per point but the last, the point and the difference to the next
-    /// (`fl(values[i + 1] - values[i])`, what an interpolation computes),
-    /// side by side: one place to read both from.
-    steps: [[f32; 2]; LUT_POINTS - 1],
-}
-
-impl Table {
-    /// The table of the points `values`.
-    // Evaluated by the compiler: an index out of range fails the build.
-    #[allow(clippy::indexing_slicing)]
-    const fn of(values: [f32; LUT_POINTS]) -> Self {
-        let mut steps = [[0.0f32; 2]; LUT_POINTS - 1];
-        let mut i = 0;
-        while i + 1 < LUT_POINTS {
-            steps[i] = [values[i], values[i + 1] - values[i]];
-            i += 1;
-        }
-        Self {
-            #[cfg(test)]
-            values,
-            steps,
-        }
-    }
+    cells: [f32; LUT_CELLS],
 }
 
 /// The sigmoid's table, made at build time from
-/// [`crate::activation::sigmoid`] (a test checks every point against it):
-/// in flash, where a table made at boot took 1 KB of RAM.
-static SIGMOID_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/sigmoid_points.rs")));
+/// [`crate::activation::sigmoid`] (a test checks every cell against it):
+/// in flash, where a table made at boot took RAM.
+static SIGMOID_TABLE: Table = Table {
+    cells: include!(concat!(env!("OUT_DIR"), "/sigmoid_cells.rs")),
+};
 /// The table of tanh, likewise.
-static TANH_TABLE: Table = Table::of(include!(concat!(env!("OUT_DIR"), "/tanh_points.rs")));
+static TANH_TABLE: Table = Table {
+    cells: include!(concat!(env!("OUT_DIR"), "/tanh_cells.rs")),
+};
 
-/// The index of a table's last step (its point below the last point).
-const LAST_STEP: i32 = LUT_POINTS as i32 - 2;
-
-/// The bits of 1.0f32: an f32 whose bits are below them lies in [+0, 1).
-const ONE_BITS: u32 = 0x3F80_0000;
+/// The index of a table's last cell.
+const LAST_CELL: i32 = LUT_CELLS as i32 - 1;
 
 impl Table {
-    /// The value at `x`: the point below it and the fraction of the way to
-    /// the next (NaN and points below -8 read the first point, points
-    /// above 8 the last).
+    /// The value at `x`: its cell's (NaN and points below -8 read the
+    /// first cell, points from 8 on the last).
     ///
-    /// The same numbers as clamping the position to the table first
-    /// ([`Table::eval_clamped`], the tests check both agree): the
-    /// float-to-integer conversion saturates (and takes NaN to 0), so only
-    /// the fraction needs clamping, NaN going to 0 with it.
-    ///
-    /// The position (x + 8) x 16 is computed as 16 x + 128: the same float,
+    /// The position (x + 8) x 64 is computed as 64 x + 512: the same float,
     /// as scaling by a power of two is exact and commutes with rounding,
-    /// and one multiply-add on the Cortex-M4F. The point below it is the
-    /// saturating conversion to i32 clamped to the table, one `USAT`.
+    /// and one multiply-add on the Cortex-M4F. Its cell is the saturating
+    /// conversion to i32 (NaN to 0) clamped to the table, one `USAT`:
+    /// about 7 instructions a read, where interpolating between the points
+    /// of a table of 257 took 17 (with an error of 4e-4 for the sigmoid
+    /// and 5e-4 for tanh, against 2e-3 and 8e-3 here; the predictor's
+    /// precision, recall and AUC were the same to the third decimal on 100
+    /// episodes of each site).
     #[inline]
     fn eval(&self, x: f32) -> f32 {
-        let pos = x * LUT_STEPS_PER_UNIT + LUT_HALF_RANGE * LUT_STEPS_PER_UNIT;
-        let i = (pos as i32).clamp(0, LAST_STEP) as usize;
-        let frac = pos - i as f32;
-        // A fraction in [+0, 1) (its bits below those of 1.0: no sign, no
-        // NaN) is its own clamp; one integer comparison instead of four
-        // float ones for what nearly every read holds.
-        let frac = if frac.to_bits() < ONE_BITS {
-            frac
-        } else {
-            min(max(frac, 0.0), 1.0)
-        };
-        // i <= LUT_POINTS - 2: a step is always there.
-        let [a, d] = self.steps.get(i).copied().unwrap_or([0.0; 2]);
-        a + d * frac
+        let pos = x * LUT_CELLS_PER_UNIT + LUT_HALF_RANGE * LUT_CELLS_PER_UNIT;
+        let i = (pos as i32).clamp(0, LAST_CELL) as usize;
+        self.cells.get(i).copied().unwrap_or(0.0)
     }
 
     /// [`Table::eval`] the plain way: the position clamped to the table,
-    /// NaN to its lower end. The tests' reference.
+    /// NaN to its lower end, then its floor. The tests' reference.
     #[cfg(test)]
     fn eval_clamped(&self, x: f32) -> f32 {
-        let pos = ((x + LUT_HALF_RANGE) * LUT_STEPS_PER_UNIT).clamp(0.0, (LUT_POINTS - 1) as f32);
+        let pos = ((x + LUT_HALF_RANGE) * LUT_CELLS_PER_UNIT).clamp(0.0, LAST_CELL as f32);
         let pos = if pos.is_nan() { 0.0 } else { pos };
-        let i = (pos as usize).min(LUT_POINTS - 2);
-        let frac = pos - i as f32;
-        let a = self.values.get(i).copied().unwrap_or(0.0);
-        let b = self.values.get(i + 1).copied().unwrap_or(a);
-        a + (b - a) * frac
+        self.cells
+            .get(libm::floorf(pos) as usize)
+            .copied()
+            .unwrap_or(0.0)
     }
 }
 
@@ -661,14 +624,14 @@ mod tests {
     }
 
     #[test]
-    fn the_tables_made_at_build_time_hold_the_functions_points() {
+    fn the_tables_made_at_build_time_hold_the_functions_cells() {
         for (table, f) in [
             (&SIGMOID_TABLE, sigmoid as fn(f32) -> f32),
             (&TANH_TABLE, tanh),
         ] {
-            let want = points(f);
-            for (i, (got, want)) in table.values.iter().zip(want).enumerate() {
-                assert_eq!(got.to_bits(), want.to_bits(), "point {i}");
+            let want = cells(f);
+            for (i, (got, want)) in table.cells.iter().zip(want).enumerate() {
+                assert_eq!(got.to_bits(), want.to_bits(), "cell {i}");
             }
         }
     }
@@ -682,9 +645,9 @@ mod tests {
             worst.0 = worst.0.max((s.eval(x) - sigmoid(x)).abs());
             worst.1 = worst.1.max((t.eval(x) - tanh(x)).abs());
         }
-        // Interpolation error h^2/8 max|f''| plus the clamp beyond +-8.
-        assert!(worst.0 < 4e-4, "sigmoid table error {}", worst.0);
-        assert!(worst.1 < 5e-4, "tanh table error {}", worst.1);
+        // Half a cell times max|f'| (1/4 and 1), plus the clamp beyond +-8.
+        assert!(worst.0 < 2e-3, "sigmoid table error {}", worst.0);
+        assert!(worst.1 < 7.9e-3, "tanh table error {}", worst.1);
         assert_eq!(s.eval(f32::NAN), s.eval(-8.0));
     }
 
@@ -708,6 +671,10 @@ mod tests {
             8.0,
             8.0625,
             -8.0625,
+            7.984_375,
+            -7.984_375,
+            1.0 / 64.0,
+            -1.0 / 64.0,
         ];
         patterns.chain(range).chain(special)
     }
