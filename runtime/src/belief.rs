@@ -462,7 +462,8 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         let params = view.incident;
         let mut exposure = [0.0f32; MAX_NODES];
         with_clock(clock, params, |clock| {
-            let lasts = |severity: f32| clock.steps_to_destruction_within(severity, self.horizon);
+            let within = clock.within(self.horizon);
+            let lasts = |severity: f32| within.steps(severity);
             let known = |source: NodeId, severity: f32| {
                 let burns = params
                     .steps_to_extinguish(severity, (self.rescuers)(source))

@@ -190,6 +190,29 @@ pub struct IncidentClock {
     tabulated: bool,
 }
 
+/// [`IncidentClock::steps_to_destruction_within`] at one cap
+/// ([`IncidentClock::within`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Within<'a> {
+    clock: &'a IncidentClock,
+    cap: u16,
+    /// The largest severity that lasts at least `cap` steps by the table
+    /// (NaN when the table cannot say so).
+    least: f32,
+}
+
+impl Within<'_> {
+    /// `steps_to_destruction_within(severity, cap)`, the same number.
+    #[inline(always)]
+    pub fn steps(&self, severity: f32) -> u16 {
+        if severity <= self.least {
+            self.cap
+        } else {
+            self.clock.steps_to_destruction_within(severity, self.cap)
+        }
+    }
+}
+
 impl IncidentClock {
     /// The clock of `params`, made once with the mission, not in a step:
     /// about 32 x 110 logarithms for the shipped sites' growth, at most
@@ -272,6 +295,23 @@ impl IncidentClock {
             }
             // The number of steps it lasts at least.
             _ => lasting.partition_point(|t| severity <= *t) as u16,
+        }
+    }
+
+    /// [`IncidentClock::steps_to_destruction_within`] for many severities
+    /// at one `cap`: the severities that last at least `cap` steps (most of
+    /// those of a belief's unseen incidents) answered by one comparison.
+    pub fn within(&self, cap: u16) -> Within<'_> {
+        let k = usize::from(cap).min(CLOCK_STEPS);
+        let least = match self.lasting.get(..k).and_then(<[f32]>::last) {
+            Some(last) if self.tabulated && usize::from(cap) <= CLOCK_STEPS => *last,
+            // No severity takes the shortcut (NaN compares false).
+            _ => f32::NAN,
+        };
+        Within {
+            clock: self,
+            cap,
+            least,
         }
     }
 
@@ -546,6 +586,11 @@ mod tests {
         for cap in [0, 1, 7, 29, 30, 31, 32, 33, 500] {
             let within = clock.steps_to_destruction_within(f, cap);
             assert_eq!(within, exact.min(cap), "{p:?} at {f:e}, cap {cap}");
+            assert_eq!(
+                clock.within(cap).steps(f),
+                within,
+                "{p:?} at {f:e}, cap {cap}"
+            );
         }
     }
 
