@@ -764,13 +764,15 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 *seen = t;
             }
         }
-        let radius = mission.perception_radius;
+        // The distances as the words `USAD8` gives (at most 510), not cut
+        // to u16: one instruction less a node and teammate.
+        let radius = u32::from(mission.perception_radius);
         for mate in &input.teammates {
-            let Some(here) = site.node(mate.at).map(|node| node.cell) else {
+            let Some(here) = site.node(mate.at).map(|node| u32::from(node.cell.packed())) else {
                 continue;
             };
             for (node, seen) in site.nodes.iter().zip(self.seen_at.iter_mut()) {
-                if here.manhattan(node.cell) <= radius {
+                if runtime_dsp::sad_u8x4(here, u32::from(node.cell.packed())) <= radius {
                     *seen = t;
                 }
             }
