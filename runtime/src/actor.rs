@@ -80,37 +80,50 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
 
     /// [`Layer::apply`] with the ReLU known when compiled (`RELU`: a ReLU
     /// that clamps anything, at a zero point above -128), so that no
-    /// output tests it: two outputs a pass over
-    /// the inputs, so that each input word is read once for both. Each sum
+    /// output tests it: four outputs a pass over the inputs, so that each
+    /// input word is read once for the four (two a pass took 2,000 more
+    /// instructions a storage decision). Each sum
     /// starts at minus its correction: the sums wrap in i32 as `SMLAD`
     /// does, and wrapping addition is exact in any order, so this is the
     /// sum minus the correction, bit for bit.
     fn apply_as<const RELU: bool>(&self, x: &[u32; PAIRS]) -> [i8; OUT] {
         let mut out = [0i8; OUT];
-        let mut rows = self.pairs.chunks_exact(2);
+        let mut rows = self.pairs.chunks_exact(4);
         let mut j = 0;
-        for two in &mut rows {
-            if let [w0, w1] = two {
-                let start = (self.start(j), self.start(j + 1));
-                let (a0, a1) =
-                    x.iter()
-                        .zip(w0.iter().zip(w1))
-                        .fold(start, |(a0, a1), (x, (w0, w1))| {
-                            (
-                                runtime_dsp::dual_multiply_add(*w0, *x, a0),
-                                runtime_dsp::dual_multiply_add(*w1, *x, a1),
-                            )
-                        });
-                self.finish::<RELU>(j, a0, &mut out);
-                self.finish::<RELU>(j + 1, a1, &mut out);
+        for four in &mut rows {
+            if let [w0, w1, w2, w3] = four {
+                let start = [
+                    self.start(j),
+                    self.start(j + 1),
+                    self.start(j + 2),
+                    self.start(j + 3),
+                ];
+                let mut acc = start;
+                for k in 0..PAIRS {
+                    let (Some(x), Some(a), Some(b), Some(c), Some(d)) =
+                        (x.get(k), w0.get(k), w1.get(k), w2.get(k), w3.get(k))
+                    else {
+                        continue;
+                    };
+                    acc = [
+                        runtime_dsp::dual_multiply_add(*a, *x, acc[0]),
+                        runtime_dsp::dual_multiply_add(*b, *x, acc[1]),
+                        runtime_dsp::dual_multiply_add(*c, *x, acc[2]),
+                        runtime_dsp::dual_multiply_add(*d, *x, acc[3]),
+                    ];
+                }
+                for (i, a) in acc.into_iter().enumerate() {
+                    self.finish::<RELU>(j + i, a, &mut out);
+                }
             }
-            j += 2;
+            j += 4;
         }
         for w in rows.remainder() {
             let acc = w.iter().zip(x).fold(self.start(j), |acc, (w, x)| {
                 runtime_dsp::dual_multiply_add(*w, *x, acc)
             });
             self.finish::<RELU>(j, acc, &mut out);
+            j += 1;
         }
         out
     }
