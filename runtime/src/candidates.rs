@@ -212,6 +212,7 @@ impl Context<'_> {
                 && let Some(open) = tables.open.get_mut(a.node.index())
             {
                 *open = k as u16;
+                tables.open_nodes.insert(a.node);
             }
         }
     }
@@ -403,6 +404,7 @@ impl Context<'_> {
             assignments: &self.mission.assignments,
             open: [NO_ASSIGNMENT; MAX_NODES],
             pending: [0; MAX_NODES],
+            open_nodes: NodeSet::default(),
         };
         self.fill_tables(&mut tables);
         let guards = if self.use_prediction {
@@ -447,8 +449,20 @@ impl Context<'_> {
                 .flatten()
                 .any(|a| a == action)
         };
+        // Only a node with an incident, an open assignment or a guard
+        // gives a candidate. The list is the same in any order of the
+        // offers (each candidate's key is its own, and the lists keep the
+        // first of a total order), so those nodes alone are visited.
+        let mut visit = guards.union(&tables.open_nodes);
         for (i, node) in self.view.iter().enumerate() {
-            let id = NodeId(i as u16);
+            if node.state == NodeState::Incident {
+                visit.insert(NodeId(i as u16));
+            }
+        }
+        for id in visit.iter() {
+            let Some(node) = self.view.get(id.index()) else {
+                continue;
+            };
             let Some(distance) = self.routes.distance(id) else {
                 continue;
             };
@@ -529,6 +543,8 @@ struct Tables<'a> {
     /// 2 bytes a node, where its deadline and value took 6.
     open: [u16; MAX_NODES],
     pending: [u32; MAX_NODES],
+    /// The nodes with an open assignment.
+    open_nodes: NodeSet,
 }
 
 /// [`Tables::open`]'s mark of a node without an open assignment (above

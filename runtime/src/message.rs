@@ -135,6 +135,32 @@ impl NodeSet {
         self.0.iter().all(|w| *w == 0)
     }
 
+    /// The members in increasing id order.
+    ///
+    /// ```
+    /// use runtime::message::NodeSet;
+    /// use runtime::world::NodeId;
+    /// let mut set = NodeSet::default();
+    /// for i in [40, 3, 200, 31, 32] {
+    ///     set.insert(NodeId(i));
+    /// }
+    /// let ids: Vec<u16> = set.iter().map(|n| n.0).collect();
+    /// assert_eq!(ids, [3, 31, 32, 40, 200]);
+    /// ```
+    pub fn iter(&self) -> impl Iterator<Item = NodeId> + '_ {
+        self.0.iter().enumerate().flat_map(|(w, word)| {
+            let mut bits = *word;
+            core::iter::from_fn(move || {
+                if bits == 0 {
+                    return None;
+                }
+                let bit = bits.trailing_zeros();
+                bits &= bits - 1;
+                Some(NodeId((w * 32) as u16 + bit as u16))
+            })
+        })
+    }
+
     /// The union of two sets.
     pub fn union(&self, other: &NodeSet) -> NodeSet {
         let mut out = *self;
