@@ -67,8 +67,17 @@ impl Table {
     /// precision, recall and AUC were the same to the third decimal on 100
     /// episodes of each site).
     #[inline]
+    #[cfg(test)]
     fn eval(&self, x: f32) -> f32 {
-        let pos = x * LUT_CELLS_PER_UNIT + LUT_HALF_RANGE * LUT_CELLS_PER_UNIT;
+        self.eval_scaled(x * LUT_CELLS_PER_UNIT)
+    }
+
+    /// [`Table::eval`] of `x` given as 64 x (exact, a power of two): the
+    /// kernel's form, whose products of scales carry the 64, so that the
+    /// position is one add.
+    #[inline]
+    fn eval_scaled(&self, scaled: f32) -> f32 {
+        let pos = scaled + LUT_HALF_RANGE * LUT_CELLS_PER_UNIT;
         let i = (pos as i32).clamp(0, LAST_CELL) as usize;
         self.cells.get(i).copied().unwrap_or(0.0)
     }
@@ -356,6 +365,12 @@ fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
 }
 
 /// The weights laid out for the kernel, with the products of scales.
+///
+/// The kernel computes each gate's argument times 64 (the cells per unit
+/// of the tables, [`Table::eval_scaled`]) from the products times 64: a
+/// power of two, so every product and sum is the one of the unscaled
+/// arithmetic times 64 exactly, and the table reads the same cell (the
+/// tests check the update against the unscaled gate-group form).
 #[derive(Clone, Debug, PartialEq)]
 struct Kernel {
     units: [Unit; GRU_HIDDEN],
@@ -365,6 +380,12 @@ struct Kernel {
     input_product: f32,
     recurrent_product: f32,
     head_product: f32,
+    /// `input_product` times 64.
+    scaled_input_product: f32,
+    /// `recurrent_product` times 64.
+    scaled_recurrent_product: f32,
+    /// `head_product` times 64.
+    scaled_head_product: f32,
 }
 
 impl Kernel {
@@ -413,11 +434,12 @@ impl Kernel {
             input_bias: [br, bz, bn],
             recurrent_bias: [cr, cz, cn],
         } = unit;
-        let input = |w: &[u32; 2], b: i32| dot4(w, xq, b) as f32 * self.input_product;
-        let recurrent = |u: &[u32; 2], c: i32| dot4(u, hq, c) as f32 * self.recurrent_product;
-        let r = sigmoid.eval(input(wr, *br) + recurrent(ur, *cr));
-        let z = sigmoid.eval(input(wz, *bz) + recurrent(uz, *cz));
-        let n = tanh.eval(input(wn, *bn) + r * recurrent(un, *cn));
+        let input = |w: &[u32; 2], b: i32| dot4(w, xq, b) as f32 * self.scaled_input_product;
+        let recurrent =
+            |u: &[u32; 2], c: i32| dot4(u, hq, c) as f32 * self.scaled_recurrent_product;
+        let r = sigmoid.eval_scaled(input(wr, *br) + recurrent(ur, *cr));
+        let z = sigmoid.eval_scaled(input(wz, *bz) + recurrent(uz, *cz));
+        let n = tanh.eval_scaled(input(wn, *bn) + r * recurrent(un, *cn));
         quantize_by((1.0 - z) * n + z * (f32::from(old) * HIDDEN_SCALE), 127.0)
     }
 
@@ -425,13 +447,19 @@ impl Kernel {
     /// `next`.
     #[inline(always)]
     fn probability(&self, next: &[i8; GRU_HIDDEN], sigmoid: &Table) -> f32 {
+        sigmoid.eval_scaled(self.head_sum(next) as f32 * self.scaled_head_product)
+    }
+
+    /// The head's sum over the hidden state `next`, with its bias.
+    #[inline(always)]
+    fn head_sum(&self, next: &[i8; GRU_HIDDEN]) -> i32 {
         let acc: i32 = self
             .head
             .iter()
             .zip(next.iter())
             .map(|(a, b)| a * i32::from(*b))
             .sum();
-        sigmoid.eval((acc + self.head_bias) as f32 * self.head_product)
+        acc + self.head_bias
     }
 
     /// The update as it was first written, gate group by gate group: the
@@ -475,7 +503,8 @@ impl Kernel {
             let n = tanh.eval(n.0 + r * n.1);
             *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
         }
-        (next, self.probability(&next, sigmoid))
+        let p = sigmoid.eval(self.head_sum(&next) as f32 * self.head_product);
+        (next, p)
     }
 
     fn of(w: &GruWeights) -> Self {
@@ -504,6 +533,9 @@ impl Kernel {
             input_product: q.input * q.input_weights,
             recurrent_product: HIDDEN_SCALE * q.recurrent_weights,
             head_product: HIDDEN_SCALE * q.head,
+            scaled_input_product: q.input * q.input_weights * LUT_CELLS_PER_UNIT,
+            scaled_recurrent_product: HIDDEN_SCALE * q.recurrent_weights * LUT_CELLS_PER_UNIT,
+            scaled_head_product: HIDDEN_SCALE * q.head * LUT_CELLS_PER_UNIT,
         }
     }
 }
