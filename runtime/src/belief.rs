@@ -183,6 +183,9 @@ pub struct Belief {
     /// The step and the number of nodes `carried` was made for, until the
     /// next update takes it.
     carried_for: Option<(u16, usize)>,
+    /// The known incidents of the view the belief was last brought to
+    /// (its step `t`), found once for the spread and the runtime's risk.
+    known: NodeSet,
 }
 
 impl Default for Belief {
@@ -204,6 +207,7 @@ impl Belief {
             clock: None,
             carried: [0.0; MAX_NODES],
             carried_for: None,
+            known: NodeSet([0; crate::message::WIRE_NODES / 32]),
         }
     }
 
@@ -241,8 +245,14 @@ impl Belief {
             self.clock = Some(IncidentClock::new(*view.incident));
             self.carried_for = None;
         }
+        if self.t == Some(view.t) {
+            return;
+        }
+        self.known = NodeSet::default();
+        for source in view.known_incidents() {
+            self.known.insert(source);
+        }
         match self.t {
-            Some(t) if t == view.t => return,
             Some(t) if t < view.t => {
                 for _ in 0..(view.t - t).min(MAX_CATCH_UP) {
                     self.spread(view);
@@ -291,7 +301,14 @@ impl Belief {
             self.unseen.add(view, &flammability, |_| 1.0, hazard);
         }
         with_clock(&self.clock, view.incident, |clock| {
-            add_known(view, clock, &flammability, |_, _| 1.0, hazard);
+            add_known(
+                view,
+                clock,
+                &flammability,
+                |_, _| 1.0,
+                hazard,
+                self.known.iter(),
+            );
         });
         let f0 = params.initial_severity;
         for (i, node) in view.nodes.iter().enumerate().take(n) {
@@ -344,7 +361,7 @@ impl Belief {
             horizon,
             rescuers,
         };
-        risk.write(&self.unseen, &self.clock, out, None);
+        risk.write(&self.unseen, &self.clock, out, None, None);
     }
 
     /// [`Belief::risk`], keeping in the same pass over the unseen
@@ -366,7 +383,15 @@ impl Belief {
             horizon,
             rescuers,
         };
-        risk.write(&self.unseen, &self.clock, out, Some(&mut self.carried));
+        // The incidents found at the update, when this is its view's step.
+        let known = (self.t == Some(view.t)).then_some(&self.known);
+        risk.write(
+            &self.unseen,
+            &self.clock,
+            out,
+            Some(&mut self.carried),
+            known,
+        );
         let n = view.nodes.len().min(MAX_NODES);
         self.carried_for = self.t.filter(|t| *t == view.t).map(|t| (t, n));
     }
@@ -450,13 +475,16 @@ struct Risk<'v, 'a, R> {
 
 impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
     /// Writes the risks into `out`, and the unseen incidents' spread
-    /// hazard into `carry` when there is one (zero at the call).
+    /// hazard into `carry` when there is one (zero at the call); the known
+    /// incidents are `known` when given (the view's, found already), else
+    /// found in the view.
     fn write(
         &self,
         state: &Unseen,
         clock: &Option<IncidentClock>,
         out: &mut [f32],
         carry: Option<&mut [f32; MAX_NODES]>,
+        known_incidents: Option<&NodeSet>,
     ) {
         let view = self.view;
         let params = view.incident;
@@ -472,7 +500,19 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
             let flammability = Flammability::of(view.site);
-            add_known(view, clock, &flammability, known, &mut exposure);
+            match known_incidents {
+                Some(set) => {
+                    add_known(view, clock, &flammability, known, &mut exposure, set.iter())
+                }
+                None => add_known(
+                    view,
+                    clock,
+                    &flammability,
+                    known,
+                    &mut exposure,
+                    view.known_incidents(),
+                ),
+            }
             match carry {
                 Some(carried) => {
                     state.add_twice(view, &flammability, unseen, (&mut exposure, carried));
@@ -512,16 +552,18 @@ fn with_clock<R>(
     }
 }
 
-/// Adds the spread hazard of each known incident (at its estimated
-/// severity, weighted by `known(node, severity)`) into `hazard`.
+/// Adds the spread hazard of each known incident of `sources` (the view's
+/// incidents in increasing id order; at its estimated severity, weighted by
+/// `known(node, severity)`) into `hazard`.
 fn add_known(
     view: &View<'_>,
     clock: &IncidentClock,
     flammability: &Flammability,
     known: impl Fn(NodeId, f32) -> f32,
     hazard: &mut [f32; MAX_NODES],
+    sources: impl Iterator<Item = NodeId>,
 ) {
-    for source in view.known_incidents() {
+    for source in sources {
         if let Some(severity) = view.estimated_severity(source, clock) {
             let weight = known(source, severity);
             view.add_hazard(source, severity, weight, hazard, |to| flammability.at(to));
