@@ -57,9 +57,16 @@ pub fn pack_i8_pairs<const PAIRS: usize>(x: &[i8]) -> [u32; PAIRS] {
 ///
 /// On Armv7E-M, `USAD8` (which adds the absolute differences of the four
 /// bytes of two words; the upper two are zero here).
+///
+/// The compiler is told the bound, so that a table of 512 entries needs no
+/// mask or check of the distance.
 #[inline(always)]
 pub fn sad_u8x2(a: u16, b: u16) -> u32 {
-    sad_u8x4(u32::from(a), u32::from(b))
+    let d = sad_u8x4(u32::from(a), u32::from(b));
+    // SAFETY: two bytes of each word are zero, so the sum has two terms
+    // of at most 255 each (for the instruction as for its twin).
+    unsafe { core::hint::assert_unchecked(d <= 510) };
+    d
 }
 
 /// The sum of the absolute differences of the four bytes of `a` and `b`:
@@ -73,9 +80,19 @@ pub fn sad_u8x2(a: u16, b: u16) -> u32 {
 /// assert_eq!(sad_u8x4(0x0102_0304, 0x0403_0201), 3 + 1 + 1 + 3);
 /// ```
 ///
-/// On Armv7E-M, `USAD8`.
+/// On Armv7E-M, `USAD8`. At most 1,020 (four terms of at most 255 each),
+/// which the compiler is told.
 #[inline(always)]
 pub fn sad_u8x4(a: u32, b: u32) -> u32 {
+    let d = sad_u8x4_unbounded(a, b);
+    // SAFETY: the sum of four absolute differences of bytes, each at most
+    // 255 (for the instruction as for its twin).
+    unsafe { core::hint::assert_unchecked(d <= 1020) };
+    d
+}
+
+#[inline(always)]
+fn sad_u8x4_unbounded(a: u32, b: u32) -> u32 {
     #[cfg(dsp)]
     {
         let d: u32;

@@ -69,16 +69,27 @@ const SEVERITY_BITS: i32 = 29;
 /// build of the sums when every source changes.
 const MAX_PASSES: usize = 8;
 
+/// Entries of [`FIXED_RECIPROCAL`]: a power of two above the largest sum
+/// of four byte differences (`USAD8` of two words, at most 1,020, which
+/// the compiler knows), so that a distance of packed cells indexes it with
+/// no mask or check.
+const FIXED_RECIPROCALS: usize = 1024;
+
 /// [`RECIPROCAL`] in units of 2^-27, rounded down (the float times 2^27
-/// is exact; the conversion truncates). Entry 0 is 0, as a node's own
-/// incident does not expose it.
+/// is exact; the conversion truncates), and on past the distances of a
+/// grid. Entry 0 is 0, as a node's own incident does not expose it.
 // Evaluated by the compiler: an index out of range fails the build.
 #[allow(clippy::indexing_slicing)]
-const FIXED_RECIPROCAL: [u32; RECIPROCALS] = {
-    let mut r = [0u32; RECIPROCALS];
-    let mut d = 0;
-    while d < RECIPROCALS {
-        r[d] = (RECIPROCAL[d] * (1u32 << RECIPROCAL_BITS) as f32) as u32;
+const FIXED_RECIPROCAL: [u32; FIXED_RECIPROCALS] = {
+    let mut r = [0u32; FIXED_RECIPROCALS];
+    let mut d = 1;
+    while d < FIXED_RECIPROCALS {
+        let reciprocal = if d < RECIPROCALS {
+            RECIPROCAL[d]
+        } else {
+            1.0 / d as f32
+        };
+        r[d] = (reciprocal * (1u32 << RECIPROCAL_BITS) as f32) as u32;
         d += 1;
     }
     r
@@ -660,7 +671,7 @@ impl Block {
 #[inline(always)]
 fn reciprocal(d: u32) -> u32 {
     FIXED_RECIPROCAL
-        .get(d as usize & (RECIPROCALS - 1))
+        .get(d as usize & (FIXED_RECIPROCALS - 1))
         .copied()
         .unwrap_or(0)
 }
@@ -1126,8 +1137,9 @@ mod tests {
 
     #[test]
     fn fixed_reciprocals_round_down() {
-        for d in 1..RECIPROCALS {
-            let r = f64::from(RECIPROCAL[d]) * f64::from(1u32 << RECIPROCAL_BITS);
+        for d in 1..FIXED_RECIPROCALS {
+            let reciprocal = RECIPROCAL.get(d).copied().unwrap_or(1.0 / d as f32);
+            let r = f64::from(reciprocal) * f64::from(1u32 << RECIPROCAL_BITS);
             assert_eq!(f64::from(FIXED_RECIPROCAL[d]), r.floor(), "d = {d}");
         }
         assert_eq!(FIXED_RECIPROCAL[0], 0);
