@@ -1137,10 +1137,10 @@ mod tests {
 
     #[test]
     fn fixed_reciprocals_round_down() {
-        for d in 1..FIXED_RECIPROCALS {
+        for (d, fixed) in FIXED_RECIPROCAL.iter().enumerate().skip(1) {
             let reciprocal = RECIPROCAL.get(d).copied().unwrap_or(1.0 / d as f32);
             let r = f64::from(reciprocal) * f64::from(1u32 << RECIPROCAL_BITS);
-            assert_eq!(f64::from(FIXED_RECIPROCAL[d]), r.floor(), "d = {d}");
+            assert_eq!(f64::from(*fixed), r.floor(), "d = {d}");
         }
         assert_eq!(FIXED_RECIPROCAL[0], 0);
     }
