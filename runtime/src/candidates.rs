@@ -234,7 +234,7 @@ impl Context<'_> {
     /// tell guard candidates apart keep their resolution in the actor's
     /// int8 input (a risk of 0.02 is 18 of 127 steps, not 3).
     fn risk_feature(&self, id: NodeId, node: &Node) -> f32 {
-        libm::sqrtf(self.risk_at(id, node))
+        runtime_dsp::sqrt(self.risk_at(id, node))
     }
 
     /// The [`MAX_GUARDS`] normal nodes with the most at stake (risk times

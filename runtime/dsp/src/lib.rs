@@ -184,6 +184,50 @@ pub fn saturate_i8(x: i32) -> i32 {
     }
 }
 
+/// The square root of `x`, correctly rounded (IEEE 754), as
+/// `libm::sqrtf` computes it: the same float for every `x` that is not
+/// NaN, and a NaN for a NaN or a negative `x`.
+///
+/// ```
+/// assert_eq!(runtime_dsp::sqrt(0.25), 0.5);
+/// assert_eq!(runtime_dsp::sqrt(2.0), libm::sqrtf(2.0));
+/// assert!(runtime_dsp::sqrt(-1.0).is_nan());
+/// ```
+///
+/// On the Cortex-M4F, `VSQRT.F32` (correctly rounded, as IEEE 754 requires
+/// of a square root, so the same float as the library's; subnormals are
+/// kept, the FPU's flush-to-zero being off): five instructions where the
+/// library's computation takes about 35. (The value passes through a core
+/// register and `s15`, saved and restored around it: stable inline
+/// assembly names no floating-point register on this target.)
+#[inline(always)]
+pub fn sqrt(x: f32) -> f32 {
+    #[cfg(fpu)]
+    {
+        let bits: u32;
+        // SAFETY: the instructions read and write the named register and
+        // s15, which they restore, and push and pop one word of the stack
+        // (VSQRT sets the FPSCR's exception flags, which nothing here
+        // reads).
+        unsafe {
+            core::arch::asm!(
+                "vpush {{s15}}",
+                "vmov s15, {x}",
+                "vsqrt.f32 s15, s15",
+                "vmov {x}, s15",
+                "vpop {{s15}}",
+                x = inout(reg) x.to_bits() => bits,
+                options(pure, nomem, preserves_flags)
+            );
+        }
+        f32::from_bits(bits)
+    }
+    #[cfg(not(fpu))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
