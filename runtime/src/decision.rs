@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1709, 98, 142, 167, 2, 778, 57, 1449];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1722, 90, 64, 152, 2, 755, 50, 1617];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4455, 513, 3131, 39634, 3297, 0, 1403];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4164, 2856, 3186, 41526, 3707, 66, 219];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most

@@ -15,8 +15,8 @@
 //!
 //! Integer kernels: int8 inputs (scale `input`), int8 weights (per-tensor
 //! scales), int8 hidden state (scale 1/127), i32 accumulation; the gate
-//! non-linearities read a 257-point table of sigmoid and tanh over [-8, 8]
-//! (made once with `libm`) with linear interpolation. Everything is `f32`
+//! non-linearities read tables of sigmoid and tanh over [-8, 8] in 1,024
+//! cells (made at build time with `libm`), at the argument's cell. Everything is `f32`
 //! and integer arithmetic in a fixed order, so host and target agree bit for
 //! bit. [`FloatGru`] is the f32 reference of the same network.
 
