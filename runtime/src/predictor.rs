@@ -334,19 +334,37 @@ struct Group {
 #[cfg(test)]
 fn groups_of(w: &GruWeights) -> [Group; 3] {
     let group = |g: usize| {
-        let row = |j: usize| g * GRU_HIDDEN + j;
+        let rows: [PackedRow; GRU_HIDDEN] =
+            core::array::from_fn(|j| packed_row(w, g * GRU_HIDDEN + j));
         Group {
-            input: core::array::from_fn(|j| w.input_weights.get(row(j)).map_or([0; 2], pack4)),
-            recurrent: core::array::from_fn(|j| {
-                w.recurrent_weights.get(row(j)).map_or([0; 2], pack4)
-            }),
-            input_bias: core::array::from_fn(|j| w.input_bias.get(row(j)).copied().unwrap_or(0)),
-            recurrent_bias: core::array::from_fn(|j| {
-                w.recurrent_bias.get(row(j)).copied().unwrap_or(0)
-            }),
+            input: rows.map(|r| r.input),
+            recurrent: rows.map(|r| r.recurrent),
+            input_bias: rows.map(|r| r.input_bias),
+            recurrent_bias: rows.map(|r| r.recurrent_bias),
         }
     };
     [group(0), group(1), group(2)]
+}
+
+/// One row of the weights (gate g of unit j is row `g * GRU_HIDDEN + j`)
+/// packed for the kernel: the input and recurrent weights ([`pack4`]) and
+/// the two biases.
+#[derive(Clone, Copy)]
+struct PackedRow {
+    input: [u32; 2],
+    recurrent: [u32; 2],
+    input_bias: i32,
+    recurrent_bias: i32,
+}
+
+/// Row `row` of `w` packed (zeros for a row the file does not hold).
+fn packed_row(w: &GruWeights, row: usize) -> PackedRow {
+    PackedRow {
+        input: w.input_weights.get(row).map_or([0; 2], pack4),
+        recurrent: w.recurrent_weights.get(row).map_or([0; 2], pack4),
+        input_bias: w.input_bias.get(row).copied().unwrap_or(0),
+        recurrent_bias: w.recurrent_bias.get(row).copied().unwrap_or(0),
+    }
 }
 
 /// Four int8 values widened to i16 and packed in two pairs
@@ -511,18 +529,12 @@ impl Kernel {
         let q = w.quantization;
         // Weight row `g * GRU_HIDDEN + j` is gate g of unit j.
         let unit = |j: usize| {
-            let row = |g: usize| g * GRU_HIDDEN + j;
+            let rows: [PackedRow; 3] = core::array::from_fn(|g| packed_row(w, g * GRU_HIDDEN + j));
             Unit {
-                input: core::array::from_fn(|g| w.input_weights.get(row(g)).map_or([0; 2], pack4)),
-                recurrent: core::array::from_fn(|g| {
-                    w.recurrent_weights.get(row(g)).map_or([0; 2], pack4)
-                }),
-                input_bias: core::array::from_fn(|g| {
-                    w.input_bias.get(row(g)).copied().unwrap_or(0)
-                }),
-                recurrent_bias: core::array::from_fn(|g| {
-                    w.recurrent_bias.get(row(g)).copied().unwrap_or(0)
-                }),
+                input: rows.map(|r| r.input),
+                recurrent: rows.map(|r| r.recurrent),
+                input_bias: rows.map(|r| r.input_bias),
+                recurrent_bias: rows.map(|r| r.recurrent_bias),
             }
         };
         Self {

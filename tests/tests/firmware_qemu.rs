@@ -364,20 +364,12 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
                 report.instructions(report.max_ticks),
                 report.parts()
             );
-            let budget = TYPICAL_BUDGET_INSTRUCTIONS
-                .iter()
-                .find(|(s, _)| *s == site)
-                .map(|(_, b)| *b)
-                .unwrap();
+            let budget = of_site(&TYPICAL_BUDGET_INSTRUCTIONS, site);
             assert!(
                 mean <= budget,
                 "{site} vehicle {v}: {mean} instructions per decision on average, over the budget of {budget}"
             );
-            let aim = TYPICAL_AIM_INSTRUCTIONS
-                .iter()
-                .find(|(s, _)| *s == site)
-                .map(|(_, a)| *a)
-                .unwrap();
+            let aim = of_site(&TYPICAL_AIM_INSTRUCTIONS, site);
             assert!(
                 v != 0 || mean <= aim,
                 "{site} vehicle 0: {mean} instructions per decision on average, over the aim of {aim}"
@@ -385,6 +377,15 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// A site's figure in a table of them.
+fn of_site(table: &[(&str, u64)], site: &str) -> u64 {
+    table
+        .iter()
+        .find(|(s, _)| *s == site)
+        .map(|(_, figure)| *figure)
+        .unwrap()
 }
 
 /// The output frames a host runtime gives vehicle `vehicle` of `mission`
