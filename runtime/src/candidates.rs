@@ -567,6 +567,50 @@ pub type TeamDecisions = [Option<Action>; MAX_VEHICLES];
 mod tests {
     use super::*;
 
+    /// The ranked lists keep the first entries of a total order whatever
+    /// the order of the insertions (what lets `each_candidate` visit only
+    /// the nodes that give candidates): the candidates' list (by key, with
+    /// its full-list shortcut) and the far serves' (by rate, then key),
+    /// over many orders of the same unique entries, ties of rate among them.
+    #[test]
+    fn a_ranked_list_does_not_depend_on_the_order_of_insertion() {
+        let mut next = crate::testing::xorshift_from(0x0bad_cafe_u32);
+        for round in 0..200 {
+            let count = 1 + (round % 40) as usize;
+            let entries: heapless::Vec<(f32, u64), 64> = (0..count)
+                .map(|k| {
+                    (
+                        (next() % 7) as f32,
+                        (k as u64) << 8 | u64::from(next() % 200),
+                    )
+                })
+                .collect();
+            let ranked = |order: &[usize]| {
+                let mut best: Vec<u64, MAX_CANDIDATES> = Vec::new();
+                let mut far: Vec<(f32, u64), FAR_SERVES> = Vec::new();
+                for &k in order {
+                    let (rate, key) = entries[k];
+                    if !(best.is_full() && best.last().is_some_and(|b| *b <= key)) {
+                        insert_ranked(&mut best, key, |b| *b > key);
+                    }
+                    insert_ranked(&mut far, (rate, key), |b| {
+                        b.0 < rate || (b.0 == rate && b.1 > key)
+                    });
+                }
+                (best, far)
+            };
+            let forward: heapless::Vec<usize, 64> = (0..count).collect();
+            let want = ranked(&forward);
+            for _ in 0..10 {
+                let mut order = forward.clone();
+                for i in (1..count).rev() {
+                    order.swap(i, next() as usize % (i + 1));
+                }
+                assert_eq!(ranked(&order), want, "round {round}: {order:?}");
+            }
+        }
+    }
+
     #[test]
     fn candidates_order_by_distance_then_kind_then_node() {
         let kinds = [

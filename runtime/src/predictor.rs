@@ -55,26 +55,27 @@ const LAST_CELL: i32 = LUT_CELLS as i32 - 1;
 
 impl Table {
     /// The value at `x`: its cell's (NaN and points below -8 read the
-    /// first cell, points from 8 on the last).
-    ///
-    /// The position (x + 8) x 64 is computed as 64 x + 512: the same float,
-    /// as scaling by a power of two is exact and commutes with rounding,
-    /// and one multiply-add on the Cortex-M4F. Its cell is the saturating
-    /// conversion to i32 (NaN to 0) clamped to the table, one `USAT`:
-    /// about 7 instructions a read, where interpolating between the points
-    /// of a table of 257 took 17 (with an error of 4e-4 for the sigmoid
-    /// and 5e-4 for tanh, against 2e-3 and 8e-3 here; the predictor's
-    /// precision, recall and AUC were the same to the third decimal on 100
-    /// episodes of each site).
+    /// first cell, points from 8 on the last). The tests' form of
+    /// [`Table::eval_scaled`].
     #[inline]
     #[cfg(test)]
     fn eval(&self, x: f32) -> f32 {
         self.eval_scaled(x * LUT_CELLS_PER_UNIT)
     }
 
-    /// [`Table::eval`] of `x` given as 64 x (exact, a power of two): the
-    /// kernel's form, whose products of scales carry the 64, so that the
-    /// position is one add.
+    /// [`Table::eval`] of `x` given as 64 x: the kernel's form, whose
+    /// products of scales carry the 64 (a power of two, so 64 x is the
+    /// float the unscaled arithmetic gives, times 64 exactly).
+    ///
+    /// The position (x + 8) x 64 is 64 x + 512: the same float, as scaling
+    /// by a power of two is exact and commutes with rounding, and one add.
+    /// Its cell is the saturating conversion to i32 (NaN to 0) clamped to
+    /// the table, one `USAT`: about 7 instructions a read, where
+    /// interpolating between the points of a table of 257 took 17 (with
+    /// an error of 4e-4 for the sigmoid and 5e-4 for tanh, against 2.0e-3
+    /// and 7.8e-3 here; scored on 100 episodes of each site, the
+    /// predictor's AUC moved by at most 0.002, its precision and recall by
+    /// at most 0.006).
     #[inline]
     fn eval_scaled(&self, scaled: f32) -> f32 {
         let pos = scaled + LUT_HALF_RANGE * LUT_CELLS_PER_UNIT;
