@@ -92,13 +92,12 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         let mut j = 0;
         for four in &mut rows {
             if let [w0, w1, w2, w3] = four {
-                let start = [
+                let mut acc = [
                     self.start(j),
                     self.start(j + 1),
                     self.start(j + 2),
                     self.start(j + 3),
                 ];
-                let mut acc = start;
                 for k in 0..PAIRS {
                     let (Some(x), Some(a), Some(b), Some(c), Some(d)) =
                         (x.get(k), w0.get(k), w1.get(k), w2.get(k), w3.get(k))

@@ -94,6 +94,11 @@ pub(crate) fn step_checked(
     below.into_iter().all(&holds) && !above.into_iter().any(&holds)
 }
 
+/// 2^k as a float, for k in -126..=127 (its bits made directly).
+pub(crate) const fn power_of_two(k: i32) -> f32 {
+    f32::from_bits(((127 + k) as u32) << 23)
+}
+
 /// `libm::expf(x)`, the same bits for every `x` (a test checks every
 /// float that is not positive; a positive `x` is the library's call),
 /// written for the exponentials of the belief, whose arguments are minus
@@ -142,11 +147,10 @@ pub fn exp_of_nonpositive(x: f32) -> f32 {
     let c = r - rr * (P1 + rr * P2);
     let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
     // y 2^k as `scalbnf` makes it: below 2^-126 in two factors.
-    let power = |n: i32| f32::from_bits(((0x7f + n) as u32) << 23);
     match k {
         0 => y,
-        k if k < -126 => y * (power(-126) * power(24)) * power(k + 102),
-        k => y * power(k),
+        k if k < -126 => y * (power_of_two(-126) * power_of_two(24)) * power_of_two(k + 102),
+        k => y * power_of_two(k),
     }
 }
 

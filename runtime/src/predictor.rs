@@ -396,14 +396,11 @@ struct Kernel {
     head: [i32; GRU_HIDDEN],
     head_bias: i32,
     inverse_input_scale: f32,
-    input_product: f32,
-    recurrent_product: f32,
-    head_product: f32,
-    /// `input_product` times 64.
+    /// The input's scale times the input weights', times 64.
     scaled_input_product: f32,
-    /// `recurrent_product` times 64.
+    /// The hidden state's scale times the recurrent weights', times 64.
     scaled_recurrent_product: f32,
-    /// `head_product` times 64.
+    /// The hidden state's scale times the head's, times 64.
     scaled_head_product: f32,
 }
 
@@ -494,6 +491,10 @@ impl Kernel {
     ) -> ([i8; GRU_HIDDEN], f32) {
         let xq = pack4(xq);
         let hq = pack4(h);
+        // The products of scales as written (dividing by 64 is exact).
+        let unscaled = |product: f32| product / LUT_CELLS_PER_UNIT;
+        let input_product = unscaled(self.scaled_input_product);
+        let recurrent_product = unscaled(self.scaled_recurrent_product);
         // Pre-activations of the three gate groups: (input part, recurrent part).
         let pre = |group: &Group| -> [(f32, f32); GRU_HIDDEN] {
             let mut out = [(0.0f32, 0.0f32); GRU_HIDDEN];
@@ -503,8 +504,8 @@ impl Kernel {
                 .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
             {
                 *o = (
-                    dot4(wx, &xq, *bx) as f32 * self.input_product,
-                    dot4(uh, &hq, *bh) as f32 * self.recurrent_product,
+                    dot4(wx, &xq, *bx) as f32 * input_product,
+                    dot4(uh, &hq, *bh) as f32 * recurrent_product,
                 );
             }
             out
@@ -522,7 +523,7 @@ impl Kernel {
             let n = tanh.eval(n.0 + r * n.1);
             *slot = quantize_by((1.0 - z) * n + z * (f32::from(*old) * HIDDEN_SCALE), 127.0);
         }
-        let p = sigmoid.eval(self.head_sum(&next) as f32 * self.head_product);
+        let p = sigmoid.eval(self.head_sum(&next) as f32 * unscaled(self.scaled_head_product));
         (next, p)
     }
 
@@ -543,9 +544,6 @@ impl Kernel {
             head: w.head.map(i32::from),
             head_bias: w.head_bias,
             inverse_input_scale: 1.0 / q.input,
-            input_product: q.input * q.input_weights,
-            recurrent_product: HIDDEN_SCALE * q.recurrent_weights,
-            head_product: HIDDEN_SCALE * q.head,
             scaled_input_product: q.input * q.input_weights * LUT_CELLS_PER_UNIT,
             scaled_recurrent_product: HIDDEN_SCALE * q.recurrent_weights * LUT_CELLS_PER_UNIT,
             scaled_head_product: HIDDEN_SCALE * q.head * LUT_CELLS_PER_UNIT,

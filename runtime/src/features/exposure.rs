@@ -33,7 +33,7 @@ use super::{
 };
 use heapless::Vec;
 
-use crate::float::{float_step, step_checked};
+use crate::float::{float_step, power_of_two, step_checked};
 use crate::message::NodeSet;
 use crate::predictor::quantize_by;
 use crate::world::{Cell, MAX_CATEGORIES, MAX_NODES, Node, NodeId, NodeState, Site};
@@ -94,11 +94,6 @@ const FIXED_RECIPROCAL: [u32; FIXED_RECIPROCALS] = {
     }
     r
 };
-
-/// 2^k as a float, for k in -126..=127.
-const fn power_of_two(k: i32) -> f32 {
-    f32::from_bits(((127 + k) as u32) << 23)
-}
 
 /// The bits of +infinity: every non-negative float is at or below them,
 /// in the integers' order.
