@@ -32,6 +32,7 @@ use super::{
     incident_feature, nonzero_scale, xi_feature,
 };
 use heapless::Vec;
+use runtime_dsp::{Gathering, gather_pairs, high_product};
 
 use crate::float::{float_step, power_of_two, step_checked};
 use crate::message::NodeSet;
@@ -291,6 +292,41 @@ fn window(k: i8, x: f32) -> Option<u32> {
     Some(16 + 2 * libm::ceilf(units) as u32)
 }
 
+/// Asset counts whose w_i level [`AssetLevels`] holds.
+const ASSET_LEVELS: usize = 256;
+
+/// w_i's int8 level, as the rows quantize it, for every asset count below
+/// [`ASSET_LEVELS`]: the same expression, evaluated once for the
+/// predictor's scales instead of at every node of every step (a division
+/// and two roundings).
+#[derive(Clone, Debug)]
+struct AssetLevels {
+    /// The nonzero assets' scale and the GRU's inverse input scale, as
+    /// bits: what the levels were made for.
+    key: [u32; 2],
+    level: [i8; ASSET_LEVELS],
+}
+
+impl AssetLevels {
+    fn new(scale: f32, inverse_scale: f32) -> Self {
+        Self {
+            key: [scale.to_bits(), inverse_scale.to_bits()],
+            level: core::array::from_fn(|a| Self::computed(a as u32, scale, inverse_scale)),
+        }
+    }
+
+    /// w_i's level as the rows compute it.
+    #[inline(always)]
+    fn computed(assets: u32, scale: f32, inverse_scale: f32) -> i8 {
+        quantize_by(assets_feature(assets, scale), inverse_scale)
+    }
+
+    /// Whether the levels were made for these scales.
+    fn serves(&self, scale: f32, inverse_scale: f32) -> bool {
+        self.key == [scale.to_bits(), inverse_scale.to_bits()]
+    }
+}
+
 /// F_xi of every node kept from step to step: the GRU's int8 input rows,
 /// bit for bit those of [`super::node_features_with`] quantized, for a
 /// fraction of the cost.
@@ -331,6 +367,7 @@ fn window(k: i8, x: f32) -> Option<u32> {
 #[derive(Clone, Debug)]
 pub struct Exposures {
     levels: XiLevels,
+    assets: AssetLevels,
     /// Per node, sum_j T(F_j, R(d_ij)) over the view's sources, exact
     /// (wrapping adds of exact differences; the sum is in range, see
     /// [`term`]). In units of 2^(e - 24) of severity per cell. While the
@@ -362,6 +399,7 @@ impl Exposures {
         }
         Self {
             levels,
+            assets: AssetLevels::new(nonzero_scale(assets_scale), inverse_scale),
             sums: [0; MAX_NODES],
             pending: Vec::new(),
             valid: false,
@@ -431,8 +469,14 @@ impl Exposures {
             return Some(0);
         }
         let fits = severity >= 0.0 && severity < power_of_two(self.exponent);
-        // Below 2^29 when it fits; the conversion rounds down.
-        fits.then(|| (severity * power_of_two(SEVERITY_BITS - self.exponent)) as u32)
+        fits.then(|| self.fitting(severity))
+    }
+
+    /// F of a `severity` that fits (non-negative, below 2^e): below 2^29;
+    /// the conversion rounds down.
+    #[inline(always)]
+    fn fitting(&self, severity: f32) -> u32 {
+        (severity * power_of_two(SEVERITY_BITS - self.exponent)) as u32
     }
 
     /// The GRU's int8 input row of every node of `nodes` (a view over
@@ -482,6 +526,10 @@ impl Exposures {
             *phi = quantize(category_feature(site, c as u8));
         }
         let outside = quantize(category_feature(site, u8::MAX));
+        let asset_levels = match self.assets.serves(scale, inverse_scale) {
+            true => &self.assets.level[..],
+            false => &[],
+        };
         let mut computed = 0u16;
         for ((i, node), sum) in nodes.iter().enumerate().zip(self.sums.iter()) {
             let f_f = match node.state {
@@ -492,7 +540,10 @@ impl Exposures {
                 .get(usize::from(node.category))
                 .copied()
                 .unwrap_or(outside);
-            let w = quantize(assets_feature(node.assets, scale));
+            let w = match asset_levels.get(node.assets as usize) {
+                Some(w) => *w,
+                None => AssetLevels::computed(node.assets, scale, inverse_scale),
+            };
             let assets = node.assets as f32;
             let (low, high) = bounds.of(*sum);
             let known = match fits {
@@ -533,8 +584,9 @@ impl Exposures {
         listed
     }
 
-    /// Builds the sums from the sources of `nodes` (each fits), a
-    /// [`BLOCK`] of sources at a time listed on the stack.
+    /// Builds the sums from the sources of `nodes` (each fits), the
+    /// sources of 32 nodes (a word of their set) at a time listed on the
+    /// stack.
     ///
     /// A node that is not a source sums the sources a block at a time
     /// ([`add_block`]). Two sources take each other's terms from one
@@ -558,21 +610,21 @@ impl Exposures {
         let (mut a0, mut a1, mut b) = (Block::new(), Block::new(), Block::new());
         let mut next_a = 0;
         loop {
-            next_a = self.list_block(nodes, next_a, &mut a0);
+            next_a = self.list_block(nodes, &sources, next_a, &mut a0);
             if a0.len == 0 {
                 break;
             }
-            next_a = self.list_block(nodes, next_a, &mut a1);
+            next_a = self.list_block(nodes, &sources, next_a, &mut a1);
             if others {
-                add_block(&mut self.sums, nodes, a0.entries(), &sources);
-                add_block(&mut self.sums, nodes, a1.entries(), &sources);
+                add_block(&mut self.sums, nodes, a0.sources(), &sources);
+                add_block(&mut self.sums, nodes, a1.sources(), &sources);
             }
             add_within(&mut a0);
             add_within(&mut a1);
             add_across(&mut a0, &mut a1);
             let mut next_b = next_a;
             loop {
-                next_b = self.list_block(nodes, next_b, &mut b);
+                next_b = self.list_block(nodes, &sources, next_b, &mut b);
                 if b.len == 0 {
                     break;
                 }
@@ -592,71 +644,94 @@ impl Exposures {
         self.fixed((node.state, node.severity)).filter(|f| *f > 0)
     }
 
-    /// Lists in `block` the next sources of `nodes` from index `from`, at
-    /// most [`BLOCK`] (none at the end); the index after the last listed.
-    fn list_block(&self, nodes: &[Node], from: usize, block: &mut Block) -> usize {
-        block.len = 0;
-        let mut next = from;
-        for node in nodes.get(from..).unwrap_or(&[]) {
-            if block.len == BLOCK {
-                break;
+    /// Lists in `block` the next sources of `nodes` in their set `sources`
+    /// (each a source whose F fits and is above 0, as [`Exposures::build`]
+    /// found) from node `from` on, at most [`BLOCK`] (none at the end);
+    /// the node after the last listed.
+    fn list_block(
+        &self,
+        nodes: &[Node],
+        sources: &NodeSet,
+        from: usize,
+        block: &mut Block,
+    ) -> usize {
+        let mut len = 0;
+        let mut w = from / 32;
+        let mut bits = sources
+            .0
+            .get(w)
+            .map_or(0, |word| word & (!0u32 << (from % 32)));
+        let next = loop {
+            while bits != 0 {
+                let i = w * 32 + bits.trailing_zeros() as usize;
+                let (Some(source), Some(id)) = (block.source.get_mut(len), block.id.get_mut(len))
+                else {
+                    block.len = len;
+                    return i;
+                };
+                bits &= bits - 1;
+                if let Some(node) = nodes.get(i) {
+                    *source = Source {
+                        cell: u32::from(node.cell.packed()),
+                        weight: self.fitting(node.severity),
+                        gathered: 0,
+                    };
+                    *id = i as u16;
+                    len += 1;
+                }
             }
-            if let Some(f) = self.source(node)
-                && let (Some(entry), Some(id), Some(acc)) = (
-                    block.entry.get_mut(block.len),
-                    block.id.get_mut(block.len),
-                    block.acc.get_mut(block.len),
-                )
-            {
-                *entry = (u32::from(node.cell.packed()), f);
-                *id = next as u16;
-                *acc = 0;
-                block.len += 1;
+            w += 1;
+            match sources.0.get(w) {
+                Some(word) => bits = *word,
+                None => break w * 32,
             }
-            next += 1;
-        }
+        };
+        block.len = len;
         next
     }
 }
 
-/// Sources of [`Exposures::build`], a block at a time: their cells
-/// (packed) and F, node ids, and the terms they gathered from other
-/// sources (on the stack: 14 bytes a source).
+/// A source of [`Exposures::build`]: its cell (packed), F and the terms it
+/// gathered from other sources, side by side so that one pointer reads and
+/// writes them.
+type Source = Gathering;
+
+/// Its cell (packed) and F.
+#[inline(always)]
+fn entry(source: &Source) -> (u32, u32) {
+    (source.cell, source.weight)
+}
+
+/// Sources of [`Exposures::build`], a block at a time, with their node
+/// ids (on the stack: 14 bytes a source).
 struct Block {
-    entry: [(u32, u32); BLOCK],
+    source: [Source; BLOCK],
     id: [u16; BLOCK],
-    acc: [u32; BLOCK],
     len: usize,
 }
 
 impl Block {
     fn new() -> Self {
         Self {
-            entry: [(0, 0); BLOCK],
+            source: [Source::default(); BLOCK],
             id: [0; BLOCK],
-            acc: [0; BLOCK],
             len: 0,
         }
     }
 
-    fn entries(&self) -> &[(u32, u32)] {
-        self.entry.get(..self.len).unwrap_or(&[])
+    fn sources(&self) -> &[Source] {
+        self.source.get(..self.len).unwrap_or(&[])
     }
 
-    /// The sources and their gathered terms.
-    fn parts(&mut self) -> (&[(u32, u32)], &mut [u32]) {
-        let n = self.len;
-        (
-            self.entry.get(..n).unwrap_or(&[]),
-            self.acc.get_mut(..n).unwrap_or(&mut []),
-        )
+    fn sources_mut(&mut self) -> &mut [Source] {
+        self.source.get_mut(..self.len).unwrap_or(&mut [])
     }
 
     /// Adds the gathered terms to the sources' sums.
     fn flush(&self, sums: &mut [u32; MAX_NODES]) {
-        for (id, acc) in self.id.iter().zip(&self.acc).take(self.len) {
+        for (id, source) in self.id.iter().zip(self.sources()) {
             if let Some(sum) = sums.get_mut(usize::from(*id)) {
-                *sum = sum.wrapping_add(*acc);
+                *sum = sum.wrapping_add(source.gathered);
             }
         }
     }
@@ -680,22 +755,17 @@ fn pair_terms((cell_x, f_x): (u32, u32), (cell_y, f_y): (u32, u32)) -> (u32, u32
 }
 
 /// Every source of `a` gathers the terms of every source of `b`, and
-/// each of `b` those of `a`: two of `a` a pass over `b`.
+/// each of `b` those of `a`: two of `a` a pass over `b`
+/// ([`runtime_dsp::gather_pairs`]).
 #[inline(never)]
 fn add_across(a: &mut Block, b: &mut Block) {
-    let (a_entries, a_acc) = a.parts();
-    let (ys, y_acc) = b.parts();
-    let mut xs = a_entries.chunks_exact(2).zip(a_acc.chunks_exact_mut(2));
-    for (x, acc) in &mut xs {
-        if let ([x0, x1], [acc0, acc1]) = (x, acc) {
-            let (g0, g1) = gather_two(*x0, *x1, ys, y_acc);
-            *acc0 = acc0.wrapping_add(g0);
-            *acc1 = acc1.wrapping_add(g1);
-        }
+    let ys = b.sources_mut();
+    let (pairs, last) = a.sources_mut().as_chunks_mut::<2>();
+    for pair in pairs {
+        gather_pairs(pair, ys, &FIXED_RECIPROCAL);
     }
-    let last = a_entries.len() & !1;
-    if let (Some(x), Some(acc)) = (a_entries.get(last), a_acc.get_mut(last)) {
-        *acc = acc.wrapping_add(gather(*x, ys, y_acc));
+    if let [x] = last {
+        x.gathered = x.gathered.wrapping_add(gather(entry(x), ys));
     }
 }
 
@@ -704,49 +774,28 @@ fn add_across(a: &mut Block, b: &mut Block) {
 /// source's own term is 0 (R(0) is 0), so it adds none.
 #[inline(never)]
 fn add_within(a: &mut Block) {
-    let (entries, acc) = a.parts();
-    let mut k = 0;
-    while k + 1 < entries.len() {
-        let (Some(&[x0, x1]), Some([acc0, acc1, rest @ ..])) =
-            (entries.get(k..k + 2), acc.get_mut(k..))
-        else {
-            break;
-        };
-        let (to0, to1) = pair_terms(x0, x1);
-        let ys = entries.get(k + 2..).unwrap_or(&[]);
-        let (g0, g1) = gather_two(x0, x1, ys, rest);
-        *acc0 = acc0.wrapping_add(to0).wrapping_add(g0);
-        *acc1 = acc1.wrapping_add(to1).wrapping_add(g1);
-        k += 2;
+    let mut rest = a.sources_mut();
+    while let Some((pair, ys)) = rest.split_first_chunk_mut::<2>() {
+        let [x0, x1] = pair;
+        let (to0, to1) = pair_terms(entry(x0), entry(x1));
+        x0.gathered = x0.gathered.wrapping_add(to0);
+        x1.gathered = x1.gathered.wrapping_add(to1);
+        gather_pairs(pair, ys, &FIXED_RECIPROCAL);
+        rest = ys;
     }
 }
 
 /// The terms `x` gathers from the sources `ys`; each of `ys` gathers
-/// its term of `x` into `acc`.
+/// its term of `x`.
 #[inline(always)]
-fn gather(x: (u32, u32), ys: &[(u32, u32)], acc: &mut [u32]) -> u32 {
+fn gather(x: (u32, u32), ys: &mut [Source]) -> u32 {
     let mut gathered = 0u32;
-    for (y, acc_y) in ys.iter().zip(acc.iter_mut()) {
-        let (to_x, to_y) = pair_terms(x, *y);
+    for y in ys.iter_mut() {
+        let (to_x, to_y) = pair_terms(x, entry(y));
         gathered = gathered.wrapping_add(to_x);
-        *acc_y = acc_y.wrapping_add(to_y);
+        y.gathered = y.gathered.wrapping_add(to_y);
     }
     gathered
-}
-
-/// [`gather`] for two sources at once: each of `ys` read, and its
-/// gathered terms read and written, once for both.
-#[inline(always)]
-fn gather_two(x0: (u32, u32), x1: (u32, u32), ys: &[(u32, u32)], acc: &mut [u32]) -> (u32, u32) {
-    let (mut g0, mut g1) = (0u32, 0u32);
-    for (y, acc_y) in ys.iter().zip(acc.iter_mut()) {
-        let (to0, from0) = pair_terms(x0, *y);
-        let (to1, from1) = pair_terms(x1, *y);
-        g0 = g0.wrapping_add(to0);
-        g1 = g1.wrapping_add(to1);
-        *acc_y = acc_y.wrapping_add(from0).wrapping_add(from1);
-    }
-    (g0, g1)
 }
 
 /// The bits a term drops: T(F, R) = F R / 2^32, rounded down.
@@ -760,7 +809,8 @@ const TERM_SHIFT: i32 = 32;
 /// so a term is below 2^24, and 256 of them below 2^32.
 #[inline(always)]
 fn term(f: u32, r: u32) -> u32 {
-    ((i64::from(f as i32) * i64::from(r as i32)) >> TERM_SHIFT) as u32
+    const _: () = assert!(TERM_SHIFT == 32);
+    high_product(f, r)
 }
 
 /// Sources [`Exposures::build`] lists at a time (8 bytes each on the
@@ -772,9 +822,12 @@ const BLOCK: usize = 32;
 /// an `SMMLA` on the Cortex-M4), but the nodes `skip` lists: the sources,
 /// whose sums are made by pairs.
 #[inline(never)]
-fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[(u32, u32)], skip: &NodeSet) {
-    let add = |here: u32, acc: u32, (cell, f): &(u32, u32)| {
-        acc.wrapping_add(term(*f, reciprocal(runtime_dsp::sad_u8x4(here, *cell))))
+fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[Source], skip: &NodeSet) {
+    let add = |here: u32, acc: u32, s: &Source| {
+        acc.wrapping_add(term(
+            s.weight,
+            reciprocal(runtime_dsp::sad_u8x4(here, s.cell)),
+        ))
     };
     let fours = block.chunks_exact(4);
     let rest = fours.remainder();
