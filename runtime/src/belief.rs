@@ -348,7 +348,9 @@ impl Belief {
     /// is expected to burn: until `rescuers(node)` vehicles put it out, or
     /// it destroys its node; at most `horizon`) and of the unseen ones
     /// (weighted by their probability). 0 on nodes that are not normal.
-    /// Writes `view.nodes.len()` entries of `out` (at most `out.len()`).
+    /// Writes `view.nodes.len()` entries of `out` (at most `out.len()`;
+    /// an `out` with room for [`MAX_NODES`] holds the sums on the way, and
+    /// its entries past the view's are left 0 or the hazard reaching them).
     pub fn risk(
         &self,
         view: &View<'_>,
@@ -478,6 +480,10 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
     /// hazard into `carry` when there is one (zero at the call); the known
     /// incidents are `known` when given (the view's, found already), else
     /// found in the view.
+    ///
+    /// The exposures are summed in `out` itself when it has room for
+    /// every node (as the runtime's has), so that the deepest frame of a
+    /// step holds no array of its own for them.
     fn write(
         &self,
         state: &Unseen,
@@ -486,9 +492,43 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         carry: Option<&mut [f32; MAX_NODES]>,
         known_incidents: Option<&NodeSet>,
     ) {
+        match out.first_chunk_mut::<MAX_NODES>() {
+            Some(all) => self.write_all(state, clock, all, carry, known_incidents),
+            None => self.write_some(state, clock, out, carry, known_incidents),
+        }
+    }
+
+    /// [`Risk::write`] into a shorter `out`, through an array of its own.
+    #[inline(never)]
+    fn write_some(
+        &self,
+        state: &Unseen,
+        clock: &Option<IncidentClock>,
+        out: &mut [f32],
+        carry: Option<&mut [f32; MAX_NODES]>,
+        known_incidents: Option<&NodeSet>,
+    ) {
+        let mut all = [0.0f32; MAX_NODES];
+        self.write_all(state, clock, &mut all, carry, known_incidents);
+        for (r, risk) in out.iter_mut().zip(all).take(self.view.nodes.len()) {
+            *r = risk;
+        }
+    }
+
+    /// [`Risk::write`] into room for every node: the exposures summed
+    /// there, then each turned into its node's risk in place.
+    fn write_all(
+        &self,
+        state: &Unseen,
+        clock: &Option<IncidentClock>,
+        out: &mut [f32; MAX_NODES],
+        carry: Option<&mut [f32; MAX_NODES]>,
+        known_incidents: Option<&NodeSet>,
+    ) {
         let view = self.view;
         let params = view.incident;
-        let mut exposure = [0.0f32; MAX_NODES];
+        *out = [0.0f32; MAX_NODES];
+        let exposure = out;
         with_clock(clock, params, |clock| {
             let within = clock.within(self.horizon);
             let lasts = |severity: f32| within.steps(severity);
@@ -501,30 +541,28 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
             let unseen = |severity: f32| f32::from(lasts(severity));
             let flammability = Flammability::of(view.site);
             match known_incidents {
-                Some(set) => {
-                    add_known(view, clock, &flammability, known, &mut exposure, set.iter())
-                }
+                Some(set) => add_known(view, clock, &flammability, known, exposure, set.iter()),
                 None => add_known(
                     view,
                     clock,
                     &flammability,
                     known,
-                    &mut exposure,
+                    exposure,
                     view.known_incidents(),
                 ),
             }
             match carry {
                 Some(carried) => {
-                    state.add_twice(view, &flammability, unseen, (&mut exposure, carried));
+                    state.add_twice(view, &flammability, unseen, (&mut *exposure, carried));
                 }
-                None => state.add(view, &flammability, unseen, &mut exposure),
+                None => state.add(view, &flammability, unseen, exposure),
             }
         });
         let n = view.nodes.len().min(MAX_NODES);
-        for (i, (r, node)) in out.iter_mut().zip(view.nodes).enumerate().take(n) {
+        for (i, (r, node)) in exposure.iter_mut().zip(view.nodes).enumerate().take(n) {
+            let x = *r;
             *r = if node.state == NodeState::Normal {
                 let h = state.hidden(i);
-                let x = exposure.get(i).copied().unwrap_or(0.0);
                 // Without hazard the chance is h itself, exactly.
                 if x == 0.0 {
                     h
