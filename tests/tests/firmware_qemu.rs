@@ -81,7 +81,8 @@ fn storage_firmware() -> &'static Path {
 }
 
 /// Builds the QEMU board with `capacity` (an `EDEI_CAPACITY` line; `None`:
-/// the general build, whatever the environment says) and returns its ELF.
+/// the general build, whatever the environment says, with the board's
+/// `kernels` example beside it) and returns its ELF.
 fn build_firmware(capacity: Option<&str>) -> PathBuf {
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let target = std::env::var_os("CARGO_TARGET_DIR")
@@ -106,7 +107,9 @@ fn build_firmware(capacity: Option<&str>) -> PathBuf {
         .current_dir(workspace());
     match capacity {
         Some(line) => command.env("EDEI_CAPACITY", line),
-        None => command.env_remove("EDEI_CAPACITY"),
+        None => command
+            .env_remove("EDEI_CAPACITY")
+            .args(["--bins", "--example", "kernels"]),
     };
     let status = command.status().expect("cargo runs");
     assert!(
@@ -661,6 +664,26 @@ fn a_firmware_sized_for_storage_answers_as_the_general_one_in_less_ram() {
         sim_host::link::capacity(&resolve("storage").unwrap())
     );
     footprint_within(elf, &label, SIZED_RAM_BUDGET);
+}
+
+/// `runtime-dsp`'s inline-assembly kernel gives its portable twin's
+/// results on the Cortex-M4 (the board's `kernels` example; the parity
+/// test checks only the decisions it feeds).
+#[test]
+fn the_dsp_kernel_gives_its_portable_twins_results_on_the_target() {
+    let elf = firmware()
+        .parent()
+        .expect("the ELF sits in its profile's folder")
+        .join("examples/kernels");
+    let dir = std::env::temp_dir().join(format!("edei-kernels-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (success, text) = qemu_on(&elf, &dir, 0, &[], &[]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(success, "{text}");
+    assert!(
+        text.contains("gather_pairs equals its twin in 1025 cases"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -7,6 +7,7 @@ fn main() {
         let _ = std::fs::copy("memory.x", out.join("memory.x"));
         println!("cargo:rustc-link-search={}", out.display());
         println!("cargo:rustc-link-arg-bins=-Tlink.x");
+        println!("cargo:rustc-link-arg-examples=-Tlink.x");
     }
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");

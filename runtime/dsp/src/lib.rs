@@ -3,10 +3,13 @@
 //!
 //! On `thumbv7em-*` targets (Cortex-M4, M7), each function is its one
 //! instruction (stable inline assembly: the intrinsics of `core::arch::arm`
-//! are not stable); elsewhere it is plain Rust. The two give the same value
-//! for every input: the instructions are exact integer arithmetic, and
-//! the firmware's parity test (`tests/tests/firmware_qemu.rs`) checks the
-//! runtime's decisions on the target against the host's, byte for byte.
+//! are not stable), and [`gather_pairs`] one loop of them; elsewhere it is
+//! plain Rust. The two give the same value for every input: the
+//! instructions are exact integer arithmetic, the firmware's parity test
+//! (`tests/tests/firmware_qemu.rs`) checks the runtime's decisions on the
+//! target against the host's, byte for byte, and the QEMU board's
+//! `kernels` example checks [`gather_pairs`] against its twin,
+//! [`gather_pairs_portably`], on the target.
 //!
 //! ```
 //! use runtime_dsp::{dual_multiply_add, pack_cell, pack_i16, sad_u8x2};
