@@ -92,25 +92,13 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         let mut j = 0;
         for four in &mut rows {
             if let [w0, w1, w2, w3] = four {
-                let mut acc = [
+                let start = [
                     self.start(j),
                     self.start(j + 1),
                     self.start(j + 2),
                     self.start(j + 3),
                 ];
-                for k in 0..PAIRS {
-                    let (Some(x), Some(a), Some(b), Some(c), Some(d)) =
-                        (x.get(k), w0.get(k), w1.get(k), w2.get(k), w3.get(k))
-                    else {
-                        continue;
-                    };
-                    acc = [
-                        runtime_dsp::dual_multiply_add(*a, *x, acc[0]),
-                        runtime_dsp::dual_multiply_add(*b, *x, acc[1]),
-                        runtime_dsp::dual_multiply_add(*c, *x, acc[2]),
-                        runtime_dsp::dual_multiply_add(*d, *x, acc[3]),
-                    ];
-                }
+                let acc = runtime_dsp::dot_pairs4([w0, w1, w2, w3], x, start);
                 for (i, a) in acc.into_iter().enumerate() {
                     self.finish::<RELU>(j + i, a, &mut out);
                 }
@@ -118,9 +106,7 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
             j += 4;
         }
         for w in rows.remainder() {
-            let acc = w.iter().zip(x).fold(self.start(j), |acc, (w, x)| {
-                runtime_dsp::dual_multiply_add(*w, *x, acc)
-            });
+            let acc = runtime_dsp::dot_pairs(w, x, self.start(j));
             self.finish::<RELU>(j, acc, &mut out);
             j += 1;
         }

@@ -377,10 +377,13 @@ fn pack4(v: &[i8; 4]) -> [u32; 2] {
 
 /// `bias` plus the dot product of two rows of four packed by [`pack4`], in
 /// i32: two dual multiply-adds (exact: at most 4 x 127 x 128 in magnitude
-/// besides the bias, so no order of the sum changes it).
+/// besides the bias, so no order of the sum changes it). The kernel takes
+/// a gate's two at once ([`runtime_dsp::dot_pairs_twice`]); the tests'
+/// reference takes them one by one.
+#[cfg(test)]
 #[inline(always)]
 fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
-    runtime_dsp::dual_multiply_add(w[1], v[1], runtime_dsp::dual_multiply_add(w[0], v[0], bias))
+    runtime_dsp::dot_pairs(w, v, bias)
 }
 
 /// The weights laid out for the kernel, with the products of scales.
@@ -450,12 +453,20 @@ impl Kernel {
             input_bias: [br, bz, bn],
             recurrent_bias: [cr, cz, cn],
         } = unit;
-        let input = |w: &[u32; 2], b: i32| dot4(w, xq, b) as f32 * self.scaled_input_product;
-        let recurrent =
-            |u: &[u32; 2], c: i32| dot4(u, hq, c) as f32 * self.scaled_recurrent_product;
-        let r = sigmoid.eval_scaled(input(wr, *br) + recurrent(ur, *cr));
-        let z = sigmoid.eval_scaled(input(wz, *bz) + recurrent(uz, *cz));
-        let n = tanh.eval_scaled(input(wn, *bn) + r * recurrent(un, *cn));
+        // A gate's input and recurrent parts, scaled.
+        let parts = |w: &[u32; 2], b: i32, u: &[u32; 2], c: i32| {
+            let (input, recurrent) = runtime_dsp::dot_pairs_twice((w, xq, b), (u, hq, c));
+            (
+                input as f32 * self.scaled_input_product,
+                recurrent as f32 * self.scaled_recurrent_product,
+            )
+        };
+        let (r_input, r_recurrent) = parts(wr, *br, ur, *cr);
+        let r = sigmoid.eval_scaled(r_input + r_recurrent);
+        let (z_input, z_recurrent) = parts(wz, *bz, uz, *cz);
+        let z = sigmoid.eval_scaled(z_input + z_recurrent);
+        let (n_input, n_recurrent) = parts(wn, *bn, un, *cn);
+        let n = tanh.eval_scaled(n_input + r * n_recurrent);
         quantize_by((1.0 - z) * n + z * (f32::from(old) * HIDDEN_SCALE), 127.0)
     }
 

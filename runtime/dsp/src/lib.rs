@@ -112,7 +112,19 @@ fn sad_u8x4_unbounded(a: u32, b: u32) -> u32 {
         }
         d
     }
-    #[cfg(not(dsp))]
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        // PSADBW: the same sum, over the low four bytes of each register
+        // (the upper ones zero).
+        use core::arch::x86_64::{_mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_sad_epu8};
+        // SAFETY: the build enables SSE2 (every x86-64 has it), the
+        // intrinsics' one requirement; they read only their arguments.
+        unsafe {
+            let d = _mm_sad_epu8(_mm_cvtsi32_si128(a as i32), _mm_cvtsi32_si128(b as i32));
+            _mm_cvtsi128_si32(d) as u32
+        }
+    }
+    #[cfg(all(not(dsp), not(all(target_arch = "x86_64", target_feature = "sse2"))))]
     {
         a.to_le_bytes()
             .iter()
@@ -151,6 +163,162 @@ pub fn dual_multiply_add(a: u32, b: u32, acc: i32) -> i32 {
         let half = |w: u32, shift: u32| i32::from((w >> shift) as u16 as i16);
         acc.wrapping_add(half(a, 0).wrapping_mul(half(b, 0)))
             .wrapping_add(half(a, 16).wrapping_mul(half(b, 16)))
+    }
+}
+
+/// `acc` plus the dot product of `w` and `x`, words of two signed
+/// halfwords each ([`pack_i16`]): [`dual_multiply_add`] over the words,
+/// wrapping in i32 (exact where the caller keeps the sum in range; a
+/// wrapping sum is the same in any order).
+///
+/// ```
+/// use runtime_dsp::{dot_pairs, pack_i16};
+/// let w = [pack_i16(1, -2), pack_i16(3, 4), pack_i16(-5, 6)];
+/// let x = [pack_i16(7, 8), pack_i16(-9, 10), pack_i16(11, 12)];
+/// assert_eq!(dot_pairs(&w, &x, 100), 100 + 7 - 16 - 27 + 40 - 55 + 72);
+/// ```
+///
+/// On Armv7E-M, one `SMLAD` a word. On x86-64, `PMADDWD` (SSE2) four
+/// words at a time: the same products and sums, where the twin of
+/// `SMLAD` takes about eight instructions a word.
+#[inline(always)]
+pub fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) -> i32 {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        x86::dot_pairs(w, x, acc)
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        w.iter()
+            .zip(x)
+            .fold(acc, |acc, (w, x)| dual_multiply_add(*w, *x, acc))
+    }
+}
+
+/// Two dot products of two words each, ([`dot_pairs`]`(w, x, b)`,
+/// `dot_pairs(u, h, c)`): a GRU gate's input and recurrent sums.
+///
+/// ```
+/// use runtime_dsp::{dot_pairs, dot_pairs_twice, pack_i16};
+/// let (w, x) = ([pack_i16(1, 2), pack_i16(3, 4)], [pack_i16(5, 6), pack_i16(7, 8)]);
+/// let (u, h) = ([pack_i16(-1, 9), pack_i16(0, 2)], [pack_i16(3, -3), pack_i16(1, 1)]);
+/// assert_eq!(dot_pairs_twice((&w, &x, 10), (&u, &h, -10)), (dot_pairs(&w, &x, 10), dot_pairs(&u, &h, -10)));
+/// ```
+///
+/// On Armv7E-M, four `SMLAD`s. On x86-64, one `PMADDWD` of the four
+/// words side by side and one add of neighbouring lanes for both.
+#[inline(always)]
+pub fn dot_pairs_twice(
+    (w, x, b): (&[u32; 2], &[u32; 2], i32),
+    (u, h, c): (&[u32; 2], &[u32; 2], i32),
+) -> (i32, i32) {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        x86::dot_pairs_twice((w, x, b), (u, h, c))
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        (dot_pairs(w, x, b), dot_pairs(u, h, c))
+    }
+}
+
+/// [`dot_pairs`] of four rows with the same `x`, each from its own start
+/// in `acc`.
+///
+/// On Armv7E-M, a pass over `x` for the four (each word of `x` read once,
+/// four `SMLAD`s); elsewhere four [`dot_pairs`].
+#[inline(always)]
+pub fn dot_pairs4<const N: usize>(rows: [&[u32; N]; 4], x: &[u32; N], acc: [i32; 4]) -> [i32; 4] {
+    #[cfg(dsp)]
+    {
+        let mut acc = acc;
+        for (k, x) in x.iter().enumerate() {
+            let [a, b, c, d] = rows.map(|row| row.get(k).copied().unwrap_or(0));
+            acc = [
+                dual_multiply_add(a, *x, acc[0]),
+                dual_multiply_add(b, *x, acc[1]),
+                dual_multiply_add(c, *x, acc[2]),
+                dual_multiply_add(d, *x, acc[3]),
+            ];
+        }
+        acc
+    }
+    #[cfg(not(dsp))]
+    {
+        let [a, b, c, d] = rows;
+        [
+            dot_pairs(a, x, acc[0]),
+            dot_pairs(b, x, acc[1]),
+            dot_pairs(c, x, acc[2]),
+            dot_pairs(d, x, acc[3]),
+        ]
+    }
+}
+
+/// The x86-64 forms of the sums (SSE2, which every x86-64 has).
+#[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+mod x86 {
+    use core::arch::x86_64::{
+        __m128i, _mm_add_epi32, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_loadl_epi64,
+        _mm_loadu_si128, _mm_madd_epi16, _mm_setzero_si128, _mm_shuffle_epi32, _mm_unpacklo_epi64,
+    };
+
+    /// [`super::dot_pairs_twice`]: `w` and `u` side by side, `x` and `h`
+    /// side by side, one `PMADDWD`; lanes 0 + 1 and 2 + 3.
+    #[inline(always)]
+    pub(super) fn dot_pairs_twice(
+        (w, x, b): (&[u32; 2], &[u32; 2], i32),
+        (u, h, c): (&[u32; 2], &[u32; 2], i32),
+    ) -> (i32, i32) {
+        // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+        // each load reads the 8 bytes of one array of two words.
+        unsafe {
+            let pair = |a: &[u32; 2], b: &[u32; 2]| {
+                _mm_unpacklo_epi64(
+                    _mm_loadl_epi64(a.as_ptr().cast::<__m128i>()),
+                    _mm_loadl_epi64(b.as_ptr().cast::<__m128i>()),
+                )
+            };
+            let products = _mm_madd_epi16(pair(w, u), pair(x, h));
+            let sums = _mm_add_epi32(products, _mm_shuffle_epi32::<0b10_11_00_01>(products));
+            let first = _mm_cvtsi128_si32(sums);
+            let second = _mm_cvtsi128_si32(_mm_shuffle_epi32::<0b00_00_00_10>(sums));
+            (b.wrapping_add(first), c.wrapping_add(second))
+        }
+    }
+
+    /// [`super::dot_pairs`]: `PMADDWD` on four words (eight halfwords) at a
+    /// time, then two, then one; the lanes added at the end (wrapping, as
+    /// `PADDD` adds).
+    #[inline(always)]
+    pub(super) fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) -> i32 {
+        let (w4, w_rest) = w.as_chunks::<4>();
+        let (x4, x_rest) = x.as_chunks::<4>();
+        let (w2, w1) = w_rest.as_chunks::<2>();
+        let (x2, x1) = x_rest.as_chunks::<2>();
+        // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+        // each load reads the 16 or 8 bytes of one chunk (unaligned loads).
+        unsafe {
+            let mut sum = _mm_setzero_si128();
+            for (a, b) in w4.iter().zip(x4) {
+                let a = _mm_loadu_si128(a.as_ptr().cast::<__m128i>());
+                let b = _mm_loadu_si128(b.as_ptr().cast::<__m128i>());
+                sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
+            }
+            for (a, b) in w2.iter().zip(x2) {
+                let a = _mm_loadl_epi64(a.as_ptr().cast::<__m128i>());
+                let b = _mm_loadl_epi64(b.as_ptr().cast::<__m128i>());
+                sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
+            }
+            for (a, b) in w1.iter().zip(x1) {
+                let a = _mm_cvtsi32_si128(*a as i32);
+                let b = _mm_cvtsi32_si128(*b as i32);
+                sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
+            }
+            let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b01_00_11_10>(sum));
+            let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b10_11_00_01>(sum));
+            acc.wrapping_add(_mm_cvtsi128_si32(sum))
+        }
     }
 }
 
@@ -386,6 +554,47 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn dot_products_of_pairs_are_the_dual_multiply_adds_in_order() {
+        // Every length to 11 (the x86 form's chunks of four, two and one),
+        // halves at the ends of i16 (where the sums wrap).
+        let halves = [i16::MIN, -129, -1, 0, 1, 77, 128, i16::MAX];
+        let word = |k: usize, salt: usize| {
+            let h = |i: usize| halves[(i * 7 + salt * 3) % halves.len()];
+            pack_i16(h(2 * k), h(2 * k + 1 + salt))
+        };
+        fn check<const N: usize>(word: &impl Fn(usize, usize) -> u32) {
+            let w: [u32; N] = core::array::from_fn(|k| word(k, 0));
+            let x: [u32; N] = core::array::from_fn(|k| word(k, 1));
+            let want = w
+                .iter()
+                .zip(&x)
+                .fold(-5, |acc, (w, x)| dual_multiply_add(*w, *x, acc));
+            assert_eq!(dot_pairs(&w, &x, -5), want, "N = {N}");
+            let rows = [&w, &x, &w, &x];
+            let got = dot_pairs4(rows, &x, [1, 2, 3, 4]);
+            let one = |row: &[u32; N], acc| dot_pairs(row, &x, acc);
+            assert_eq!(got, [one(&w, 1), one(&x, 2), one(&w, 3), one(&x, 4)]);
+        }
+        check::<0>(&word);
+        check::<1>(&word);
+        check::<2>(&word);
+        check::<3>(&word);
+        check::<4>(&word);
+        check::<5>(&word);
+        check::<6>(&word);
+        check::<7>(&word);
+        check::<11>(&word);
+        let (w, x) = ([word(0, 0), word(1, 0)], [word(2, 1), word(3, 1)]);
+        let (u, h) = ([word(4, 1), word(5, 0)], [word(6, 0), word(7, 1)]);
+        assert_eq!(
+            dot_pairs_twice((&w, &x, 3), (&u, &h, i32::MAX)),
+            (dot_pairs(&w, &x, 3), dot_pairs(&u, &h, i32::MAX))
+        );
+        let wrapping = [pack_i16(i16::MIN, i16::MIN); 4];
+        assert_eq!(dot_pairs(&wrapping, &wrapping, 0), 0);
     }
 
     #[test]

@@ -64,7 +64,10 @@ mod target {
                 gather_pairs(&mut xs, ys, &table);
                 gather_pairs_portably(&mut want_xs, want_ys, &table);
                 if xs != want_xs || ys != want_ys {
-                    hprintln!("kernels: gather_pairs differs from its twin at {} points of ys", len);
+                    hprintln!(
+                        "kernels: gather_pairs differs from its twin at {} points of ys",
+                        len
+                    );
                     exit(debug::EXIT_FAILURE);
                 }
                 cases += 1;
