@@ -81,12 +81,12 @@ impl Sizes {
 /// (`tests/tests/firmware_qemu.rs` checks it on other episodes;
 /// `calibrate_the_cost_model` there makes the figures, `docs/RUNTIME.md`
 /// gives them).
-pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1722, 90, 64, 152, 2, 755, 50, 1617];
+pub const SIXTEENTHS_PER_OP: [u32; PARTS] = [1701, 70, 64, 156, 2, 742, 50, 1605];
 
 /// Instructions on the target per node of the site of each part besides
 /// its operations, in sixteenths, indexed by [`Part`] (calibrated with
 /// [`SIXTEENTHS_PER_OP`]).
-pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [707, 4164, 2856, 3186, 41526, 3707, 66, 219];
+pub const SIXTEENTHS_PER_NODE: [u32; PARTS] = [706, 3855, 2856, 3168, 41398, 3718, 66, 173];
 
 /// Abstract operations of one step by part (indexed by [`Part`]; see the
 /// cost model), and what they cost on the target: a part takes at most

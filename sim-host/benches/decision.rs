@@ -42,9 +42,9 @@ fn decision(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("decision_224_nodes");
     group.bench_function("typical", |b| {
-        b.iter_batched(
+        b.iter_batched_ref(
             || (runtime.clone(), input.clone()),
-            |(mut rt, input)| rt.step(&input),
+            |(rt, input)| rt.step(input),
             BatchSize::SmallInput,
         )
     });
@@ -61,9 +61,9 @@ fn decision(c: &mut Criterion) {
     }
     worst.perceived.clear();
     group.bench_function("worst_case", |b| {
-        b.iter_batched(
+        b.iter_batched_ref(
             || (runtime.clone(), worst.clone()),
-            |(mut rt, input)| rt.step(&input),
+            |(rt, input)| rt.step(input),
             BatchSize::SmallInput,
         )
     });
@@ -94,9 +94,9 @@ fn episode(c: &mut Criterion) {
     group.throughput(Throughput::Elements(inputs.len() as u64));
     group.sample_size(20);
     group.bench_function("mean_of_vehicle_0", |b| {
-        b.iter_batched(
+        b.iter_batched_ref(
             || runtime.clone(),
-            |mut rt| {
+            |rt| {
                 for input in &inputs {
                     std::hint::black_box(rt.step(input));
                 }

@@ -21,39 +21,41 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 548,786; the aim of 500,000
-/// is not met yet).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 604_000;
+/// slowdown or growth fails the test (measured: 495,603).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 545_000;
+/// The aim of the fixed-budget work for the worst case at 224 nodes, at
+/// most (measured 495,603).
+const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 252,331 (vehicle 1; vehicle
-/// 0 249,495), factory 68,278 (vehicle 1), airport 44,071 (vehicle 3),
-/// plus at most 10%. They
+/// every vehicle), at most: measured storage 248,519 (vehicle 1; vehicle
+/// 0 245,691), factory 67,644 (vehicle 1), airport 43,638 (vehicle 3),
+/// plus at most 10% of vehicle 0's. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 277_000),
-    ("factory", 75_100),
-    ("airport", 48_400),
+    ("storage", 270_000),
+    ("factory", 72_600),
+    ("airport", 46_200),
 ];
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
 /// at 224 nodes (storage), 150,000 on the factory and the airport
-/// (measured 249,495, 66,687 and 42,464).
+/// (measured 245,691, 66,064 and 42,039).
 const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 250_000),
     ("factory", 150_000),
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 119,864 bytes; sized for storage 119,868:
-/// 9.1% below it).
+/// 128 KiB, the aim (measured 119,640 bytes; sized for storage 119,664:
+/// 9.5% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,288 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,552 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 48,848 bytes: 304 below it).
+/// 48,812 bytes: 340 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {
@@ -447,6 +449,10 @@ fn a_worst_case_decision_at_224_nodes_stays_within_the_budget() {
     assert!(
         worst <= DECISION_BUDGET_INSTRUCTIONS,
         "a worst-case decision took {worst} instructions, over the budget of {DECISION_BUDGET_INSTRUCTIONS}"
+    );
+    assert!(
+        worst <= DECISION_AIM_INSTRUCTIONS,
+        "a worst-case decision took {worst} instructions, over the aim of {DECISION_AIM_INSTRUCTIONS}"
     );
 }
 
