@@ -687,7 +687,7 @@ fn the_dsp_kernel_gives_its_portable_twins_results_on_the_target() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(success, "{text}");
     assert!(
-        text.contains("gather_pairs equals its twin in 1025 cases"),
+        text.contains("gather_pairs and gather_quads equal their twin in 1025 cases"),
         "{text}"
     );
 }

@@ -501,6 +501,51 @@ pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32;
     }
 }
 
+/// [`gather_pairs`] for the four points of `xs`: the same sums.
+///
+/// On Armv7E-M, [`gather_pairs`] of each half (the loop has no register
+/// for more). On x86-64, one pass over `ys` for the four, so that each
+/// point of `ys` is loaded and stored once for them.
+#[inline(always)]
+pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32; 1024]) {
+    #[cfg(dsp)]
+    {
+        let (low, high) = xs.split_at_mut(2);
+        if let (Ok(low), Ok(high)) = (
+            <&mut [Gathering; 2]>::try_from(low),
+            <&mut [Gathering; 2]>::try_from(high),
+        ) {
+            gather_pairs(low, ys, table);
+            gather_pairs(high, ys, table);
+        }
+    }
+    #[cfg(not(dsp))]
+    {
+        let r = |a: u32, b: u32| {
+            table
+                .get(sad_u8x4(a, b) as usize & 1023)
+                .copied()
+                .unwrap_or(0)
+        };
+        let [x0, x1, x2, x3] = xs;
+        let (c, w) = (
+            [x0.cell, x1.cell, x2.cell, x3.cell],
+            [x0.weight, x1.weight, x2.weight, x3.weight],
+        );
+        let mut g = [x0.gathered, x1.gathered, x2.gathered, x3.gathered];
+        for y in ys.iter_mut() {
+            let rs = c.map(|c| r(c, y.cell));
+            let mut to_y = y.gathered;
+            for k in 0..4 {
+                g[k] = g[k].wrapping_add(high_product(y.weight, rs[k]));
+                to_y = to_y.wrapping_add(high_product(w[k], rs[k]));
+            }
+            y.gathered = to_y;
+        }
+        [x0.gathered, x1.gathered, x2.gathered, x3.gathered] = g;
+    }
+}
+
 /// [`gather_pairs`] in plain Rust: its twin, and the oracle of its test
 /// on the target.
 #[inline(always)]
@@ -595,6 +640,33 @@ mod tests {
         );
         let wrapping = [pack_i16(i16::MIN, i16::MIN); 4];
         assert_eq!(dot_pairs(&wrapping, &wrapping, 0), 0);
+    }
+
+    #[test]
+    fn gathering_four_points_is_gathering_two_pairs() {
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let table: [u32; 1024] = core::array::from_fn(|_| next() >> 1);
+        for len in 0..40 {
+            let mut point = || Gathering {
+                cell: next(),
+                weight: next() >> 1,
+                gathered: next(),
+            };
+            let mut xs = [point(), point(), point(), point()];
+            let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
+            let (mut want_xs, mut want_ys) = (xs, ys);
+            gather_quads(&mut xs, &mut ys[..len], &table);
+            let (low, high) = want_xs.split_at_mut(2);
+            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], &table);
+            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], &table);
+            assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
+        }
     }
 
     #[test]

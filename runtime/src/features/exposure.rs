@@ -32,7 +32,7 @@ use super::{
     incident_feature, nonzero_scale, xi_feature,
 };
 use heapless::Vec;
-use runtime_dsp::{Gathering, gather_pairs, high_product};
+use runtime_dsp::{Gathering, gather_pairs, gather_quads, high_product};
 
 use crate::float::{float_step, power_of_two, step_checked};
 use crate::message::NodeSet;
@@ -760,7 +760,11 @@ fn pair_terms((cell_x, f_x): (u32, u32), (cell_y, f_y): (u32, u32)) -> (u32, u32
 #[inline(never)]
 fn add_across(a: &mut Block, b: &mut Block) {
     let ys = b.sources_mut();
-    let (pairs, last) = a.sources_mut().as_chunks_mut::<2>();
+    let (quads, rest) = a.sources_mut().as_chunks_mut::<4>();
+    for quad in quads {
+        gather_quads(quad, ys, &FIXED_RECIPROCAL);
+    }
+    let (pairs, last) = rest.as_chunks_mut::<2>();
     for pair in pairs {
         gather_pairs(pair, ys, &FIXED_RECIPROCAL);
     }

@@ -1,6 +1,6 @@
 //! Checks `runtime-dsp`'s inline-assembly kernel on the Cortex-M4 against
-//! its portable twin: `gather_pairs` and `gather_pairs_portably` on the
-//! same pseudo-random points (cells of four arbitrary bytes, weights up to
+//! its portable twin: `gather_pairs` (and `gather_quads`, two of it) and
+//! `gather_pairs_portably` on the same pseudo-random points (cells of four arbitrary bytes, weights up to
 //! `i32::MAX`, gathered terms that wrap, every length of `ys` from 0 to
 //! 40), compared field by field. It prints the number of cases and exits
 //! with success, or with failure at the first difference.
@@ -13,7 +13,7 @@
 mod target {
     use cortex_m_rt::entry;
     use cortex_m_semihosting::{debug, hprintln};
-    use runtime_dsp::{Gathering, gather_pairs, gather_pairs_portably};
+    use runtime_dsp::{Gathering, gather_pairs, gather_pairs_portably, gather_quads};
 
     /// Cases per length of `ys`.
     const ROUNDS: usize = 25;
@@ -70,10 +70,29 @@ mod target {
                     );
                     exit(debug::EXIT_FAILURE);
                 }
+                let mut quad = [xs[0], xs[1], draws.point(), draws.point()];
+                let mut want_quad = quad;
+                gather_quads(&mut quad, ys, &table);
+                let (low, high) = want_quad.split_at_mut(2);
+                for half in [low, high] {
+                    if let Ok(half) = <&mut [Gathering; 2]>::try_from(half) {
+                        gather_pairs_portably(half, want_ys, &table);
+                    }
+                }
+                if quad != want_quad || ys != want_ys {
+                    hprintln!(
+                        "kernels: gather_quads differs from its twin at {} points of ys",
+                        len
+                    );
+                    exit(debug::EXIT_FAILURE);
+                }
                 cases += 1;
             }
         }
-        hprintln!("kernels: gather_pairs equals its twin in {} cases", cases);
+        hprintln!(
+            "kernels: gather_pairs and gather_quads equal their twin in {} cases",
+            cases
+        );
         exit(debug::EXIT_SUCCESS)
     }
 
