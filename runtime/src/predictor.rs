@@ -83,6 +83,15 @@ impl Table {
         self.cells.get(i).copied().unwrap_or(0.0)
     }
 
+    /// [`Table::eval_scaled`] of four values.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn eval_scaled4(&self, scaled: [f32; 4]) -> [f32; 4] {
+        let pos = scaled.map(|s| s + LUT_HALF_RANGE * LUT_CELLS_PER_UNIT);
+        runtime_dsp::cells4(pos, LAST_CELL as u16)
+            .map(|i| self.cells.get(i as usize).copied().unwrap_or(0.0))
+    }
+
     /// [`Table::eval`] the plain way: the position clamped to the table,
     /// NaN to its lower end, then its floor. The tests' reference.
     #[cfg(test)]
@@ -103,24 +112,12 @@ fn quantize(x: f32, scale: f32) -> i8 {
 }
 
 /// Rounds x * inverse_scale to the nearest int8 in [-127, 127] (halves away
-/// from zero); NaN gives 0. The kernel's form: a multiply, no division.
-///
-/// The clamp is made on the integer: rounding first and clamping after
-/// give the same int8 as clamping the product to [-127, 127] first (a
-/// product beyond either end rounds to that end or past it; the
-/// conversion to i32 saturates and takes NaN to 0), and an integer clamp
-/// is two comparisons where a float one is two and two flag moves (the
-/// tests check it against the float clamp's saturating conversion).
+/// from zero); NaN gives 0 ([`runtime_dsp::round_to_i8`] of the product).
+/// The kernel's form: a multiply, no division (the tests check it against
+/// the float clamp's saturating conversion).
 #[inline]
 pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
-    let y = x * inverse_scale;
-    let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
-    // Saturated to i8 (one `SSAT` on the Cortex-M4), then -128 to -127:
-    // the clamp to [-127, 127].
-    // In range by the clamp: no bits are lost.
-    #[allow(clippy::cast_possible_truncation)]
-    let q = runtime_dsp::saturate_i8(rounded as i32).max(-127) as i8;
-    q
+    runtime_dsp::round_to_i8(x * inverse_scale)
 }
 
 /// [`Predictor`]'s mark of a node that is not at a fixed point.
@@ -321,8 +318,10 @@ struct Unit {
 }
 
 /// One gate group (reset, update or new) of the weights, packed as
-/// [`Unit`]s are: the layout of the tests' reference update.
-#[cfg(test)]
+/// [`Unit`]s are: the layout of the tests' reference update, and of the
+/// side-by-side update on x86-64 (a gate's rows of the four units in
+/// turn, as [`runtime_dsp::dot_pairs_lanes`] takes them).
+#[cfg(any(test, target_arch = "x86_64"))]
 #[derive(Clone, Debug, PartialEq)]
 struct Group {
     input: [[u32; 2]; GRU_HIDDEN],
@@ -332,7 +331,7 @@ struct Group {
 }
 
 /// The three gate groups of `w`, rows as the weight file holds them.
-#[cfg(test)]
+#[cfg(any(test, target_arch = "x86_64"))]
 fn groups_of(w: &GruWeights) -> [Group; 3] {
     let group = |g: usize| {
         let rows: [PackedRow; GRU_HIDDEN] =
@@ -368,6 +367,14 @@ fn packed_row(w: &GruWeights, row: usize) -> PackedRow {
     }
 }
 
+/// The four lanes `f(0)..f(3)`: one step of [`Kernel::update_side_by_side`]
+/// for the four units.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lanes<T>(f: impl FnMut(usize) -> T) -> [T; GRU_HIDDEN] {
+    core::array::from_fn(f)
+}
+
 /// Four int8 values widened to i16 and packed in two pairs
 /// ([`runtime_dsp::pack_i8_pairs`]).
 #[inline(always)]
@@ -396,6 +403,9 @@ fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
 #[derive(Clone, Debug, PartialEq)]
 struct Kernel {
     units: [Unit; GRU_HIDDEN],
+    /// The same weights by gate group, for the side-by-side update.
+    #[cfg(target_arch = "x86_64")]
+    groups: [Group; 3],
     head: [i32; GRU_HIDDEN],
     head_bias: i32,
     inverse_input_scale: f32,
@@ -408,14 +418,34 @@ struct Kernel {
 }
 
 impl Kernel {
-    /// One node's update: the next hidden state and the probability.
+    /// One node's update: the next hidden state and the probability
+    /// ([`Kernel::update_by_units`] on the target; on x86-64 the same
+    /// results side by side, [`Kernel::update_side_by_side`]).
+    #[inline(always)]
+    fn update(
+        &self,
+        xq: &[i8; GRU_INPUTS],
+        h: &[i8; GRU_HIDDEN],
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> ([i8; GRU_HIDDEN], f32) {
+        #[cfg(target_arch = "x86_64")]
+        let next = self.update_side_by_side(xq, h, sigmoid, tanh);
+        #[cfg(not(target_arch = "x86_64"))]
+        let next = self.update_by_units(xq, h, sigmoid, tanh);
+        next
+    }
+
+    /// One node's update, unit by unit.
     ///
     /// Unit by unit, the four written out: each unit's six dot products,
     /// its gates and its next state, with no arrays of pre-activations
     /// between them (the same operations on the same values, in the same
     /// order for each unit, as the gate-group form the tests keep as its
     /// reference).
-    fn update(
+    // On x86-64 only the tests call it (the side-by-side form decides).
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+    fn update_by_units(
         &self,
         xq: &[i8; GRU_INPUTS],
         h: &[i8; GRU_HIDDEN],
@@ -435,8 +465,50 @@ impl Kernel {
         (next, self.probability(&next, sigmoid))
     }
 
+    /// [`Kernel::update`] on x86-64: the four units side by side, each
+    /// step of the update for the four at once (arrays of four, which the
+    /// compiler turns into SSE instructions, and the tables' cells by
+    /// [`runtime_dsp::cells4`]), where the target's form takes one unit at
+    /// a time. The same operations on the same values for each unit, so
+    /// the same results, bit for bit (the tests check both forms against
+    /// the gate-group one).
+    #[cfg(target_arch = "x86_64")]
+    fn update_side_by_side(
+        &self,
+        xq: &[i8; GRU_INPUTS],
+        h: &[i8; GRU_HIDDEN],
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> ([i8; GRU_HIDDEN], f32) {
+        let xq = pack4(xq);
+        let hq = pack4(h);
+        // A gate group's input and recurrent parts of each unit, scaled.
+        let parts = |group: &Group| {
+            let input = runtime_dsp::dot_pairs_lanes(&group.input, &xq, group.input_bias);
+            let recurrent =
+                runtime_dsp::dot_pairs_lanes(&group.recurrent, &hq, group.recurrent_bias);
+            (
+                input.map(|i| i as f32 * self.scaled_input_product),
+                recurrent.map(|r| r as f32 * self.scaled_recurrent_product),
+            )
+        };
+        let [reset, update, new] = &self.groups;
+        let (r_input, r_recurrent) = parts(reset);
+        let r = sigmoid.eval_scaled4(lanes(|j| r_input[j] + r_recurrent[j]));
+        let (z_input, z_recurrent) = parts(update);
+        let z = sigmoid.eval_scaled4(lanes(|j| z_input[j] + z_recurrent[j]));
+        let (n_input, n_recurrent) = parts(new);
+        let n = tanh.eval_scaled4(lanes(|j| n_input[j] + r[j] * n_recurrent[j]));
+        let next = runtime_dsp::round_to_i8x4(lanes(|j| {
+            let old = f32::from(h[j]) * HIDDEN_SCALE;
+            ((1.0 - z[j]) * n[j] + z[j] * old) * 127.0
+        }));
+        (next, self.probability(&next, sigmoid))
+    }
+
     /// One unit's next state, from the packed input `xq` and hidden state
     /// `hq` and the unit's own old state `old`.
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
     #[inline(always)]
     fn unit(
         &self,
@@ -552,6 +624,8 @@ impl Kernel {
         };
         Self {
             units: core::array::from_fn(unit),
+            #[cfg(target_arch = "x86_64")]
+            groups: groups_of(w),
             head: w.head.map(i32::from),
             head_bias: w.head_bias,
             inverse_input_scale: 1.0 / q.input,
@@ -842,7 +916,7 @@ mod tests {
     /// bit for bit, on random inputs and hidden states (the extremes
     /// included) of several networks.
     #[test]
-    fn the_update_by_units_is_the_update_by_groups() {
+    fn the_update_in_either_form_is_the_update_by_groups() {
         let mut next = crate::testing::xorshift_from(0x1234_5678_u32);
         for seed in 0..6 {
             let weights = float_model(seed).quantize(provenance(), 0.5, 100.0);
@@ -860,11 +934,13 @@ mod tests {
                 let h: [i8; GRU_HIDDEN] = bytes(next());
                 let (a, p) = kernel.update(&xq, &h, sigmoid, tanh);
                 let (b, q) = kernel.update_by_groups(&groups, &xq, &h, sigmoid, tanh);
+                let (c, r) = kernel.update_by_units(&xq, &h, sigmoid, tanh);
                 assert_eq!(
                     (a, p.to_bits()),
                     (b, q.to_bits()),
                     "seed {seed}: {xq:?} {h:?}"
                 );
+                assert_eq!((c, r.to_bits()), (b, q.to_bits()), "by units, seed {seed}");
             }
         }
     }

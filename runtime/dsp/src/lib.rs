@@ -259,9 +259,91 @@ pub fn dot_pairs4<const N: usize>(rows: [&[u32; N]; 4], x: &[u32; N], acc: [i32;
 #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
 mod x86 {
     use core::arch::x86_64::{
-        __m128i, _mm_add_epi32, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_loadl_epi64,
-        _mm_loadu_si128, _mm_madd_epi16, _mm_setzero_si128, _mm_shuffle_epi32, _mm_unpacklo_epi64,
+        __m128i, _mm_add_epi32, _mm_add_ps, _mm_and_ps, _mm_castps_si128, _mm_castsi128_ps,
+        _mm_cmplt_ps, _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32,
+        _mm_loadl_epi64, _mm_loadu_ps, _mm_loadu_si128, _mm_madd_epi16, _mm_max_ps, _mm_min_ps,
+        _mm_or_ps, _mm_set1_ps, _mm_setzero_ps, _mm_setzero_si128, _mm_shuffle_epi32,
+        _mm_shuffle_ps, _mm_storeu_si128, _mm_unpacklo_epi64,
     };
+
+    /// [`super::dot_pairs_lanes`]: rows 0 and 1 in one register, 2 and 3
+    /// in another, `x` twice in a third; `PMADDWD` gives each row's two
+    /// halves of its sum in neighbouring lanes, which two `SHUFPS` gather
+    /// into the even and the odd halves of the four rows, added.
+    #[inline(always)]
+    pub(super) fn dot_pairs_lanes(rows: &[[u32; 2]; 4], x: &[u32; 2], acc: [i32; 4]) -> [i32; 4] {
+        // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+        // the loads read the 32 bytes of `rows` (two halves of 16), the 8
+        // of `x` and the 16 of `acc`, the store writes the 16 of `out`.
+        unsafe {
+            let rows = rows.as_ptr().cast::<__m128i>();
+            let low = _mm_loadu_si128(rows);
+            let high = _mm_loadu_si128(rows.add(1));
+            let x = _mm_loadl_epi64(x.as_ptr().cast::<__m128i>());
+            let x = _mm_unpacklo_epi64(x, x);
+            let (low, high) = (
+                _mm_castsi128_ps(_mm_madd_epi16(low, x)),
+                _mm_castsi128_ps(_mm_madd_epi16(high, x)),
+            );
+            let even = _mm_castps_si128(_mm_shuffle_ps::<0b10_00_10_00>(low, high));
+            let odd = _mm_castps_si128(_mm_shuffle_ps::<0b11_01_11_01>(low, high));
+            let acc = _mm_loadu_si128(acc.as_ptr().cast::<__m128i>());
+            let mut out = [0i32; 4];
+            let sum = _mm_add_epi32(acc, _mm_add_epi32(even, odd));
+            _mm_storeu_si128(out.as_mut_ptr().cast::<__m128i>(), sum);
+            out
+        }
+    }
+
+    /// [`super::round_to_i8x4`]: NaN lanes to 0 (`CMPORDPS`), then a half
+    /// with the lane's sign (one for 0 and above, as the scalar form's
+    /// `y >= 0` test; a NaN is 0 by then, and 0 + 0.5 truncates to 0 as
+    /// NaN converts to 0), the sum clamped to [-127, 127] (where the
+    /// saturating conversion, the `SSAT` and the maximum take any value
+    /// beyond) and truncated.
+    #[inline(always)]
+    pub(super) fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
+        // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+        // the load reads the 16 bytes of `y`, the store writes 16 of `out`.
+        unsafe {
+            let y = _mm_loadu_ps(y.as_ptr());
+            let y = _mm_and_ps(y, _mm_cmpord_ps(y, y));
+            let negative = _mm_cmplt_ps(y, _mm_setzero_ps());
+            let half = _mm_or_ps(_mm_set1_ps(0.5), _mm_and_ps(negative, _mm_set1_ps(-0.0)));
+            let rounded = _mm_add_ps(y, half);
+            let clamped = _mm_min_ps(_mm_max_ps(rounded, _mm_set1_ps(-127.0)), _mm_set1_ps(127.0));
+            let mut wide = [0i32; 4];
+            _mm_storeu_si128(
+                wide.as_mut_ptr().cast::<__m128i>(),
+                _mm_cvttps_epi32(clamped),
+            );
+            wide.map(|w| w as i8)
+        }
+    }
+
+    /// [`super::cells4`]: `MAXPS` with 0 first (it gives its second operand
+    /// for a NaN lane: 0), then `MINPS` with `last` (exact in f32), so that
+    /// `CVTTPS2DQ` truncates a value of [0, last]: what the saturating
+    /// conversion and the clamp give (a value in (-1, 0) truncates to 0
+    /// either way, one in (last, last + 1) to `last`).
+    #[inline(always)]
+    pub(super) fn cells4(pos: [f32; 4], last: u16) -> [u32; 4] {
+        // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+        // the loads and the store are of the four-lane arrays themselves.
+        unsafe {
+            let p = _mm_loadu_ps(pos.as_ptr());
+            let clamped = _mm_min_ps(
+                _mm_max_ps(p, _mm_setzero_ps()),
+                _mm_set1_ps(f32::from(last)),
+            );
+            let mut out = [0u32; 4];
+            _mm_storeu_si128(
+                out.as_mut_ptr().cast::<__m128i>(),
+                _mm_cvttps_epi32(clamped),
+            );
+            out
+        }
+    }
 
     /// [`super::dot_pairs_twice`]: `w` and `u` side by side, `x` and `h`
     /// side by side, one `PMADDWD`; lanes 0 + 1 and 2 + 3.
@@ -319,6 +401,98 @@ mod x86 {
             let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b10_11_00_01>(sum));
             acc.wrapping_add(_mm_cvtsi128_si32(sum))
         }
+    }
+}
+
+/// Per lane, `(pos as i32).clamp(0, last)`: the cell of a table of
+/// `last + 1` cells at each of four positions (NaN at cell 0).
+///
+/// ```
+/// let cells = runtime_dsp::cells4([-3.5, 2.9, f32::NAN, 1e9], 1023);
+/// assert_eq!(cells, [0, 2, 0, 1023]);
+/// ```
+///
+/// On x86-64, the four at once (`MAXPS` with 0, which also takes NaN to
+/// 0, `MINPS` with `last`, `CVTTPS2DQ`), where the conversion of each lane
+/// with Rust's saturating semantics is about seven instructions. Elsewhere
+/// the plain form.
+#[inline(always)]
+pub fn cells4(pos: [f32; 4], last: u16) -> [u32; 4] {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        x86::cells4(pos, last)
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        pos.map(|p| (p as i32).clamp(0, i32::from(last)) as u32)
+    }
+}
+
+/// Per lane j, [`dot_pairs`]`(rows[j], x, acc[j])`: four rows of two
+/// words against the same `x` (a GRU gate's sums for four units).
+///
+/// ```
+/// use runtime_dsp::{dot_pairs, dot_pairs_lanes, pack_i16};
+/// let rows = [[pack_i16(1, 2), pack_i16(3, 4)], [pack_i16(-5, 6), pack_i16(7, -8)],
+///             [pack_i16(9, 0), pack_i16(0, 9)], [pack_i16(-1, -1), pack_i16(-1, -1)]];
+/// let x = [pack_i16(2, 3), pack_i16(4, 5)];
+/// let want: [i32; 4] = core::array::from_fn(|j| dot_pairs(&rows[j], &x, j as i32));
+/// assert_eq!(dot_pairs_lanes(&rows, &x, [0, 1, 2, 3]), want);
+/// ```
+///
+/// On x86-64, two `PMADDWD`s and an add of their lanes' halves for the
+/// four; elsewhere four [`dot_pairs`].
+#[inline(always)]
+pub fn dot_pairs_lanes(rows: &[[u32; 2]; 4], x: &[u32; 2], acc: [i32; 4]) -> [i32; 4] {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        x86::dot_pairs_lanes(rows, x, acc)
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        let mut out = acc;
+        for (o, row) in out.iter_mut().zip(rows) {
+            *o = dot_pairs(row, x, *o);
+        }
+        out
+    }
+}
+
+/// `y` rounded to the nearest integer (halves away from zero) and clamped
+/// to [-127, 127], the symmetric int8 range; NaN gives 0.
+///
+/// ```
+/// use runtime_dsp::round_to_i8;
+/// assert_eq!([round_to_i8(2.5), round_to_i8(-2.5), round_to_i8(-0.4)], [3, -3, 0]);
+/// assert_eq!([round_to_i8(1e9), round_to_i8(-300.0), round_to_i8(f32::NAN)], [127, -127, 0]);
+/// ```
+///
+/// The clamp is made on the integer: rounding first and clamping after
+/// give the same int8 as clamping first (a value beyond either end rounds
+/// to that end or past it; the conversion to i32 saturates and takes NaN
+/// to 0), and on the Cortex-M4 it is one [`saturate_i8`] and a maximum.
+#[inline(always)]
+pub fn round_to_i8(y: f32) -> i8 {
+    let rounded = if y >= 0.0 { y + 0.5 } else { y - 0.5 };
+    // In range by the clamp: no bits are lost.
+    saturate_i8(rounded as i32).max(-127) as i8
+}
+
+/// [`round_to_i8`] of four values.
+///
+/// On x86-64 the four at once: NaN lanes set to 0, a half added with the
+/// sign of each lane, the sum clamped to [-127, 127] and truncated (which
+/// is where the saturating conversion and the integer clamp take it);
+/// elsewhere four [`round_to_i8`].
+#[inline(always)]
+pub fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        x86::round_to_i8x4(y)
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        y.map(round_to_i8)
     }
 }
 
@@ -570,7 +744,9 @@ pub fn gather_pairs_portably(xs: &mut [Gathering; 2], ys: &mut [Gathering], tabl
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
+    use std::vec;
 
     #[test]
     fn the_distance_of_two_cells() {
@@ -666,6 +842,101 @@ mod tests {
             gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], &table);
             gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], &table);
             assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
+        }
+    }
+
+    #[test]
+    fn four_cells_are_the_saturating_conversion_clamped() {
+        let mut bits = 0x1234_5678u32;
+        let mut values = vec![
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0,
+            -0.5,
+            -1.0,
+            0.999,
+            1022.9,
+            1023.0,
+            1023.5,
+            1024.0,
+            2147483648.0,
+            -2147483648.0,
+            f32::MIN_POSITIVE,
+            f32::MAX,
+            f32::MIN,
+        ];
+        for _ in 0..100_000 {
+            bits ^= bits << 13;
+            bits ^= bits >> 17;
+            bits ^= bits << 5;
+            values.push(f32::from_bits(bits));
+            values.push((bits % 3000) as f32 / 2.5 - 100.0);
+        }
+        for last in [0u16, 1, 1023, u16::MAX] {
+            for four in values.chunks_exact(4) {
+                let pos = [four[0], four[1], four[2], four[3]];
+                let want = pos.map(|p| (p as i32).clamp(0, i32::from(last)) as u32);
+                assert_eq!(cells4(pos, last), want, "{pos:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn four_roundings_are_the_rounding_of_each() {
+        let mut bits = 0x0bad_f00du32;
+        let mut values = vec![
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0,
+            0.5,
+            -0.5,
+            0.49999997,
+            -0.49999997,
+            126.5,
+            -126.5,
+            127.49,
+            -127.5,
+            -127.6,
+            -128.0,
+            1e30,
+            -1e30,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+        ];
+        for _ in 0..200_000 {
+            bits ^= bits << 13;
+            bits ^= bits >> 17;
+            bits ^= bits << 5;
+            values.push(f32::from_bits(bits));
+            values.push((bits % 60_000) as f32 / 200.0 - 150.0);
+        }
+        for four in values.chunks_exact(4) {
+            let y = [four[0], four[1], four[2], four[3]];
+            assert_eq!(round_to_i8x4(y), y.map(round_to_i8), "{y:?}");
+        }
+    }
+
+    #[test]
+    fn four_rows_of_pairs_are_four_dot_products() {
+        let mut bits = 0x7777_1111u32;
+        let mut next = move || {
+            bits ^= bits << 13;
+            bits ^= bits >> 17;
+            bits ^= bits << 5;
+            bits
+        };
+        for _ in 0..10_000 {
+            let rows: [[u32; 2]; 4] = core::array::from_fn(|_| [next(), next()]);
+            let x = [next(), next()];
+            let acc: [i32; 4] = core::array::from_fn(|_| next() as i32);
+            let want: [i32; 4] = core::array::from_fn(|j| dot_pairs(&rows[j], &x, acc[j]));
+            assert_eq!(dot_pairs_lanes(&rows, &x, acc), want);
         }
     }
 
