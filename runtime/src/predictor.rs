@@ -367,12 +367,20 @@ fn packed_row(w: &GruWeights, row: usize) -> PackedRow {
     }
 }
 
-/// The four lanes `f(0)..f(3)`: one step of [`Kernel::update_side_by_side`]
-/// for the four units.
+/// `f` of each lane of `a` and `b`: one step of
+/// [`Kernel::update_side_by_side`] for the four units.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn lanes<T>(f: impl FnMut(usize) -> T) -> [T; GRU_HIDDEN] {
-    core::array::from_fn(f)
+fn lanes(
+    a: [f32; GRU_HIDDEN],
+    b: [f32; GRU_HIDDEN],
+    f: impl Fn(f32, f32) -> f32,
+) -> [f32; GRU_HIDDEN] {
+    let mut out = a;
+    for (o, b) in out.iter_mut().zip(b) {
+        *o = f(*o, b);
+    }
+    out
 }
 
 /// Four int8 values widened to i16 and packed in two pairs
@@ -494,15 +502,20 @@ impl Kernel {
         };
         let [reset, update, new] = &self.groups;
         let (r_input, r_recurrent) = parts(reset);
-        let r = sigmoid.eval_scaled4(lanes(|j| r_input[j] + r_recurrent[j]));
+        let r = sigmoid.eval_scaled4(lanes(r_input, r_recurrent, |i, c| i + c));
         let (z_input, z_recurrent) = parts(update);
-        let z = sigmoid.eval_scaled4(lanes(|j| z_input[j] + z_recurrent[j]));
+        let z = sigmoid.eval_scaled4(lanes(z_input, z_recurrent, |i, c| i + c));
         let (n_input, n_recurrent) = parts(new);
-        let n = tanh.eval_scaled4(lanes(|j| n_input[j] + r[j] * n_recurrent[j]));
-        let next = runtime_dsp::round_to_i8x4(lanes(|j| {
-            let old = f32::from(h[j]) * HIDDEN_SCALE;
-            ((1.0 - z[j]) * n[j] + z[j] * old) * 127.0
-        }));
+        let n = tanh.eval_scaled4(lanes(
+            n_input,
+            lanes(r, n_recurrent, |r, c| r * c),
+            |i, rc| i + rc,
+        ));
+        let old = h.map(|h| f32::from(h) * HIDDEN_SCALE);
+        // (1 - z) n + z old, times 127, as the unit form's `quantize_by`.
+        let kept = lanes(z, old, |z, old| z * old);
+        let mixed = lanes(lanes(z, n, |z, n| (1.0 - z) * n), kept, |a, b| a + b);
+        let next = runtime_dsp::round_to_i8x4(mixed.map(|x| x * 127.0));
         (next, self.probability(&next, sigmoid))
     }
 
