@@ -46,8 +46,8 @@ const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 119,640 bytes; sized for storage 119,664:
-/// 9.5% below it).
+/// 128 KiB, the aim (measured 119,876 bytes; sized for storage 119,900:
+/// 9.3% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,552 bytes), plus at most 5%: the stack is where a regression
