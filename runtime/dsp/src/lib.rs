@@ -827,20 +827,25 @@ mod tests {
             seed ^= seed << 5;
             seed
         };
+        // Weights and reciprocals to i32::MAX, and (the second half of
+        // the lengths) over it, where the products are signed.
         let table: [u32; 1024] = core::array::from_fn(|_| next() >> 1);
-        for len in 0..40 {
+        let wide: [u32; 1024] = core::array::from_fn(|_| next());
+        for case in 0..80 {
+            let (len, shift) = (case % 40, if case < 40 { 1 } else { 0 });
+            let table = if case < 40 { &table } else { &wide };
             let mut point = || Gathering {
                 cell: next(),
-                weight: next() >> 1,
+                weight: next() >> shift,
                 gathered: next(),
             };
             let mut xs = [point(), point(), point(), point()];
             let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
             let (mut want_xs, mut want_ys) = (xs, ys);
-            gather_quads(&mut xs, &mut ys[..len], &table);
+            gather_quads(&mut xs, &mut ys[..len], table);
             let (low, high) = want_xs.split_at_mut(2);
-            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], &table);
-            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], &table);
+            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], table);
+            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
             assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
         }
     }
