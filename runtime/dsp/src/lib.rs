@@ -746,7 +746,38 @@ pub fn gather_pairs_portably(xs: &mut [Gathering; 2], ys: &mut [Gathering], tabl
 mod tests {
     extern crate std;
     use super::*;
-    use std::vec;
+    use std::vec::Vec;
+
+    /// xorshift32 from `seed`: the tests' draws, the same on every run.
+    fn draws(mut seed: u32) -> impl FnMut() -> u32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        }
+    }
+
+    /// NaNs, infinities and zeros of both signs, `special`, and then, per
+    /// draw of `count`, a float of random bits and one of `around(bits)`.
+    fn floats(special: &[f32], seed: u32, count: usize, around: impl Fn(u32) -> f32) -> Vec<f32> {
+        let mut next = draws(seed);
+        let mut values = std::vec![
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            -0.0,
+            0.0
+        ];
+        values.extend_from_slice(special);
+        for _ in 0..count {
+            let bits = next();
+            values.push(f32::from_bits(bits));
+            values.push(around(bits));
+        }
+        values
+    }
 
     #[test]
     fn the_distance_of_two_cells() {
@@ -820,13 +851,7 @@ mod tests {
 
     #[test]
     fn gathering_four_points_is_gathering_two_pairs() {
-        let mut seed = 0x9e37_79b9u32;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed
-        };
+        let mut next = draws(0x9e37_79b9);
         // Weights and reciprocals to i32::MAX, and (the second half of
         // the lengths) over it, where the products are signed.
         let table: [u32; 1024] = core::array::from_fn(|_| next() >> 1);
@@ -852,14 +877,7 @@ mod tests {
 
     #[test]
     fn four_cells_are_the_saturating_conversion_clamped() {
-        let mut bits = 0x1234_5678u32;
-        let mut values = vec![
-            f32::NAN,
-            -f32::NAN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            -0.0,
-            0.0,
+        let special = [
             -0.5,
             -1.0,
             0.999,
@@ -873,13 +891,9 @@ mod tests {
             f32::MAX,
             f32::MIN,
         ];
-        for _ in 0..100_000 {
-            bits ^= bits << 13;
-            bits ^= bits >> 17;
-            bits ^= bits << 5;
-            values.push(f32::from_bits(bits));
-            values.push((bits % 3000) as f32 / 2.5 - 100.0);
-        }
+        let values = floats(&special, 0x1234_5678, 100_000, |bits| {
+            (bits % 3000) as f32 / 2.5 - 100.0
+        });
         for last in [0u16, 1, 1023, u16::MAX] {
             for four in values.chunks_exact(4) {
                 let pos = [four[0], four[1], four[2], four[3]];
@@ -891,14 +905,7 @@ mod tests {
 
     #[test]
     fn four_roundings_are_the_rounding_of_each() {
-        let mut bits = 0x0bad_f00du32;
-        let mut values = vec![
-            f32::NAN,
-            -f32::NAN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            -0.0,
-            0.0,
+        let special = [
             0.5,
             -0.5,
             0.49999997,
@@ -914,13 +921,9 @@ mod tests {
             f32::MIN_POSITIVE,
             -f32::MIN_POSITIVE,
         ];
-        for _ in 0..200_000 {
-            bits ^= bits << 13;
-            bits ^= bits >> 17;
-            bits ^= bits << 5;
-            values.push(f32::from_bits(bits));
-            values.push((bits % 60_000) as f32 / 200.0 - 150.0);
-        }
+        let values = floats(&special, 0x0bad_f00d, 200_000, |bits| {
+            (bits % 60_000) as f32 / 200.0 - 150.0
+        });
         for four in values.chunks_exact(4) {
             let y = [four[0], four[1], four[2], four[3]];
             assert_eq!(round_to_i8x4(y), y.map(round_to_i8), "{y:?}");
@@ -929,13 +932,7 @@ mod tests {
 
     #[test]
     fn four_rows_of_pairs_are_four_dot_products() {
-        let mut bits = 0x7777_1111u32;
-        let mut next = move || {
-            bits ^= bits << 13;
-            bits ^= bits >> 17;
-            bits ^= bits << 5;
-            bits
-        };
+        let mut next = draws(0x7777_1111);
         for _ in 0..10_000 {
             let rows: [[u32; 2]; 4] = core::array::from_fn(|_| [next(), next()]);
             let x = [next(), next()];
