@@ -1,0 +1,208 @@
+//! The symmetric sums of the exposures' build: each of two (or four)
+//! points and each point of a block take each other's terms, a product of
+//! weight and reciprocal distance. On the target one loop of inline
+//! assembly, [`gather_pairs`]; its plain twin, [`gather_pairs_portably`],
+//! is the oracle of its test there (the QEMU board's `kernels` example).
+
+use crate::sad_u8x4;
+
+/// A point of a symmetric sum of [`gather_pairs`]: its cell (packed by
+/// [`pack_cell`](crate::pack_cell), in a word), its weight, and the terms it gathered.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct Gathering {
+    /// The cell, upper bytes zero.
+    pub cell: u32,
+    /// The weight w, as an `i32` at most `i32::MAX`.
+    pub weight: u32,
+    /// The terms gathered so far (wrapping).
+    pub gathered: u32,
+}
+
+/// The high word of the signed product `a * b`: `SMMLA`'s term.
+#[inline(always)]
+pub fn high_product(a: u32, b: u32) -> u32 {
+    ((i64::from(a as i32) * i64::from(b as i32)) >> 32) as u32
+}
+
+/// The two points of `xs` and each point y of `ys` take each other's
+/// terms: with r = `table[d]` at their distance d (the [`sad_u8x4`](crate::sad_u8x4) of
+/// their cells), x gathers [`high_product`]`(w_y, r)` and y gathers
+/// `high_product(w_x, r)`, added (wrapping) to their `gathered`.
+///
+/// ```
+/// use runtime_dsp::{gather_pairs, high_product, pack_cell, Gathering};
+/// let table: [u32; 1024] = core::array::from_fn(|d| (1 << 30) / (d as u32 + 1));
+/// let point = |x, y, weight| Gathering { cell: pack_cell(x, y).into(), weight, gathered: 7 };
+/// let mut xs = [point(0, 0, 1 << 28), point(5, 1, 1 << 27)];
+/// let mut ys = [point(2, 2, 1 << 26)];
+/// gather_pairs(&mut xs, &mut ys, &table);
+/// assert_eq!(xs[0].gathered, 7 + high_product(1 << 26, table[4]));
+/// assert_eq!(xs[1].gathered, 7 + high_product(1 << 26, table[4]));
+/// assert_eq!(ys[0].gathered, 7 + high_product(1 << 28, table[4]) + high_product(1 << 27, table[4]));
+/// ```
+///
+/// On Armv7E-M, a loop of 12 instructions a point of `ys` (one `LDM`, two
+/// `USAD8`, two loads of the table, four `SMMLA`, a store, the loop's
+/// compare and branch) with the points of `xs` in registers: the
+/// compiler's loop spills a register (it needs 13 and takes the frame
+/// pointer's neighbours for the loop's state), and its loads of `xs`
+/// around the loop took about 40 instructions a call where these take 10.
+#[inline(always)]
+pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32; 1024]) {
+    #[cfg(dsp)]
+    {
+        if ys.is_empty() {
+            return;
+        }
+        let range = ys.as_mut_ptr_range();
+        // SAFETY: the code reads and writes the two points of `xs` (24
+        // bytes from `xs`) and those of `ys` (from `range.start`, 12 bytes
+        // each, until `range.end`, which is past the start: `ys` is not
+        // empty), and reads `table` at a sum of four byte differences, at
+        // most 1,020: within its 1,024 entries. It keeps the pointer to
+        // `xs` on the stack (pushed and popped) while its register holds
+        // x1's gathered terms; it clobbers the registers named as outputs.
+        unsafe {
+            core::arch::asm!(
+                "ldrd {c0}, {w0}, [{x}]",
+                "ldrd {g0}, {c1}, [{x}, #8]",
+                "ldr {w1}, [{x}, #16]",
+                "str {x}, [sp, #-8]!",
+                "ldr {x}, [{x}, #20]",
+                "2:",
+                "ldm {p}!, {{r1, r2, r3}}",
+                "usad8 r12, {c0}, r1",
+                "usad8 r1, {c1}, r1",
+                "ldr r12, [{table}, r12, lsl #2]",
+                "ldr r1, [{table}, r1, lsl #2]",
+                "smmla {g0}, r2, r12, {g0}",
+                "smmla {x}, r2, r1, {x}",
+                "smmla r3, {w0}, r12, r3",
+                "smmla r3, {w1}, r1, r3",
+                "str r3, [{p}, #-4]",
+                "cmp {p}, {end}",
+                "bne 2b",
+                "ldr r1, [sp], #8",
+                "str {g0}, [r1, #8]",
+                "str {x}, [r1, #20]",
+                x = inout(reg) xs.as_mut_ptr() => _,
+                p = inout(reg) range.start => _,
+                end = in(reg) range.end,
+                table = in(reg) table.as_ptr(),
+                c0 = out(reg) _,
+                w0 = out(reg) _,
+                c1 = out(reg) _,
+                w1 = out(reg) _,
+                g0 = out(reg) _,
+                out("r1") _,
+                out("r2") _,
+                out("r3") _,
+                out("r12") _,
+            );
+        }
+    }
+    #[cfg(not(dsp))]
+    {
+        gather_pairs_portably(xs, ys, table)
+    }
+}
+
+/// [`gather_pairs`] for the four points of `xs`: the same sums.
+///
+/// On Armv7E-M, [`gather_pairs`] of each half (the loop has no register
+/// for more). On x86-64, one pass over `ys` for the four, so that each
+/// point of `ys` is loaded and stored once for them.
+#[inline(always)]
+pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32; 1024]) {
+    #[cfg(dsp)]
+    {
+        let (low, high) = xs.split_at_mut(2);
+        if let (Ok(low), Ok(high)) = (
+            <&mut [Gathering; 2]>::try_from(low),
+            <&mut [Gathering; 2]>::try_from(high),
+        ) {
+            gather_pairs(low, ys, table);
+            gather_pairs(high, ys, table);
+        }
+    }
+    #[cfg(not(dsp))]
+    {
+        let r = |a: u32, b: u32| {
+            table
+                .get(sad_u8x4(a, b) as usize & 1023)
+                .copied()
+                .unwrap_or(0)
+        };
+        let [x0, x1, x2, x3] = xs;
+        let (c, w) = (
+            [x0.cell, x1.cell, x2.cell, x3.cell],
+            [x0.weight, x1.weight, x2.weight, x3.weight],
+        );
+        let mut g = [x0.gathered, x1.gathered, x2.gathered, x3.gathered];
+        for y in ys.iter_mut() {
+            let rs = c.map(|c| r(c, y.cell));
+            let mut to_y = y.gathered;
+            for k in 0..4 {
+                g[k] = g[k].wrapping_add(high_product(y.weight, rs[k]));
+                to_y = to_y.wrapping_add(high_product(w[k], rs[k]));
+            }
+            y.gathered = to_y;
+        }
+        [x0.gathered, x1.gathered, x2.gathered, x3.gathered] = g;
+    }
+}
+
+/// [`gather_pairs`] in plain Rust: its twin, and the oracle of its test
+/// on the target.
+#[inline(always)]
+pub fn gather_pairs_portably(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32; 1024]) {
+    let r = |a: u32, b: u32| {
+        table
+            .get(sad_u8x4(a, b) as usize & 1023)
+            .copied()
+            .unwrap_or(0)
+    };
+    let [x0, x1] = xs;
+    for y in ys.iter_mut() {
+        let (r0, r1) = (r(x0.cell, y.cell), r(x1.cell, y.cell));
+        x0.gathered = x0.gathered.wrapping_add(high_product(y.weight, r0));
+        x1.gathered = x1.gathered.wrapping_add(high_product(y.weight, r1));
+        y.gathered = y
+            .gathered
+            .wrapping_add(high_product(x0.weight, r0))
+            .wrapping_add(high_product(x1.weight, r1));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::draws;
+
+    #[test]
+    fn gathering_four_points_is_gathering_two_pairs() {
+        let mut next = draws(0x9e37_79b9);
+        // Weights and reciprocals to i32::MAX, and (the second half of
+        // the lengths) over it, where the products are signed.
+        let table: [u32; 1024] = core::array::from_fn(|_| next() >> 1);
+        let wide: [u32; 1024] = core::array::from_fn(|_| next());
+        for case in 0..80 {
+            let (len, shift) = (case % 40, if case < 40 { 1 } else { 0 });
+            let table = if case < 40 { &table } else { &wide };
+            let mut point = || Gathering {
+                cell: next(),
+                weight: next() >> shift,
+                gathered: next(),
+            };
+            let mut xs = [point(), point(), point(), point()];
+            let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
+            let (mut want_xs, mut want_ys) = (xs, ys);
+            gather_quads(&mut xs, &mut ys[..len], table);
+            let (low, high) = want_xs.split_at_mut(2);
+            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], table);
+            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
+            assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
+        }
+    }
+}
