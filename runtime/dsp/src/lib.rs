@@ -4,7 +4,9 @@
 //! On `thumbv7em-*` targets (Cortex-M4, M7), each function is its one
 //! instruction (stable inline assembly: the intrinsics of `core::arch::arm`
 //! are not stable), and [`gather_pairs`] one loop of them; elsewhere it is
-//! plain Rust. The two give the same value for every input: the
+//! plain Rust, and on x86-64 the sums use SSE2 (`PSADBW`, `PMADDWD`, four
+//! lanes of floats) where that is cheaper than the plain form, each tested
+//! against it. They give the same value for every input: the
 //! instructions are exact integer arithmetic, the firmware's parity test
 //! (`tests/tests/firmware_qemu.rs`) checks the runtime's decisions on the
 //! target against the host's, byte for byte, and the QEMU board's
