@@ -127,12 +127,11 @@ impl View<'_> {
         hazard: &mut [f32],
         flammability: impl Fn(NodeId) -> f32,
     ) {
-        for (to, coupling) in self.site.spread.out_edges(from) {
-            let h = self.incident.hazard(severity, coupling, flammability(to));
-            if let Some(slot) = hazard.get_mut(to.index()) {
+        self.each_hazard(from, severity, flammability, |to, h| {
+            if let Some(slot) = hazard.get_mut(to) {
                 *slot += weight * h;
             }
-        }
+        });
     }
 
     /// [`View::add_hazard`] into two arrays at once, each with its own
@@ -146,14 +145,29 @@ impl View<'_> {
         hazards: (&mut [f32], &mut [f32]),
         flammability: impl Fn(NodeId) -> f32,
     ) {
-        for (to, coupling) in self.site.spread.out_edges(from) {
-            let h = self.incident.hazard(severity, coupling, flammability(to));
-            if let (Some(a), Some(b)) =
-                (hazards.0.get_mut(to.index()), hazards.1.get_mut(to.index()))
-            {
+        self.each_hazard(from, severity, flammability, |to, h| {
+            if let (Some(a), Some(b)) = (hazards.0.get_mut(to), hazards.1.get_mut(to)) {
                 *a += weights.0 * h;
                 *b += weights.1 * h;
             }
+        });
+    }
+
+    /// `add(to, h)` for each spread edge out of `from`, h its hazard at
+    /// `severity` (unweighted).
+    #[inline(always)]
+    fn each_hazard(
+        &self,
+        from: NodeId,
+        severity: f32,
+        flammability: impl Fn(NodeId) -> f32,
+        mut add: impl FnMut(usize, f32),
+    ) {
+        for (to, coupling) in self.site.spread.out_edges(from) {
+            add(
+                to.index(),
+                self.incident.hazard(severity, coupling, flammability(to)),
+            );
         }
     }
 
