@@ -584,9 +584,8 @@ impl Exposures {
         listed
     }
 
-    /// Builds the sums from the sources of `nodes` (each fits), the
-    /// sources of 32 nodes (a word of their set) at a time listed on the
-    /// stack.
+    /// Builds the sums from the sources of `nodes` (each fits), a
+    /// [`BLOCK`] of sources at a time listed on the stack from their set.
     ///
     /// A node that is not a source sums the sources a block at a time
     /// ([`add_block`]). Two sources take each other's terms from one
@@ -755,8 +754,9 @@ fn pair_terms((cell_x, f_x): (u32, u32), (cell_y, f_y): (u32, u32)) -> (u32, u32
 }
 
 /// Every source of `a` gathers the terms of every source of `b`, and
-/// each of `b` those of `a`: two of `a` a pass over `b`
-/// ([`runtime_dsp::gather_pairs`]).
+/// each of `b` those of `a`: four of `a` a pass over `b` where the host
+/// has the registers for them, two on the Cortex-M4
+/// ([`runtime_dsp::gather_quads`], [`runtime_dsp::gather_pairs`]).
 #[inline(never)]
 fn add_across(a: &mut Block, b: &mut Block) {
     let ys = b.sources_mut();
@@ -817,8 +817,8 @@ fn term(f: u32, r: u32) -> u32 {
     high_product(f, r)
 }
 
-/// Sources [`Exposures::build`] lists at a time (8 bytes each on the
-/// stack).
+/// Sources [`Exposures::build`] lists at a time (14 bytes each on the
+/// stack: cell, F and gathered terms, and the node's id).
 const BLOCK: usize = 32;
 
 /// Adds a block of sources (cell packed, F) to every node's sum, four
