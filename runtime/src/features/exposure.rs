@@ -597,7 +597,7 @@ impl Exposures {
         self.sums = [0; MAX_NODES];
         let (mut sources, mut count) = (NodeSet::default(), 0);
         for (i, node) in nodes.iter().enumerate() {
-            if self.source(node).is_some() {
+            if self.is_source(node) {
                 sources.insert(NodeId(i as u16));
                 count += 1;
             }
@@ -638,9 +638,20 @@ impl Exposures {
     }
 
     /// F of `node` when it is a source the sums hold (F above 0).
-    #[inline]
+    #[cfg(test)]
     fn source(&self, node: &Node) -> Option<u32> {
         self.fixed((node.state, node.severity)).filter(|f| *f > 0)
+    }
+
+    /// Whether `node` is a source the sums hold (on incident, F above 0),
+    /// when every incident fits (as [`Exposures::build`] is called): F is
+    /// the severity times 2^(29 - e) rounded down, a product by a power of
+    /// two, so it is 1 or more exactly when the severity is 2^(e - 29) or
+    /// more (a normal float: e is at least -20).
+    #[inline(always)]
+    fn is_source(&self, node: &Node) -> bool {
+        node.state == NodeState::Incident
+            && node.severity >= power_of_two(self.exponent - SEVERITY_BITS)
     }
 
     /// Lists in `block` the next sources of `nodes` in their set `sources`
@@ -1185,6 +1196,42 @@ mod tests {
         assert_eq!(got, want);
         assert!((20..100).contains(&got[0][3]), "level {}", got[0][3]);
         assert!(exposures.valid, "the sums hold the view");
+    }
+
+    /// The build's test of a source is the fixed point's, F above 0, for
+    /// every severity that fits: around the least one that makes an F of 1
+    /// and across the range, for taus of several exponents.
+    #[test]
+    fn a_source_of_the_build_is_one_whose_fixed_severity_is_above_zero() {
+        for tau in [1e-5f32, 0.3, 100.0, 5e4, 1e17] {
+            let exposures = Exposures::new(tau, 50.0, 127.0);
+            let least = power_of_two(exposures.exponent - SEVERITY_BITS);
+            let top = power_of_two(exposures.exponent);
+            let around = |k: i32| {
+                [
+                    f32::from_bits((least.to_bits() as i32 + k) as u32),
+                    least * (1.0 + k as f32 / 64.0).max(0.0),
+                    top * (k + 40) as f32 / 81.0,
+                ]
+            };
+            let special = [0.0f32, -0.0, f32::MIN_POSITIVE, 1e-45, least, top];
+            for severity in (-40..40).flat_map(around).chain(special) {
+                for state in [NodeState::Incident, NodeState::Normal, NodeState::Scrapped] {
+                    let node = Node {
+                        state,
+                        severity,
+                        ..Node::default()
+                    };
+                    if exposures.fixed((state, severity)).is_some() {
+                        assert_eq!(
+                            exposures.is_source(&node),
+                            exposures.source(&node).is_some(),
+                            "tau {tau}, severity {severity:e}, {state:?}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
