@@ -21,10 +21,10 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 495,603).
+/// slowdown or growth fails the test (measured: 492,534).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 545_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 495,603).
+/// most (measured 492,534).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
 /// every vehicle), at most: measured storage 248,519 (vehicle 1; vehicle
@@ -46,8 +46,8 @@ const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 119,876 bytes; sized for storage 119,900:
-/// 9.3% below it).
+/// 128 KiB, the aim (measured 119,836 bytes; sized for storage 119,860:
+/// 9.4% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,552 bytes), plus at most 5%: the stack is where a regression
