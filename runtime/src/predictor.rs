@@ -390,17 +390,6 @@ fn pack4(v: &[i8; 4]) -> [u32; 2] {
     runtime_dsp::pack_i8_pairs(v)
 }
 
-/// `bias` plus the dot product of two rows of four packed by [`pack4`], in
-/// i32: two dual multiply-adds (exact: at most 4 x 127 x 128 in magnitude
-/// besides the bias, so no order of the sum changes it). The kernel takes
-/// a gate's two at once ([`runtime_dsp::dot_pairs_twice`]); the tests'
-/// reference takes them one by one.
-#[cfg(test)]
-#[inline(always)]
-fn dot4(w: &[u32; 2], v: &[u32; 2], bias: i32) -> i32 {
-    runtime_dsp::dot_pairs(w, v, bias)
-}
-
 /// The weights laid out for the kernel, with the products of scales.
 ///
 /// The kernel computes each gate's argument times 64 (the cells per unit
@@ -540,10 +529,9 @@ impl Kernel {
         } = unit;
         // A gate's input and recurrent parts, scaled.
         let parts = |w: &[u32; 2], b: i32, u: &[u32; 2], c: i32| {
-            let (input, recurrent) = runtime_dsp::dot_pairs_twice((w, xq, b), (u, hq, c));
             (
-                input as f32 * self.scaled_input_product,
-                recurrent as f32 * self.scaled_recurrent_product,
+                runtime_dsp::dot_pairs(w, xq, b) as f32 * self.scaled_input_product,
+                runtime_dsp::dot_pairs(u, hq, c) as f32 * self.scaled_recurrent_product,
             )
         };
         let (r_input, r_recurrent) = parts(wr, *br, ur, *cr);
@@ -600,8 +588,8 @@ impl Kernel {
                 .zip(group.recurrent.iter().zip(group.recurrent_bias.iter()))
             {
                 *o = (
-                    dot4(wx, &xq, *bx) as f32 * input_product,
-                    dot4(uh, &hq, *bh) as f32 * recurrent_product,
+                    runtime_dsp::dot_pairs(wx, &xq, *bx) as f32 * input_product,
+                    runtime_dsp::dot_pairs(uh, &hq, *bh) as f32 * recurrent_product,
                 );
             }
             out

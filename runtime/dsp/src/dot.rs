@@ -30,33 +30,6 @@ pub fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) -> i32 {
     }
 }
 
-/// Two dot products of two words each, ([`dot_pairs`](crate::dot_pairs)`(w, x, b)`,
-/// `dot_pairs(u, h, c)`): a GRU gate's input and recurrent sums.
-///
-/// ```
-/// use runtime_dsp::{dot_pairs, dot_pairs_twice, pack_i16};
-/// let (w, x) = ([pack_i16(1, 2), pack_i16(3, 4)], [pack_i16(5, 6), pack_i16(7, 8)]);
-/// let (u, h) = ([pack_i16(-1, 9), pack_i16(0, 2)], [pack_i16(3, -3), pack_i16(1, 1)]);
-/// assert_eq!(dot_pairs_twice((&w, &x, 10), (&u, &h, -10)), (dot_pairs(&w, &x, 10), dot_pairs(&u, &h, -10)));
-/// ```
-///
-/// On Armv7E-M, four `SMLAD`s. On x86-64, one `PMADDWD` of the four
-/// words side by side and one add of neighbouring lanes for both.
-#[inline(always)]
-pub fn dot_pairs_twice(
-    (w, x, b): (&[u32; 2], &[u32; 2], i32),
-    (u, h, c): (&[u32; 2], &[u32; 2], i32),
-) -> (i32, i32) {
-    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
-    {
-        crate::x86::dot_pairs_twice((w, x, b), (u, h, c))
-    }
-    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
-    {
-        (dot_pairs(w, x, b), dot_pairs(u, h, c))
-    }
-}
-
 /// [`dot_pairs`](crate::dot_pairs) of four rows with the same `x`, each from its own start
 /// in `acc`.
 ///
@@ -157,12 +130,6 @@ mod tests {
         check::<6>(&word);
         check::<7>(&word);
         check::<11>(&word);
-        let (w, x) = ([word(0, 0), word(1, 0)], [word(2, 1), word(3, 1)]);
-        let (u, h) = ([word(4, 1), word(5, 0)], [word(6, 0), word(7, 1)]);
-        assert_eq!(
-            dot_pairs_twice((&w, &x, 3), (&u, &h, i32::MAX)),
-            (dot_pairs(&w, &x, 3), dot_pairs(&u, &h, i32::MAX))
-        );
         let wrapping = [pack_i16(i16::MIN, i16::MIN); 4];
         assert_eq!(dot_pairs(&wrapping, &wrapping, 0), 0);
     }

@@ -30,7 +30,7 @@ mod lanes;
 #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
 mod x86;
 
-pub use dot::{dot_pairs, dot_pairs_lanes, dot_pairs_twice, dot_pairs4};
+pub use dot::{dot_pairs, dot_pairs_lanes, dot_pairs4};
 pub use gather::{Gathering, gather_pairs, gather_pairs_portably, gather_quads, high_product};
 pub use lanes::{cells4, round_to_i8x4};
 

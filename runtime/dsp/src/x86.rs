@@ -87,30 +87,6 @@ pub(crate) fn cells4(pos: [f32; 4], last: u16) -> [u32; 4] {
     }
 }
 
-/// [`crate::dot_pairs_twice`]: `w` and `u` side by side, `x` and `h`
-/// side by side, one `PMADDWD`; lanes 0 + 1 and 2 + 3.
-#[inline(always)]
-pub(crate) fn dot_pairs_twice(
-    (w, x, b): (&[u32; 2], &[u32; 2], i32),
-    (u, h, c): (&[u32; 2], &[u32; 2], i32),
-) -> (i32, i32) {
-    // SAFETY: the build enables SSE2, the intrinsics' one requirement;
-    // each load reads the 8 bytes of one array of two words.
-    unsafe {
-        let pair = |a: &[u32; 2], b: &[u32; 2]| {
-            _mm_unpacklo_epi64(
-                _mm_loadl_epi64(a.as_ptr().cast::<__m128i>()),
-                _mm_loadl_epi64(b.as_ptr().cast::<__m128i>()),
-            )
-        };
-        let products = _mm_madd_epi16(pair(w, u), pair(x, h));
-        let sums = _mm_add_epi32(products, _mm_shuffle_epi32::<0b10_11_00_01>(products));
-        let first = _mm_cvtsi128_si32(sums);
-        let second = _mm_cvtsi128_si32(_mm_shuffle_epi32::<0b00_00_00_10>(sums));
-        (b.wrapping_add(first), c.wrapping_add(second))
-    }
-}
-
 /// [`crate::dot_pairs`]: `PMADDWD` on four words (eight halfwords) at a
 /// time, then two, then one; the lanes added at the end (wrapping, as
 /// `PADDD` adds).
