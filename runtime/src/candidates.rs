@@ -111,6 +111,30 @@ pub struct Context<'a> {
     pub clock: Option<&'a IncidentClock>,
 }
 
+/// Offers the entry `item` of order `key` (`key_of` reads an entry's) to
+/// the list of the nearest candidates, ranked by key: a full list whose
+/// last entry does not come after it keeps it out with no search (the
+/// search would find the end).
+#[inline(always)]
+fn offer_nearest<T: Copy, const N: usize>(
+    list: &mut Vec<T, N>,
+    key: u64,
+    item: T,
+    key_of: impl Fn(&T) -> u64,
+) {
+    if list.is_full() && list.last().is_some_and(|b| key_of(b) <= key) {
+        return;
+    }
+    insert_ranked(list, item, |b| key_of(b) > key);
+}
+
+/// Whether a far serve of `(rate, key)` ranks below one of rate `rate`
+/// and order `key`: a lower rate, or the same rate and a later key.
+#[inline(always)]
+fn far_ranks_below((b_rate, b_key): (f32, u64), rate: f32, key: u64) -> bool {
+    b_rate < rate || (b_rate == rate && b_key > key)
+}
+
 /// Inserts `item` into the ranked `list` before its first entry that
 /// `ranks_below` says ranks below the item (at the end if none does); a
 /// full list drops its last entry to make room, and stays as it is when
@@ -418,12 +442,7 @@ impl Context<'_> {
         let mut best: Vec<(u64, u16, Action), MAX_CANDIDATES> = Vec::new();
         let mut offer = |action: Action, distance: u16| {
             let key = order(distance, action);
-            // A full list whose last candidate does not come after this one
-            // keeps it out (the search below would find the end): no search.
-            if best.is_full() && best.last().is_some_and(|b| b.0 <= key) {
-                return;
-            }
-            insert_ranked(&mut best, (key, distance, action), |b| b.0 > key);
+            offer_nearest(&mut best, key, (key, distance, action), |b| b.0);
         };
         // The serves of most value per step that can still be made in
         // time, kept apart so that a far assignment worth the trip stays a
@@ -439,7 +458,7 @@ impl Context<'_> {
             let rate = value as f32 / max(steps, 1.0);
             let key = order(distance, action);
             insert_ranked(&mut far, (rate, key, distance, action), |b| {
-                b.0 < rate || (b.0 == rate && b.1 > key)
+                far_ranks_below((b.0, b.1), rate, key)
             });
         };
         let taken = |action: &Action| {
@@ -590,12 +609,8 @@ mod tests {
                 let mut far: Vec<(f32, u64), FAR_SERVES> = Vec::new();
                 for &k in order {
                     let (rate, key) = entries[k];
-                    if !(best.is_full() && best.last().is_some_and(|b| *b <= key)) {
-                        insert_ranked(&mut best, key, |b| *b > key);
-                    }
-                    insert_ranked(&mut far, (rate, key), |b| {
-                        b.0 < rate || (b.0 == rate && b.1 > key)
-                    });
+                    offer_nearest(&mut best, key, key, |b| *b);
+                    insert_ranked(&mut far, (rate, key), |b| far_ranks_below(*b, rate, key));
                 }
                 (best, far)
             };
