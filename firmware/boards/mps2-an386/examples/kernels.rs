@@ -40,6 +40,19 @@ mod target {
         }
     }
 
+    /// Exits with failure, naming `kernel`, unless its results were the
+    /// twin's (`equal`) at `len` points of ys.
+    fn same(kernel: &str, equal: bool, len: usize) {
+        if !equal {
+            hprintln!(
+                "kernels: {} differs from its twin at {} points of ys",
+                kernel,
+                len
+            );
+            exit(debug::EXIT_FAILURE);
+        }
+    }
+
     fn exit(code: debug::ExitStatus) -> ! {
         debug::exit(code);
         loop {
@@ -63,29 +76,14 @@ mod target {
                 let (ys, want_ys) = (&mut ys[..len], &mut want_ys[..len]);
                 gather_pairs(&mut xs, ys, &table);
                 gather_pairs_portably(&mut want_xs, want_ys, &table);
-                if xs != want_xs || ys != want_ys {
-                    hprintln!(
-                        "kernels: gather_pairs differs from its twin at {} points of ys",
-                        len
-                    );
-                    exit(debug::EXIT_FAILURE);
-                }
+                same("gather_pairs", xs == want_xs && ys == want_ys, len);
                 let mut quad = [xs[0], xs[1], draws.point(), draws.point()];
                 let mut want_quad = quad;
                 gather_quads(&mut quad, ys, &table);
-                let (low, high) = want_quad.split_at_mut(2);
-                for half in [low, high] {
-                    if let Ok(half) = <&mut [Gathering; 2]>::try_from(half) {
-                        gather_pairs_portably(half, want_ys, &table);
-                    }
+                for half in want_quad.as_chunks_mut::<2>().0 {
+                    gather_pairs_portably(half, want_ys, &table);
                 }
-                if quad != want_quad || ys != want_ys {
-                    hprintln!(
-                        "kernels: gather_quads differs from its twin at {} points of ys",
-                        len
-                    );
-                    exit(debug::EXIT_FAILURE);
-                }
+                same("gather_quads", quad == want_quad && ys == want_ys, len);
                 cases += 1;
             }
         }
