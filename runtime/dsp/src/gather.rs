@@ -49,7 +49,7 @@ pub fn high_product(a: u32, b: u32) -> u32 {
 /// pointer's neighbours for the loop's state), and its loads of `xs`
 /// around the loop took about 40 instructions a call where these take 10.
 #[inline(always)]
-pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32; 1024]) {
+pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32; RECIPROCALS]) {
     #[cfg(dsp)]
     {
         if ys.is_empty() {
@@ -114,7 +114,7 @@ pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32;
 /// for more). On x86-64, one pass over `ys` for the four, so that each
 /// point of `ys` is loaded and stored once for them.
 #[inline(always)]
-pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32; 1024]) {
+pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32; RECIPROCALS]) {
     #[cfg(dsp)]
     {
         let (low, high) = xs.split_at_mut(2);
@@ -130,7 +130,7 @@ pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32;
     {
         let r = |a: u32, b: u32| {
             table
-                .get(sad_u8x4(a, b) as usize & 1023)
+                .get(sad_u8x4(a, b) as usize & (RECIPROCALS - 1))
                 .copied()
                 .unwrap_or(0)
         };
@@ -153,13 +153,90 @@ pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32;
     }
 }
 
+/// Entries of a table of reciprocals: a power of two above the largest
+/// [`sad_u8x4`](crate::sad_u8x4) (1,020), so that a distance indexes it
+/// with no check.
+pub const RECIPROCALS: usize = 1024;
+
+/// The table of fixed-point reciprocals `r(d)` = 2^BITS / d, the `f32`
+/// quotient truncated, and `r(0)` = 0, that the sums of [`gather_pairs`]
+/// take, made by [`Reciprocals::new`] only: so that a kernel may compute
+/// an entry where that is cheaper than reading it ([`Reciprocals::gather_quads`]
+/// on x86-64 with AVX2). The quotient of two exact floats is correctly
+/// rounded, the same on every IEEE 754 machine and in the compiler's
+/// evaluation, so the computed entries are the table's.
+///
+/// `BITS` is at most 30 (a larger one fails the build), so that every
+/// entry is an `i32`.
+///
+/// ```
+/// use runtime_dsp::Reciprocals;
+/// const R: Reciprocals<27> = Reciprocals::new();
+/// assert_eq!(R.table()[0], 0);
+/// assert_eq!(R.table()[1], 1 << 27);
+/// // 2^27 / 3 is 44,739,242.67, whose nearest f32 is 44,739,244.
+/// assert_eq!(R.table()[3], 44_739_244);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Reciprocals<const BITS: u32> {
+    table: [u32; RECIPROCALS],
+}
+
+impl<const BITS: u32> Reciprocals<BITS> {
+    /// The table, made at compile time where it is a constant.
+    pub const fn new() -> Self {
+        const { assert!(BITS <= 30, "a reciprocal of 2^BITS must be an i32") };
+        let mut table = [0u32; RECIPROCALS];
+        let mut d = 1;
+        while d < RECIPROCALS {
+            table[d] = Self::quotient(d as u32);
+            d += 1;
+        }
+        Self { table }
+    }
+
+    /// 2^BITS, exact in an `f32`.
+    const SCALE: f32 = (1u64 << BITS) as f32;
+
+    /// r(d) for d >= 1: 2^BITS / d in `f32`, truncated (exact: below 2^31).
+    const fn quotient(d: u32) -> u32 {
+        (Self::SCALE / d as f32) as u32
+    }
+
+    /// The table: r(d) at index d.
+    pub const fn table(&self) -> &[u32; RECIPROCALS] {
+        &self.table
+    }
+
+    /// [`gather_quads`] with this table: on x86-64 with AVX2 (found at
+    /// run time), eight points of `ys` at a time with their reciprocals
+    /// computed (`VDIVPS`) rather than read, and the rest with the table;
+    /// elsewhere, [`gather_quads`]. The same sums.
+    #[inline(always)]
+    pub fn gather_quads(&self, xs: &mut [Gathering; 4], ys: &mut [Gathering]) {
+        #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+        let ys = crate::x86::gather_quads_by_quotients(xs, ys, Self::SCALE);
+        gather_quads(xs, ys, &self.table);
+    }
+}
+
+impl<const BITS: u32> Default for Reciprocals<BITS> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// [`gather_pairs`] in plain Rust: its twin, and the oracle of its test
 /// on the target.
 #[inline(always)]
-pub fn gather_pairs_portably(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32; 1024]) {
+pub fn gather_pairs_portably(
+    xs: &mut [Gathering; 2],
+    ys: &mut [Gathering],
+    table: &[u32; RECIPROCALS],
+) {
     let r = |a: u32, b: u32| {
         table
-            .get(sad_u8x4(a, b) as usize & 1023)
+            .get(sad_u8x4(a, b) as usize & (RECIPROCALS - 1))
             .copied()
             .unwrap_or(0)
     };
@@ -204,5 +281,57 @@ mod tests {
             gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
             assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
         }
+    }
+
+    /// The reciprocals' gathering (on x86-64 with AVX2, the computed
+    /// quotients eight points at a time) against the table's twin, on
+    /// every length to 40 (the eights and what is left of them), with
+    /// cells of four arbitrary bytes (distances to 1,020), some shared
+    /// (distance 0), and weights over `i32::MAX` (signed products).
+    fn check_reciprocals<const BITS: u32>(seed: u32) {
+        let reciprocals = Reciprocals::<BITS>::new();
+        let mut next = draws(seed);
+        for case in 0..120 {
+            let len = case % 40;
+            let shift = if case < 80 { 1 } else { 0 };
+            let mut point = || Gathering {
+                cell: next(),
+                weight: next() >> shift,
+                gathered: next(),
+            };
+            let mut xs = [point(), point(), point(), point()];
+            let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
+            if case % 3 == 0 {
+                ys[len / 2].cell = xs[case % 4].cell;
+            }
+            let (mut want_xs, mut want_ys) = (xs, ys);
+            reciprocals.gather_quads(&mut xs, &mut ys[..len]);
+            let (low, high) = want_xs.split_at_mut(2);
+            let table = reciprocals.table();
+            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], table);
+            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
+            assert_eq!((xs, ys), (want_xs, want_ys), "2^{BITS}, {len} points");
+        }
+    }
+
+    #[test]
+    fn gathering_by_the_reciprocals_is_gathering_by_their_table() {
+        check_reciprocals::<27>(0x2545_f491);
+        check_reciprocals::<30>(0x6c07_8965);
+        check_reciprocals::<0>(0x9908_b0df);
+    }
+
+    #[test]
+    fn the_reciprocals_are_the_quotients_truncated() {
+        let table = *Reciprocals::<27>::new().table();
+        assert_eq!(table[0], 0);
+        for (d, r) in table.iter().enumerate().skip(1) {
+            let exact = f64::from(1u32 << 27) / d as f64;
+            // The f32 quotient is within half its unit (2^-24 of it) of
+            // the exact one, and an integer at most 1 below it.
+            let (low, high) = (exact * (1.0 - 1e-7) - 1.0, exact * (1.0 + 1e-7));
+            assert!((low..=high).contains(&f64::from(*r)), "d = {d}: {r}");
+        }
+        assert_eq!(Reciprocals::<30>::new().table()[1], 1 << 30);
     }
 }

@@ -1,5 +1,8 @@
-//! The x86-64 forms of the sums (SSE2, which every x86-64 has).
+//! The x86-64 forms of the sums (SSE2, which every x86-64 has), and the
+//! exposures' symmetric sums with AVX2 where the processor has it (found
+//! at run time).
 
+use crate::Gathering;
 use core::arch::x86_64::{
     __m128i, _mm_add_epi32, _mm_add_ps, _mm_and_ps, _mm_castps_si128, _mm_castsi128_ps,
     _mm_cmplt_ps, _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32,
@@ -119,4 +122,137 @@ pub(crate) fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) ->
         let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b10_11_00_01>(sum));
         acc.wrapping_add(_mm_cvtsi128_si32(sum))
     }
+}
+
+cpufeatures::new!(avx2, "avx2");
+
+/// [`crate::Reciprocals::gather_quads`] over the points of `ys` eight at a
+/// time where the processor has AVX2 (and the system its registers'
+/// state); the points left (fewer than eight, or all without AVX2) for
+/// the table's form. `scale` is 2^BITS of the reciprocals.
+#[inline(always)]
+pub(crate) fn gather_quads_by_quotients<'a>(
+    xs: &mut [Gathering; 4],
+    ys: &'a mut [Gathering],
+    scale: f32,
+) -> &'a mut [Gathering] {
+    if ys.len() < 8 || !avx2::get() {
+        return ys;
+    }
+    let (eights, rest) = ys.as_chunks_mut::<8>();
+    // SAFETY: the processor has AVX2 (found above), the function's one
+    // requirement.
+    unsafe { gather_quads_avx2(xs, eights, scale) };
+    rest
+}
+
+/// The eight-at-a-time pass. Per eight points of `ys`, their 24 words by
+/// three loads, each field gathered into a register of eight by two
+/// blends and a permutation (and their gathered terms put back so before
+/// three stores); per point of `xs`, the eight distances (the bytes'
+/// absolute differences, `VPSUBUSB` both ways, summed by `VPMADDUBSW` and
+/// `VPMADDWD` with ones), their reciprocals 2^BITS / d by `VDIVPS` and a
+/// truncation (`VCVTTPS2DQ`; 0 where d is 0, as the table's entry), and
+/// both sides' terms as the high words of signed products (`VPMULDQ` on
+/// the even and the odd lanes): the terms of [`crate::high_product`],
+/// added (wrapping) in another order, so the same sums.
+#[target_feature(enable = "avx2")]
+fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: f32) {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_andnot_si256, _mm256_blend_epi32, _mm256_cmpeq_epi32,
+        _mm256_cvtepi32_ps, _mm256_cvttps_epi32, _mm256_div_ps, _mm256_loadu_si256,
+        _mm256_madd_epi16, _mm256_maddubs_epi16, _mm256_mul_epi32, _mm256_or_si256,
+        _mm256_permutevar8x32_epi32, _mm256_set1_epi8, _mm256_set1_epi16, _mm256_set1_epi32,
+        _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_si256, _mm256_srli_epi64,
+        _mm256_storeu_si256, _mm256_subs_epu8,
+    };
+    // The high words of the eight products of a and b, where `a_odd` and
+    // `b_odd` are a and b shifted down a word in each half of 64 bits.
+    #[target_feature(enable = "avx2")]
+    fn high_products(a: __m256i, a_odd: __m256i, b: __m256i, b_odd: __m256i) -> __m256i {
+        let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(a, b));
+        _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(a_odd, b_odd))
+    }
+    // Word k of point j of eight is word 3j + k of the three registers:
+    // the lanes each field takes from each register, and the order that
+    // the field's permutation puts them in (its own inverse for the
+    // gathered terms).
+    const CELL: (i32, i32, [i32; 8]) = (0b1001_0010, 0b0010_0100, [0, 3, 6, 1, 4, 7, 2, 5]);
+    const WEIGHT: (i32, i32, [i32; 8]) = (0b0010_0100, 0b0100_1001, [1, 4, 7, 2, 5, 0, 3, 6]);
+    const GATHERED: (i32, i32, [i32; 8]) = (0b0100_1001, 0b1001_0010, [2, 5, 0, 3, 6, 1, 4, 7]);
+    let order = |[a, b, c, d, e, f, g, h]: [i32; 8]| _mm256_setr_epi32(a, b, c, d, e, f, g, h);
+    let (cell_order, weight_order, gathered_order) =
+        (order(CELL.2), order(WEIGHT.2), order(GATHERED.2));
+    let (ones8, ones16, zero) = (
+        _mm256_set1_epi8(1),
+        _mm256_set1_epi16(1),
+        _mm256_setzero_si256(),
+    );
+    let scale = _mm256_set1_ps(scale);
+    let x_cells = xs.each_ref().map(|x| _mm256_set1_epi32(x.cell as i32));
+    let x_weights = xs.each_ref().map(|x| _mm256_set1_epi32(x.weight as i32));
+    let mut x_gathered = [zero; 4];
+    for eight in ys.iter_mut() {
+        let words = eight.as_mut_ptr().cast::<__m256i>();
+        // SAFETY: eight points of three `u32`s (`repr(C)`) are 96 bytes
+        // from `words`: three unaligned loads of 32.
+        let (v0, v1, v2) = unsafe {
+            (
+                _mm256_loadu_si256(words),
+                _mm256_loadu_si256(words.add(1)),
+                _mm256_loadu_si256(words.add(2)),
+            )
+        };
+        let cell = _mm256_permutevar8x32_epi32(
+            _mm256_blend_epi32::<{ CELL.1 }>(_mm256_blend_epi32::<{ CELL.0 }>(v0, v1), v2),
+            cell_order,
+        );
+        let weight = _mm256_permutevar8x32_epi32(
+            _mm256_blend_epi32::<{ WEIGHT.1 }>(_mm256_blend_epi32::<{ WEIGHT.0 }>(v0, v1), v2),
+            weight_order,
+        );
+        let mut y_gathered = _mm256_permutevar8x32_epi32(
+            _mm256_blend_epi32::<{ GATHERED.1 }>(_mm256_blend_epi32::<{ GATHERED.0 }>(v0, v1), v2),
+            gathered_order,
+        );
+        let weight_odd = _mm256_srli_epi64::<32>(weight);
+        for ((c, w), g) in x_cells.iter().zip(&x_weights).zip(&mut x_gathered) {
+            let bytes = _mm256_or_si256(_mm256_subs_epu8(cell, *c), _mm256_subs_epu8(*c, cell));
+            let d = _mm256_madd_epi16(_mm256_maddubs_epi16(bytes, ones8), ones16);
+            let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
+            let r = _mm256_andnot_si256(_mm256_cmpeq_epi32(d, zero), quotient);
+            let r_odd = _mm256_srli_epi64::<32>(r);
+            *g = _mm256_add_epi32(*g, high_products(weight, weight_odd, r, r_odd));
+            // A broadcast weight is its own odd half.
+            y_gathered = _mm256_add_epi32(y_gathered, high_products(*w, *w, r, r_odd));
+        }
+        let back = _mm256_permutevar8x32_epi32(y_gathered, gathered_order);
+        // SAFETY: the three stores write the 96 bytes the loads read.
+        unsafe {
+            _mm256_storeu_si256(
+                words,
+                _mm256_blend_epi32::<{ GATHERED.0 ^ GATHERED.1 ^ 0xff }>(v0, back),
+            );
+            _mm256_storeu_si256(words.add(1), _mm256_blend_epi32::<{ GATHERED.0 }>(v1, back));
+            _mm256_storeu_si256(words.add(2), _mm256_blend_epi32::<{ GATHERED.1 }>(v2, back));
+        }
+    }
+    for (x, g) in xs.iter_mut().zip(x_gathered) {
+        x.gathered = x.gathered.wrapping_add(lanes_sum(g));
+    }
+}
+
+/// The wrapping sum of the eight lanes of `v`.
+#[target_feature(enable = "avx2")]
+fn lanes_sum(v: core::arch::x86_64::__m256i) -> u32 {
+    use core::arch::x86_64::{
+        _mm_add_epi32, _mm_cvtsi128_si32, _mm_shuffle_epi32, _mm256_extracti128_si256,
+    };
+    let four = _mm_add_epi32(
+        _mm256_extracti128_si256::<0>(v),
+        _mm256_extracti128_si256::<1>(v),
+    );
+    let two = _mm_add_epi32(four, _mm_shuffle_epi32::<0b01_00_11_10>(four));
+    let one = _mm_add_epi32(two, _mm_shuffle_epi32::<0b10_11_00_01>(two));
+    _mm_cvtsi128_si32(one) as u32
 }

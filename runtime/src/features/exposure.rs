@@ -28,11 +28,11 @@
 //! can hold it.
 
 use super::{
-    FEATURES, RECIPROCAL, RECIPROCALS, assets_feature, category_feature, exposure_over,
-    incident_feature, nonzero_scale, xi_feature,
+    FEATURES, assets_feature, category_feature, exposure_over, incident_feature, nonzero_scale,
+    xi_feature,
 };
 use heapless::Vec;
-use runtime_dsp::{Gathering, gather_pairs, gather_quads, high_product};
+use runtime_dsp::{Gathering, Reciprocals, gather_pairs, high_product};
 
 use crate::float::{float_step, power_of_two, step_checked};
 use crate::message::NodeSet;
@@ -74,27 +74,14 @@ const MAX_PASSES: usize = 8;
 /// of four byte differences (`USAD8` of two words, at most 1,020, which
 /// the compiler knows), so that a distance of packed cells indexes it with
 /// no mask or check.
-const FIXED_RECIPROCALS: usize = 1024;
+const FIXED_RECIPROCALS: usize = runtime_dsp::RECIPROCALS;
 
-/// [`RECIPROCAL`] in units of 2^-27, rounded down (the float times 2^27
-/// is exact; the conversion truncates), and on past the distances of a
-/// grid. Entry 0 is 0, as a node's own incident does not expose it.
-// Evaluated by the compiler: an index out of range fails the build.
-#[allow(clippy::indexing_slicing)]
-const FIXED_RECIPROCAL: [u32; FIXED_RECIPROCALS] = {
-    let mut r = [0u32; FIXED_RECIPROCALS];
-    let mut d = 1;
-    while d < FIXED_RECIPROCALS {
-        let reciprocal = if d < RECIPROCALS {
-            RECIPROCAL[d]
-        } else {
-            1.0 / d as f32
-        };
-        r[d] = (reciprocal * (1u32 << RECIPROCAL_BITS) as f32) as u32;
-        d += 1;
-    }
-    r
-};
+/// [`RECIPROCAL`] in units of 2^-27, rounded down, and on past the
+/// distances of a grid: 2^27 / d in `f32`, truncated, which is 1 / d in
+/// `f32` times 2^27 (a product by a power of two, exact; a test checks
+/// every entry). Entry 0 is 0, as a node's own incident does not expose
+/// it. Made by the compiler.
+static FIXED_RECIPROCAL: Reciprocals<{ RECIPROCAL_BITS as u32 }> = Reciprocals::new();
 
 /// The bits of +infinity: every non-negative float is at or below them,
 /// in the integers' order.
@@ -751,6 +738,7 @@ impl Block {
 #[inline(always)]
 fn reciprocal(d: u32) -> u32 {
     FIXED_RECIPROCAL
+        .table()
         .get(d as usize & (FIXED_RECIPROCALS - 1))
         .copied()
         .unwrap_or(0)
@@ -773,31 +761,53 @@ fn add_across(a: &mut Block, b: &mut Block) {
     let ys = b.sources_mut();
     let (quads, rest) = a.sources_mut().as_chunks_mut::<4>();
     for quad in quads {
-        gather_quads(quad, ys, &FIXED_RECIPROCAL);
+        FIXED_RECIPROCAL.gather_quads(quad, ys);
     }
     let (pairs, last) = rest.as_chunks_mut::<2>();
     for pair in pairs {
-        gather_pairs(pair, ys, &FIXED_RECIPROCAL);
+        gather_pairs(pair, ys, FIXED_RECIPROCAL.table());
     }
     if let [x] = last {
         x.gathered = x.gathered.wrapping_add(gather(entry(x), ys));
     }
 }
 
-/// Every source of `a` gathers the terms of the others, two a pass (a
-/// last odd one has gathered them all from the pairs before it). A
-/// source's own term is 0 (R(0) is 0), so it adds none.
+/// Every source of `a` gathers the terms of the others, four a pass
+/// against the sources after them ([`runtime_dsp::Reciprocals::gather_quads`]),
+/// then two (a last odd one has gathered them all from the sources
+/// before it). A source's own term is 0 (R(0) is 0), so it adds none.
 #[inline(never)]
 fn add_within(a: &mut Block) {
     let mut rest = a.sources_mut();
-    while let Some((pair, ys)) = rest.split_first_chunk_mut::<2>() {
-        let [x0, x1] = pair;
-        let (to0, to1) = pair_terms(entry(x0), entry(x1));
-        x0.gathered = x0.gathered.wrapping_add(to0);
-        x1.gathered = x1.gathered.wrapping_add(to1);
-        gather_pairs(pair, ys, &FIXED_RECIPROCAL);
+    while rest.len() >= 4 {
+        let Some((quad, ys)) = core::mem::take(&mut rest).split_first_chunk_mut::<4>() else {
+            break;
+        };
+        let (low, high) = quad.split_at_mut(2);
+        if let (Ok(low), Ok(high)) = (
+            <&mut [Source; 2]>::try_from(low),
+            <&mut [Source; 2]>::try_from(high),
+        ) {
+            add_pair(low);
+            add_pair(high);
+            gather_pairs(low, high, FIXED_RECIPROCAL.table());
+        }
+        FIXED_RECIPROCAL.gather_quads(quad, ys);
         rest = ys;
     }
+    while let Some((pair, ys)) = rest.split_first_chunk_mut::<2>() {
+        add_pair(pair);
+        gather_pairs(pair, ys, FIXED_RECIPROCAL.table());
+        rest = ys;
+    }
+}
+
+/// Each of two sources gathers the other's term.
+#[inline(always)]
+fn add_pair([x0, x1]: &mut [Source; 2]) {
+    let (to0, to1) = pair_terms(entry(x0), entry(x1));
+    x0.gathered = x0.gathered.wrapping_add(to0);
+    x1.gathered = x1.gathered.wrapping_add(to1);
 }
 
 /// The terms `x` gathers from the sources `ys`; each of `ys` gathers
@@ -944,6 +954,7 @@ impl Bounds {
 mod tests {
     use super::*;
     use crate::features::node_features_with;
+    use crate::features::RECIPROCAL;
 
     /// Q on every float within `around` units of each step, and on special
     /// and random values: the table's answer is the formula's.
@@ -1236,11 +1247,11 @@ mod tests {
 
     #[test]
     fn fixed_reciprocals_round_down() {
-        for (d, fixed) in FIXED_RECIPROCAL.iter().enumerate().skip(1) {
+        for (d, fixed) in FIXED_RECIPROCAL.table().iter().enumerate().skip(1) {
             let reciprocal = RECIPROCAL.get(d).copied().unwrap_or(1.0 / d as f32);
             let r = f64::from(reciprocal) * f64::from(1u32 << RECIPROCAL_BITS);
             assert_eq!(f64::from(*fixed), r.floor(), "d = {d}");
         }
-        assert_eq!(FIXED_RECIPROCAL[0], 0);
+        assert_eq!(FIXED_RECIPROCAL.table()[0], 0);
     }
 }
