@@ -21,33 +21,33 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 492,390).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 545_000;
+/// slowdown or growth fails the test (measured: 493,139).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 542_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 492,390).
+/// most (measured 493,139).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
 /// every vehicle), at most: measured storage 248,268 (vehicle 1; vehicle
-/// 0 245,401), factory 67,551 (vehicle 1), airport 43,613 (vehicle 3),
+/// 0 245,402), factory 67,551 (vehicle 1), airport 43,613 (vehicle 3),
 /// plus at most 10% of vehicle 0's. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
-    ("storage", 270_000),
-    ("factory", 72_600),
-    ("airport", 46_200),
+    ("storage", 269_000),
+    ("factory", 72_500),
+    ("airport", 46_100),
 ];
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
 /// at 224 nodes (storage), 150,000 on the factory and the airport
-/// (measured 245,401, 65,954 and 41,987).
+/// (measured 245,402, 65,954 and 41,988).
 const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 250_000),
     ("factory", 150_000),
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 119,776 bytes; sized for storage 119,784:
-/// 9.4% below it).
+/// 128 KiB, the aim (measured 120,144 bytes; sized for storage 120,156:
+/// 8.3% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,552 bytes), plus at most 5%: the stack is where a regression

@@ -953,8 +953,8 @@ impl Bounds {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::features::node_features_with;
     use crate::features::RECIPROCAL;
+    use crate::features::node_features_with;
 
     /// Q on every float within `around` units of each step, and on special
     /// and random values: the table's answer is the formula's.
