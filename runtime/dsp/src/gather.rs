@@ -257,29 +257,48 @@ mod tests {
     use super::*;
     use crate::testing::draws;
 
+    /// Four points and forty drawn by `next`, their weights below 2^31
+    /// when `narrow` (else over it too, where the products are signed).
+    fn drawn(next: &mut impl FnMut() -> u32, narrow: bool) -> ([Gathering; 4], [Gathering; 40]) {
+        let shift = if narrow { 1 } else { 0 };
+        let mut point = || Gathering {
+            cell: next(),
+            weight: next() >> shift,
+            gathered: next(),
+        };
+        (
+            [point(), point(), point(), point()],
+            core::array::from_fn(|_| point()),
+        )
+    }
+
+    /// What the four points and the first `len` of `ys` gather by two
+    /// pairs of the portable twin.
+    fn by_pairs(
+        (mut xs, mut ys): ([Gathering; 4], [Gathering; 40]),
+        len: usize,
+        table: &[u32; RECIPROCALS],
+    ) -> ([Gathering; 4], [Gathering; 40]) {
+        let (low, high) = xs.split_at_mut(2);
+        gather_pairs_portably(low.try_into().unwrap(), &mut ys[..len], table);
+        gather_pairs_portably(high.try_into().unwrap(), &mut ys[..len], table);
+        (xs, ys)
+    }
+
     #[test]
     fn gathering_four_points_is_gathering_two_pairs() {
         let mut next = draws(0x9e37_79b9);
-        // Weights and reciprocals to i32::MAX, and (the second half of
-        // the lengths) over it, where the products are signed.
+        // Reciprocals to i32::MAX, and (the second half of the lengths)
+        // over it, where the products are signed.
         let table: [u32; 1024] = core::array::from_fn(|_| next() >> 1);
         let wide: [u32; 1024] = core::array::from_fn(|_| next());
         for case in 0..80 {
-            let (len, shift) = (case % 40, if case < 40 { 1 } else { 0 });
+            let len = case % 40;
             let table = if case < 40 { &table } else { &wide };
-            let mut point = || Gathering {
-                cell: next(),
-                weight: next() >> shift,
-                gathered: next(),
-            };
-            let mut xs = [point(), point(), point(), point()];
-            let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
-            let (mut want_xs, mut want_ys) = (xs, ys);
+            let (mut xs, mut ys) = drawn(&mut next, case < 40);
+            let want = by_pairs((xs, ys), len, table);
             gather_quads(&mut xs, &mut ys[..len], table);
-            let (low, high) = want_xs.split_at_mut(2);
-            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], table);
-            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
-            assert_eq!((xs, ys), (want_xs, want_ys), "{len} points");
+            assert_eq!((xs, ys), want, "{len} points");
         }
     }
 
@@ -293,24 +312,13 @@ mod tests {
         let mut next = draws(seed);
         for case in 0..120 {
             let len = case % 40;
-            let shift = if case < 80 { 1 } else { 0 };
-            let mut point = || Gathering {
-                cell: next(),
-                weight: next() >> shift,
-                gathered: next(),
-            };
-            let mut xs = [point(), point(), point(), point()];
-            let mut ys: [Gathering; 40] = core::array::from_fn(|_| point());
+            let (mut xs, mut ys) = drawn(&mut next, case < 80);
             if case % 3 == 0 {
                 ys[len / 2].cell = xs[case % 4].cell;
             }
-            let (mut want_xs, mut want_ys) = (xs, ys);
+            let want = by_pairs((xs, ys), len, reciprocals.table());
             reciprocals.gather_quads(&mut xs, &mut ys[..len]);
-            let (low, high) = want_xs.split_at_mut(2);
-            let table = reciprocals.table();
-            gather_pairs_portably(low.try_into().unwrap(), &mut want_ys[..len], table);
-            gather_pairs_portably(high.try_into().unwrap(), &mut want_ys[..len], table);
-            assert_eq!((xs, ys), (want_xs, want_ys), "2^{BITS}, {len} points");
+            assert_eq!((xs, ys), want, "2^{BITS}, {len} points");
         }
     }
 
