@@ -5,7 +5,9 @@
 //! instruction (stable inline assembly: the intrinsics of `core::arch::arm`
 //! are not stable), and [`gather_pairs`] one loop of them; elsewhere it is
 //! plain Rust, and on x86-64 the sums use SSE2 (`PSADBW`, `PMADDWD`, four
-//! lanes of floats) where that is cheaper than the plain form, each tested
+//! lanes of floats) where that is cheaper than the plain form, and the
+//! symmetric sums AVX2 where the processor has it
+//! ([`Reciprocals::gather_quads`], found at run time), each tested
 //! against it. They give the same value for every input: the
 //! instructions are exact integer arithmetic, the firmware's parity test
 //! (`tests/tests/firmware_qemu.rs`) checks the runtime's decisions on the
