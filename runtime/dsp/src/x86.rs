@@ -159,12 +159,12 @@ pub(crate) fn gather_quads_by_quotients<'a>(
 #[target_feature(enable = "avx2")]
 fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: f32) {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_andnot_si256, _mm256_blend_epi32, _mm256_cmpeq_epi32,
-        _mm256_cvtepi32_ps, _mm256_cvttps_epi32, _mm256_div_ps, _mm256_loadu_si256,
-        _mm256_madd_epi16, _mm256_maddubs_epi16, _mm256_mul_epi32, _mm256_or_si256,
-        _mm256_permutevar8x32_epi32, _mm256_set1_epi8, _mm256_set1_epi16, _mm256_set1_epi32,
-        _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_si256, _mm256_srli_epi64,
-        _mm256_storeu_si256, _mm256_subs_epu8,
+        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_cvtepi32_ps, _mm256_cvttps_epi32,
+        _mm256_div_ps, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16,
+        _mm256_mul_epi32, _mm256_or_si256, _mm256_permutevar8x32_epi32, _mm256_set1_epi8,
+        _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_epi32,
+        _mm256_setzero_si256, _mm256_sign_epi32, _mm256_srli_epi64, _mm256_storeu_si256,
+        _mm256_subs_epu8,
     };
     // The high words of the eight products of a and b, where `a_odd` and
     // `b_odd` are a and b shifted down a word in each half of 64 bits.
@@ -220,7 +220,8 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
             let bytes = _mm256_or_si256(_mm256_subs_epu8(cell, *c), _mm256_subs_epu8(*c, cell));
             let d = _mm256_madd_epi16(_mm256_maddubs_epi16(bytes, ones8), ones16);
             let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
-            let r = _mm256_andnot_si256(_mm256_cmpeq_epi32(d, zero), quotient);
+            // `VPSIGND`: 0 where d is 0 (d is never negative).
+            let r = _mm256_sign_epi32(quotient, d);
             let r_odd = _mm256_srli_epi64::<32>(r);
             *g = _mm256_add_epi32(*g, high_products(weight, weight_odd, r, r_odd));
             // A broadcast weight is its own odd half.
