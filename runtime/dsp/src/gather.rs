@@ -117,11 +117,7 @@ pub fn gather_pairs(xs: &mut [Gathering; 2], ys: &mut [Gathering], table: &[u32;
 pub fn gather_quads(xs: &mut [Gathering; 4], ys: &mut [Gathering], table: &[u32; RECIPROCALS]) {
     #[cfg(dsp)]
     {
-        let (low, high) = xs.split_at_mut(2);
-        if let (Ok(low), Ok(high)) = (
-            <&mut [Gathering; 2]>::try_from(low),
-            <&mut [Gathering; 2]>::try_from(high),
-        ) {
+        if let ([low, high], _) = xs.as_chunks_mut::<2>() {
             gather_pairs(low, ys, table);
             gather_pairs(high, ys, table);
         }

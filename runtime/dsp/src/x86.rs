@@ -118,9 +118,19 @@ pub(crate) fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) ->
             let b = _mm_cvtsi32_si128(*b as i32);
             sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
         }
-        let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b01_00_11_10>(sum));
-        let sum = _mm_add_epi32(sum, _mm_shuffle_epi32::<0b10_11_00_01>(sum));
-        acc.wrapping_add(_mm_cvtsi128_si32(sum))
+        acc.wrapping_add(lanes_sum4(sum) as i32)
+    }
+}
+
+/// The wrapping sum of the four lanes of `v` (two shuffles and adds).
+#[inline(always)]
+fn lanes_sum4(v: __m128i) -> u32 {
+    // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+    // they read and write registers only.
+    unsafe {
+        let two = _mm_add_epi32(v, _mm_shuffle_epi32::<0b01_00_11_10>(v));
+        let one = _mm_add_epi32(two, _mm_shuffle_epi32::<0b10_11_00_01>(two));
+        _mm_cvtsi128_si32(one) as u32
     }
 }
 
@@ -243,17 +253,13 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
     }
 }
 
-/// The wrapping sum of the eight lanes of `v`.
+/// The wrapping sum of the eight lanes of `v`: its halves added, then
+/// [`lanes_sum4`].
 #[target_feature(enable = "avx2")]
 fn lanes_sum(v: core::arch::x86_64::__m256i) -> u32 {
-    use core::arch::x86_64::{
-        _mm_add_epi32, _mm_cvtsi128_si32, _mm_shuffle_epi32, _mm256_extracti128_si256,
-    };
-    let four = _mm_add_epi32(
+    use core::arch::x86_64::_mm256_extracti128_si256;
+    lanes_sum4(_mm_add_epi32(
         _mm256_extracti128_si256::<0>(v),
         _mm256_extracti128_si256::<1>(v),
-    );
-    let two = _mm_add_epi32(four, _mm_shuffle_epi32::<0b01_00_11_10>(four));
-    let one = _mm_add_epi32(two, _mm_shuffle_epi32::<0b10_11_00_01>(two));
-    _mm_cvtsi128_si32(one) as u32
+    ))
 }

@@ -54,8 +54,8 @@ const BUCKETS: usize = 144;
 /// fraction name it.
 const BUCKET_SHIFT: u32 = 20;
 
-/// Bits of the fixed-point reciprocals: `FIXED_RECIPROCAL[d]` is 1 / d in
-/// units of 2^-27 (at most 2^27).
+/// Bits of the fixed-point reciprocals: entry d of [`FIXED_RECIPROCAL`]'s
+/// table is 1 / d in units of 2^-27 (at most 2^27).
 const RECIPROCAL_BITS: i32 = 27;
 
 /// Bits of a source's fixed-point severity F (severities below 2^e in
@@ -783,11 +783,7 @@ fn add_within(a: &mut Block) {
         let Some((quad, ys)) = core::mem::take(&mut rest).split_first_chunk_mut::<4>() else {
             break;
         };
-        let (low, high) = quad.split_at_mut(2);
-        if let (Ok(low), Ok(high)) = (
-            <&mut [Source; 2]>::try_from(low),
-            <&mut [Source; 2]>::try_from(high),
-        ) {
+        if let ([low, high], _) = quad.as_chunks_mut::<2>() {
             add_pair(low);
             add_pair(high);
             gather_pairs(low, high, FIXED_RECIPROCAL.table());
