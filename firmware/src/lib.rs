@@ -15,8 +15,10 @@
 //!
 //! One step ([`Controller::step`]): read bytes until a frame ends (0x00) or
 //! the step's deadline passes. A good frame is decided by the runtime and
-//! answered; a damaged, repeated or foreign frame is counted and skipped,
-//! and reading goes on. No good frame by the deadline gives the runtime's
+//! answered; a good correction of the last input (`docs/PROTOCOL.md`,
+//! Corrections) is decided again and answered by a corrected output; a
+//! damaged, repeated or foreign frame is counted and skipped, and reading
+//! goes on. No good frame by the deadline gives the runtime's
 //! safe output ([`runtime::decision::Runtime::missing`]: stop, no move). The
 //! status line is set high whenever the answer is not the policy's own
 //! (missing, stale or invalid input, over budget) and low otherwise.
@@ -46,7 +48,7 @@ use embedded_hal_nb::serial;
 use runtime::decision::{Budget, Cost, Options, Runtime};
 use runtime::frame::{self, FrameError, FrameKind, Header, Receiver, encode_cobs_in_place};
 use runtime::message::{
-    DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
+    Correction, DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
 };
 use runtime::mission::{MAX_FILE_LEN, Mission, MissionError, ReadError};
 use runtime::probe::{PARTS, Part, Probe};
@@ -80,6 +82,15 @@ pub enum Step {
         /// Ticks the decision took (from a checked input to the output).
         ticks: u32,
     },
+    /// A correction of the last input was decided again and answered.
+    Corrected {
+        /// The step corrected.
+        t: u16,
+        /// Why the runtime took the corrected decision.
+        reason: DecisionReason,
+        /// Ticks the corrected decision took.
+        ticks: u32,
+    },
     /// No good frame by the deadline: the safe output was sent.
     Missed {
         /// The step the safe output is for.
@@ -108,8 +119,11 @@ pub struct Counters {
     pub by_policy: u32,
     /// Steps with no good frame by the deadline.
     pub missed: u32,
+    /// Corrections decided and answered.
+    pub corrected: u32,
     /// Frames that failed their checks (CRC, kind, vehicle, sequence,
-    /// decoding) or overflowed the receive buffer.
+    /// decoding) or overflowed the receive buffer, and corrections refused
+    /// (not of the last input, or naming a vehicle or node it has not).
     pub bad_frames: u32,
     /// Frames the sequence numbers say were lost on the link.
     pub lost_frames: u32,
@@ -328,6 +342,14 @@ impl Default for Buffers {
 pub struct Controller<'b, M: Borrow<Mission>, L, P, C, D> {
     runtime: Runtime<M>,
     inbox: Receiver,
+    corrections: Receiver,
+    /// The last input, decoded in place, and its answer: a correction
+    /// decides them again.
+    input: VehicleInput,
+    output: VehicleOutput,
+    /// Whether `input` holds the last decided step's input (not a frame
+    /// that failed to decode over it).
+    kept: bool,
     link: L,
     status: P,
     clock: C,
@@ -383,6 +405,10 @@ where
         Self {
             runtime: Runtime::new(mission, weights, options),
             inbox: Receiver::new(FrameKind::Input, options.vehicle),
+            corrections: Receiver::new(FrameKind::Correction, options.vehicle),
+            input: VehicleInput::empty(),
+            output: VehicleOutput::none(0),
+            kept: false,
             link,
             status,
             clock,
@@ -427,15 +453,17 @@ where
     /// One step: wait for a frame until the deadline, decide, answer.
     pub fn step(&mut self) -> Result<Step, Fault> {
         let start = self.clock.now();
-        // The one place of this step's input: the frame is decoded into it.
-        let mut input = VehicleInput::empty();
         loop {
             match self.link.read() {
-                Ok(0) => {
-                    if self.take_frame(&mut input) {
-                        return self.decide(&input);
+                Ok(0) => match self.take_frame() {
+                    Some(Taken::Input) => return self.decide(),
+                    Some(Taken::Correction(correction)) => {
+                        if let Some(step) = self.correct(&correction)? {
+                            return Ok(step);
+                        }
                     }
-                }
+                    None => {}
+                },
                 Ok(byte) => self.push(byte),
                 Err(nb::Error::WouldBlock) => {
                     if self.clock.now().wrapping_sub(start) >= self.settings.step_ticks {
@@ -460,38 +488,51 @@ where
         }
     }
 
-    /// Decodes the frame in the receive buffer into `into`; whether it
-    /// passed every check (if not, `into` must not be used).
+    /// Decodes the frame in the receive buffer: an input into the
+    /// controller's own (`input`), or a correction; what it was, if it
+    /// passed every check.
     ///
-    /// In place (`Receiver::receive_cobs_into`): the raw frame over its
-    /// encoding, so no second frame buffer; and the input into `into`, for
-    /// a decoded input returned by value was built on the stack and moved
-    /// twice on its way here, three copies of 5 KB under the whole step.
-    fn take_frame(&mut self, into: &mut VehicleInput) -> bool {
+    /// In place (`unstuff_in_place`, `Receiver::receive_into`): the raw
+    /// frame over its encoding, so no second frame buffer; and the input
+    /// where it stays, for a decoded input returned by value was built on
+    /// the stack and moved twice on its way here, three copies of 5 KB
+    /// under the whole step. The frame's kind byte only routes it; its
+    /// receiver checks everything.
+    fn take_frame(&mut self) -> Option<Taken> {
         let length = core::mem::take(&mut self.length);
         if core::mem::take(&mut self.overflowed) {
             self.counters.bad_frames += 1;
-            return false;
+            return None;
         }
-        if length == 0 {
-            return false;
-        }
-        let Some(encoded) = self.buffers.received.get_mut(..length) else {
-            return false;
-        };
-        match self.inbox.receive_cobs_into(encoded, into) {
-            Ok(lost) => {
+        let encoded = self
+            .buffers
+            .received
+            .get_mut(..length)
+            .filter(|e| !e.is_empty())?;
+        let taken = frame::unstuff_in_place(encoded).and_then(|raw| {
+            if frame::kind_of(raw) == Some(FrameKind::Correction) {
+                let mut correction = Correction::empty();
+                let lost = self.corrections.receive_into(raw, &mut correction)?;
+                Ok((Taken::Correction(correction), lost))
+            } else {
+                self.kept = false;
+                let lost = self.inbox.receive_into(raw, &mut self.input)?;
+                Ok((Taken::Input, lost))
+            }
+        });
+        match taken {
+            Ok((taken, lost)) => {
                 self.counters.lost_frames = self.counters.lost_frames.saturating_add(lost);
-                true
+                Some(taken)
             }
             Err(_) => {
                 self.counters.bad_frames += 1;
-                false
+                None
             }
         }
     }
 
-    fn decide(&mut self, input: &VehicleInput) -> Result<Step, Fault> {
+    fn decide(&mut self) -> Result<Step, Fault> {
         let before = self.clock.now();
         let mut probe = PartClock {
             clock: &mut self.clock,
@@ -499,29 +540,78 @@ where
             ticks: [0; PARTS],
         };
         // The step merges its changes straight into the output it is
-        // sent from (`step_into`): held once on this stack.
-        let mut output = VehicleOutput::none(input.t);
-        self.runtime.step_into(input, &mut probe, &mut output);
-        self.last_parts = probe.ticks;
-        for (total, ticks) in self.part_ticks.iter_mut().zip(probe.ticks) {
-            *total = total.saturating_add(u64::from(ticks));
-        }
-        let ticks = self.clock.now().wrapping_sub(before);
+        // sent from (`step_into`).
+        self.runtime
+            .step_into(&self.input, &mut probe, &mut self.output);
+        self.kept = true;
+        let parts = probe.ticks;
+        let ticks = self.account(parts, before);
         self.counters.decided += 1;
-        let by_policy = matches!(
-            output.reason,
-            DecisionReason::Policy | DecisionReason::Delivering
-        );
+        let by_policy = self.by_policy();
         if by_policy {
             self.counters.by_policy += 1;
         }
         self.set_status(!by_policy)?;
-        self.send(&output)?;
+        let seq = u32::from(self.output.t);
+        self.send(FrameKind::Output, seq)?;
         Ok(Step::Decided {
-            t: input.t,
-            reason: output.reason,
+            t: self.input.t,
+            reason: self.output.reason,
             ticks,
         })
+    }
+
+    /// Decides the last input again with `correction`'s decisions and
+    /// answers by a corrected output carrying the correction's sequence
+    /// number; `None` (a refused correction, counted as a bad frame) when
+    /// it is not for the last decided input, or names a vehicle or a node
+    /// that input cannot have.
+    fn correct(&mut self, correction: &Correction) -> Result<Option<Step>, Fault> {
+        if !self.kept || correction.t != self.input.t || !correction.apply(&mut self.input) {
+            self.counters.bad_frames += 1;
+            return Ok(None);
+        }
+        let before = self.clock.now();
+        let mut probe = PartClock {
+            clock: &mut self.clock,
+            last: before,
+            ticks: [0; PARTS],
+        };
+        let corrected = self
+            .runtime
+            .correct_into(&self.input, &mut probe, &mut self.output);
+        if corrected.is_err() {
+            self.counters.bad_frames += 1;
+            return Ok(None);
+        }
+        let parts = probe.ticks;
+        let ticks = self.account(parts, before);
+        self.counters.corrected += 1;
+        self.set_status(!self.by_policy())?;
+        let seq = self.corrections.last_seq().unwrap_or(0);
+        self.send(FrameKind::CorrectedOutput, seq)?;
+        Ok(Some(Step::Corrected {
+            t: self.input.t,
+            reason: self.output.reason,
+            ticks,
+        }))
+    }
+
+    /// Keeps a decision's ticks per part; the ticks since `before`.
+    fn account(&mut self, parts: [u32; PARTS], before: u32) -> u32 {
+        self.last_parts = parts;
+        for (total, ticks) in self.part_ticks.iter_mut().zip(parts) {
+            *total = total.saturating_add(u64::from(ticks));
+        }
+        self.clock.now().wrapping_sub(before)
+    }
+
+    /// Whether the output is the policy's own (not a safe rule's).
+    fn by_policy(&self) -> bool {
+        matches!(
+            self.output.reason,
+            DecisionReason::Policy | DecisionReason::Delivering
+        )
     }
 
     fn miss(&mut self) -> Result<Step, Fault> {
@@ -529,7 +619,16 @@ where
         self.counters.missed += 1;
         self.set_status(true)?;
         let output = self.runtime.missing(t);
-        self.send(&output)?;
+        let vehicle = self.runtime.options().vehicle;
+        let seq = u32::from(t);
+        send_frame(
+            &mut self.link,
+            &mut self.buffers.output,
+            FrameKind::Output,
+            vehicle,
+            seq,
+            &output,
+        )?;
         Ok(Step::Missed { t })
     }
 
@@ -542,19 +641,44 @@ where
         result.map_err(|_| Fault::StatusPin)
     }
 
-    fn send(&mut self, output: &VehicleOutput) -> Result<(), Fault> {
-        let header = Header {
-            kind: FrameKind::Output,
-            vehicle: self.runtime.options().vehicle,
-            seq: u32::from(output.t),
-        };
-        let sent = &mut self.buffers.output;
-        let n = encode_cobs_in_place(header, output, sent).map_err(Fault::Encode)?;
-        for byte in sent.iter().take(n) {
-            nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
-        }
-        nb::block!(self.link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))
+    /// Sends the controller's output as a `kind` frame numbered `seq`.
+    fn send(&mut self, kind: FrameKind, seq: u32) -> Result<(), Fault> {
+        let vehicle = self.runtime.options().vehicle;
+        send_frame(
+            &mut self.link,
+            &mut self.buffers.output,
+            kind,
+            vehicle,
+            seq,
+            &self.output,
+        )
     }
+}
+
+/// What a good frame was.
+enum Taken {
+    /// An input, decoded into the controller's.
+    Input,
+    /// A correction of the last input.
+    Correction(Correction),
+}
+
+/// Sends `output` as a `kind` frame from `vehicle` numbered `seq`, encoded
+/// in `buffer`.
+fn send_frame<L: serial::Write<u8>>(
+    link: &mut L,
+    buffer: &mut [u8; OUTPUT_BYTES],
+    kind: FrameKind,
+    vehicle: u8,
+    seq: u32,
+    output: &VehicleOutput,
+) -> Result<(), Fault> {
+    let header = Header { kind, vehicle, seq };
+    let n = encode_cobs_in_place(header, output, buffer).map_err(Fault::Encode)?;
+    for byte in buffer.iter().take(n) {
+        nb::block!(link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
+    }
+    nb::block!(link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))
 }
 
 /// Board parts for a controller that runs as a host process (the

@@ -3,7 +3,8 @@
 //! silent link gives the safe output at the deadline with the line high; a
 //! damaged or oversized frame is counted and skipped; a link error stops it.
 //! A board without files reads its vehicle id and mission over the link at
-//! boot (the preamble).
+//! boot (the preamble). A correction of the last input is answered as the
+//! host runtime answers the corrected input.
 
 use std::cell::Cell;
 
@@ -15,8 +16,9 @@ use firmware::{
     Buffers, Clock, Controller, Counters, Fault, PreambleError, Settings, Step, receive_preamble,
 };
 use runtime::decision::{Options, Runtime};
+use runtime::frame::decode_cobs;
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
-use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
+use runtime::message::{Correction, DecisionReason, TeamDecision, VehicleInput, VehicleOutput};
 use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
@@ -45,10 +47,15 @@ fn options() -> Options {
 
 /// The airport's mission and vehicle 0's first two recorded input frames.
 fn airport() -> (Mission, Vec<Vec<u8>>) {
+    airport_vehicle(0)
+}
+
+/// The airport's mission and vehicle `v`'s first two recorded input frames.
+fn airport_vehicle(v: usize) -> (Mission, Vec<Vec<u8>>) {
     let scenario = resolve("airport").unwrap();
     let (agents, incidents) = scenario.default_team;
     let recorded = record(&scenario, agents, incidents, 5).unwrap();
-    let frames = recorded.vehicles[0]
+    let frames = recorded.vehicles[v]
         .inputs
         .split_inclusive(|b| *b == 0)
         .take(2)
@@ -82,10 +89,20 @@ fn controller<'b>(
     pin: &[PinDoes],
     buffers: &'b mut Buffers,
 ) -> Controller<'b, &'b Mission, Serial<u8>, Pin, Ticking, NoopDelay> {
+    controller_of(options(), mission, link, pin, buffers)
+}
+
+fn controller_of<'b>(
+    options: Options,
+    mission: &'b Mission,
+    link: &[LinkDoes<u8>],
+    pin: &[PinDoes],
+    buffers: &'b mut Buffers,
+) -> Controller<'b, &'b Mission, Serial<u8>, Pin, Ticking, NoopDelay> {
     Controller::new(
         mission,
         GruWeights::embedded().unwrap(),
-        options(),
+        options,
         SETTINGS,
         (
             Serial::new(link),
@@ -263,4 +280,75 @@ fn a_preamble_for_a_vehicle_out_of_range_too_long_or_damaged_is_refused() {
     );
     link.done();
     assert!(mission.site.nodes.is_empty());
+}
+
+#[test]
+fn a_correction_is_decided_as_the_host_runtime_decides_the_corrected_input() {
+    // Vehicle 1, whose input holds vehicle 0's decision of the step.
+    let (mission, frames) = airport_vehicle(1);
+    let options = Options::deployed(1);
+    let weights = || GruWeights::embedded().unwrap();
+    let mut scratch = vec![0u8; MAX_FRAME];
+    let answer = |kind: FrameKind, seq: u32, output: &VehicleOutput| {
+        let mut out = Vec::new();
+        append_frame(kind, 1, seq, output, &mut out).unwrap();
+        out
+    };
+    let correction_frame = |seq: u32, correction: &Correction| {
+        let mut out = Vec::new();
+        append_frame(FrameKind::Correction, 1, seq, correction, &mut out).unwrap();
+        out
+    };
+    let input = |f: &[u8], scratch: &mut [u8]| decode_cobs::<VehicleInput>(f, scratch).unwrap().1;
+    let (first, next) = (
+        input(&frames[0], &mut scratch),
+        input(&frames[1], &mut scratch),
+    );
+    let mut host = Runtime::new(&mission, weights(), options);
+    let before = host.step(&first);
+    // Vehicle 0 takes what vehicle 1 chose first: it must choose again.
+    let correction = |t: u16| Correction {
+        t,
+        decisions: [TeamDecision {
+            vehicle: 0,
+            decision: before.decision,
+        }]
+        .into_iter()
+        .collect(),
+    };
+    let mut corrected = first.clone();
+    assert!(correction(first.t).apply(&mut corrected));
+    // The host runtime that had the corrected input first, then step 1.
+    let mut host = Runtime::new(&mission, weights(), options);
+    let out = host.step(&corrected);
+    assert_ne!((before.decision, before.next), (out.decision, out.next));
+    let after = host.step(&next);
+    let link = [
+        LinkDoes::read_many(&frames[0]),
+        LinkDoes::write_many(answer(FrameKind::Output, 0, &before)),
+        LinkDoes::flush(),
+        // A correction of another step is refused, and reading goes on.
+        LinkDoes::read_many(correction_frame(1, &correction(first.t + 1))),
+        LinkDoes::read_many(correction_frame(2, &correction(first.t))),
+        LinkDoes::write_many(answer(FrameKind::CorrectedOutput, 2, &out)),
+        LinkDoes::flush(),
+        LinkDoes::read_many(&frames[1]),
+        LinkDoes::write_many(answer(FrameKind::Output, 1, &after)),
+        LinkDoes::flush(),
+    ];
+    let pin = [
+        PinDoes::set(State::Low),
+        PinDoes::set(State::Low),
+        PinDoes::set(State::Low),
+    ];
+    let mut buffers = Buffers::new();
+    let mut c = controller_of(options, &mission, &link, &pin, &mut buffers);
+    assert!(matches!(c.step().unwrap(), Step::Decided { t: 0, .. }));
+    assert!(matches!(c.step().unwrap(), Step::Corrected { t: 0, .. }));
+    assert!(matches!(c.step().unwrap(), Step::Decided { t: 1, .. }));
+    let counters = finish(c);
+    assert_eq!(
+        (counters.decided, counters.corrected, counters.bad_frames),
+        (2, 1, 1)
+    );
 }

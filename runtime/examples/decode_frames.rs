@@ -13,7 +13,7 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use runtime::frame::{self, FrameKind, MAX_FRAME};
-use runtime::message::{VehicleInput, VehicleOutput};
+use runtime::message::{Correction, VehicleInput, VehicleOutput};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -72,7 +72,21 @@ fn describe(encoded: &[u8], scratch: &mut [u8]) -> Result<String, frame::FrameEr
                 m.teammates.len()
             )
         }
-        FrameKind::Output => {
+        FrameKind::Correction => {
+            let (_, m) = frame::decode::<Correction>(raw)?;
+            let decisions: Vec<String> = m
+                .decisions
+                .iter()
+                .map(|d| {
+                    let what = d.decision.map_or("none".to_string(), |a| {
+                        format!("{:?} node {}", a.kind, a.target.0)
+                    });
+                    format!("vehicle {} {what}", d.vehicle)
+                })
+                .collect();
+            format!("{who} correction t {:>3}: {}", m.t, decisions.join(", "))
+        }
+        FrameKind::Output | FrameKind::CorrectedOutput => {
             let (_, m) = frame::decode::<VehicleOutput>(raw)?;
             let decision = m.decision.map_or("none".to_string(), |a| {
                 format!("{:?} node {}", a.kind, a.target.0)

@@ -278,6 +278,38 @@ pub struct Prepared {
     pub changes: Vec<NodeReport, MAX_CHANGES>,
 }
 
+/// Why a correction ([`Runtime::correct_into`]) was refused; the output
+/// is left as it was.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CorrectionError {
+    /// The correction is not for the step of the last input (`last`, if
+    /// there was one): only the last step can be decided again.
+    NotTheLastStep {
+        /// The step of the last input.
+        last: Option<u16>,
+    },
+    /// A corrected decision names a node outside the site (an input with
+    /// it would have been invalid, which the step's first part, done
+    /// already, did not find).
+    InvalidDecision,
+}
+
+impl core::fmt::Display for CorrectionError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotTheLastStep { last: Some(t) } => {
+                write!(f, "a correction is for the last step only (step {t})")
+            }
+            Self::NotTheLastStep { last: None } => f.write_str("a correction before any step"),
+            Self::InvalidDecision => {
+                f.write_str("a corrected decision names a node outside the site")
+            }
+        }
+    }
+}
+
+impl core::error::Error for CorrectionError {}
+
 /// Where a step is prepared: each part in its own place, so that a step
 /// can merge its changes straight into its output ([`Runtime::step_into`]).
 struct Place<'a> {
@@ -403,6 +435,10 @@ pub struct Runtime<M: Borrow<Mission>> {
     /// only when their source changes ([`Routes::follow`]).
     routes: Routes,
     last_cost: Cost,
+    /// The step of the last input and how its first part ended (a safe
+    /// rule's reason, or ready for the policy), for a correction of it
+    /// ([`Runtime::correct_into`]).
+    outcome: Option<(u16, Result<(), DecisionReason>)>,
 }
 
 impl<M: Borrow<Mission>> Runtime<M> {
@@ -435,6 +471,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
             exposures,
             routes: Routes::none(),
             last_cost: Cost::default(),
+            outcome: None,
         }
     }
 
@@ -512,11 +549,102 @@ impl<M: Borrow<Mission>> Runtime<M> {
             predicted: &mut predicted,
             changes: &mut output.changes,
         };
-        if let Err(reason) = self.prepare_into(input, probe, place) {
+        let outcome = self.prepare_into(input, probe, place);
+        self.finish_into(input, outcome, &candidates, predicted, probe, output);
+    }
+
+    /// Decides step `input.t` again with its teammates' decisions changed
+    /// (a [`crate::message::Correction`] applied to the input of the last
+    /// step): what [`Runtime::step_into`] would have answered had the input
+    /// held these decisions first. The step's first part (checks, view,
+    /// prediction, routes, the belief brought to the step) reads no
+    /// teammate's decision and stands; the rest (the belief's risk, the
+    /// candidates, the actor, or the safe rule) is done again, into
+    /// `output`, whose changes are the step's and are kept. Every field of
+    /// `input` but the teammates' decisions must be the last step's.
+    ///
+    /// ```
+    /// use runtime::decision::{Options, Runtime};
+    /// use runtime::message::{AssignmentSet, Correction, Position, TeamDecision};
+    /// use runtime::message::{TeammateReport, VehicleInput, VehicleOutput};
+    /// use runtime::mission::Mission;
+    /// use runtime::weights::GruWeights;
+    ///
+    /// let mission = Mission::from_bytes(include_bytes!("../fuzz/seeds/mission_decode/airport.bin"))?;
+    /// let at = mission.site.node_ids().next().unwrap();
+    /// let new = || Runtime::new(&mission, GruWeights::embedded().unwrap(), Options::deployed(1));
+    /// // Vehicle 1's input, vehicle 0's decision guessed: none.
+    /// let mate = TeammateReport { vehicle: 0, at, decision: None, predicted: Default::default() };
+    /// let guessed = VehicleInput {
+    ///     t: 0,
+    ///     position: Position { at, heading: None, travelled: 0, load: 0, work_done: 0, current: None },
+    ///     perceived: Default::default(),
+    ///     incidents: Default::default(),
+    ///     teammates: [mate].into_iter().collect(),
+    ///     finished: AssignmentSet::default(),
+    /// };
+    /// let mut runtime = new();
+    /// let mut output = VehicleOutput::none(0);
+    /// runtime.step_into(&guessed, &mut (), &mut output);
+    /// // Vehicle 0 did decide: it took what vehicle 1 chose.
+    /// let taken = TeamDecision { vehicle: 0, decision: output.decision };
+    /// let correction = Correction { t: 0, decisions: [taken].into_iter().collect() };
+    /// let mut input = guessed.clone();
+    /// assert!(correction.apply(&mut input));
+    /// runtime.correct_into(&input, &mut (), &mut output)?;
+    /// assert_eq!(output, new().step(&input));
+    /// assert_ne!(output.decision, taken.decision);
+    /// # Ok::<(), Box<dyn core::error::Error>>(())
+    /// ```
+    pub fn correct_into(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+        output: &mut VehicleOutput,
+    ) -> Result<(), CorrectionError> {
+        let outcome = match self.outcome {
+            Some((t, outcome)) if t == input.t => outcome,
+            last => {
+                return Err(CorrectionError::NotTheLastStep {
+                    last: last.map(|(t, _)| t),
+                });
+            }
+        };
+        let n = self.node_count();
+        let decided_ok =
+            |m: &crate::message::TeammateReport| m.decision.is_none_or(|a| a.target.index() < n);
+        if outcome.is_ok() && !input.teammates.iter().all(decided_ok) {
+            return Err(CorrectionError::InvalidDecision);
+        }
+        let network = self.actor.network();
+        let mut candidates = Vec::new();
+        let outcome = outcome.map(|()| {
+            let mut rows = Rows::Quantized(&mut candidates, network);
+            self.choose(input, probe, &mut rows, output.predicted);
+        });
+        let predicted = output.predicted;
+        self.finish_into(input, outcome, &candidates, predicted, probe, output);
+        Ok(())
+    }
+
+    /// The end of a step: the actor's choice among `candidates`, or the
+    /// safe rule for `outcome`'s reason, written into `output` (its changes
+    /// kept).
+    fn finish_into(
+        &mut self,
+        input: &VehicleInput,
+        outcome: Result<(), DecisionReason>,
+        candidates: &[(Action, [i8; ACTOR_FEATURES])],
+        predicted: NodeSet,
+        probe: &mut impl Probe,
+        output: &mut VehicleOutput,
+    ) {
+        if let Err(reason) = outcome {
             self.safe_into(input, reason, output);
             probe.done(Part::Safe);
             return;
         }
+        let network = self.actor.network();
         let decision = candidates
             .iter()
             .map(|(action, row)| (network.score_quantized(row), *action))
@@ -596,6 +724,22 @@ impl<M: Borrow<Mission>> Runtime<M> {
         mut prepared: Place<'_>,
     ) -> Result<(), DecisionReason> {
         prepared.candidates.clear();
+        let outcome = self.observe(input, probe, &mut prepared);
+        self.outcome = Some((input.t, outcome));
+        outcome?;
+        self.choose(input, probe, &mut prepared.candidates, *prepared.predicted);
+        Ok(())
+    }
+
+    /// The first part of a step, which reads no teammate's decision of
+    /// it: checks, view, prediction, routes, and the belief brought to
+    /// the step ([`Runtime::observe_team`]).
+    fn observe(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+        prepared: &mut Place<'_>,
+    ) -> Result<(), DecisionReason> {
         prepared.changes.clear();
         let stale = self.last_t.is_some_and(|last| input.t <= last);
         if stale {
@@ -662,10 +806,27 @@ impl<M: Borrow<Mission>> Runtime<M> {
         let p = &input.position;
         self.routes
             .follow(&self.mission.borrow().site, p.at, p.heading, p.travelled);
-        if let Some(routes) = prepared.routes {
+        if let Some(routes) = prepared.routes.as_deref_mut() {
             routes.clone_from(&self.routes);
         }
         probe.done(Part::Routes);
+        if self.options.prediction.is_on() {
+            self.observe_team(input);
+        }
+        Ok(())
+    }
+
+    /// The rest of a step, from the teammates' decisions: the belief's
+    /// risk, then the candidates into `rows`.
+    fn choose(
+        &mut self,
+        input: &VehicleInput,
+        probe: &mut impl Probe,
+        rows: &mut Rows<'_>,
+        predicted: NodeSet,
+    ) {
+        let n = self.node_count();
+        let assets_scale = self.predictor.weights().assets_scale;
         let team = teammates(input, self.options.vehicle);
         let mut risk = [0.0f32; MAX_NODES];
         if self.options.prediction.is_on() {
@@ -692,9 +853,8 @@ impl<M: Borrow<Mission>> Runtime<M> {
             assets_scale,
             clock: self.clock(),
         };
-        prepared.candidates.fill(&context);
+        rows.fill(&context);
         probe.done(Part::Candidates);
-        Ok(())
     }
 
     /// This step's probability of an incident at t+1 per node, from the
@@ -739,12 +899,11 @@ impl<M: Borrow<Mission>> Runtime<M> {
         }
     }
 
-    /// Brings the belief about unseen incidents to this step and writes each
-    /// node's chance to burn within [`HORIZON`] steps (fewer near the end)
-    /// into `risk`. What the team saw: this vehicle's perception, the nodes
-    /// within the perception radius of each teammate's position, and the
-    /// shared V^f at the steps its reports were seen.
-    fn risk(&mut self, input: &VehicleInput, team: &TeamDecisions, risk: &mut [f32]) {
+    /// Brings the belief about unseen incidents to this step. What the
+    /// team saw: this vehicle's perception, the nodes within the perception
+    /// radius of each teammate's position, and the shared V^f at the steps
+    /// its reports were seen.
+    fn observe_team(&mut self, input: &VehicleInput) {
         let t = input.t;
         let mission = self.mission.borrow();
         let site = &mission.site;
@@ -789,6 +948,23 @@ impl<M: Borrow<Mission>> Runtime<M> {
             count: mission.initial_incidents,
         };
         self.belief.update(&view, prior);
+    }
+
+    /// Each node's chance to burn within [`HORIZON`] steps (fewer near the
+    /// end) into `risk`, from the belief of this step
+    /// ([`Runtime::observe_team`]) and the rescuers the decisions send.
+    fn risk(&mut self, input: &VehicleInput, team: &TeamDecisions, risk: &mut [f32]) {
+        let t = input.t;
+        let mission = self.mission.borrow();
+        let site = &mission.site;
+        let n = site.node_count();
+        let view = View {
+            site,
+            incident: &mission.incident,
+            nodes: self.view.get(..n).unwrap_or(&[]),
+            seen_at: self.seen_at.get(..n).unwrap_or(&[]),
+            t,
+        };
         let current = input.position.current;
         let rescuers = |node: NodeId| {
             let rescue = Some(Action {

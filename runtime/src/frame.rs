@@ -6,7 +6,8 @@
 //! ```text
 //! offset  size  field
 //! 0       1     format version (PROTOCOL_VERSION)
-//! 1       1     kind (1 = vehicle input, 2 = vehicle output)
+//! 1       1     kind (1 = vehicle input, 2 = vehicle output, 3 = correction,
+//!               4 = corrected output)
 //! 2       1     vehicle id
 //! 3       4     sequence counter, little endian
 //! 7       2     payload length n, little endian, at most MAX_PAYLOAD
@@ -51,6 +52,10 @@ pub enum FrameKind {
     Input = 1,
     /// A [`crate::message::VehicleOutput`].
     Output = 2,
+    /// A [`crate::message::Correction`] of the last input.
+    Correction = 3,
+    /// A [`crate::message::VehicleOutput`] answering a correction.
+    CorrectedOutput = 4,
 }
 
 impl FrameKind {
@@ -58,6 +63,8 @@ impl FrameKind {
         match byte {
             1 => Some(Self::Input),
             2 => Some(Self::Output),
+            3 => Some(Self::Correction),
+            4 => Some(Self::CorrectedOutput),
             _ => None,
         }
     }
@@ -262,6 +269,13 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), FrameError> {
         seq: read_u32(bytes, 3).ok_or(truncated)?,
     };
     Ok((header, bytes.get(HEADER_LEN..end).ok_or(truncated)?))
+}
+
+/// The kind a raw frame says it is, unchecked (its length, CRC and version
+/// are not looked at): for routing a frame to the receiver of its kind,
+/// which checks it all.
+pub fn kind_of(raw: &[u8]) -> Option<FrameKind> {
+    raw.get(1).copied().and_then(FrameKind::from_byte)
 }
 
 /// Decodes a payload as the message `T`; all of it must be used.
@@ -585,6 +599,23 @@ impl Receiver {
         let raw = unstuff_in_place(encoded)?;
         let ((), lost) = self.accept(raw, |body| payload_into(body, place))?;
         Ok(lost)
+    }
+
+    /// Like [`Receiver::receive`] for a raw frame (already unstuffed),
+    /// decoding the message into `place`. Returns the frames lost before
+    /// this one; on an error `place` must not be used.
+    pub fn receive_into<T: DeserializeOwned>(
+        &mut self,
+        raw: &[u8],
+        place: &mut T,
+    ) -> Result<u32, FrameError> {
+        let ((), lost) = self.accept(raw, |body| payload_into(body, place))?;
+        Ok(lost)
+    }
+
+    /// The sequence number of the last frame accepted.
+    pub fn last_seq(&self) -> Option<u32> {
+        self.guard.last()
     }
 
     fn check(&self, header: Header) -> Result<(), FrameError> {

@@ -418,7 +418,7 @@ fn hil_json(summary: &Summary, link: &LinkReport) -> Result<(), Failure> {
         .iter()
         .enumerate()
         .map(|(v, s)| {
-            serde_json::json!({"vehicle": v, "answered": s.answered, "missed": s.missed, "late": s.late,
+            serde_json::json!({"vehicle": v, "answered": s.answered, "corrected": s.corrected, "missed": s.missed, "late": s.late,
                 "bad_frames": s.bad_frames, "round_trip_us": {"median": s.quantile(0.5), "p99": s.quantile(0.99)}})
         })
         .collect();
@@ -450,8 +450,9 @@ fn hil_text(summary: &Summary, link: &LinkReport, seed: u64) -> Result<(), Failu
     );
     for (v, s) in link.stats.iter().enumerate() {
         outln!(
-            "  vehicle {v}: answered {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
+            "  vehicle {v}: answered {}, corrected {}, missed {}, late {}, bad frames {}; round trip median {:.1} us, p99 {:.1} us",
             s.answered,
+            s.corrected,
             s.missed,
             s.late,
             s.bad_frames,

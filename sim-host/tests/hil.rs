@@ -63,7 +63,7 @@ fn metrics(json: &str) -> Value {
 
 #[test]
 fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
-    for (site, seed) in [("airport", "0"), ("factory", "1")] {
+    for (site, seed) in [("airport", "0"), ("factory", "1"), ("storage", "2")] {
         let run = run_id(&format!("same-{site}"));
         let hil = sim_host(&[
             "hil",
@@ -100,10 +100,19 @@ fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
         let end = local.rfind("\n  }").expect("a summary object");
         assert_eq!(&hil[..link_at], &local[..end], "{site} seed {seed}");
         let value: Value = serde_json::from_str(&hil).unwrap();
-        for vehicle in value[0]["hil"]["vehicles"].as_array().unwrap() {
+        let vehicles = value[0]["hil"]["vehicles"].as_array().unwrap();
+        for vehicle in vehicles {
             assert_eq!(vehicle["missed"], 0, "{vehicle}");
             assert!(vehicle["answered"].as_u64().unwrap() > 0);
         }
+        // The speculative lockstep's corrections were taken (vehicle 0
+        // never needs one): the same texts hold with them.
+        let corrected = |v: &Value| v["corrected"].as_u64().unwrap();
+        assert_eq!(corrected(&vehicles[0]), 0);
+        assert!(
+            vehicles.iter().map(corrected).sum::<u64>() > 0,
+            "{site}: no correction"
+        );
     }
 }
 

@@ -1,8 +1,15 @@
 //! The simulator's side of a hardware-in-the-loop run: [`HilPolicy`] is a
-//! [`Policy`] whose vehicles are other processes. Each step it sends every
-//! vehicle its input frame and waits for the answer until the deadline, in
-//! vehicle id order (as in process: a vehicle sees the decisions of lower
-//! ids of the same step).
+//! [`Policy`] whose vehicles are other processes.
+//!
+//! The lockstep is speculative. A vehicle sees the decisions of lower ids
+//! of the same step (as in process), which would have each wait for the
+//! one before it. Instead every vehicle gets its input at once, the lower
+//! ids' decisions guessed as their current actions, and the answers are
+//! taken in id order: an answer stands when the guesses in its input were
+//! the decisions that lower ids did take; otherwise the vehicle gets a
+//! correction with them (`docs/PROTOCOL.md`, Corrections) and decides the
+//! step again. Every decision taken is the one the sequential lockstep
+//! gives (`tests/hil.rs` holds the two runs' texts equal).
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -11,7 +18,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, decode_cobs, encode_cobs};
-use runtime::message::{DecisionReason, VehicleOutput};
+use runtime::message::{Correction, DecisionReason, TeamDecision, VehicleOutput};
 use runtime::world::Action;
 
 use super::HilError;
@@ -97,7 +104,11 @@ pub struct VehicleStats {
     pub late: u64,
     /// Frames from the vehicle that failed their checks.
     pub bad_frames: u64,
-    /// Round trips of the answered steps, in microseconds.
+    /// Corrections sent (answers that were decided again because a lower
+    /// id's decision was not the guessed one).
+    pub corrected: u64,
+    /// Round trips of the answered steps, in microseconds: from the
+    /// step's input to the answer that stood.
     pub round_trips_us: Vec<f64>,
 }
 
@@ -121,6 +132,8 @@ pub struct HilPolicy {
     children: Vec<Child>,
     last: Vec<Option<VehicleOutput>>,
     stats: Vec<VehicleStats>,
+    /// Per vehicle, the sequence number of the last correction sent.
+    corrections: Vec<u32>,
     error: Option<HilError>,
     steps: u64,
     stepping: Duration,
@@ -141,6 +154,7 @@ impl HilPolicy {
             children: Vec::new(),
             last: Vec::new(),
             stats: Vec::new(),
+            corrections: Vec::new(),
             error: None,
             steps: 0,
             stepping: Duration::ZERO,
@@ -267,16 +281,16 @@ impl HilPolicy {
         self.mission = Some(publisher);
         self.last = vec![None; agents];
         self.stats = vec![VehicleStats::default(); agents];
+        self.corrections = vec![0; agents];
         Ok(())
     }
 
-    /// Sends vehicle `v` the first `length` bytes of the send buffer (its
-    /// input frame) and waits for its answer to step `t`.
-    fn exchange(&mut self, v: usize, t: u16, length: usize) -> Option<VehicleOutput> {
+    /// Sends vehicle `v` its input frame of step `t` (the first `length`
+    /// bytes of the send buffer), after dropping whatever is waiting from
+    /// an earlier step; when it was sent.
+    fn send_input(&mut self, v: usize, length: usize) -> Option<Instant> {
         let (link, stats) = (&mut self.links[v], &mut self.stats[v]);
         let (buffer, scratch) = (&mut self.received, &mut self.raw);
-        let frame = &self.sent[..length];
-        // Whatever is waiting is from an earlier step: drop it.
         while let Ok(Some(n)) = link.receive(buffer) {
             if let Ok((_, out)) = decode_cobs::<VehicleOutput>(&buffer[..n], scratch)
                 && out.reason != DecisionReason::MissingInput
@@ -285,25 +299,64 @@ impl HilPolicy {
             }
         }
         let sent = Instant::now();
-        if link.send(frame).is_err() {
-            stats.missed += 1;
-            return None;
-        }
+        link.send(&self.sent[..length]).is_ok().then_some(sent)
+    }
+
+    /// Sends vehicle `v` a correction of step `t`: the decisions lower ids
+    /// took. Its sequence number, if sent.
+    fn send_correction(&mut self, v: usize, t: u16, decided: &[Option<Action>]) -> Option<u32> {
+        let correction = Correction {
+            t,
+            decisions: decided
+                .iter()
+                .take(v)
+                .enumerate()
+                .map(|(u, decision)| TeamDecision {
+                    vehicle: u as u8,
+                    decision: *decision,
+                })
+                .collect(),
+        };
+        let seq = self.corrections[v].wrapping_add(1);
+        self.corrections[v] = seq;
+        let header = Header {
+            kind: FrameKind::Correction,
+            vehicle: v as u8,
+            seq,
+        };
+        let n = encode_cobs(header, &correction, &mut self.raw, &mut self.sent).ok()?;
+        self.stats[v].corrected += 1;
+        self.links[v].send(&self.sent[..n]).ok().map(|()| seq)
+    }
+
+    /// Waits until the deadline after `sent` (its frame's send) for
+    /// vehicle `v`'s answer to
+    /// step `t`: an output, or (`correction` given) the corrected output
+    /// of that correction.
+    fn answer(
+        &mut self,
+        v: usize,
+        t: u16,
+        correction: Option<u32>,
+        sent: Instant,
+    ) -> Option<VehicleOutput> {
+        let (link, stats) = (&mut self.links[v], &mut self.stats[v]);
+        let (buffer, scratch) = (&mut self.received, &mut self.raw);
         let deadline = sent + self.settings.deadline;
-        let poll_until = sent + ANSWER_POLL;
+        let poll_until = Instant::now() + ANSWER_POLL;
+        let expected = |header: &Header| match correction {
+            None => header.kind == FrameKind::Output,
+            Some(seq) => header.kind == FrameKind::CorrectedOutput && header.seq == seq,
+        };
         loop {
             while let Ok(Some(n)) = link.receive(buffer) {
                 match decode_cobs::<VehicleOutput>(&buffer[..n], scratch) {
                     Ok((header, out))
-                        if header.kind == FrameKind::Output
+                        if expected(&header)
                             && usize::from(header.vehicle) == v
                             && out.t == t
                             && out.reason != DecisionReason::MissingInput =>
                     {
-                        stats.answered += 1;
-                        stats
-                            .round_trips_us
-                            .push(sent.elapsed().as_secs_f64() * 1e6);
                         return Some(out);
                     }
                     Ok((_, out)) if out.reason == DecisionReason::MissingInput => {}
@@ -313,7 +366,6 @@ impl HilPolicy {
             }
             let now = Instant::now();
             if now >= deadline {
-                stats.missed += 1;
                 return None;
             }
             // An answer within the poll is read without a wake-up's latency.
@@ -323,6 +375,25 @@ impl HilPolicy {
             }
             let _ = link.wait(deadline - now);
         }
+    }
+
+    /// Vehicle `v`'s answer that stands for step `t`, its input sent at
+    /// `sent` with `guessed` as the lower ids' decisions: the answer when
+    /// they are the `decided` ones, else the answer to a correction.
+    fn settle(
+        &mut self,
+        v: usize,
+        t: u16,
+        sent: Instant,
+        guessed: &[Option<Action>],
+        decided: &[Option<Action>],
+    ) -> Option<VehicleOutput> {
+        let answer = self.answer(v, t, None, sent)?;
+        if guessed.iter().take(v).eq(decided.iter().take(v)) {
+            return Some(answer);
+        }
+        let seq = self.send_correction(v, t, decided)?;
+        self.answer(v, t, Some(seq), Instant::now())
     }
 
     /// Ends the run in order: the simulator's ports and node go first, so
@@ -384,23 +455,39 @@ impl Policy for HilPolicy {
         }
         let step_started = Instant::now();
         let last = self.last.clone();
-        for v in 0..actions.len() {
-            let input = vehicle_input(observation, v, &last, actions);
+        // Every vehicle's input at once, the lower ids' decisions guessed
+        // as their current actions.
+        let guessed: Vec<Option<Action>> = observation.vehicles.iter().map(|x| x.action).collect();
+        let mut sent = vec![None; actions.len()];
+        for (v, sent) in sent.iter_mut().enumerate() {
+            let input = vehicle_input(observation, v, &last, &guessed);
             let header = Header {
                 kind: FrameKind::Input,
                 vehicle: v as u8,
                 seq: u32::from(observation.t),
             };
-            let Ok(n) = encode_cobs(header, &input, &mut self.raw, &mut self.sent) else {
-                continue;
-            };
-            match self.exchange(v, observation.t, n) {
-                Some(output) => {
+            if let Ok(n) = encode_cobs(header, &input, &mut self.raw, &mut self.sent) {
+                *sent = self.send_input(v, n);
+            }
+        }
+        for v in 0..actions.len() {
+            let answer = sent[v].and_then(|at| {
+                let out = self.settle(v, observation.t, at, &guessed, actions)?;
+                Some((out, at))
+            });
+            let stats = &mut self.stats[v];
+            match answer {
+                Some((output, at)) => {
+                    stats.answered += 1;
+                    stats.round_trips_us.push(at.elapsed().as_secs_f64() * 1e6);
                     actions[v] = output.decision;
                     self.last[v] = Some(output);
                 }
                 // The documented safe state of a silent vehicle: it stops.
-                None => actions[v] = None,
+                None => {
+                    stats.missed += 1;
+                    actions[v] = None;
+                }
             }
         }
         self.steps += 1;

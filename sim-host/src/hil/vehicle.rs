@@ -147,7 +147,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         Controller::new(&*mission, weights, options, settings, board, &mut buffers);
     loop {
         match controller.step() {
-            Ok(Step::Decided { .. }) => {}
+            Ok(Step::Decided { .. } | Step::Corrected { .. }) => {}
             Ok(Step::Missed { .. }) => {
                 link.clean_dead();
                 if !link.connected() {

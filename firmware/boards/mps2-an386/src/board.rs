@@ -643,7 +643,7 @@ fn main() -> ! {
                     &controller.last_part_ticks(),
                 );
             }
-            Ok(Step::Missed { .. }) => {}
+            Ok(Step::Corrected { .. } | Step::Missed { .. }) => {}
             Err(_) => break,
         }
     }
