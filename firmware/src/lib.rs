@@ -48,7 +48,7 @@ use embedded_hal_nb::serial;
 use runtime::decision::{Budget, Cost, Options, Runtime};
 use runtime::frame::{self, FrameError, FrameKind, Header, Receiver, encode_cobs_in_place};
 use runtime::message::{
-    Correction, DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
+    DecisionReason, MAX_INPUT_LEN, MAX_OUTPUT_LEN, VehicleInput, VehicleOutput,
 };
 use runtime::mission::{MAX_FILE_LEN, Mission, MissionError, ReadError};
 use runtime::probe::{PARTS, Part, Probe};
@@ -343,13 +343,10 @@ pub struct Controller<'b, M: Borrow<Mission>, L, P, C, D> {
     runtime: Runtime<M>,
     inbox: Receiver,
     corrections: Receiver,
-    /// The last input, decoded in place, and its answer: a correction
-    /// decides them again.
-    input: VehicleInput,
-    output: VehicleOutput,
-    /// Whether `input` holds the last decided step's input (not a frame
-    /// that failed to decode over it).
-    kept: bool,
+    /// The step whose decided output is the frame in the output buffer
+    /// (its encoded length), which a correction of that step keeps the
+    /// changes of.
+    answered: Option<(u16, usize)>,
     link: L,
     status: P,
     clock: C,
@@ -406,9 +403,7 @@ where
             runtime: Runtime::new(mission, weights, options),
             inbox: Receiver::new(FrameKind::Input, options.vehicle),
             corrections: Receiver::new(FrameKind::Correction, options.vehicle),
-            input: VehicleInput::empty(),
-            output: VehicleOutput::none(0),
-            kept: false,
+            answered: None,
             link,
             status,
             clock,
@@ -453,15 +448,17 @@ where
     /// One step: wait for a frame until the deadline, decide, answer.
     pub fn step(&mut self) -> Result<Step, Fault> {
         let start = self.clock.now();
+        // The one place of this step's input: the frame is decoded into it.
+        let mut input = VehicleInput::empty();
         loop {
             match self.link.read() {
-                Ok(0) => match self.take_frame() {
-                    Some(Taken::Input) => return self.decide(),
-                    Some(Taken::Correction(correction)) => {
-                        if let Some(step) = self.correct(&correction)? {
+                Ok(0) => match self.take_frame(&mut input) {
+                    Some(FrameKind::Correction) => {
+                        if let Some(step) = self.correct(&input)? {
                             return Ok(step);
                         }
                     }
+                    Some(_) => return self.decide(&input),
                     None => {}
                 },
                 Ok(byte) => self.push(byte),
@@ -488,17 +485,18 @@ where
         }
     }
 
-    /// Decodes the frame in the receive buffer: an input into the
-    /// controller's own (`input`), or a correction; what it was, if it
-    /// passed every check.
+    /// Decodes the frame in the receive buffer, an input or a correction,
+    /// into `into`; its kind if it passed every check (if not, `into`
+    /// must not be used).
     ///
-    /// In place (`unstuff_in_place`, `Receiver::receive_into`): the raw
-    /// frame over its encoding, so no second frame buffer; and the input
-    /// where it stays, for a decoded input returned by value was built on
-    /// the stack and moved twice on its way here, three copies of 5 KB
-    /// under the whole step. The frame's kind byte only routes it; its
-    /// receiver checks everything.
-    fn take_frame(&mut self) -> Option<Taken> {
+    /// In place (`Receiver::receive_cobs_into`): the raw frame over its
+    /// encoding, so no second frame buffer; and the input into `into`, for
+    /// a decoded input returned by value was built on the stack and moved
+    /// twice on its way here, three copies of 5 KB under the whole step.
+    /// The kind read from the encoding only routes the frame to its
+    /// receiver, which checks everything (unstuffed first and then routed,
+    /// the decoding took 372 bytes more of the step's stack).
+    fn take_frame(&mut self, into: &mut VehicleInput) -> Option<FrameKind> {
         let length = core::mem::take(&mut self.length);
         if core::mem::take(&mut self.overflowed) {
             self.counters.bad_frames += 1;
@@ -509,21 +507,18 @@ where
             .received
             .get_mut(..length)
             .filter(|e| !e.is_empty())?;
-        let taken = frame::unstuff_in_place(encoded).and_then(|raw| {
-            if frame::kind_of(raw) == Some(FrameKind::Correction) {
-                let mut correction = Correction::empty();
-                let lost = self.corrections.receive_into(raw, &mut correction)?;
-                Ok((Taken::Correction(correction), lost))
-            } else {
-                self.kept = false;
-                let lost = self.inbox.receive_into(raw, &mut self.input)?;
-                Ok((Taken::Input, lost))
-            }
-        });
+        let kind = frame::encoded_kind(encoded);
+        let receiver = match kind {
+            Some(FrameKind::Correction) => &mut self.corrections,
+            _ => &mut self.inbox,
+        };
+        let taken = receiver
+            .receive_cobs_into(encoded, into)
+            .map(|lost| (lost, kind));
         match taken {
-            Ok((taken, lost)) => {
+            Ok((lost, kind)) => {
                 self.counters.lost_frames = self.counters.lost_frames.saturating_add(lost);
-                Some(taken)
+                kind
             }
             Err(_) => {
                 self.counters.bad_frames += 1;
@@ -532,7 +527,7 @@ where
         }
     }
 
-    fn decide(&mut self) -> Result<Step, Fault> {
+    fn decide(&mut self, input: &VehicleInput) -> Result<Step, Fault> {
         let before = self.clock.now();
         let mut probe = PartClock {
             clock: &mut self.clock,
@@ -540,59 +535,71 @@ where
             ticks: [0; PARTS],
         };
         // The step merges its changes straight into the output it is
-        // sent from (`step_into`).
-        self.runtime
-            .step_into(&self.input, &mut probe, &mut self.output);
-        self.kept = true;
+        // sent from (`step_into`): held once on this stack.
+        let mut output = VehicleOutput::none(input.t);
+        self.runtime.step_into(input, &mut probe, &mut output);
         let parts = probe.ticks;
         let ticks = self.account(parts, before);
         self.counters.decided += 1;
-        let by_policy = self.by_policy();
+        let by_policy = by_policy(&output);
         if by_policy {
             self.counters.by_policy += 1;
         }
         self.set_status(!by_policy)?;
-        let seq = u32::from(self.output.t);
-        self.send(FrameKind::Output, seq)?;
+        let sent = self.send(&output, FrameKind::Output, u32::from(output.t))?;
+        self.answered = Some((output.t, sent));
         Ok(Step::Decided {
-            t: self.input.t,
-            reason: self.output.reason,
+            t: input.t,
+            reason: output.reason,
             ticks,
         })
     }
 
-    /// Decides the last input again with `correction`'s decisions and
-    /// answers by a corrected output carrying the correction's sequence
-    /// number; `None` (a refused correction, counted as a bad frame) when
-    /// it is not for the last decided input, or names a vehicle or a node
-    /// that input cannot have.
-    fn correct(&mut self, correction: &Correction) -> Result<Option<Step>, Fault> {
-        if !self.kept || correction.t != self.input.t || !correction.apply(&mut self.input) {
+    /// Decides the last input again as `input` corrects it, and answers
+    /// by a corrected output carrying the correction's sequence number
+    /// and the changes of the step's output as sent; `None` (a refused
+    /// correction, counted as a bad frame) when it is not for the last
+    /// step answered, or is invalid where that step's input was not.
+    // Out of line: its output is not on the decisions' stack.
+    #[inline(never)]
+    fn correct(&mut self, input: &VehicleInput) -> Result<Option<Step>, Fault> {
+        let Some((_, n)) = self.answered.filter(|(t, _)| *t == input.t) else {
             self.counters.bad_frames += 1;
             return Ok(None);
-        }
+        };
+        // The output as sent, decoded where it lies (the frame is gone).
+        self.answered = None;
+        let sent = self
+            .buffers
+            .output
+            .get_mut(..n)
+            .and_then(|frame| frame::unstuff_in_place(frame).ok())
+            .and_then(|raw| frame::decode::<VehicleOutput>(raw).ok());
+        let Some((_, mut output)) = sent else {
+            self.counters.bad_frames += 1;
+            return Ok(None);
+        };
         let before = self.clock.now();
         let mut probe = PartClock {
             clock: &mut self.clock,
             last: before,
             ticks: [0; PARTS],
         };
-        let corrected = self
-            .runtime
-            .correct_into(&self.input, &mut probe, &mut self.output);
+        let corrected = self.runtime.correct_into(input, &mut probe, &mut output);
+        let parts = probe.ticks;
         if corrected.is_err() {
             self.counters.bad_frames += 1;
             return Ok(None);
         }
-        let parts = probe.ticks;
         let ticks = self.account(parts, before);
         self.counters.corrected += 1;
-        self.set_status(!self.by_policy())?;
+        self.set_status(!by_policy(&output))?;
         let seq = self.corrections.last_seq().unwrap_or(0);
-        self.send(FrameKind::CorrectedOutput, seq)?;
+        let sent = self.send(&output, FrameKind::CorrectedOutput, seq)?;
+        self.answered = Some((output.t, sent));
         Ok(Some(Step::Corrected {
-            t: self.input.t,
-            reason: self.output.reason,
+            t: input.t,
+            reason: output.reason,
             ticks,
         }))
     }
@@ -606,29 +613,13 @@ where
         self.clock.now().wrapping_sub(before)
     }
 
-    /// Whether the output is the policy's own (not a safe rule's).
-    fn by_policy(&self) -> bool {
-        matches!(
-            self.output.reason,
-            DecisionReason::Policy | DecisionReason::Delivering
-        )
-    }
-
     fn miss(&mut self) -> Result<Step, Fault> {
         let t = self.runtime.last_step().map_or(0, |t| t.saturating_add(1));
         self.counters.missed += 1;
         self.set_status(true)?;
         let output = self.runtime.missing(t);
-        let vehicle = self.runtime.options().vehicle;
-        let seq = u32::from(t);
-        send_frame(
-            &mut self.link,
-            &mut self.buffers.output,
-            FrameKind::Output,
-            vehicle,
-            seq,
-            &output,
-        )?;
+        self.answered = None;
+        self.send(&output, FrameKind::Output, u32::from(t))?;
         Ok(Step::Missed { t })
     }
 
@@ -641,44 +632,30 @@ where
         result.map_err(|_| Fault::StatusPin)
     }
 
-    /// Sends the controller's output as a `kind` frame numbered `seq`.
-    fn send(&mut self, kind: FrameKind, seq: u32) -> Result<(), Fault> {
-        let vehicle = self.runtime.options().vehicle;
-        send_frame(
-            &mut self.link,
-            &mut self.buffers.output,
+    /// Sends `output` as a `kind` frame numbered `seq`; the frame's
+    /// encoded length (it stays in the output buffer).
+    fn send(&mut self, output: &VehicleOutput, kind: FrameKind, seq: u32) -> Result<usize, Fault> {
+        let header = Header {
             kind,
-            vehicle,
+            vehicle: self.runtime.options().vehicle,
             seq,
-            &self.output,
-        )
+        };
+        let sent = &mut self.buffers.output;
+        let n = encode_cobs_in_place(header, output, sent).map_err(Fault::Encode)?;
+        for byte in sent.iter().take(n) {
+            nb::block!(self.link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
+        }
+        nb::block!(self.link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
+        Ok(n)
     }
 }
 
-/// What a good frame was.
-enum Taken {
-    /// An input, decoded into the controller's.
-    Input,
-    /// A correction of the last input.
-    Correction(Correction),
-}
-
-/// Sends `output` as a `kind` frame from `vehicle` numbered `seq`, encoded
-/// in `buffer`.
-fn send_frame<L: serial::Write<u8>>(
-    link: &mut L,
-    buffer: &mut [u8; OUTPUT_BYTES],
-    kind: FrameKind,
-    vehicle: u8,
-    seq: u32,
-    output: &VehicleOutput,
-) -> Result<(), Fault> {
-    let header = Header { kind, vehicle, seq };
-    let n = encode_cobs_in_place(header, output, buffer).map_err(Fault::Encode)?;
-    for byte in buffer.iter().take(n) {
-        nb::block!(link.write(*byte)).map_err(|e| Fault::Link(serial::Error::kind(&e)))?;
-    }
-    nb::block!(link.flush()).map_err(|e| Fault::Link(serial::Error::kind(&e)))
+/// Whether an output is the policy's own (not a safe rule's).
+fn by_policy(output: &VehicleOutput) -> bool {
+    matches!(
+        output.reason,
+        DecisionReason::Policy | DecisionReason::Delivering
+    )
 }
 
 /// Board parts for a controller that runs as a host process (the

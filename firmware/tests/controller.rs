@@ -18,7 +18,7 @@ use firmware::{
 use runtime::decision::{Options, Runtime};
 use runtime::frame::decode_cobs;
 use runtime::frame::{FrameKind, MAX_ENCODED, MAX_FRAME};
-use runtime::message::{Correction, DecisionReason, TeamDecision, VehicleInput, VehicleOutput};
+use runtime::message::{DecisionReason, VehicleInput, VehicleOutput};
 use runtime::mission::{MAX_FILE_LEN, Mission, MissionError};
 use runtime::weights::GruWeights;
 use sim_host::builtin::resolve;
@@ -294,7 +294,7 @@ fn a_correction_is_decided_as_the_host_runtime_decides_the_corrected_input() {
         append_frame(kind, 1, seq, output, &mut out).unwrap();
         out
     };
-    let correction_frame = |seq: u32, correction: &Correction| {
+    let correction_frame = |seq: u32, correction: &VehicleInput| {
         let mut out = Vec::new();
         append_frame(FrameKind::Correction, 1, seq, correction, &mut out).unwrap();
         out
@@ -307,17 +307,14 @@ fn a_correction_is_decided_as_the_host_runtime_decides_the_corrected_input() {
     let mut host = Runtime::new(&mission, weights(), options);
     let before = host.step(&first);
     // Vehicle 0 takes what vehicle 1 chose first: it must choose again.
-    let correction = |t: u16| Correction {
-        t,
-        decisions: [TeamDecision {
-            vehicle: 0,
-            decision: before.decision,
-        }]
-        .into_iter()
-        .collect(),
+    let correction = |t: u16| {
+        let mut corrected = first.clone();
+        corrected.t = t;
+        let mate = corrected.teammates.iter_mut().find(|m| m.vehicle == 0);
+        mate.unwrap().decision = before.decision;
+        corrected
     };
-    let mut corrected = first.clone();
-    assert!(correction(first.t).apply(&mut corrected));
+    let corrected = correction(first.t);
     // The host runtime that had the corrected input first, then step 1.
     let mut host = Runtime::new(&mission, weights(), options);
     let out = host.step(&corrected);

@@ -13,7 +13,7 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use runtime::frame::{self, FrameKind, MAX_FRAME};
-use runtime::message::{Correction, VehicleInput, VehicleOutput};
+use runtime::message::{VehicleInput, VehicleOutput};
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -61,10 +61,15 @@ fn describe(encoded: &[u8], scratch: &mut [u8]) -> Result<String, frame::FrameEr
     let (header, _) = frame::parse(raw)?;
     let who = format!("seq {:>4} vehicle {}", header.seq, header.vehicle);
     Ok(match header.kind {
-        FrameKind::Input => {
+        FrameKind::Input | FrameKind::Correction => {
             let (_, m) = frame::decode::<VehicleInput>(raw)?;
+            let kind = if header.kind == FrameKind::Input {
+                "input "
+            } else {
+                "correction"
+            };
             format!(
-                "{who} input  t {:>3}: at node {}, {} perceived, {} known incidents, {} teammates",
+                "{who} {kind} t {:>3}: at node {}, {} perceived, {} known incidents, {} teammates",
                 m.t,
                 m.position.at.0,
                 m.perceived.len(),
@@ -72,27 +77,18 @@ fn describe(encoded: &[u8], scratch: &mut [u8]) -> Result<String, frame::FrameEr
                 m.teammates.len()
             )
         }
-        FrameKind::Correction => {
-            let (_, m) = frame::decode::<Correction>(raw)?;
-            let decisions: Vec<String> = m
-                .decisions
-                .iter()
-                .map(|d| {
-                    let what = d.decision.map_or("none".to_string(), |a| {
-                        format!("{:?} node {}", a.kind, a.target.0)
-                    });
-                    format!("vehicle {} {what}", d.vehicle)
-                })
-                .collect();
-            format!("{who} correction t {:>3}: {}", m.t, decisions.join(", "))
-        }
         FrameKind::Output | FrameKind::CorrectedOutput => {
             let (_, m) = frame::decode::<VehicleOutput>(raw)?;
             let decision = m.decision.map_or("none".to_string(), |a| {
                 format!("{:?} node {}", a.kind, a.target.0)
             });
+            let kind = if header.kind == FrameKind::Output {
+                "output"
+            } else {
+                "corrected output"
+            };
             format!(
-                "{who} output t {:>3}: {decision} ({:?}), next {:?}, {} predicted",
+                "{who} {kind} t {:>3}: {decision} ({:?}), next {:?}, {} predicted",
                 m.t,
                 m.reason,
                 m.next.map(|n| n.0),

@@ -288,10 +288,10 @@ pub enum CorrectionError {
         /// The step of the last input.
         last: Option<u16>,
     },
-    /// A corrected decision names a node outside the site (an input with
-    /// it would have been invalid, which the step's first part, done
-    /// already, did not find).
-    InvalidDecision,
+    /// The corrected input is invalid where the step's was valid (a
+    /// decision naming a node outside the site, say): the step's first
+    /// part, done already, did not find it so.
+    InvalidInput,
 }
 
 impl core::fmt::Display for CorrectionError {
@@ -301,8 +301,8 @@ impl core::fmt::Display for CorrectionError {
                 write!(f, "a correction is for the last step only (step {t})")
             }
             Self::NotTheLastStep { last: None } => f.write_str("a correction before any step"),
-            Self::InvalidDecision => {
-                f.write_str("a corrected decision names a node outside the site")
+            Self::InvalidInput => {
+                f.write_str("the corrected input is invalid where the step's was not")
             }
         }
     }
@@ -554,9 +554,9 @@ impl<M: Borrow<Mission>> Runtime<M> {
     }
 
     /// Decides step `input.t` again with its teammates' decisions changed
-    /// (a [`crate::message::Correction`] applied to the input of the last
-    /// step): what [`Runtime::step_into`] would have answered had the input
-    /// held these decisions first. The step's first part (checks, view,
+    /// (a correction of the last step's input, `docs/PROTOCOL.md`): what
+    /// [`Runtime::step_into`] would have answered had the input held these
+    /// decisions first. The step's first part (checks, view,
     /// prediction, routes, the belief brought to the step) reads no
     /// teammate's decision and stands; the rest (the belief's risk, the
     /// candidates, the actor, or the safe rule) is done again, into
@@ -565,8 +565,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
     ///
     /// ```
     /// use runtime::decision::{Options, Runtime};
-    /// use runtime::message::{AssignmentSet, Correction, Position, TeamDecision};
-    /// use runtime::message::{TeammateReport, VehicleInput, VehicleOutput};
+    /// use runtime::message::{AssignmentSet, Position, TeammateReport, VehicleInput, VehicleOutput};
     /// use runtime::mission::Mission;
     /// use runtime::weights::GruWeights;
     ///
@@ -587,13 +586,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// let mut output = VehicleOutput::none(0);
     /// runtime.step_into(&guessed, &mut (), &mut output);
     /// // Vehicle 0 did decide: it took what vehicle 1 chose.
-    /// let taken = TeamDecision { vehicle: 0, decision: output.decision };
-    /// let correction = Correction { t: 0, decisions: [taken].into_iter().collect() };
+    /// let taken = output.decision;
     /// let mut input = guessed.clone();
-    /// assert!(correction.apply(&mut input));
+    /// input.teammates[0].decision = taken;
     /// runtime.correct_into(&input, &mut (), &mut output)?;
     /// assert_eq!(output, new().step(&input));
-    /// assert_ne!(output.decision, taken.decision);
+    /// assert_ne!(output.decision, taken);
     /// # Ok::<(), Box<dyn core::error::Error>>(())
     /// ```
     pub fn correct_into(
@@ -610,11 +608,12 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 });
             }
         };
-        let n = self.node_count();
-        let decided_ok =
-            |m: &crate::message::TeammateReport| m.decision.is_none_or(|a| a.target.index() < n);
-        if outcome.is_ok() && !input.teammates.iter().all(decided_ok) {
-            return Err(CorrectionError::InvalidDecision);
+        let checked = !matches!(
+            outcome,
+            Err(DecisionReason::StaleInput | DecisionReason::InvalidInput)
+        );
+        if checked && !self.is_valid(input) {
+            return Err(CorrectionError::InvalidInput);
         }
         let network = self.actor.network();
         let mut candidates = Vec::new();
@@ -630,6 +629,10 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// The end of a step: the actor's choice among `candidates`, or the
     /// safe rule for `outcome`'s reason, written into `output` (its changes
     /// kept).
+    // The parts a correction runs again are inlined into both callers:
+    // shared out of line, a step's stack took 364 bytes more on the
+    // Cortex-M4 (the storage deployment's RAM is counted to 48 KiB).
+    #[inline(always)]
     fn finish_into(
         &mut self,
         input: &VehicleInput,
@@ -734,6 +737,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
     /// The first part of a step, which reads no teammate's decision of
     /// it: checks, view, prediction, routes, and the belief brought to
     /// the step ([`Runtime::observe_team`]).
+    #[inline(always)]
     fn observe(
         &mut self,
         input: &VehicleInput,
@@ -818,6 +822,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
 
     /// The rest of a step, from the teammates' decisions: the belief's
     /// risk, then the candidates into `rows`.
+    #[inline(always)]
     fn choose(
         &mut self,
         input: &VehicleInput,

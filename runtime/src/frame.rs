@@ -52,7 +52,8 @@ pub enum FrameKind {
     Input = 1,
     /// A [`crate::message::VehicleOutput`].
     Output = 2,
-    /// A [`crate::message::Correction`] of the last input.
+    /// A [`crate::message::VehicleInput`] correcting the last input: the
+    /// same step, teammates' decisions changed.
     Correction = 3,
     /// A [`crate::message::VehicleOutput`] answering a correction.
     CorrectedOutput = 4,
@@ -276,6 +277,27 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), FrameError> {
 /// which checks it all.
 pub fn kind_of(raw: &[u8]) -> Option<FrameKind> {
     raw.get(1).copied().and_then(FrameKind::from_byte)
+}
+
+/// The kind a COBS-encoded frame says it is, read from its encoding
+/// without decoding it, unchecked like [`kind_of`]: a frame's version and
+/// kind bytes are not 0, so its first code byte is at least 3 and its kind
+/// is the encoding's third byte (a frame whose code byte is smaller is not
+/// one of any kind, and its receiver refuses it).
+///
+/// ```
+/// use runtime::frame::{encode_cobs, encoded_kind, FrameKind, Header, MAX_ENCODED, MAX_FRAME};
+/// let header = Header { kind: FrameKind::Correction, vehicle: 1, seq: 1 };
+/// let input = runtime::message::VehicleInput::empty();
+/// let (mut raw, mut wire) = ([0u8; MAX_FRAME], [0u8; MAX_ENCODED]);
+/// let n = encode_cobs(header, &input, &mut raw, &mut wire).unwrap();
+/// assert_eq!(encoded_kind(&wire[..n]), Some(FrameKind::Correction));
+/// ```
+pub fn encoded_kind(encoded: &[u8]) -> Option<FrameKind> {
+    match encoded {
+        [code, _, kind, ..] if *code >= 3 => FrameKind::from_byte(*kind),
+        _ => None,
+    }
 }
 
 /// Decodes a payload as the message `T`; all of it must be used.

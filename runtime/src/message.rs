@@ -106,13 +106,6 @@ pub const MAX_INPUT_LEN: usize = U16
 pub const MAX_OUTPUT_LEN: usize =
     U16 + (TAG + ACTION) + (TAG + NODE_ID) + TAG + NODE_SET + list(MAX_CHANGES, NODE_REPORT);
 
-/// The longest [`Correction`], in postcard bytes.
-///
-/// ```
-/// assert_eq!(runtime::message::MAX_CORRECTION_LEN, 46);
-/// ```
-pub const MAX_CORRECTION_LEN: usize = U16 + list(MAX_VEHICLES - 1, U8 + TAG + ACTION);
-
 /// A set of node ids, one bit per node ([`WIRE_NODES`] bits).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NodeSet(pub [u32; WIRE_NODES / 32]);
@@ -501,59 +494,6 @@ mod in_place {
     }
 }
 
-/// A teammate's decision of a step, as a [`Correction`] carries it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct TeamDecision {
-    /// The teammate's vehicle id.
-    pub vehicle: u8,
-    /// Its decision of the corrected step.
-    pub decision: Option<Action>,
-}
-
-/// The teammates' decisions of step `t` where the vehicle's input of that
-/// step had others: decide step `t` again with these in place of the
-/// input's (`docs/PROTOCOL.md`, Corrections). A simulator that sends every
-/// vehicle its input at once guesses the decisions of lower ids; a
-/// correction makes the answer the one the input with their real
-/// decisions gives ([`crate::decision::Runtime::correct_into`]).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Correction {
-    /// The step corrected: the step of the vehicle's last input.
-    pub t: u16,
-    /// Teammates' decisions, each replacing that teammate's in the input.
-    pub decisions: Vec<TeamDecision, { MAX_VEHICLES - 1 }>,
-}
-
-impl Correction {
-    /// A correction of step 0 with no decisions: a place to decode one into.
-    pub const fn empty() -> Self {
-        Self {
-            t: 0,
-            decisions: Vec::new(),
-        }
-    }
-
-    /// Writes these decisions into `input`'s teammates' reports; `false`
-    /// (and `input` unchanged) when one names a vehicle that is not among
-    /// them.
-    pub fn apply(&self, input: &mut VehicleInput) -> bool {
-        let known = |vehicle: u8| input.teammates.iter().any(|m| m.vehicle == vehicle);
-        if !self.decisions.iter().all(|d| known(d.vehicle)) {
-            return false;
-        }
-        for d in &self.decisions {
-            for mate in input
-                .teammates
-                .iter_mut()
-                .filter(|m| m.vehicle == d.vehicle)
-            {
-                mate.decision = d.decision;
-            }
-        }
-        true
-    }
-}
-
 /// Why a decision was taken.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DecisionReason {
@@ -671,14 +611,6 @@ mod tests {
             changes: full(widest_report()),
         };
         assert_eq!(encoded_len(&output), MAX_OUTPUT_LEN);
-        let correction = Correction {
-            t: u16::MAX,
-            decisions: full(TeamDecision {
-                vehicle: u8::MAX,
-                decision: widest_action(),
-            }),
-        };
-        assert_eq!(encoded_len(&correction), MAX_CORRECTION_LEN);
         // A controller's output buffer holds the widest output, stuffed
         // over itself.
         let header = crate::frame::Header {

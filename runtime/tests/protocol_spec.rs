@@ -252,53 +252,39 @@ fn mission_incident_sites_and_k_are_checked() {
 }
 
 #[test]
-fn a_correction_written_from_the_spec_decodes_and_encodes_the_same_bytes() {
-    use runtime::message::{Correction, TeamDecision};
-    use runtime::world::{Action, ActionKind, NodeId};
-    // The example of docs/PROTOCOL.md, Corrections: step 300, vehicle 0
-    // rescues node 17, vehicle 1 has no decision.
-    let payload = [0xac, 0x02, 0x02, 0x00, 0x01, 0x11, 0x01, 0x01, 0x00];
-    let expected = Correction {
-        t: 300,
-        decisions: [
-            TeamDecision {
-                vehicle: 0,
-                decision: Some(Action {
-                    target: NodeId(17),
-                    kind: ActionKind::Rescue,
-                }),
-            },
-            TeamDecision {
-                vehicle: 1,
-                decision: None,
-            },
-        ]
-        .into_iter()
-        .collect(),
-    };
-    let decoded: Correction = postcard::from_bytes(&payload).unwrap();
-    assert_eq!(decoded, expected);
-    let mut bytes = [0u8; 64];
-    assert_eq!(
-        postcard::to_slice(&expected, &mut bytes).unwrap(),
-        &payload[..]
-    );
-    // In a frame of kind 3, with the correction's own counter.
+fn a_correction_is_an_input_frame_of_kind_3_with_its_own_counter() {
+    use runtime::message::VehicleInput;
+    let input = VehicleInput::empty();
     let mut raw = [0u8; MAX_FRAME];
     let header = Header {
         kind: FrameKind::Correction,
         vehicle: 2,
         seq: 1,
     };
-    let n = frame::encode(header, &expected, &mut raw).unwrap();
+    let n = frame::encode(header, &input, &mut raw).unwrap();
     assert_eq!(raw[1], 3);
+    assert_eq!(frame::kind_of(&raw[..n]), Some(FrameKind::Correction));
+    // A receiver of corrections for vehicle 2 takes it, one of inputs not.
+    let mut corrections = frame::Receiver::new(FrameKind::Correction, 2);
+    let mut place = VehicleInput::empty();
+    assert_eq!(corrections.receive_into(&raw[..n], &mut place), Ok(0));
+    assert_eq!(place, input);
+    let mut inputs = frame::Receiver::new(FrameKind::Input, 2);
     assert_eq!(
-        frame::decode::<Correction>(&raw[..n]).unwrap(),
-        (header, expected)
+        inputs.receive_into(&raw[..n], &mut place),
+        Err(FrameError::WrongKind {
+            expected: FrameKind::Input,
+            found: FrameKind::Correction
+        })
     );
+    // Its counter is its own: the same number again is a repeat.
+    assert_eq!(
+        corrections.receive_into(&raw[..n], &mut place),
+        Err(FrameError::Repeated { seq: 1 })
+    );
+    // Kind 4 is a corrected output; 5 is no kind.
+    raw[1] = 4;
+    assert_eq!(frame::kind_of(&raw[..n]), Some(FrameKind::CorrectedOutput));
     raw[1] = 5;
-    assert!(matches!(
-        frame::decode::<Correction>(&raw[..n]),
-        Err(FrameError::BadChecksum { .. })
-    ));
+    assert_eq!(frame::kind_of(&raw[..n]), None);
 }

@@ -18,7 +18,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use runtime::frame::{FrameKind, Header, MAX_ENCODED, MAX_FRAME, decode_cobs, encode_cobs};
-use runtime::message::{Correction, DecisionReason, TeamDecision, VehicleOutput};
+use runtime::message::{DecisionReason, VehicleOutput};
 use runtime::world::Action;
 
 use super::HilError;
@@ -302,21 +302,16 @@ impl HilPolicy {
         link.send(&self.sent[..length]).is_ok().then_some(sent)
     }
 
-    /// Sends vehicle `v` a correction of step `t`: the decisions lower ids
-    /// took. Its sequence number, if sent.
-    fn send_correction(&mut self, v: usize, t: u16, decided: &[Option<Action>]) -> Option<u32> {
-        let correction = Correction {
-            t,
-            decisions: decided
-                .iter()
-                .take(v)
-                .enumerate()
-                .map(|(u, decision)| TeamDecision {
-                    vehicle: u as u8,
-                    decision: *decision,
-                })
-                .collect(),
-        };
+    /// Sends vehicle `v` a correction of step `t`: its input again with the
+    /// decisions lower ids took (`decided`). Its sequence number, if sent.
+    fn send_correction(
+        &mut self,
+        v: usize,
+        observation: &Observation<'_>,
+        last: &[Option<VehicleOutput>],
+        decided: &[Option<Action>],
+    ) -> Option<u32> {
+        let input = vehicle_input(observation, v, last, decided);
         let seq = self.corrections[v].wrapping_add(1);
         self.corrections[v] = seq;
         let header = Header {
@@ -324,7 +319,7 @@ impl HilPolicy {
             vehicle: v as u8,
             seq,
         };
-        let n = encode_cobs(header, &correction, &mut self.raw, &mut self.sent).ok()?;
+        let n = encode_cobs(header, &input, &mut self.raw, &mut self.sent).ok()?;
         self.stats[v].corrected += 1;
         self.links[v].send(&self.sent[..n]).ok().map(|()| seq)
     }
@@ -377,22 +372,24 @@ impl HilPolicy {
         }
     }
 
-    /// Vehicle `v`'s answer that stands for step `t`, its input sent at
-    /// `sent` with `guessed` as the lower ids' decisions: the answer when
-    /// they are the `decided` ones, else the answer to a correction.
+    /// Vehicle `v`'s answer that stands for the step of `observation`, its
+    /// input sent at `sent` with `guessed` as the lower ids' decisions: the
+    /// answer when they are the `decided` ones, else the answer to a
+    /// correction.
     fn settle(
         &mut self,
         v: usize,
-        t: u16,
+        observation: &Observation<'_>,
+        last: &[Option<VehicleOutput>],
         sent: Instant,
-        guessed: &[Option<Action>],
-        decided: &[Option<Action>],
+        (guessed, decided): (&[Option<Action>], &[Option<Action>]),
     ) -> Option<VehicleOutput> {
+        let t = observation.t;
         let answer = self.answer(v, t, None, sent)?;
         if guessed.iter().take(v).eq(decided.iter().take(v)) {
             return Some(answer);
         }
-        let seq = self.send_correction(v, t, decided)?;
+        let seq = self.send_correction(v, observation, last, decided)?;
         self.answer(v, t, Some(seq), Instant::now())
     }
 
@@ -472,7 +469,7 @@ impl Policy for HilPolicy {
         }
         for v in 0..actions.len() {
             let answer = sent[v].and_then(|at| {
-                let out = self.settle(v, observation.t, at, &guessed, actions)?;
+                let out = self.settle(v, observation, &last, at, (&guessed, actions))?;
                 Some((out, at))
             });
             let stats = &mut self.stats[v];

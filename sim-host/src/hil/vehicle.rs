@@ -6,6 +6,7 @@
 //! the simulator is gone.
 
 use iceoryx2::service::port_factory::PortFactory as _;
+use std::cell::Cell;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
@@ -28,10 +29,19 @@ pub const ORPHAN_WAIT: Duration = Duration::from_secs(1);
 /// The vehicle's own deadline for an input: after it, it sends the safe
 /// output and checks that the simulator is still there.
 pub const VEHICLE_DEADLINE: Duration = Duration::from_secs(1);
+/// How long a vehicle polls its link after an answer, yielding its core
+/// between polls, before it sleeps on the link's wake-up event: a
+/// correction (`docs/PROTOCOL.md`) comes within tens of microseconds of
+/// the answer when it comes, in most steps of a team of four, and is read
+/// without a wake-up's latency (storage, 4 vehicles: 3,772-5,955 steps/s
+/// without the poll, 5,010-7,866 with it, runs alternating; docs/HIL.md).
+pub const CORRECTION_POLL: Duration = Duration::from_micros(100);
 
 /// The link as a byte stream for the controller.
 struct Serial {
     link: Rc<Link>,
+    /// When the last answer was sent.
+    answered: Rc<Cell<Option<Instant>>>,
     delay: Duration,
     received: Box<[u8; PACKET_BYTES]>,
     at: usize,
@@ -89,18 +99,31 @@ impl serial::Write<u8> for Serial {
             std::thread::sleep(self.delay);
         }
         let result = self.link.send(&self.sent);
+        self.answered.set(Some(Instant::now()));
         self.sent.clear();
         result.map_err(|_| nb::Error::Other(Closed))
     }
 }
 
 /// Waits between polls on the link's wake-up event, so a frame is read as
-/// soon as it is announced.
-struct WakeUp(Rc<Link>);
+/// soon as it is announced; within [`CORRECTION_POLL`] of an answer it
+/// yields its core instead.
+struct WakeUp {
+    link: Rc<Link>,
+    answered: Rc<Cell<Option<Instant>>>,
+}
 
 impl embedded_hal::delay::DelayNs for WakeUp {
     fn delay_ns(&mut self, ns: u32) {
-        let _ = self.0.wait(Duration::from_nanos(u64::from(ns)));
+        if self
+            .answered
+            .get()
+            .is_some_and(|at| at.elapsed() < CORRECTION_POLL)
+        {
+            std::thread::yield_now();
+            return;
+        }
+        let _ = self.link.wait(Duration::from_nanos(u64::from(ns)));
     }
 }
 
@@ -127,8 +150,10 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         step_ticks: VEHICLE_DEADLINE.as_micros() as u32,
         poll_us: 5_000,
     };
+    let answered = Rc::new(Cell::new(None));
     let serial = Serial {
         link: Rc::clone(&link),
+        answered: Rc::clone(&answered),
         delay,
         received: Box::new([0; PACKET_BYTES]),
         at: 0,
@@ -140,7 +165,10 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         serial,
         NoStatusLine,
         Micros::new(),
-        WakeUp(Rc::clone(&link)),
+        WakeUp {
+            link: Rc::clone(&link),
+            answered,
+        },
     );
     let mut buffers = Box::new(Buffers::new());
     let mut controller =
