@@ -1,6 +1,8 @@
 //! A vehicle of a hardware-in-the-loop run written outside the simulator:
 //! it opens the run's shared-memory services (`docs/HIL.md`), takes the
-//! mission, and answers each input frame with the runtime's decision. This
+//! mission, and answers each input frame with the runtime's decision, and
+//! each correction of it (`docs/PROTOCOL.md`, Corrections) with the
+//! decision taken again. This
 //! is what `sim-host vehicle` does through the firmware's controller, here
 //! straight on the transport, as another program would.
 //!
@@ -20,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use runtime::decision::{Options, Runtime};
 use runtime::frame::{self, FrameKind, Header, MAX_ENCODED, MAX_FRAME, Receiver};
-use runtime::message::VehicleInput;
+use runtime::message::{VehicleInput, VehicleOutput};
 use runtime::weights::GruWeights;
 use sim_host::hil::HilError;
 use sim_host::hil::transport::{self, Link, PACKET_BYTES};
@@ -41,7 +43,7 @@ fn main() -> ExitCode {
     };
     match drive(&run, id) {
         Ok(steps) => {
-            println!("vehicle {id} of run {run}: answered {steps} steps");
+            println!("vehicle {id} of run {run}: answered {steps} frames (inputs and corrections)");
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -56,35 +58,53 @@ fn usage(problem: &str) -> ExitCode {
     ExitCode::from(2)
 }
 
-/// Answers run `run`'s inputs for vehicle `id` until the simulator is gone;
-/// returns how many steps it answered.
+/// Answers run `run`'s inputs and corrections for vehicle `id` until the
+/// simulator is gone; returns how many frames it answered.
 fn drive(run: &str, id: u8) -> Result<u32, HilError> {
     let node = transport::node(&transport::node_name(&format!("example-vehicle-{id}"), run))?;
     let mission = wait_for_mission(&node, run)?;
     let link = Link::vehicle(&node, run, usize::from(id))?;
     let weights = GruWeights::embedded().map_err(HilError::Weights)?;
     let mut runtime = Box::new(Runtime::new(&*mission, weights, Options::deployed(id)));
-    let mut receiver = Receiver::new(FrameKind::Input, id);
+    let mut inputs = Receiver::new(FrameKind::Input, id);
+    let mut corrections = Receiver::new(FrameKind::Correction, id);
     let mut packet = vec![0u8; PACKET_BYTES];
     let (mut scratch, mut wire) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_ENCODED]);
     let mut answered = 0u32;
+    let mut output = VehicleOutput::none(0);
     let mut last_input = Instant::now();
     loop {
         link.wait(QUIET)?;
         while let Some(n) = link.receive(&mut packet)? {
             last_input = Instant::now();
+            let bytes = &packet[..n];
             // A frame that fails its checks is dropped: the simulator
             // counts the step as missed.
-            let Ok((input, _lost)) =
-                receiver.receive_cobs::<VehicleInput>(&packet[..n], &mut scratch)
-            else {
-                continue;
+            let (kind, seq) = if frame::encoded_kind(bytes) == Some(FrameKind::Correction) {
+                let Ok((input, _lost)) =
+                    corrections.receive_cobs::<VehicleInput>(bytes, &mut scratch)
+                else {
+                    continue;
+                };
+                if runtime.correct_into(&input, &mut (), &mut output).is_err() {
+                    continue;
+                }
+                (
+                    FrameKind::CorrectedOutput,
+                    corrections.last_seq().unwrap_or(0),
+                )
+            } else {
+                let Ok((input, _lost)) = inputs.receive_cobs::<VehicleInput>(bytes, &mut scratch)
+                else {
+                    continue;
+                };
+                output = runtime.step(&input);
+                (FrameKind::Output, u32::from(output.t))
             };
-            let output = runtime.step(&input);
             let header = Header {
-                kind: FrameKind::Output,
+                kind,
                 vehicle: id,
-                seq: answered,
+                seq,
             };
             if let Ok(m) = frame::encode_cobs(header, &output, &mut scratch, &mut wire) {
                 link.send(&wire[..m])?;
