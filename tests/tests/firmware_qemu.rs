@@ -21,20 +21,20 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 493,139).
-const DECISION_BUDGET_INSTRUCTIONS: u64 = 542_000;
+/// slowdown or growth fails the test (measured: 492,088).
+const DECISION_BUDGET_INSTRUCTIONS: u64 = 541_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 493,139).
+/// most (measured 492,088).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 248,268 (vehicle 1; vehicle
-/// 0 245,402), factory 67,551 (vehicle 1), airport 43,613 (vehicle 3),
+/// every vehicle), at most: measured storage 247,639 (vehicle 1; vehicle
+/// 0 244,784), factory 67,483 (vehicle 1), airport 43,516 (vehicle 3),
 /// plus at most 10% of vehicle 0's. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 269_000),
-    ("factory", 72_500),
-    ("airport", 46_100),
+    ("factory", 72_400),
+    ("airport", 46_000),
 ];
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
