@@ -23,7 +23,7 @@ run="examples-$$"
 simulator=$!
 target/debug/examples/hil_vehicle "$run" 0
 wait "$simulator"
-grep -q "vehicle 0: answered 180, missed 0" "$out/hil.txt" || {
+grep -q "vehicle 0: answered 180, corrected 0, missed 0" "$out/hil.txt" || {
   cat "$out/hil.txt" >&2
   echo "the example vehicle did not answer every step" >&2
   exit 1
