@@ -493,9 +493,8 @@ where
     /// encoding, so no second frame buffer; and the input into `into`, for
     /// a decoded input returned by value was built on the stack and moved
     /// twice on its way here, three copies of 5 KB under the whole step.
-    /// The kind read from the encoding only routes the frame to its
-    /// receiver, which checks everything (unstuffed first and then routed,
-    /// the decoding took 372 bytes more of the step's stack).
+    /// The kind read from the encoding (`frame::encoded_kind`) only routes
+    /// the frame to its receiver, which checks everything.
     fn take_frame(&mut self, into: &mut VehicleInput) -> Option<FrameKind> {
         let length = core::mem::take(&mut self.length);
         if core::mem::take(&mut self.overflowed) {

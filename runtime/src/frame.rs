@@ -623,18 +623,6 @@ impl Receiver {
         Ok(lost)
     }
 
-    /// Like [`Receiver::receive`] for a raw frame (already unstuffed),
-    /// decoding the message into `place`. Returns the frames lost before
-    /// this one; on an error `place` must not be used.
-    pub fn receive_into<T: DeserializeOwned>(
-        &mut self,
-        raw: &[u8],
-        place: &mut T,
-    ) -> Result<u32, FrameError> {
-        let ((), lost) = self.accept(raw, |body| payload_into(body, place))?;
-        Ok(lost)
-    }
-
     /// The sequence number of the last frame accepted.
     pub fn last_seq(&self) -> Option<u32> {
         self.guard.last()

@@ -266,12 +266,14 @@ fn a_correction_is_an_input_frame_of_kind_3_with_its_own_counter() {
     assert_eq!(frame::kind_of(&raw[..n]), Some(FrameKind::Correction));
     // A receiver of corrections for vehicle 2 takes it, one of inputs not.
     let mut corrections = frame::Receiver::new(FrameKind::Correction, 2);
-    let mut place = VehicleInput::empty();
-    assert_eq!(corrections.receive_into(&raw[..n], &mut place), Ok(0));
-    assert_eq!(place, input);
+    assert_eq!(
+        corrections.receive::<VehicleInput>(&raw[..n]),
+        Ok((input.clone(), 0))
+    );
+    assert_eq!(corrections.last_seq(), Some(1));
     let mut inputs = frame::Receiver::new(FrameKind::Input, 2);
     assert_eq!(
-        inputs.receive_into(&raw[..n], &mut place),
+        inputs.receive::<VehicleInput>(&raw[..n]),
         Err(FrameError::WrongKind {
             expected: FrameKind::Input,
             found: FrameKind::Correction
@@ -279,9 +281,34 @@ fn a_correction_is_an_input_frame_of_kind_3_with_its_own_counter() {
     );
     // Its counter is its own: the same number again is a repeat.
     assert_eq!(
-        corrections.receive_into(&raw[..n], &mut place),
+        corrections.receive::<VehicleInput>(&raw[..n]),
         Err(FrameError::Repeated { seq: 1 })
     );
+    // Read from the encoding, the kind is the frame's for every vehicle
+    // (vehicle 0's id byte is the first zero, which the encoding moves).
+    let mut wire = [0u8; MAX_ENCODED];
+    for vehicle in 0..8 {
+        for kind in [FrameKind::Input, FrameKind::Correction] {
+            let header = Header {
+                kind,
+                vehicle,
+                seq: 7,
+            };
+            let n = frame::encode_cobs(header, &input, &mut [0u8; MAX_FRAME], &mut wire).unwrap();
+            assert_eq!(frame::encoded_kind(&wire[..n]), Some(kind));
+        }
+        for kind in [FrameKind::Output, FrameKind::CorrectedOutput] {
+            let header = Header {
+                kind,
+                vehicle,
+                seq: 0,
+            };
+            let n =
+                frame::encode_cobs(header, &output(), &mut [0u8; MAX_FRAME], &mut wire).unwrap();
+            assert_eq!(frame::encoded_kind(&wire[..n]), Some(kind));
+        }
+    }
+    assert_eq!(frame::encoded_kind(&[2, 1]), None);
     // Kind 4 is a corrected output; 5 is no kind.
     raw[1] = 4;
     assert_eq!(frame::kind_of(&raw[..n]), Some(FrameKind::CorrectedOutput));

@@ -325,9 +325,8 @@ impl HilPolicy {
     }
 
     /// Waits until the deadline after `sent` (its frame's send) for
-    /// vehicle `v`'s answer to
-    /// step `t`: an output, or (`correction` given) the corrected output
-    /// of that correction.
+    /// vehicle `v`'s answer to step `t`: an output, or (`correction`
+    /// given) the corrected output of that correction.
     fn answer(
         &mut self,
         v: usize,
