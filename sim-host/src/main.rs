@@ -124,6 +124,11 @@ enum Command {
         /// inject: a slow vehicle).
         #[arg(long, default_value_t = 0)]
         delay_ms: u64,
+        /// Poll the link this many microseconds after each answer for a
+        /// correction before sleeping on its event (0: sleep at once, for
+        /// a simulator run with --sequential).
+        #[arg(long, default_value_t = sim_host::hil::vehicle::CORRECTION_POLL.as_micros() as u64)]
+        poll_us: u64,
     },
     /// Score the runtime's incident predictions (precision, recall, AUC)
     /// against what really ignites, beside the analytic P_j.
@@ -201,6 +206,11 @@ struct HilArgs {
     /// the mission file), for boards without files (docs/PROTOCOL.md).
     #[arg(long, requires = "serial")]
     preamble: bool,
+    /// Send each vehicle its input only once the lower ids have decided
+    /// (no guesses, no corrections), for vehicles that know only input and
+    /// output frames (docs/PROTOCOL.md, Corrections).
+    #[arg(long)]
+    sequential: bool,
 }
 
 #[derive(Args)]
@@ -401,6 +411,7 @@ fn hil_settings(link: HilArgs) -> Result<sim_host::hil::HilSettings, Failure> {
         connect_timeout: std::time::Duration::from_secs(link.connect_s),
         serial: link.serial,
         preamble: link.preamble,
+        speculative: !link.sequential,
     })
 }
 
@@ -690,7 +701,12 @@ fn execute(command: Command) -> Result<(), Failure> {
             link,
             json,
         } => hil(team, seed, link, json),
-        Command::Vehicle { run, id, delay_ms } => vehicle(&run, id, delay_ms),
+        Command::Vehicle {
+            run,
+            id,
+            delay_ms,
+            poll_us,
+        } => vehicle(&run, id, delay_ms, poll_us),
         Command::Record {
             team,
             seed,
@@ -785,15 +801,18 @@ fn render_strip(
 }
 
 /// `sim-host vehicle`: one vehicle of a HIL run, until the simulator is gone.
-fn vehicle(run: &str, id: u8, delay_ms: u64) -> Result<(), Failure> {
+fn vehicle(run: &str, id: u8, delay_ms: u64, poll_us: u64) -> Result<(), Failure> {
     if usize::from(id) >= runtime::world::MAX_VEHICLES {
         return Err(bad_input(format!(
             "vehicle id {id}: a run has vehicles 0..{} at most",
             runtime::world::MAX_VEHICLES
         )));
     }
-    let delay = std::time::Duration::from_millis(delay_ms);
-    let report = sim_host::hil::vehicle::run(run, id, delay).map_err(failed)?;
+    let timing = sim_host::hil::vehicle::Timing {
+        delay: std::time::Duration::from_millis(delay_ms),
+        poll: std::time::Duration::from_micros(poll_us),
+    };
+    let report = sim_host::hil::vehicle::run(run, id, timing).map_err(failed)?;
     eprintln!(
         "vehicle {id}: decided {}, missed {}, bad frames {}",
         report.decided, report.missed, report.bad_frames

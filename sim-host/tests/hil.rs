@@ -63,9 +63,14 @@ fn metrics(json: &str) -> Value {
 
 #[test]
 fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
-    for (site, seed) in [("airport", "0"), ("factory", "1"), ("storage", "2")] {
+    // The factory's run in sequence (no guesses), the others speculative.
+    for (site, seed, sequential) in [
+        ("airport", "0", false),
+        ("factory", "1", true),
+        ("storage", "2", false),
+    ] {
         let run = run_id(&format!("same-{site}"));
-        let hil = sim_host(&[
+        let mut args = vec![
             "hil",
             "--scenario",
             site,
@@ -74,7 +79,11 @@ fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
             "--run",
             &run,
             "--json",
-        ]);
+        ];
+        if sequential {
+            args.push("--sequential");
+        }
+        let hil = sim_host(&args);
         // A clean run ends in order: its vehicles exit by themselves and
         // no node of the run, alive or dead, is left in shared memory.
         assert_eq!(
@@ -106,12 +115,14 @@ fn hil_gives_the_same_metrics_as_the_runtime_in_process() {
             assert!(vehicle["answered"].as_u64().unwrap() > 0);
         }
         // The speculative lockstep's corrections were taken (vehicle 0
-        // never needs one): the same texts hold with them.
+        // never needs one): the same texts hold with them, and without.
         let corrected = |v: &Value| v["corrected"].as_u64().unwrap();
+        let corrections: u64 = vehicles.iter().map(corrected).sum();
         assert_eq!(corrected(&vehicles[0]), 0);
-        assert!(
-            vehicles.iter().map(corrected).sum::<u64>() > 0,
-            "{site}: no correction"
+        assert_eq!(
+            corrections == 0,
+            sequential,
+            "{site}: {corrections} corrections"
         );
     }
 }
@@ -138,6 +149,7 @@ fn a_killed_vehicle_is_caught_at_its_deadline_and_a_restarted_one_rejoins() {
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
         preamble: false,
+        speculative: true,
     });
     policy.reset(4);
     let mut episode = Episode::new(&scenario, agents, incidents, 4, false);
@@ -249,6 +261,7 @@ fn a_late_vehicle_gets_the_safe_state_for_each_late_step_and_is_counted() {
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
         preamble: false,
+        speculative: true,
     });
     let mut vehicles: Vec<Child> = (0..2)
         .map(|v| {
@@ -344,6 +357,7 @@ fn outside_observers_on_a_vehicles_services_do_not_stop_the_run() {
         connect_timeout: Duration::from_secs(30),
         serial: Vec::new(),
         preamble: false,
+        speculative: true,
     });
     policy.reset(0);
     let mut episode = Episode::new(&scenario, 2, 4, 0, false);

@@ -776,6 +776,7 @@ fn drive_over_uart(preamble: bool) {
         connect_timeout: Duration::from_secs(30),
         serial: vec![address],
         preamble,
+        speculative: true,
     });
     let (over_uart, _) = run_episode(&scenario, agents, incidents, &mut policy, seed, false);
     let error = policy.error().map(ToString::to_string);

@@ -62,6 +62,11 @@ pub struct HilSettings {
     /// and the mission file: a board without files, `docs/PROTOCOL.md`);
     /// otherwise each vehicle holds the mission already.
     pub preamble: bool,
+    /// The speculative lockstep (every input at once, guesses corrected:
+    /// the module's docs); `false`: each input once the lower ids have
+    /// decided, for vehicles that know no corrections. The same decisions
+    /// either way.
+    pub speculative: bool,
 }
 
 /// A vehicle's link: shared memory or a byte stream.
@@ -250,8 +255,15 @@ impl HilPolicy {
             .collect::<Result<_, _>>()?;
         if let Some(exe) = &self.settings.spawn {
             for v in 0..agents {
+                // A sequential lockstep sends no corrections to poll for.
+                let poll = if self.settings.speculative {
+                    super::vehicle::CORRECTION_POLL.as_micros().to_string()
+                } else {
+                    "0".to_string()
+                };
                 let child = Command::new(exe)
                     .args(["vehicle", "--run", &run, "--id", &v.to_string()])
+                    .args(["--poll-us", &poll])
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())
                     .spawn()
@@ -285,9 +297,28 @@ impl HilPolicy {
         Ok(())
     }
 
-    /// Sends vehicle `v` its input frame of step `t` (the first `length`
-    /// bytes of the send buffer), after dropping whatever is waiting from
-    /// an earlier step; when it was sent.
+    /// Sends vehicle `v` its input of the step of `observation`, the lower
+    /// ids' decisions as `decided` gives them; when it was sent.
+    fn send_input_of(
+        &mut self,
+        observation: &Observation<'_>,
+        v: usize,
+        last: &[Option<VehicleOutput>],
+        decided: &[Option<Action>],
+    ) -> Option<Instant> {
+        let input = vehicle_input(observation, v, last, decided);
+        let header = Header {
+            kind: FrameKind::Input,
+            vehicle: v as u8,
+            seq: u32::from(observation.t),
+        };
+        let n = encode_cobs(header, &input, &mut self.raw, &mut self.sent).ok()?;
+        self.send_input(v, n)
+    }
+
+    /// Sends vehicle `v` its input frame (the first `length` bytes of the
+    /// send buffer), after dropping whatever is waiting from an earlier
+    /// step; when it was sent.
     fn send_input(&mut self, v: usize, length: usize) -> Option<Instant> {
         let (link, stats) = (&mut self.links[v], &mut self.stats[v]);
         let (buffer, scratch) = (&mut self.received, &mut self.raw);
@@ -452,25 +483,24 @@ impl Policy for HilPolicy {
         let step_started = Instant::now();
         let last = self.last.clone();
         // Every vehicle's input at once, the lower ids' decisions guessed
-        // as their current actions.
+        // as their current actions (sequential: each once those are known).
         let guessed: Vec<Option<Action>> = observation.vehicles.iter().map(|x| x.action).collect();
         let mut sent = vec![None; actions.len()];
-        for (v, sent) in sent.iter_mut().enumerate() {
-            let input = vehicle_input(observation, v, &last, &guessed);
-            let header = Header {
-                kind: FrameKind::Input,
-                vehicle: v as u8,
-                seq: u32::from(observation.t),
-            };
-            if let Ok(n) = encode_cobs(header, &input, &mut self.raw, &mut self.sent) {
-                *sent = self.send_input(v, n);
+        if self.settings.speculative {
+            for (v, sent) in sent.iter_mut().enumerate() {
+                *sent = self.send_input_of(observation, v, &last, &guessed);
             }
         }
         for v in 0..actions.len() {
-            let answer = sent[v].and_then(|at| {
-                let out = self.settle(v, observation, &last, at, (&guessed, actions))?;
-                Some((out, at))
-            });
+            let answer = if self.settings.speculative {
+                sent[v].and_then(|at| {
+                    let out = self.settle(v, observation, &last, at, (&guessed, actions))?;
+                    Some((out, at))
+                })
+            } else {
+                self.send_input_of(observation, v, &last, actions)
+                    .and_then(|at| Some((self.answer(v, observation.t, None, at)?, at)))
+            };
             let stats = &mut self.stats[v];
             match answer {
                 Some((output, at)) => {

@@ -106,11 +106,12 @@ impl serial::Write<u8> for Serial {
 }
 
 /// Waits between polls on the link's wake-up event, so a frame is read as
-/// soon as it is announced; within [`CORRECTION_POLL`] of an answer it
-/// yields its core instead.
+/// soon as it is announced; within `poll` of an answer
+/// ([`Timing::poll`]) it yields its core instead.
 struct WakeUp {
     link: Rc<Link>,
     answered: Rc<Cell<Option<Instant>>>,
+    poll: Duration,
 }
 
 impl embedded_hal::delay::DelayNs for WakeUp {
@@ -118,7 +119,7 @@ impl embedded_hal::delay::DelayNs for WakeUp {
         if self
             .answered
             .get()
-            .is_some_and(|at| at.elapsed() < CORRECTION_POLL)
+            .is_some_and(|at| at.elapsed() < self.poll)
         {
             std::thread::yield_now();
             return;
@@ -138,9 +139,29 @@ pub struct VehicleReport {
     pub bad_frames: u32,
 }
 
-/// Runs vehicle `id` of run `run` until the simulator is gone. `delay`
-/// holds every answer back that long (a fault to inject: a slow vehicle).
-pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError> {
+/// How a vehicle process paces its answers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Timing {
+    /// Every answer held back this long (a fault to inject: a slow
+    /// vehicle).
+    pub delay: Duration,
+    /// How long to poll the link after an answer ([`CORRECTION_POLL`]
+    /// for a speculative lockstep, zero for a sequential one).
+    pub poll: Duration,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Self {
+            delay: Duration::ZERO,
+            poll: CORRECTION_POLL,
+        }
+    }
+}
+
+/// Runs vehicle `id` of run `run` until the simulator is gone, its answers
+/// paced by `timing`.
+pub fn run(run: &str, id: u8, timing: Timing) -> Result<VehicleReport, HilError> {
     let node = transport::node(&transport::node_name(&format!("vehicle-{id}"), run))?;
     let mission = wait_for_mission(&node, run)?;
     let link = Rc::new(Link::vehicle(&node, run, usize::from(id))?);
@@ -154,7 +175,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
     let serial = Serial {
         link: Rc::clone(&link),
         answered: Rc::clone(&answered),
-        delay,
+        delay: timing.delay,
         received: Box::new([0; PACKET_BYTES]),
         at: 0,
         len: 0,
@@ -168,6 +189,7 @@ pub fn run(run: &str, id: u8, delay: Duration) -> Result<VehicleReport, HilError
         WakeUp {
             link: Rc::clone(&link),
             answered,
+            poll: timing.poll,
         },
     );
     let mut buffers = Box::new(Buffers::new());
