@@ -123,7 +123,8 @@ pub struct Counters {
     pub corrected: u32,
     /// Frames that failed their checks (CRC, kind, vehicle, sequence,
     /// decoding) or overflowed the receive buffer, and corrections refused
-    /// (not of the last input, or naming a vehicle or node it has not).
+    /// (not for the step answered last, or invalid where its input was
+    /// valid).
     pub bad_frames: u32,
     /// Frames the sequence numbers say were lost on the link.
     pub lost_frames: u32,
@@ -540,13 +541,10 @@ where
         let parts = probe.ticks;
         let ticks = self.account(parts, before);
         self.counters.decided += 1;
-        let by_policy = by_policy(&output);
-        if by_policy {
+        if by_policy(&output) {
             self.counters.by_policy += 1;
         }
-        self.set_status(!by_policy)?;
-        let sent = self.send(&output, FrameKind::Output, u32::from(output.t))?;
-        self.answered = Some((output.t, sent));
+        self.answer(&output, FrameKind::Output, u32::from(output.t))?;
         Ok(Step::Decided {
             t: input.t,
             reason: output.reason,
@@ -592,15 +590,23 @@ where
         }
         let ticks = self.account(parts, before);
         self.counters.corrected += 1;
-        self.set_status(!by_policy(&output))?;
         let seq = self.corrections.last_seq().unwrap_or(0);
-        let sent = self.send(&output, FrameKind::CorrectedOutput, seq)?;
-        self.answered = Some((output.t, sent));
+        self.answer(&output, FrameKind::CorrectedOutput, seq)?;
         Ok(Some(Step::Corrected {
             t: input.t,
             reason: output.reason,
             ticks,
         }))
+    }
+
+    /// Answers with a decided `output`: the status line raised unless it
+    /// is the policy's own, the output sent as a `kind` frame numbered
+    /// `seq`, and kept (in the output buffer) for a correction of its step.
+    fn answer(&mut self, output: &VehicleOutput, kind: FrameKind, seq: u32) -> Result<(), Fault> {
+        self.set_status(!by_policy(output))?;
+        let sent = self.send(output, kind, seq)?;
+        self.answered = Some((output.t, sent));
+        Ok(())
     }
 
     /// Keeps a decision's ticks per part; the ticks since `before`.

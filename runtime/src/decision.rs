@@ -912,7 +912,6 @@ impl<M: Borrow<Mission>> Runtime<M> {
         let t = input.t;
         let mission = self.mission.borrow();
         let site = &mission.site;
-        let n = site.node_count();
         for report in &input.incidents {
             if let Some(seen) = self.seen_at.get_mut(report.node.index()) {
                 let at = report.seen_at.min(t);
@@ -941,13 +940,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
                 }
             }
         }
-        let view = View {
-            site,
-            incident: &mission.incident,
-            nodes: self.view.get(..n).unwrap_or(&[]),
-            seen_at: self.seen_at.get(..n).unwrap_or(&[]),
-            t,
-        };
+        let view = belief_view(mission, &self.view, &self.seen_at, t);
         let prior = Prior {
             sites: &mission.incident_sites,
             count: mission.initial_incidents,
@@ -961,15 +954,7 @@ impl<M: Borrow<Mission>> Runtime<M> {
     fn risk(&mut self, input: &VehicleInput, team: &TeamDecisions, risk: &mut [f32]) {
         let t = input.t;
         let mission = self.mission.borrow();
-        let site = &mission.site;
-        let n = site.node_count();
-        let view = View {
-            site,
-            incident: &mission.incident,
-            nodes: self.view.get(..n).unwrap_or(&[]),
-            seen_at: self.seen_at.get(..n).unwrap_or(&[]),
-            t,
-        };
+        let view = belief_view(mission, &self.view, &self.seen_at, t);
         let current = input.position.current;
         let rescuers = |node: NodeId| {
             let rescue = Some(Action {
@@ -1140,6 +1125,25 @@ impl<M: Borrow<Mission>> Runtime<M> {
         });
         output.decision = decision;
         output.next = decision.and_then(|a| next_move(routes, input, a.target));
+    }
+}
+
+/// What the belief sees of step `t`: the mission's site and incident
+/// model, the vehicle's view of its nodes and the step each was last seen
+/// (both cut to the site's nodes).
+fn belief_view<'a>(
+    mission: &'a Mission,
+    nodes: &'a [Node],
+    seen_at: &'a [u16],
+    t: u16,
+) -> View<'a> {
+    let n = mission.site.node_count();
+    View {
+        site: &mission.site,
+        incident: &mission.incident,
+        nodes: nodes.get(..n).unwrap_or(&[]),
+        seen_at: seen_at.get(..n).unwrap_or(&[]),
+        t,
     }
 }
 

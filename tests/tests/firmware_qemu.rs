@@ -39,23 +39,23 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
 /// at 224 nodes (storage), 150,000 on the factory and the airport
-/// (measured 245,402, 65,954 and 41,988).
+/// (measured 244,784, 65,888 and 41,894).
 const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 250_000),
     ("factory", 150_000),
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 120,144 bytes; sized for storage 120,156:
-/// 8.3% below it).
+/// 128 KiB, the aim (measured 124,472 bytes; sized for storage 124,412:
+/// 5.0% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,552 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,520 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 48,812 bytes: 340 below it).
+/// 48,780 bytes: 372 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {

@@ -254,13 +254,13 @@ impl HilPolicy {
             .map(|v| Link::simulator(&node, &run, v))
             .collect::<Result<_, _>>()?;
         if let Some(exe) = &self.settings.spawn {
+            // A sequential lockstep sends no corrections to poll for.
+            let poll = if self.settings.speculative {
+                super::vehicle::CORRECTION_POLL.as_micros().to_string()
+            } else {
+                "0".to_string()
+            };
             for v in 0..agents {
-                // A sequential lockstep sends no corrections to poll for.
-                let poll = if self.settings.speculative {
-                    super::vehicle::CORRECTION_POLL.as_micros().to_string()
-                } else {
-                    "0".to_string()
-                };
                 let child = Command::new(exe)
                     .args(["vehicle", "--run", &run, "--id", &v.to_string()])
                     .args(["--poll-us", &poll])
@@ -306,14 +306,29 @@ impl HilPolicy {
         last: &[Option<VehicleOutput>],
         decided: &[Option<Action>],
     ) -> Option<Instant> {
+        let seq = u32::from(observation.t);
+        let n = self.encode_input((FrameKind::Input, seq), observation, v, last, decided)?;
+        self.send_input(v, n)
+    }
+
+    /// Encodes vehicle `v`'s input of the step of `observation` (the lower
+    /// ids' decisions as `decided` gives them) into the send buffer as a
+    /// `kind` frame numbered `seq`; its length.
+    fn encode_input(
+        &mut self,
+        (kind, seq): (FrameKind, u32),
+        observation: &Observation<'_>,
+        v: usize,
+        last: &[Option<VehicleOutput>],
+        decided: &[Option<Action>],
+    ) -> Option<usize> {
         let input = vehicle_input(observation, v, last, decided);
         let header = Header {
-            kind: FrameKind::Input,
+            kind,
             vehicle: v as u8,
-            seq: u32::from(observation.t),
+            seq,
         };
-        let n = encode_cobs(header, &input, &mut self.raw, &mut self.sent).ok()?;
-        self.send_input(v, n)
+        encode_cobs(header, &input, &mut self.raw, &mut self.sent).ok()
     }
 
     /// Sends vehicle `v` its input frame (the first `length` bytes of the
@@ -342,15 +357,9 @@ impl HilPolicy {
         last: &[Option<VehicleOutput>],
         decided: &[Option<Action>],
     ) -> Option<u32> {
-        let input = vehicle_input(observation, v, last, decided);
         let seq = self.corrections[v].wrapping_add(1);
         self.corrections[v] = seq;
-        let header = Header {
-            kind: FrameKind::Correction,
-            vehicle: v as u8,
-            seq,
-        };
-        let n = encode_cobs(header, &input, &mut self.raw, &mut self.sent).ok()?;
+        let n = self.encode_input((FrameKind::Correction, seq), observation, v, last, decided)?;
         self.stats[v].corrected += 1;
         self.links[v].send(&self.sent[..n]).ok().map(|()| seq)
     }

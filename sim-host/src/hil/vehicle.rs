@@ -33,8 +33,9 @@ pub const VEHICLE_DEADLINE: Duration = Duration::from_secs(1);
 /// between polls, before it sleeps on the link's wake-up event: a
 /// correction (`docs/PROTOCOL.md`) comes within tens of microseconds of
 /// the answer when it comes, in most steps of a team of four, and is read
-/// without a wake-up's latency (storage, 4 vehicles: 3,772-5,955 steps/s
-/// without the poll, 5,010-7,866 with it, runs alternating; docs/HIL.md).
+/// without a wake-up's latency (storage, 4 vehicles: 3,271-5,955 steps/s
+/// without the poll, 3,717-7,866 with it, ten runs each alternating;
+/// docs/HIL.md).
 pub const CORRECTION_POLL: Duration = Duration::from_micros(100);
 
 /// The link as a byte stream for the controller.
@@ -148,15 +149,6 @@ pub struct Timing {
     /// How long to poll the link after an answer ([`CORRECTION_POLL`]
     /// for a speculative lockstep, zero for a sequential one).
     pub poll: Duration,
-}
-
-impl Default for Timing {
-    fn default() -> Self {
-        Self {
-            delay: Duration::ZERO,
-            poll: CORRECTION_POLL,
-        }
-    }
 }
 
 /// Runs vehicle `id` of run `run` until the simulator is gone, its answers
