@@ -118,6 +118,36 @@ impl NodeSet {
         }
     }
 
+    /// Removes `node`; ids out of range are ignored.
+    pub fn remove(&mut self, node: NodeId) {
+        if let Some(word) = self.0.get_mut(node.index() / 32) {
+            *word &= !(1 << (node.index() % 32));
+        }
+    }
+
+    /// Removes the member of least id and gives it (`None` when empty).
+    ///
+    /// ```
+    /// use runtime::message::NodeSet;
+    /// use runtime::world::NodeId;
+    /// let mut set = NodeSet::default();
+    /// set.insert(NodeId(70));
+    /// set.insert(NodeId(9));
+    /// assert_eq!(set.take_first(), Some(NodeId(9)));
+    /// assert_eq!(set.take_first(), Some(NodeId(70)));
+    /// assert_eq!(set.take_first(), None);
+    /// ```
+    pub fn take_first(&mut self) -> Option<NodeId> {
+        let (w, word) = self
+            .0
+            .iter_mut()
+            .enumerate()
+            .find(|(_, word)| **word != 0)?;
+        let bit = word.trailing_zeros();
+        *word &= *word - 1;
+        Some(NodeId((w * 32) as u16 + bit as u16))
+    }
+
     /// Whether `node` is in the set (false out of range).
     pub fn contains(&self, node: NodeId) -> bool {
         self.0

@@ -1,16 +1,28 @@
 //! Shortest routes over the operation graph G from where a vehicle is, on
-//! board: one Dijkstra over a fixed-capacity heap, when the route's source
-//! changes ([`Routes::follow`]).
+//! board: one Dijkstra when the route's source changes
+//! ([`Routes::follow`]), its queue a fixed-capacity binary heap; on
+//! x86-64, on a site whose lanes are all shorter than [`BUCKETS`], a ring
+//! of node sets by distance (Dial's). Both take the nodes in the same
+//! order (by distance, then id), so they give the same distances and the
+//! same tree.
 //!
-//! Cost of a search: at most 2|E| + 1 heap pushes and pops, each
-//! O(log |E|); a step that keeps its source costs none.
+//! Cost of a search: with the heap, at most 2|E| + 1 pushes and pops,
+//! each O(log |E|); with buckets, per node a few word reads to find it
+//! and one pass over its lanes. A step that keeps its source costs none.
 
 use heapless::BinaryHeap;
 use heapless::binary_heap::Min;
 
+use crate::message::NodeSet;
 use crate::world::{MAX_NODES, MAX_OPERATION_EDGES, NodeId, Site};
 
 const UNREACHED: u16 = u16::MAX;
+/// Distances the bucket search keeps at once (one bit each of a word):
+/// a site whose lanes are all shorter is searched by buckets. Every node
+/// waiting in the queue is within a lane of the node being taken, so the
+/// distances waiting span fewer than this, and a bucket holds one
+/// distance.
+const BUCKETS: usize = 64;
 // Node ids fit the parents' bytes.
 const _: () = assert!(MAX_NODES <= 256);
 const HEAP: usize = 2 * MAX_OPERATION_EDGES + 1;
@@ -106,21 +118,83 @@ impl Routes {
 
     /// The tree and the distances from `source` (the start not included).
     fn search_from(&mut self, site: &Site, source: NodeId) {
-        let routes = self;
-        routes.source = source;
-        routes.searched = true;
-        routes.distance = [UNREACHED; MAX_NODES];
-        routes.parent = [0; MAX_NODES];
+        self.source = source;
+        self.searched = true;
+        self.distance = [UNREACHED; MAX_NODES];
+        self.parent = [0; MAX_NODES];
+        if let Some(d) = self.distance.get_mut(source.index()) {
+            *d = 0;
+            #[cfg(target_arch = "x86_64")]
+            if usize::from(site.operation.longest_lane()) < BUCKETS {
+                return self.search_by_buckets(site, source);
+            }
+            self.search_by_heap(site, source);
+        }
+    }
+
+    /// Dijkstra's search with its queue a ring of node sets, one per
+    /// distance modulo [`BUCKETS`] (every lane shorter than that), and a
+    /// word of the sets that are not empty. Each step takes the least id
+    /// of the nearest set: the heap's order of (distance, node).
+    ///
+    /// The search of x86-64, where it takes a fifth of the heap's time
+    /// (the heap's comparisons mispredicted); on the Cortex-M4 the heap
+    /// takes fewer instructions (the word scans cost more than its
+    /// comparisons), so it searches there.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    fn search_by_buckets(&mut self, site: &Site, source: NodeId) {
+        let mut buckets = [NodeSet::default(); BUCKETS];
+        let slot = |d: u16| usize::from(d) % BUCKETS;
+        let mut waiting = 1u64;
+        buckets[0].insert(source);
+        let mut d = 0u16;
+        while waiting != 0 {
+            // The nearest distance waiting, at most a lane from d.
+            d = d.saturating_add(waiting.rotate_right(slot(d) as u32).trailing_zeros() as u16);
+            let Some(bucket) = buckets.get_mut(slot(d)) else {
+                break;
+            };
+            let Some(node) = bucket.take_first() else {
+                break;
+            };
+            if bucket.is_empty() {
+                waiting &= !(1 << slot(d));
+            }
+            for &(next, length) in site.operation.neighbours(node) {
+                let candidate = d.saturating_add(length);
+                let Some(best) = self.distance.get_mut(next.index()) else {
+                    continue;
+                };
+                if candidate < *best {
+                    if *best != UNREACHED
+                        && let Some(old) = buckets.get_mut(slot(*best))
+                    {
+                        old.remove(next);
+                        if old.is_empty() {
+                            waiting &= !(1 << slot(*best));
+                        }
+                    }
+                    *best = candidate;
+                    self.set_parent(next, node.0);
+                    if let Some(new) = buckets.get_mut(slot(candidate)) {
+                        new.insert(next);
+                        waiting |= 1 << slot(candidate);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Dijkstra's search with a binary heap of (distance, node) entries,
+    /// for any lane lengths.
+    fn search_by_heap(&mut self, site: &Site, source: NodeId) {
         // Entries are (distance, node) packed into one u32, distance high:
         // the same order as the pair's, in one comparison.
         let mut heap: BinaryHeap<u32, Min, HEAP> = BinaryHeap::new();
-        if let Some(d) = routes.distance.get_mut(source.index()) {
-            *d = 0;
-            let _ = heap.push(entry(0, source.0));
-        }
+        let _ = heap.push(entry(0, source.0));
         while let Some(packed) = heap.pop() {
             let (d, node) = unpack(packed);
-            if routes
+            if self
                 .distance
                 .get(usize::from(node))
                 .is_some_and(|best| d > *best)
@@ -129,23 +203,25 @@ impl Routes {
             }
             for &(next, length) in site.operation.neighbours(NodeId(node)) {
                 let candidate = d.saturating_add(length);
-                let Some(best) = routes.distance.get_mut(next.index()) else {
+                let Some(best) = self.distance.get_mut(next.index()) else {
                     continue;
                 };
                 if candidate < *best {
                     *best = candidate;
-                    // `node` is below MAX_NODES (its distance was read), so
-                    // it fits a byte.
-                    if let (Some(p), Ok(node)) =
-                        (routes.parent.get_mut(next.index()), u8::try_from(node))
-                    {
-                        *p = node;
-                    }
+                    self.set_parent(next, node);
                     // The heap holds at most one entry per lane direction, so
                     // it cannot overflow; a full heap would only drop work.
                     let _ = heap.push(entry(candidate, next.0));
                 }
             }
+        }
+    }
+
+    /// `node` is `next`'s predecessor. `node` is below MAX_NODES (its
+    /// distance was read), so it fits a byte.
+    fn set_parent(&mut self, next: NodeId, node: u16) {
+        if let (Some(p), Ok(node)) = (self.parent.get_mut(next.index()), u8::try_from(node)) {
+            *p = node;
         }
     }
 
@@ -326,6 +402,79 @@ mod tests {
                         "{at:?} {node:?}"
                     );
                 }
+            }
+        }
+    }
+
+    /// A grid of `side` x `side` nodes, lanes to the right and down of
+    /// lengths 1 to `longest` drawn from `seed` (many ties of distance).
+    fn short_grid(side: u8, longest: u16, seed: &mut u32) -> Site {
+        let nodes: heapless::Vec<Node, 256> = (0..u16::from(side) * u16::from(side))
+            .map(|i| Node {
+                cell: Cell::new((i % u16::from(side)) as u8, (i / u16::from(side)) as u8),
+                ..Node::default()
+            })
+            .collect();
+        let side = u16::from(side);
+        let mut lanes: heapless::Vec<OperationEdge, 512> = heapless::Vec::new();
+        for i in 0..side * side {
+            let right = ((i + 1) % side != 0).then_some(i + 1);
+            let down = (i + side < side * side).then_some(i + side);
+            for b in [right, down].into_iter().flatten() {
+                // A few lanes left out, so that some nodes are unreached.
+                if xorshift(seed) % 17 == 0 {
+                    continue;
+                }
+                let length = 1 + (xorshift(seed) % u32::from(longest)) as u16;
+                let _ = lanes.push(OperationEdge {
+                    a: NodeId(i),
+                    b: NodeId(b),
+                    length,
+                });
+            }
+        }
+        let category = [AssetCategory { flammability: 1.0 }];
+        Site::new(side, side, &nodes, &category, &lanes, &[]).unwrap()
+    }
+
+    /// The bucket search gives the heap's distances and tree, on sites
+    /// of lanes up to the longest it takes (and one-cell lanes, where
+    /// every distance ties), from every source.
+    #[test]
+    fn the_bucket_search_is_the_heap_search() {
+        let mut seed = 0x2545_f491u32;
+        for (side, longest) in [(16, 1), (16, 2), (15, 7), (9, 63), (12, 40)] {
+            let site = short_grid(side, longest, &mut seed);
+            assert!(usize::from(site.operation.longest_lane()) < BUCKETS);
+            for source in site.node_ids() {
+                let (mut buckets, mut heap) = (Routes::none(), Routes::none());
+                for routes in [&mut buckets, &mut heap] {
+                    routes.distance = [UNREACHED; MAX_NODES];
+                    routes.distance[source.index()] = 0;
+                }
+                buckets.search_by_buckets(&site, source);
+                heap.search_by_heap(&site, source);
+                assert_eq!(
+                    buckets.distance, heap.distance,
+                    "{side} {longest} {source:?}"
+                );
+                assert_eq!(buckets.parent, heap.parent, "{side} {longest} {source:?}");
+            }
+        }
+    }
+
+    /// A site with a lane of [`BUCKETS`] cells or more is searched by the
+    /// heap (the grid's long lanes), one with shorter lanes by buckets:
+    /// both the same routes as the search written plainly.
+    #[test]
+    fn each_site_is_searched_as_written() {
+        let mut seed = 0x0bad_cafe_u32;
+        for site in [short_grid(10, 63, &mut seed), grid(10, &mut seed)] {
+            for source in site.node_ids() {
+                let searched = Routes::from_position(&site, source, None, 0);
+                let reference = started_search(&site, source, None, 0);
+                assert_eq!(searched.distance, reference.distance);
+                assert_eq!(searched.parent, reference.parent);
             }
         }
     }

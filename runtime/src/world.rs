@@ -334,6 +334,8 @@ impl<E: Copy, const CAP: usize> Adjacency<E, CAP> {
 pub struct OperationGraph {
     adjacency: Adjacency<(NodeId, u16), { 2 * MAX_OPERATION_EDGES }>,
     edge_count: usize,
+    /// The length of the longest lane (0 without lanes).
+    longest: u16,
 }
 
 impl OperationGraph {
@@ -341,6 +343,7 @@ impl OperationGraph {
     pub const EMPTY: Self = Self {
         adjacency: Adjacency::EMPTY,
         edge_count: 0,
+        longest: 0,
     };
 
     /// Builds G over `node_count` nodes from undirected lanes.
@@ -361,9 +364,10 @@ impl OperationGraph {
         if node_count > MAX_NODES {
             return Err(WorldError::TooManyNodes { count: node_count });
         }
-        let mut count = 0usize;
+        let (mut count, mut longest) = (0usize, 0u16);
         for edge in edges() {
             count += 1;
+            longest = longest.max(edge.length);
             if count > MAX_OPERATION_EDGES {
                 return Err(WorldError::TooManyEdges {
                     count,
@@ -389,6 +393,7 @@ impl OperationGraph {
             edges().flat_map(|e| [(e.a, (e.b, e.length)), (e.b, (e.a, e.length))])
         })?;
         self.edge_count = count;
+        self.longest = longest;
         Ok(())
     }
 
@@ -408,6 +413,11 @@ impl OperationGraph {
     /// Number of undirected lanes.
     pub fn edge_count(&self) -> usize {
         self.edge_count
+    }
+
+    /// The length of the longest lane, in cells (0 without lanes).
+    pub fn longest_lane(&self) -> u16 {
+        self.longest
     }
 }
 

@@ -216,6 +216,73 @@ impl<const BITS: u32> Reciprocals<BITS> {
     }
 }
 
+impl<const BITS: u32> Reciprocals<BITS> {
+    /// Changes each point of `changes` from its old weight to its new one
+    /// in every sum of `sums`, the sum of the point whose cell is at the
+    /// same index of `cells`: with r = r(d) at the distance d of the two
+    /// cells ([`sad_u8x4`](crate::sad_u8x4)), `sums[i]` gains
+    /// [`high_product`]`(new, r)` and loses `high_product(old, r)` of
+    /// each change (wrapping). On x86-64 with AVX2 (found at run time),
+    /// eight sums at a time with the reciprocals computed, the rest (and
+    /// all elsewhere) one at a time from the table: the same sums, as
+    /// wrapping sums are the same in any order.
+    ///
+    /// ```
+    /// use runtime_dsp::{Change, Reciprocals, high_product, pack_cell};
+    /// const R: Reciprocals<27> = Reciprocals::new();
+    /// let cells: [u32; 3] = [pack_cell(0, 0).into(), pack_cell(3, 1).into(), pack_cell(9, 9).into()];
+    /// let mut sums = [10, 20, 30];
+    /// let change = Change { cell: cells[1], old: 1 << 20, new: 3 << 20 };
+    /// R.change(&mut sums, &cells, &[change]);
+    /// let term = |w, d: usize| high_product(w, R.table()[d]);
+    /// assert_eq!(sums[0], 10 + term(3 << 20, 4) - term(1 << 20, 4));
+    /// assert_eq!(sums[1], 20); // r(0) is 0: a point's own sum is left
+    /// ```
+    #[inline(always)]
+    pub fn change(&self, sums: &mut [u32], cells: &[u32], changes: &[Change]) {
+        let n = sums.len().min(cells.len());
+        let (sums, cells) = (
+            sums.get_mut(..n).unwrap_or(&mut []),
+            cells.get(..n).unwrap_or(&[]),
+        );
+        #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+        let (sums, cells) = crate::x86::change_by_quotients(sums, cells, changes, Self::SCALE);
+        change_portably(sums, cells, changes, &self.table);
+    }
+}
+
+/// A point whose weight changes, for [`Reciprocals::change`]: its cell,
+/// its old weight and its new one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Change {
+    /// The cell, upper bytes zero.
+    pub cell: u32,
+    /// The weight the sums hold.
+    pub old: u32,
+    /// The weight they are to hold.
+    pub new: u32,
+}
+
+/// [`Reciprocals::change`] one sum at a time, from the table.
+#[inline(always)]
+fn change_portably(
+    sums: &mut [u32],
+    cells: &[u32],
+    changes: &[Change],
+    table: &[u32; RECIPROCALS],
+) {
+    for (sum, cell) in sums.iter_mut().zip(cells) {
+        *sum = changes.iter().fold(*sum, |sum, c| {
+            let r = table
+                .get(sad_u8x4(*cell, c.cell) as usize & (RECIPROCALS - 1))
+                .copied()
+                .unwrap_or(0);
+            sum.wrapping_add(high_product(c.new, r))
+                .wrapping_sub(high_product(c.old, r))
+        });
+    }
+}
+
 impl<const BITS: u32> Default for Reciprocals<BITS> {
     fn default() -> Self {
         Self::new()
@@ -323,6 +390,45 @@ mod tests {
         check_reciprocals::<27>(0x2545_f491);
         check_reciprocals::<30>(0x6c07_8965);
         check_reciprocals::<0>(0x9908_b0df);
+    }
+
+    /// The changes (on x86-64 with AVX2, eight sums at a time with the
+    /// quotients computed) against one sum at a time from the table, on
+    /// every length to 40, cells of four arbitrary bytes (some shared:
+    /// distance 0), weights over `i32::MAX` (signed products), and up to
+    /// nine changes.
+    fn check_changes<const BITS: u32>(seed: u32) {
+        let reciprocals = Reciprocals::<BITS>::new();
+        let mut next = draws(seed);
+        for case in 0..120 {
+            let len = case % 40;
+            let cells: [u32; 40] = core::array::from_fn(|_| next());
+            let sums: [u32; 40] = core::array::from_fn(|_| next());
+            let shift = if case < 80 { 1 } else { 0 };
+            let changes: [Change; 9] = core::array::from_fn(|k| Change {
+                cell: if k == 0 { cells[len / 2] } else { next() },
+                old: next() >> shift,
+                new: next() >> shift,
+            });
+            let changes = &changes[..case % 10];
+            let mut want = sums;
+            change_portably(
+                &mut want[..len],
+                &cells[..len],
+                changes,
+                reciprocals.table(),
+            );
+            let mut got = sums;
+            reciprocals.change(&mut got[..len], &cells[..len], changes);
+            assert_eq!(got, want, "2^{BITS}, {len} sums, {} changes", changes.len());
+        }
+    }
+
+    #[test]
+    fn changing_by_the_reciprocals_is_changing_by_their_table() {
+        check_changes::<27>(0x2545_f491);
+        check_changes::<30>(0x6c07_8965);
+        check_changes::<0>(0x9908_b0df);
     }
 
     #[test]

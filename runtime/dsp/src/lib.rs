@@ -34,7 +34,7 @@ mod x86;
 
 pub use dot::{dot_pairs, dot_pairs_lanes, dot_pairs4};
 pub use gather::{
-    Gathering, RECIPROCALS, Reciprocals, gather_pairs, gather_pairs_portably, gather_quads,
+    Change, Gathering, RECIPROCALS, Reciprocals, gather_pairs, gather_pairs_portably, gather_quads,
     high_product,
 };
 pub use lanes::{cells4, round_to_i8x4};

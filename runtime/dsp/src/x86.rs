@@ -253,6 +253,81 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
     }
 }
 
+/// [`crate::Reciprocals::change`] over the sums eight at a time where the
+/// processor has AVX2; the sums and cells left (fewer than eight, or all
+/// without AVX2) for the table's form. `scale` is 2^BITS of the
+/// reciprocals.
+#[inline(always)]
+pub(crate) fn change_by_quotients<'a, 'b>(
+    sums: &'a mut [u32],
+    cells: &'b [u32],
+    changes: &[crate::Change],
+    scale: f32,
+) -> (&'a mut [u32], &'b [u32]) {
+    if sums.len() < 8 || changes.is_empty() || !avx2::get() {
+        return (sums, cells);
+    }
+    let (sum_eights, sums) = sums.as_chunks_mut::<8>();
+    let (cell_eights, cells) = cells.as_chunks::<8>();
+    // SAFETY: the processor has AVX2 (found above), the function's one
+    // requirement.
+    unsafe { change_avx2(sum_eights, cell_eights, changes, scale) };
+    (sums, cells)
+}
+
+/// The eight-at-a-time pass: per eight sums and their cells, per change,
+/// the eight distances, reciprocals and high words of the products as in
+/// [`gather_quads_avx2`], the new weight's terms added and the old one's
+/// taken away.
+#[target_feature(enable = "avx2")]
+fn change_avx2(sums: &mut [[u32; 8]], cells: &[[u32; 8]], changes: &[crate::Change], scale: f32) {
+    use core::arch::x86_64::{
+        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_cvtepi32_ps, _mm256_cvttps_epi32,
+        _mm256_div_ps, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16,
+        _mm256_mul_epi32, _mm256_or_si256, _mm256_set1_epi8, _mm256_set1_epi16, _mm256_set1_epi32,
+        _mm256_set1_ps, _mm256_sign_epi32, _mm256_srli_epi64, _mm256_storeu_si256,
+        _mm256_sub_epi32, _mm256_subs_epu8,
+    };
+    // The high words of the eight products of a broadcast weight `w` and
+    // `r` (`r_odd`: r shifted down a word in each half of 64 bits).
+    #[target_feature(enable = "avx2")]
+    fn high_products(w: __m256i, r: __m256i, r_odd: __m256i) -> __m256i {
+        let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(w, r));
+        _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(w, r_odd))
+    }
+    let (ones8, ones16) = (_mm256_set1_epi8(1), _mm256_set1_epi16(1));
+    let scale = _mm256_set1_ps(scale);
+    for (sum, cell) in sums.iter_mut().zip(cells) {
+        // SAFETY: each load reads the 32 bytes of an array of eight words.
+        let (mut acc, cell) = unsafe {
+            (
+                _mm256_loadu_si256(sum.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256(cell.as_ptr().cast::<__m256i>()),
+            )
+        };
+        for change in changes {
+            let other = _mm256_set1_epi32(change.cell as i32);
+            let bytes =
+                _mm256_or_si256(_mm256_subs_epu8(cell, other), _mm256_subs_epu8(other, cell));
+            let d = _mm256_madd_epi16(_mm256_maddubs_epi16(bytes, ones8), ones16);
+            let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
+            // `VPSIGND`: 0 where d is 0 (d is never negative).
+            let r = _mm256_sign_epi32(quotient, d);
+            let r_odd = _mm256_srli_epi64::<32>(r);
+            let (new, old) = (
+                _mm256_set1_epi32(change.new as i32),
+                _mm256_set1_epi32(change.old as i32),
+            );
+            acc = _mm256_sub_epi32(
+                _mm256_add_epi32(acc, high_products(new, r, r_odd)),
+                high_products(old, r, r_odd),
+            );
+        }
+        // SAFETY: the store writes the 32 bytes the first load read.
+        unsafe { _mm256_storeu_si256(sum.as_mut_ptr().cast::<__m256i>(), acc) };
+    }
+}
+
 /// The wrapping sum of the eight lanes of `v`: its halves added, then
 /// [`lanes_sum4`].
 #[target_feature(enable = "avx2")]

@@ -32,7 +32,7 @@ use super::{
     xi_feature,
 };
 use heapless::Vec;
-use runtime_dsp::{Gathering, Reciprocals, gather_pairs, high_product};
+use runtime_dsp::{Change, Gathering, Reciprocals, gather_pairs, high_product};
 
 use crate::float::{float_step, power_of_two, step_checked};
 use crate::message::NodeSet;
@@ -53,6 +53,14 @@ const BUCKETS: usize = 144;
 /// Bits below a bucket's: the floats' exponent and three bits of their
 /// fraction name it.
 const BUCKET_SHIFT: u32 = 20;
+
+/// Most steps of [`XiLevels`] in one bucket (and in the last bucket and
+/// past it), which its tabulation checks: a bucket spans at most a ratio
+/// of 9/8 of v (ln 0.118), and consecutive steps are more than
+/// e^(8 / 127) apart (ln 0.063), since x_k = e^(8 (k - 1/2) / 127) - 1
+/// grows faster than e^(8 k / 127). So a level is counted on from its
+/// bucket's start by two comparisons, without a loop.
+const BUCKET_STEPS: usize = 2;
 
 /// Bits of the fixed-point reciprocals: entry d of [`FIXED_RECIPROCAL`]'s
 /// table is 1 / d in units of 2^-27 (at most 2^27).
@@ -124,9 +132,9 @@ pub struct XiLevels {
     /// as bits: what the table was made for.
     key: [u32; 3],
     /// Per level k (from 1), the least vulnerability of level k or more;
-    /// NaN past the last level (and one more), so that no v is at or
-    /// above them.
-    steps: [f32; LEVELS + 1],
+    /// NaN past the last level (and [`BUCKET_STEPS`] more), so that no v
+    /// is at or above them.
+    steps: [f32; LEVELS + BUCKET_STEPS],
     /// Levels in `steps`: Q(+infinity).
     count: u8,
     /// The bucket of the first step (v's bits shifted by `BUCKET_SHIFT`).
@@ -148,7 +156,7 @@ impl XiLevels {
         let scale = nonzero_scale(assets_scale);
         let mut levels = Self {
             key: [tau.to_bits(), scale.to_bits(), inverse_scale.to_bits()],
-            steps: [f32::NAN; LEVELS + 1],
+            steps: [f32::NAN; LEVELS + BUCKET_STEPS],
             count: 0,
             base: 0,
             start: [0; BUCKETS],
@@ -183,7 +191,11 @@ impl XiLevels {
     }
 
     /// The number of steps at or below `v` (not NaN): counted on from the
-    /// start of its bucket (a step or two).
+    /// start of its bucket, which holds at most [`BUCKET_STEPS`] of them
+    /// (no step of a later bucket is at or below v). On x86-64 by two
+    /// comparisons, not a loop: the loop's exit, mispredicted on most
+    /// nodes of a step, took a tenth of a host's decision. On the
+    /// Cortex-M4, with no such penalty, the loop takes fewer instructions.
     #[inline]
     fn index(&self, v: f32) -> usize {
         // A negative v (its bits negative as an i32) starts at bucket 0.
@@ -193,9 +205,18 @@ impl XiLevels {
             .get(bucket)
             .or(self.start.last())
             .map_or(0, |s| usize::from(*s));
-        // The NaNs past the steps end the count.
-        let rest = self.steps.get(from..).unwrap_or(&[]);
-        from + rest.iter().take_while(|s| **s <= v).count()
+        // The NaNs past the steps count none.
+        #[cfg(target_arch = "x86_64")]
+        {
+            let at_or_below = |k: usize| usize::from(self.steps.get(k).is_some_and(|s| *s <= v));
+            const _: () = assert!(BUCKET_STEPS == 2);
+            from + at_or_below(from) + at_or_below(from + 1)
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let rest = self.steps.get(from..).unwrap_or(&[]);
+            from + rest.iter().take_while(|s| **s <= v).count()
+        }
     }
 
     /// The level of every v in `low..=high`, if it is one (from the table:
@@ -223,7 +244,7 @@ impl XiLevels {
         }
         let c = scale * tau;
         let mut previous = 0u32;
-        let mut steps = [f32::NAN; LEVELS + 1];
+        let mut steps = [f32::NAN; LEVELS + BUCKET_STEPS];
         for (k, slot) in (1..=top).zip(steps.iter_mut()) {
             // q(0) < k <= q(+infinity).
             let below_k = |bits: u32| q(bits) < k;
@@ -248,7 +269,12 @@ impl XiLevels {
                 .unwrap_or(&[])
                 .partition_point(|s| *s < first) as u8;
         }
-        true
+        // Each bucket's steps, and those of the last and past it.
+        let ends = self.start.iter().skip(1).copied().chain([top as u8]);
+        self.start
+            .iter()
+            .zip(ends)
+            .all(|(from, to)| usize::from(to.saturating_sub(*from)) <= BUCKET_STEPS)
     }
 }
 
@@ -435,15 +461,18 @@ impl Exposures {
         self.pending.clear();
     }
 
-    /// Adds the changes kept since the last rows to the sums, a pass over
-    /// the nodes each.
+    /// Adds the changes kept since the last rows to the sums, in one pass
+    /// over the nodes.
     fn apply_pending(&mut self, nodes: &[Node]) {
         let Self { pending, sums, .. } = self;
+        let mut changes: Vec<Change, MAX_PASSES> = Vec::new();
         for &(j, old, new) in pending.iter() {
             if let Some(source) = nodes.get(usize::from(j)) {
-                change(sums, nodes, source.cell.packed(), old, new);
+                let cell = u32::from(source.cell.packed());
+                let _ = changes.push(Change { cell, old, new });
             }
         }
+        change(sums, nodes, &changes);
         pending.clear();
     }
 
@@ -867,14 +896,37 @@ fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[Source], skip
     }
 }
 
-/// Changes a source's F from `old` to `new` in every node's sum, at the
-/// distance from `source`.
+/// Changes each source of `changes` (its cell packed, its old F, its new
+/// F) in every node's sum, at the node's distance from it: one pass over
+/// the nodes for all of them (the sums and the cells read once).
+#[cfg(not(target_arch = "x86_64"))]
 #[inline(never)]
-fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], source: u16, old: u32, new: u32) {
+fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], changes: &[Change]) {
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let r = reciprocal(runtime_dsp::sad_u8x2(node.cell.packed(), source));
-        *sum = sum.wrapping_add(term(new, r)).wrapping_sub(term(old, r));
+        let here = node.cell.packed();
+        *sum = changes.iter().fold(*sum, |sum, c| {
+            let r = reciprocal(runtime_dsp::sad_u8x2(here, c.cell as u16));
+            sum.wrapping_add(term(c.new, r))
+                .wrapping_sub(term(c.old, r))
+        });
     }
+}
+
+/// [`change`] on x86-64: the nodes' cells put side by side first, for
+/// [`Reciprocals::change`] (eight sums at a time with AVX2).
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], changes: &[Change]) {
+    let mut cells = [0u32; MAX_NODES];
+    for (cell, node) in cells.iter_mut().zip(nodes) {
+        *cell = u32::from(node.cell.packed());
+    }
+    let n = nodes.len().min(MAX_NODES);
+    let (sums, cells) = (
+        sums.get_mut(..n).unwrap_or(&mut []),
+        cells.get(..n).unwrap_or(&[]),
+    );
+    FIXED_RECIPROCAL.change(sums, cells, changes);
 }
 
 /// The exposure sum_j f_j / d(cell, j) of a cell over the view's sources,
@@ -982,6 +1034,21 @@ mod tests {
             (1000.0, 800.0, 12.0),
         ] {
             check_levels(&XiLevels::new(tau, scale, inverse), 2048);
+        }
+    }
+
+    /// An inverse scale above the levels' (steps closer than e^(8 / 127)
+    /// apart) may put more steps in a bucket than the count reads: such a
+    /// table is not used, and the levels are the formula's either way.
+    #[test]
+    fn levels_of_a_finer_inverse_scale_are_the_formulas() {
+        let mut next = crate::testing::xorshift_from(0x1234_5678);
+        for inverse in [128.0, 200.0, 400.0, 1000.0] {
+            let levels = XiLevels::new(100.0, 50.0, inverse);
+            for _ in 0..5_000 {
+                let v = f32::from_bits(next() % INFINITY_BITS);
+                assert_eq!(levels.level(v), levels.computed(v), "at {v:e}");
+            }
         }
     }
 
