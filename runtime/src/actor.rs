@@ -28,7 +28,7 @@
 //! candidates.
 
 use crate::candidates::{ACTOR_FEATURES, MAX_CANDIDATES};
-use runtime_dsp::pack_i8_pairs;
+use runtime_dsp::{pack_i8_pairs, round_clamped};
 
 mod network {
     #![allow(missing_docs, clippy::all)]
@@ -99,9 +99,7 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
                     self.start(j + 3),
                 ];
                 let acc = runtime_dsp::dot_pairs4([w0, w1, w2, w3], x, start);
-                for (i, a) in acc.into_iter().enumerate() {
-                    self.finish::<RELU>(j + i, a, &mut out);
-                }
+                self.finish4::<RELU>(j, acc, &mut out);
             }
             j += 4;
         }
@@ -128,34 +126,42 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         let (Some(offset), Some(y)) = (self.offset.get(j), out.get_mut(j)) else {
             return;
         };
-        let low = if RELU {
+        *y = round_clamped(*offset + self.scale * acc as f32, self.low::<RELU>());
+    }
+
+    /// [`Layer::finish`] of outputs `j` to `j + 3` from their sums `acc`,
+    /// the four roundings at once ([`runtime_dsp::round_clamped4`]).
+    #[inline(always)]
+    fn finish4<const RELU: bool>(&self, j: usize, acc: [i32; 4], out: &mut [i8; OUT]) {
+        let (Some(offsets), Some(ys)) = (
+            self.offset.get(j..).and_then(<[f32]>::first_chunk::<4>),
+            out.get_mut(j..).and_then(<[i8]>::first_chunk_mut::<4>),
+        ) else {
+            return;
+        };
+        let v: [f32; 4] = core::array::from_fn(|i| offsets[i] + self.scale * acc[i] as f32);
+        *ys = runtime_dsp::round_clamped4(v, [self.low::<RELU>(); 4]);
+    }
+
+    /// Where an output is clamped below: the zero point with a ReLU that
+    /// clamps (`RELU`), else the end of int8.
+    #[inline(always)]
+    fn low<const RELU: bool>(&self) -> i32 {
+        if RELU {
             i32::from(self.zero_point)
         } else {
             i32::from(i8::MIN)
-        };
-        *y = round_clamped(*offset + self.scale * acc as f32, low);
+        }
     }
 }
 
-/// `libm::roundf(v) as i8`, exactly, without the call: roundf is
-/// `truncf(v + copysign(0.5 - 0.25 * EPSILON, v))`, and the float-to-int
-/// conversion truncates the same sum toward zero (one instruction on the
-/// Cortex-M4F), saturating as `as i8` does (NaN is 0). About 25 instructions
-/// less per rounding, 49 roundings per candidate row.
-#[inline]
+/// `libm::roundf(v) as i8`, exactly, without the call
+/// ([`runtime_dsp::round_clamped`] at -128, as the rows are quantized):
+/// about 25 instructions less per rounding on the Cortex-M4F, 49
+/// roundings per candidate row. The tests' form.
+#[cfg(test)]
 fn round_to_i8(v: f32) -> i8 {
     round_clamped(v, i32::from(i8::MIN))
-}
-
-/// `round_to_i8(v).max(low)` for a `low` in int8 (-128 to 127), in one
-/// clamp.
-#[inline(always)]
-fn round_clamped(v: f32, low: i32) -> i8 {
-    let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
-    // In range by the clamp (low is at least -128): no bits are lost.
-    #[allow(clippy::cast_possible_truncation)]
-    let q = (t as i32).clamp(low, i32::from(i8::MAX)) as i8;
-    q
 }
 
 /// The int8 parameters of one actor file.
@@ -190,8 +196,12 @@ impl Network {
     pub fn quantize(&self, row: &[f32; ACTOR_FEATURES]) -> [i8; ACTOR_FEATURES] {
         let zero = f32::from(self.input_zero_point);
         let mut x = [0i8; ACTOR_FEATURES];
-        for (q, v) in x.iter_mut().zip(row) {
-            *q = round_to_i8(*v / self.input_scale + zero);
+        let (fours, _) = row.as_chunks::<4>();
+        let (quantized, _) = x.as_chunks_mut::<4>();
+        const _: () = assert!(ACTOR_FEATURES.is_multiple_of(4));
+        for (q, v) in quantized.iter_mut().zip(fours) {
+            let scaled = v.map(|v| v / self.input_scale + zero);
+            *q = runtime_dsp::round_clamped4(scaled, [i32::from(i8::MIN); 4]);
         }
         x
     }

@@ -34,7 +34,10 @@ pub fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) -> i32 {
 /// in `acc`.
 ///
 /// On Armv7E-M, a pass over `x` for the four (each word of `x` read once,
-/// four `SMLAD`s); elsewhere four [`dot_pairs`](crate::dot_pairs).
+/// four `SMLAD`s); on x86-64, for a multiple of four words, `PMADDWD`s
+/// into one register per row and the four rows' lanes added across by
+/// one transposition (where four [`dot_pairs`](crate::dot_pairs) each add
+/// their own lanes); elsewhere four [`dot_pairs`](crate::dot_pairs).
 #[inline(always)]
 pub fn dot_pairs4<const N: usize>(rows: [&[u32; N]; 4], x: &[u32; N], acc: [i32; 4]) -> [i32; 4] {
     #[cfg(dsp)]
@@ -50,6 +53,10 @@ pub fn dot_pairs4<const N: usize>(rows: [&[u32; N]; 4], x: &[u32; N], acc: [i32;
             ];
         }
         acc
+    }
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    if N.is_multiple_of(4) {
+        return crate::x86::dot_pairs4(rows, x, acc);
     }
     #[cfg(not(dsp))]
     {
@@ -129,9 +136,26 @@ mod tests {
         check::<5>(&word);
         check::<6>(&word);
         check::<7>(&word);
+        check::<8>(&word);
         check::<11>(&word);
+        check::<12>(&word);
         let wrapping = [pack_i16(i16::MIN, i16::MIN); 4];
         assert_eq!(dot_pairs(&wrapping, &wrapping, 0), 0);
+    }
+
+    /// The actor's rows (eight words), drawn: the four-row form (on x86-64
+    /// its transposed sums) is four dot products.
+    #[test]
+    fn four_rows_of_eight_words_are_four_dot_products() {
+        let mut next = draws(0x1357_9bdf);
+        for _ in 0..10_000 {
+            let rows: [[u32; 8]; 4] = core::array::from_fn(|_| core::array::from_fn(|_| next()));
+            let x: [u32; 8] = core::array::from_fn(|_| next());
+            let acc: [i32; 4] = core::array::from_fn(|_| next() as i32);
+            let want: [i32; 4] = core::array::from_fn(|j| dot_pairs(&rows[j], &x, acc[j]));
+            let [a, b, c, d] = &rows;
+            assert_eq!(dot_pairs4([a, b, c, d], &x, acc), want);
+        }
     }
 
     #[test]

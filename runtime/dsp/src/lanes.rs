@@ -46,6 +46,53 @@ pub fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
     }
 }
 
+/// `libm::roundf(v) as i32` clamped to [`low`, 127] (`low` in int8,
+/// -128 to 127; NaN rounds to 0), as an int8, without the call: roundf is
+/// `truncf(v + copysign(0.5 - 0.25 * EPSILON, v))`, and the conversion to
+/// an integer truncates the same sum toward zero, saturating (NaN to 0).
+/// The requantization of microflow's layers, whose ReLU is the clamp at
+/// `low` (its zero point; -128 without one).
+///
+/// ```
+/// use runtime_dsp::round_clamped;
+/// assert_eq!([round_clamped(2.5, -128), round_clamped(-2.5, -128)], [3, -3]);
+/// assert_eq!([round_clamped(0.49999997, -128), round_clamped(-7.0, -5)], [0, -5]);
+/// assert_eq!([round_clamped(1e9, -128), round_clamped(f32::NAN, 3)], [127, 3]);
+/// ```
+#[inline(always)]
+pub fn round_clamped(v: f32, low: i32) -> i8 {
+    let t = v + (0.5 - 0.25 * f32::EPSILON).copysign(v);
+    // In range by the clamp (low is at least -128): no bits are lost.
+    (t as i32).clamp(low, i32::from(i8::MAX)) as i8
+}
+
+/// [`round_clamped`] of four values, each with its own `low` (each in
+/// int8).
+///
+/// On x86-64 the four at once: the half with each value's sign added
+/// (`ANDPS`, `ORPS`), NaN lanes then 0 (`CMPORDPS`), the sum clamped to
+/// [`low`, 127] and truncated (where the saturating conversion and the
+/// integer clamp take it: a value in (low - 1, low) truncates to low
+/// either way, NaN to 0 and then to max(0, low)). Elsewhere four
+/// [`round_clamped`].
+#[inline(always)]
+pub fn round_clamped4(v: [f32; 4], low: [i32; 4]) -> [i8; 4] {
+    #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        crate::x86::round_clamped4(v, low)
+    }
+    #[cfg(not(all(not(dsp), target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        let [a, b, c, d] = v;
+        [
+            round_clamped(a, low[0]),
+            round_clamped(b, low[1]),
+            round_clamped(c, low[2]),
+            round_clamped(d, low[3]),
+        ]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,6 +125,45 @@ mod tests {
                 assert_eq!(cells4(pos, last), want, "{pos:?}");
             }
         }
+    }
+
+    #[test]
+    fn four_clamped_roundings_are_the_clamped_rounding_of_each() {
+        let special = [
+            0.5,
+            -0.5,
+            0.49999997,
+            -0.49999997,
+            126.5,
+            127.49,
+            127.5,
+            -128.5,
+            -128.49,
+            -129.0,
+            -5.5,
+            -4.5,
+            3.5,
+            1e30,
+            -1e30,
+            2147483648.0,
+            -2147483904.0,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let values = floats(&special, 0x5eed_1234, 200_000, |bits| {
+            (bits % 80_000) as f32 / 200.0 - 200.0
+        });
+        for (k, four) in values.chunks_exact(4).enumerate() {
+            let v = [four[0], four[1], four[2], four[3]];
+            let low =
+                [-128, -5, 0, 3].map(|l: i32| if k % 2 == 0 { l } else { -128 + (l + 128) / 2 });
+            let want: [i8; 4] = core::array::from_fn(|j| round_clamped(v[j], low[j]));
+            assert_eq!(round_clamped4(v, low), want, "{v:?} {low:?}");
+        }
+        let nan = [f32::NAN; 4];
+        assert_eq!(round_clamped4(nan, [-128, -5, 0, 3]), [0, 0, 0, 3]);
     }
 
     #[test]

@@ -37,7 +37,7 @@ pub use gather::{
     Change, Gathering, RECIPROCALS, Reciprocals, gather_pairs, gather_pairs_portably, gather_quads,
     high_product,
 };
-pub use lanes::{cells4, round_to_i8x4};
+pub use lanes::{cells4, round_clamped, round_clamped4, round_to_i8x4};
 
 /// Two bytes (a cell's column `x` in the low byte, its row `y` in the
 /// high), the form [`sad_u8x2`] takes.

@@ -66,6 +66,36 @@ pub(crate) fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
     }
 }
 
+/// [`crate::round_clamped4`]: the half with each lane's sign added (the
+/// constant's bits with the lane's sign bit), NaN lanes to 0
+/// (`CMPORDPS`; NaN stays NaN through the add), the sum clamped to
+/// [`low`, 127] (`MAXPS`, `MINPS`: exact bounds in f32) and truncated.
+#[inline(always)]
+pub(crate) fn round_clamped4(v: [f32; 4], low: [i32; 4]) -> [i8; 4] {
+    use core::arch::x86_64::{_mm_andnot_ps, _mm_cvtepi32_ps};
+    // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+    // the loads read the 16 bytes of `v` and of `low`, the store writes
+    // 16 of `out`.
+    unsafe {
+        let v = _mm_loadu_ps(v.as_ptr());
+        let sign = _mm_set1_ps(-0.0);
+        let half = _mm_or_ps(
+            _mm_andnot_ps(sign, _mm_set1_ps(0.5 - 0.25 * f32::EPSILON)),
+            _mm_and_ps(v, sign),
+        );
+        let t = _mm_add_ps(v, half);
+        let t = _mm_and_ps(t, _mm_cmpord_ps(t, t));
+        let low = _mm_cvtepi32_ps(_mm_loadu_si128(low.as_ptr().cast::<__m128i>()));
+        let clamped = _mm_min_ps(_mm_max_ps(t, low), _mm_set1_ps(127.0));
+        let mut out = [0i32; 4];
+        _mm_storeu_si128(
+            out.as_mut_ptr().cast::<__m128i>(),
+            _mm_cvttps_epi32(clamped),
+        );
+        out.map(|w| w as i8)
+    }
+}
+
 /// [`crate::cells4`]: `MAXPS` with 0 first (it gives its second operand
 /// for a NaN lane: 0), then `MINPS` with `last` (exact in f32), so that
 /// `CVTTPS2DQ` truncates a value of [0, last]: what the saturating
@@ -119,6 +149,47 @@ pub(crate) fn dot_pairs<const N: usize>(w: &[u32; N], x: &[u32; N], acc: i32) ->
             sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
         }
         acc.wrapping_add(lanes_sum4(sum) as i32)
+    }
+}
+
+/// [`crate::dot_pairs4`] for `N` a multiple of four: per row, the
+/// `PMADDWD`s of its chunks of four words with `x`'s added into one
+/// register; then the four registers' lanes added across (a 4 x 4
+/// transposition by `PUNPCK`s, the sums of the rows in the four lanes)
+/// and `acc` added. Wrapping sums, the same in any order.
+#[inline(always)]
+pub(crate) fn dot_pairs4<const N: usize>(
+    rows: [&[u32; N]; 4],
+    x: &[u32; N],
+    acc: [i32; 4],
+) -> [i32; 4] {
+    use core::arch::x86_64::{
+        _mm_unpackhi_epi32, _mm_unpackhi_epi64, _mm_unpacklo_epi32, _mm_unpacklo_epi64,
+    };
+    let (x4, _) = x.as_chunks::<4>();
+    // SAFETY: the build enables SSE2, the intrinsics' one requirement;
+    // each load reads the 16 bytes of one chunk of four words (unaligned
+    // loads), the store the 16 of `out`.
+    unsafe {
+        let row_sum = |row: &[u32; N]| {
+            let (w4, _) = row.as_chunks::<4>();
+            let mut sum = _mm_setzero_si128();
+            for (a, b) in w4.iter().zip(x4) {
+                let a = _mm_loadu_si128(a.as_ptr().cast::<__m128i>());
+                let b = _mm_loadu_si128(b.as_ptr().cast::<__m128i>());
+                sum = _mm_add_epi32(sum, _mm_madd_epi16(a, b));
+            }
+            sum
+        };
+        let [a, b, c, d] = rows.map(row_sum);
+        // [a0 + a2, b0 + b2, a1 + a3, b1 + b3] and the same of c and d.
+        let ab = _mm_add_epi32(_mm_unpacklo_epi32(a, b), _mm_unpackhi_epi32(a, b));
+        let cd = _mm_add_epi32(_mm_unpacklo_epi32(c, d), _mm_unpackhi_epi32(c, d));
+        let sums = _mm_add_epi32(_mm_unpacklo_epi64(ab, cd), _mm_unpackhi_epi64(ab, cd));
+        let acc = _mm_loadu_si128(acc.as_ptr().cast::<__m128i>());
+        let mut out = [0i32; 4];
+        _mm_storeu_si128(out.as_mut_ptr().cast::<__m128i>(), _mm_add_epi32(acc, sums));
+        out
     }
 }
 
