@@ -99,60 +99,10 @@ pub(crate) const fn power_of_two(k: i32) -> f32 {
     f32::from_bits(((127 + k) as u32) << 23)
 }
 
-/// `libm::expf(x)`, the same bits for every `x` (a test checks every
-/// float that is not positive; a positive `x` is the library's call),
-/// written for the exponentials of the belief, whose arguments are minus
-/// a hazard: the library's steps for a non-positive argument (FreeBSD's
-/// `e_expf.c`: a reduction by k ln 2, a rational approximation, a scaling
-/// by 2^k), inlined, without its branches for a positive argument and for
-/// the floating-point flags, which nothing reads. About 30 instructions on
-/// the Cortex-M4F where the call takes about 45.
-#[inline(always)]
-pub fn exp_of_nonpositive(x: f32) -> f32 {
-    // The library's constants, by their bits.
-    const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
-    const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
-    const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
-    const P1: f32 = f32::from_bits(0x3e2a_aa8f);
-    const P2: f32 = f32::from_bits(0xbb35_5215);
-    if x > 0.0 {
-        return libm::expf(x);
-    }
-    let hx = x.to_bits() & 0x7fff_ffff;
-    if hx >= 0x42ae_ac50 {
-        // NaN, or x <= -87.34 (a subnormal result; 0 from -103.97).
-        if hx > 0x7f80_0000 {
-            return x;
-        }
-        if hx >= 0x42cf_f1b5 {
-            return 0.0;
-        }
-    }
-    // x = k ln 2 + r, |r| <= ln 2 / 2: r as hi - lo.
-    let (k, hi, lo) = if hx > 0x3eb1_7218 {
-        let k = if hx > 0x3f85_1592 {
-            (INV_LN2 * x - 0.5) as i32
-        } else {
-            -1
-        };
-        let kf = k as f32;
-        (k, x - kf * LN2_HI, kf * LN2_LO)
-    } else if hx > 0x3900_0000 {
-        (0, x, 0.0)
-    } else {
-        return 1.0 + x;
-    };
-    let r = hi - lo;
-    let rr = r * r;
-    let c = r - rr * (P1 + rr * P2);
-    let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
-    // y 2^k as `scalbnf` makes it: below 2^-126 in two factors.
-    match k {
-        0 => y,
-        k if k < -126 => y * (power_of_two(-126) * power_of_two(24)) * power_of_two(k + 102),
-        k => y * power_of_two(k),
-    }
-}
+/// `libm::expf` of a non-positive argument, the same bits, one or four
+/// at a time (`runtime_dsp`'s, whose four-lane form is SSE2 on x86-64;
+/// the tests below check both on every non-positive float).
+pub use runtime_dsp::{exp_of_nonpositive, exp_of_nonpositive4};
 
 #[cfg(test)]
 mod tests {
@@ -251,5 +201,35 @@ mod tests {
             .chain([0, 0x3f80_0000, 0x7f80_0000, 0x7fc0_0000])
             .find(|bits| !same(f32::from_bits(*bits)));
         assert_eq!(wrong, None, "the first float whose exponential differs");
+    }
+
+    /// Four lanes at a time, the exponentials are the one-value form's on
+    /// every non-positive float (four neighbours a call), and on special
+    /// values among others.
+    #[test]
+    fn four_exponentials_at_once_are_each_one() {
+        let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+        let check = |x: [f32; 4]| {
+            let (four, each) = (exp_of_nonpositive4(x), x.map(exp_of_nonpositive));
+            four.iter().zip(&each).all(|(a, b)| same(*a, *b))
+        };
+        let wrong = (0x8000_0000u32..=u32::MAX)
+            .step_by(4)
+            .map(|b| [b, b | 1, b | 2, b | 3].map(f32::from_bits))
+            .find(|x| !check(*x));
+        assert_eq!(wrong, None, "the first four whose exponentials differ");
+        let special = [
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::NEG_INFINITY,
+            1.5,
+            -87.5,
+            -103.97,
+            -0.35,
+        ];
+        for x in special.windows(4) {
+            assert!(check([x[0], x[1], x[2], x[3]]), "{x:?}");
+        }
     }
 }

@@ -27,12 +27,14 @@
 #![deny(unsafe_op_in_unsafe_fn)]
 
 mod dot;
+mod exp;
 mod gather;
 mod lanes;
 #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
 mod x86;
 
 pub use dot::{dot_pairs, dot_pairs_lanes, dot_pairs4};
+pub use exp::{exp_of_nonpositive, exp_of_nonpositive4};
 pub use gather::{
     Change, Gathering, RECIPROCALS, Reciprocals, gather_pairs, gather_pairs_portably, gather_quads,
     high_product,
