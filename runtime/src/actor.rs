@@ -139,7 +139,10 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
         ) else {
             return;
         };
-        let v: [f32; 4] = core::array::from_fn(|i| offsets[i] + self.scale * acc[i] as f32);
+        let mut v = [0.0f32; 4];
+        for ((v, offset), acc) in v.iter_mut().zip(offsets).zip(acc) {
+            *v = *offset + self.scale * acc as f32;
+        }
         *ys = runtime_dsp::round_clamped4(v, [self.low::<RELU>(); 4]);
     }
 

@@ -422,7 +422,7 @@ mod tests {
             let down = (i + side < side * side).then_some(i + side);
             for b in [right, down].into_iter().flatten() {
                 // A few lanes left out, so that some nodes are unreached.
-                if xorshift(seed) % 17 == 0 {
+                if xorshift(seed).is_multiple_of(17) {
                     continue;
                 }
                 let length = 1 + (xorshift(seed) % u32::from(longest)) as u16;
