@@ -99,7 +99,15 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
                     self.start(j + 3),
                 ];
                 let acc = runtime_dsp::dot_pairs4([w0, w1, w2, w3], x, start);
+                // The four roundings at once on x86-64; on the Cortex-M4
+                // one by one (the four values' array took more registers
+                // than it has: 1,800 instructions more a storage decision).
+                #[cfg(target_arch = "x86_64")]
                 self.finish4::<RELU>(j, acc, &mut out);
+                #[cfg(not(target_arch = "x86_64"))]
+                for (i, a) in acc.into_iter().enumerate() {
+                    self.finish::<RELU>(j + i, a, &mut out);
+                }
             }
             j += 4;
         }
@@ -131,6 +139,7 @@ impl<const PAIRS: usize, const OUT: usize> Layer<PAIRS, OUT> {
 
     /// [`Layer::finish`] of outputs `j` to `j + 3` from their sums `acc`,
     /// the four roundings at once ([`runtime_dsp::round_clamped4`]).
+    #[cfg(target_arch = "x86_64")]
     #[inline(always)]
     fn finish4<const RELU: bool>(&self, j: usize, acc: [i32; 4], out: &mut [i8; OUT]) {
         let (Some(offsets), Some(ys)) = (
@@ -199,12 +208,21 @@ impl Network {
     pub fn quantize(&self, row: &[f32; ACTOR_FEATURES]) -> [i8; ACTOR_FEATURES] {
         let zero = f32::from(self.input_zero_point);
         let mut x = [0i8; ACTOR_FEATURES];
-        let (fours, _) = row.as_chunks::<4>();
-        let (quantized, _) = x.as_chunks_mut::<4>();
-        const _: () = assert!(ACTOR_FEATURES.is_multiple_of(4));
-        for (q, v) in quantized.iter_mut().zip(fours) {
-            let scaled = v.map(|v| v / self.input_scale + zero);
-            *q = runtime_dsp::round_clamped4(scaled, [i32::from(i8::MIN); 4]);
+        // Four features at a time on x86-64, one by one on the Cortex-M4
+        // (as `Layer::apply_as`).
+        #[cfg(target_arch = "x86_64")]
+        {
+            let (fours, _) = row.as_chunks::<4>();
+            let (quantized, _) = x.as_chunks_mut::<4>();
+            const _: () = assert!(ACTOR_FEATURES.is_multiple_of(4));
+            for (q, v) in quantized.iter_mut().zip(fours) {
+                let scaled = v.map(|v| v / self.input_scale + zero);
+                *q = runtime_dsp::round_clamped4(scaled, [i32::from(i8::MIN); 4]);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        for (q, v) in x.iter_mut().zip(row) {
+            *q = round_clamped(*v / self.input_scale + zero, i32::from(i8::MIN));
         }
         x
     }

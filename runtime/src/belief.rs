@@ -575,6 +575,10 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
             }
         });
         let n = view.nodes.len().min(MAX_NODES);
+        // Each exposure turned into its node's risk in place: on x86-64
+        // the exponentials four nodes at a time first (`each_exposed`); on
+        // the Cortex-M4 one at a time, only where there is hazard.
+        #[cfg(target_arch = "x86_64")]
         each_exposed(exposure, n, |i, r, exp| {
             let x = *r;
             *r = if view
@@ -587,42 +591,50 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
                 if x == 0.0 {
                     h
                 } else {
-                    h + (1.0 - h) * (1.0 - exp.unwrap_or_else(|| exp_of_nonpositive(-x)))
+                    h + (1.0 - h) * (1.0 - exp)
                 }
             } else {
                 0.0
             };
         });
+        #[cfg(not(target_arch = "x86_64"))]
+        for (i, (r, node)) in exposure.iter_mut().zip(view.nodes).enumerate().take(n) {
+            let x = *r;
+            *r = if node.state == NodeState::Normal {
+                let h = state.hidden(i);
+                // Without hazard the chance is h itself, exactly.
+                if x == 0.0 {
+                    h
+                } else {
+                    h + (1.0 - h) * (1.0 - exp_of_nonpositive(-x))
+                }
+            } else {
+                0.0
+            };
+        }
     }
 }
 
 /// `f(i, x, exp)` for each of the first `n` nodes (at most [`MAX_NODES`]),
-/// in order, with its exposure `x = &mut exposures[i]` and, on x86-64,
-/// `exp = Some(exp(-x))` computed four nodes at a time before their calls
-/// ([`exp_of_nonpositive4`]: the bits of [`exp_of_nonpositive`]);
-/// elsewhere `None`, and `f` computes it for the nodes that need it.
+/// in order, with its exposure `x = &mut exposures[i]` and `exp`, exp(-x)
+/// (computed four nodes at a time before their calls,
+/// [`exp_of_nonpositive4`]: the bits of [`exp_of_nonpositive`]).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn each_exposed(
     exposures: &mut [f32; MAX_NODES],
     n: usize,
-    mut f: impl FnMut(usize, &mut f32, Option<f32>),
+    mut f: impl FnMut(usize, &mut f32, f32),
 ) {
     let n = n.min(MAX_NODES);
-    #[cfg(target_arch = "x86_64")]
-    {
-        let (fours, _) = exposures.as_chunks_mut::<4>();
-        for (c, four) in fours.iter_mut().enumerate().take(n.div_ceil(4)) {
-            let exps = exp_of_nonpositive4(four.map(|x| -x));
-            for (k, (x, e)) in four.iter_mut().zip(exps).enumerate() {
-                if 4 * c + k < n {
-                    f(4 * c + k, x, Some(e));
-                }
+    let (fours, _) = exposures.as_chunks_mut::<4>();
+    for (c, four) in fours.iter_mut().enumerate().take(n.div_ceil(4)) {
+        let exps = exp_of_nonpositive4(four.map(|x| -x));
+        for (k, (x, e)) in four.iter_mut().zip(exps).enumerate() {
+            if 4 * c + k < n {
+                f(4 * c + k, x, e);
             }
         }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    for (i, x) in exposures.iter_mut().enumerate().take(n) {
-        f(i, x, None);
     }
 }
 

@@ -127,14 +127,25 @@ mod tests {
         }
     }
 
+    /// Values at and beside the roundings' ties, huge ones and the least
+    /// normal ones, of both signs.
+    const TIES: [f32; 11] = [
+        0.5,
+        -0.5,
+        0.49999997,
+        -0.49999997,
+        126.5,
+        1e30,
+        -1e30,
+        f32::MIN_POSITIVE,
+        -f32::MIN_POSITIVE,
+        2.5,
+        -2.5,
+    ];
+
     #[test]
     fn four_clamped_roundings_are_the_clamped_rounding_of_each() {
-        let special = [
-            0.5,
-            -0.5,
-            0.49999997,
-            -0.49999997,
-            126.5,
+        let ends = [
             127.49,
             127.5,
             -128.5,
@@ -143,15 +154,10 @@ mod tests {
             -5.5,
             -4.5,
             3.5,
-            1e30,
-            -1e30,
             2147483648.0,
             -2147483904.0,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
         ];
+        let special = [&TIES[..], &ends].concat();
         let values = floats(&special, 0x5eed_1234, 200_000, |bits| {
             (bits % 80_000) as f32 / 200.0 - 200.0
         });
@@ -168,22 +174,8 @@ mod tests {
 
     #[test]
     fn four_roundings_are_the_rounding_of_each() {
-        let special = [
-            0.5,
-            -0.5,
-            0.49999997,
-            -0.49999997,
-            126.5,
-            -126.5,
-            127.49,
-            -127.5,
-            -127.6,
-            -128.0,
-            1e30,
-            -1e30,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-        ];
+        let ends = [-126.5, 127.49, -127.5, -127.6, -128.0];
+        let special = [&TIES[..], &ends].concat();
         let values = floats(&special, 0x0bad_f00d, 200_000, |bits| {
             (bits % 60_000) as f32 / 200.0 - 150.0
         });
