@@ -1,7 +1,7 @@
 //! Shortest routes over the operation graph G from where a vehicle is, on
 //! board: one Dijkstra when the route's source changes
 //! ([`Routes::follow`]), its queue a fixed-capacity binary heap; on
-//! x86-64, on a site whose lanes are all shorter than [`BUCKETS`], a ring
+//! x86-64, on a site whose lanes are all shorter than 64 cells, a ring
 //! of node sets by distance (Dial's). Both take the nodes in the same
 //! order (by distance, then id), so they give the same distances and the
 //! same tree.
@@ -137,10 +137,10 @@ impl Routes {
     /// word of the sets that are not empty. Each step takes the least id
     /// of the nearest set: the heap's order of (distance, node).
     ///
-    /// The search of x86-64, where it takes a fifth of the heap's time
-    /// (the heap's comparisons mispredicted); on the Cortex-M4 the heap
-    /// takes fewer instructions (the word scans cost more than its
-    /// comparisons), so it searches there.
+    /// The search of x86-64, where the heap's comparisons mispredict (the
+    /// episode's mean decision 22.0 to 21.4 us with the sets); on the
+    /// Cortex-M4 the heap takes fewer instructions (the word scans cost
+    /// more than its comparisons), so it searches there.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     fn search_by_buckets(&mut self, site: &Site, source: NodeId) {
         let mut buckets = [NodeSet::default(); BUCKETS];

@@ -21,14 +21,14 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 492,088).
+/// slowdown or growth fails the test (measured: 493,998).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 541_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 492,088).
+/// most (measured 493,998).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 247,639 (vehicle 1; vehicle
-/// 0 244,784), factory 67,483 (vehicle 1), airport 43,516 (vehicle 3),
+/// every vehicle), at most: measured storage 248,089 (vehicle 1; vehicle
+/// 0 245,155), factory 67,686 (vehicle 1), airport 43,684 (vehicle 3),
 /// plus at most 10% of vehicle 0's. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
@@ -39,23 +39,23 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
 /// at 224 nodes (storage), 150,000 on the factory and the airport
-/// (measured 244,784, 65,888 and 41,894).
+/// (measured 245,155, 66,052 and 42,029).
 const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 250_000),
     ("factory", 150_000),
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 124,472 bytes; sized for storage 124,412:
-/// 5.0% below it).
+/// 128 KiB, the aim (measured 124,968 bytes; sized for storage 124,728:
+/// 4.7% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
-/// (measured 72,520 bytes), plus at most 5%: the stack is where a regression
+/// (measured 72,500 bytes), plus at most 5%: the stack is where a regression
 /// hides (an out-of-line frame decoder once took 8,200 bytes more).
 const RAM_BUDGET: u64 = 75_000;
 /// RAM of the firmware sized to the storage site (`EDEI_CAPACITY`), on the
 /// same run: at most 48 KiB, the storage deployment's goal (measured
-/// 48,780 bytes: 372 below it).
+/// 48,776 bytes: 376 below it).
 const SIZED_RAM_BUDGET: u64 = 48 * 1024;
 
 fn workspace() -> PathBuf {

@@ -55,7 +55,7 @@ const BUCKETS: usize = 144;
 const BUCKET_SHIFT: u32 = 20;
 
 /// Most steps of [`XiLevels`] in one bucket (and in the last bucket and
-/// past it), which its tabulation checks: a bucket spans at most a ratio
+/// past it), which its tabulation checks on x86-64: a bucket spans at most a ratio
 /// of 9/8 of v (ln 0.118), and consecutive steps are more than
 /// e^(8 / 127) apart (ln 0.063), since x_k = e^(8 (k - 1/2) / 127) - 1
 /// grows faster than e^(8 k / 127). So a level is counted on from its
@@ -194,8 +194,8 @@ impl XiLevels {
     /// start of its bucket, which holds at most [`BUCKET_STEPS`] of them
     /// (no step of a later bucket is at or below v). On x86-64 by two
     /// comparisons, not a loop: the loop's exit, mispredicted on most
-    /// nodes of a step, took a tenth of a host's decision. On the
-    /// Cortex-M4, with no such penalty, the loop takes fewer instructions.
+    /// nodes of a step, took 8% of a host's decision. On the Cortex-M4,
+    /// with no such penalty, the loop takes fewer instructions.
     #[inline]
     fn index(&self, v: f32) -> usize {
         // A negative v (its bits negative as an i32) starts at bucket 0.
@@ -269,12 +269,12 @@ impl XiLevels {
                 .unwrap_or(&[])
                 .partition_point(|s| *s < first) as u8;
         }
-        // Each bucket's steps, and those of the last and past it.
+        // Each bucket's steps, and those of the last and past it, at most
+        // what x86-64's count reads (the target's loop reads any number).
         let ends = self.start.iter().skip(1).copied().chain([top as u8]);
-        self.start
-            .iter()
-            .zip(ends)
-            .all(|(from, to)| usize::from(to.saturating_sub(*from)) <= BUCKET_STEPS)
+        let mut spans = self.start.iter().zip(ends);
+        !cfg!(target_arch = "x86_64")
+            || spans.all(|(from, to)| usize::from(to.saturating_sub(*from)) <= BUCKET_STEPS)
     }
 }
 
@@ -1038,8 +1038,9 @@ mod tests {
     }
 
     /// An inverse scale above the levels' (steps closer than e^(8 / 127)
-    /// apart) may put more steps in a bucket than the count reads: such a
-    /// table is not used, and the levels are the formula's either way.
+    /// apart) may put more steps in a bucket than x86-64's count reads:
+    /// there such a table is not used; the levels are the formula's
+    /// either way.
     #[test]
     fn levels_of_a_finer_inverse_scale_are_the_formulas() {
         let mut next = crate::testing::xorshift_from(0x1234_5678);
