@@ -214,9 +214,7 @@ impl<const BITS: u32> Reciprocals<BITS> {
         let ys = crate::x86::gather_quads_by_quotients(xs, ys, Self::SCALE);
         gather_quads(xs, ys, &self.table);
     }
-}
 
-impl<const BITS: u32> Reciprocals<BITS> {
     /// Changes each point of `changes` from its old weight to its new one
     /// in every sum of `sums`, the sum of the point whose cell is at the
     /// same index of `cells`: with r = r(d) at the distance d of the two
