@@ -230,30 +230,18 @@ pub(crate) fn gather_quads_by_quotients<'a>(
 /// The eight-at-a-time pass. Per eight points of `ys`, their 24 words by
 /// three loads, each field gathered into a register of eight by two
 /// blends and a permutation (and their gathered terms put back so before
-/// three stores); per point of `xs`, the eight distances (the bytes'
-/// absolute differences, `VPSUBUSB` both ways, summed by `VPMADDUBSW` and
-/// `VPMADDWD` with ones), their reciprocals 2^BITS / d by `VDIVPS` and a
-/// truncation (`VCVTTPS2DQ`; 0 where d is 0, as the table's entry), and
-/// both sides' terms as the high words of signed products (`VPMULDQ` on
-/// the even and the odd lanes): the terms of [`crate::high_product`],
-/// added (wrapping) in another order, so the same sums.
+/// three stores); per point of `xs`, the eight reciprocals of the
+/// distances computed ([`reciprocals`]: the table's entries), and both
+/// sides' terms as the high words of signed products ([`high_products`]):
+/// the terms of [`crate::high_product`], added (wrapping) in another
+/// order, so the same sums.
 #[target_feature(enable = "avx2")]
 fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: f32) {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_cvtepi32_ps, _mm256_cvttps_epi32,
-        _mm256_div_ps, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16,
-        _mm256_mul_epi32, _mm256_or_si256, _mm256_permutevar8x32_epi32, _mm256_set1_epi8,
-        _mm256_set1_epi16, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_epi32,
-        _mm256_setzero_si256, _mm256_sign_epi32, _mm256_srli_epi64, _mm256_storeu_si256,
-        _mm256_subs_epu8,
+        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_loadu_si256,
+        _mm256_permutevar8x32_epi32, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_epi32,
+        _mm256_setzero_si256, _mm256_srli_epi64, _mm256_storeu_si256,
     };
-    // The high words of the eight products of a and b, where `a_odd` and
-    // `b_odd` are a and b shifted down a word in each half of 64 bits.
-    #[target_feature(enable = "avx2")]
-    fn high_products(a: __m256i, a_odd: __m256i, b: __m256i, b_odd: __m256i) -> __m256i {
-        let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(a, b));
-        _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(a_odd, b_odd))
-    }
     // Word k of point j of eight is word 3j + k of the three registers:
     // the lanes each field takes from each register, and the order that
     // the field's permutation puts them in (its own inverse for the
@@ -264,11 +252,7 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
     let order = |[a, b, c, d, e, f, g, h]: [i32; 8]| _mm256_setr_epi32(a, b, c, d, e, f, g, h);
     let (cell_order, weight_order, gathered_order) =
         (order(CELL.2), order(WEIGHT.2), order(GATHERED.2));
-    let (ones8, ones16, zero) = (
-        _mm256_set1_epi8(1),
-        _mm256_set1_epi16(1),
-        _mm256_setzero_si256(),
-    );
+    let zero = _mm256_setzero_si256();
     let scale = _mm256_set1_ps(scale);
     let x_cells = xs.each_ref().map(|x| _mm256_set1_epi32(x.cell as i32));
     let x_weights = xs.each_ref().map(|x| _mm256_set1_epi32(x.weight as i32));
@@ -298,11 +282,7 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
         );
         let weight_odd = _mm256_srli_epi64::<32>(weight);
         for ((c, w), g) in x_cells.iter().zip(&x_weights).zip(&mut x_gathered) {
-            let bytes = _mm256_or_si256(_mm256_subs_epu8(cell, *c), _mm256_subs_epu8(*c, cell));
-            let d = _mm256_madd_epi16(_mm256_maddubs_epi16(bytes, ones8), ones16);
-            let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
-            // `VPSIGND`: 0 where d is 0 (d is never negative).
-            let r = _mm256_sign_epi32(quotient, d);
+            let r = reciprocals(cell, *c, scale);
             let r_odd = _mm256_srli_epi64::<32>(r);
             *g = _mm256_add_epi32(*g, high_products(weight, weight_odd, r, r_odd));
             // A broadcast weight is its own odd half.
@@ -322,6 +302,52 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
     for (x, g) in xs.iter_mut().zip(x_gathered) {
         x.gathered = x.gathered.wrapping_add(lanes_sum(g));
     }
+}
+
+/// The reciprocals 2^BITS / d of the distances d between the eight cells
+/// of `cells` and those of `other` (`scale` is 2^BITS in every lane): the
+/// bytes' absolute differences (`VPSUBUSB` both ways) summed by
+/// `VPMADDUBSW` and `VPMADDWD` with ones, the quotients by `VDIVPS`
+/// truncated (`VCVTTPS2DQ`), and 0 where d is 0 (`VPSIGND`, d never
+/// negative): the table's entries.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn reciprocals(
+    cells: core::arch::x86_64::__m256i,
+    other: core::arch::x86_64::__m256i,
+    scale: core::arch::x86_64::__m256,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::{
+        _mm256_cvtepi32_ps, _mm256_cvttps_epi32, _mm256_div_ps, _mm256_madd_epi16,
+        _mm256_maddubs_epi16, _mm256_or_si256, _mm256_set1_epi8, _mm256_set1_epi16,
+        _mm256_sign_epi32, _mm256_subs_epu8,
+    };
+    let bytes = _mm256_or_si256(
+        _mm256_subs_epu8(cells, other),
+        _mm256_subs_epu8(other, cells),
+    );
+    let d = _mm256_madd_epi16(
+        _mm256_maddubs_epi16(bytes, _mm256_set1_epi8(1)),
+        _mm256_set1_epi16(1),
+    );
+    let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
+    _mm256_sign_epi32(quotient, d)
+}
+
+/// The high words of the eight signed products of `a` and `b`, where
+/// `a_odd` and `b_odd` are a and b shifted down a word in each half of 64
+/// bits (`VPMULDQ` on the even and the odd lanes, blended).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn high_products(
+    a: core::arch::x86_64::__m256i,
+    a_odd: core::arch::x86_64::__m256i,
+    b: core::arch::x86_64::__m256i,
+    b_odd: core::arch::x86_64::__m256i,
+) -> core::arch::x86_64::__m256i {
+    use core::arch::x86_64::{_mm256_blend_epi32, _mm256_mul_epi32, _mm256_srli_epi64};
+    let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(a, b));
+    _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(a_odd, b_odd))
 }
 
 /// [`crate::Reciprocals::change`] over the sums eight at a time where the
@@ -347,26 +373,15 @@ pub(crate) fn change_by_quotients<'a, 'b>(
 }
 
 /// The eight-at-a-time pass: per eight sums and their cells, per change,
-/// the eight distances, reciprocals and high words of the products as in
-/// [`gather_quads_avx2`], the new weight's terms added and the old one's
-/// taken away.
+/// the eight reciprocals and high words of the products (as
+/// [`gather_quads_avx2`] takes them), the new weight's terms added and the
+/// old one's taken away.
 #[target_feature(enable = "avx2")]
 fn change_avx2(sums: &mut [[u32; 8]], cells: &[[u32; 8]], changes: &[crate::Change], scale: f32) {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_cvtepi32_ps, _mm256_cvttps_epi32,
-        _mm256_div_ps, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_maddubs_epi16,
-        _mm256_mul_epi32, _mm256_or_si256, _mm256_set1_epi8, _mm256_set1_epi16, _mm256_set1_epi32,
-        _mm256_set1_ps, _mm256_sign_epi32, _mm256_srli_epi64, _mm256_storeu_si256,
-        _mm256_sub_epi32, _mm256_subs_epu8,
+        __m256i, _mm256_add_epi32, _mm256_loadu_si256, _mm256_set1_epi32, _mm256_set1_ps,
+        _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
     };
-    // The high words of the eight products of a broadcast weight `w` and
-    // `r` (`r_odd`: r shifted down a word in each half of 64 bits).
-    #[target_feature(enable = "avx2")]
-    fn high_products(w: __m256i, r: __m256i, r_odd: __m256i) -> __m256i {
-        let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(w, r));
-        _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(w, r_odd))
-    }
-    let (ones8, ones16) = (_mm256_set1_epi8(1), _mm256_set1_epi16(1));
     let scale = _mm256_set1_ps(scale);
     for (sum, cell) in sums.iter_mut().zip(cells) {
         // SAFETY: each load reads the 32 bytes of an array of eight words.
@@ -377,21 +392,16 @@ fn change_avx2(sums: &mut [[u32; 8]], cells: &[[u32; 8]], changes: &[crate::Chan
             )
         };
         for change in changes {
-            let other = _mm256_set1_epi32(change.cell as i32);
-            let bytes =
-                _mm256_or_si256(_mm256_subs_epu8(cell, other), _mm256_subs_epu8(other, cell));
-            let d = _mm256_madd_epi16(_mm256_maddubs_epi16(bytes, ones8), ones16);
-            let quotient = _mm256_cvttps_epi32(_mm256_div_ps(scale, _mm256_cvtepi32_ps(d)));
-            // `VPSIGND`: 0 where d is 0 (d is never negative).
-            let r = _mm256_sign_epi32(quotient, d);
+            let r = reciprocals(cell, _mm256_set1_epi32(change.cell as i32), scale);
             let r_odd = _mm256_srli_epi64::<32>(r);
             let (new, old) = (
                 _mm256_set1_epi32(change.new as i32),
                 _mm256_set1_epi32(change.old as i32),
             );
+            // A broadcast weight is its own odd half.
             acc = _mm256_sub_epi32(
-                _mm256_add_epi32(acc, high_products(new, r, r_odd)),
-                high_products(old, r, r_odd),
+                _mm256_add_epi32(acc, high_products(new, new, r, r_odd)),
+                high_products(old, old, r, r_odd),
             );
         }
         // SAFETY: the store writes the 32 bytes the first load read.
