@@ -94,10 +94,9 @@ pub(crate) fn step_checked(
     below.into_iter().all(&holds) && !above.into_iter().any(&holds)
 }
 
-/// 2^k as a float, for k in -126..=127 (its bits made directly).
-pub(crate) const fn power_of_two(k: i32) -> f32 {
-    f32::from_bits(((127 + k) as u32) << 23)
-}
+/// 2^k as a float, for k in -126..=127 (`runtime_dsp`'s, which its
+/// exponentials scale by).
+pub(crate) use runtime_dsp::power_of_two;
 
 /// `libm::expf` of a non-positive argument, the same bits, one or four
 /// at a time (`runtime_dsp`'s, whose four-lane form is SSE2 on x86-64;
@@ -188,18 +187,21 @@ mod tests {
         assert!(max(0.0, -0.0).is_sign_positive());
     }
 
+    /// The same bits, or both NaN.
+    fn same(a: f32, b: f32) -> bool {
+        a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+    }
+
     /// The exponential of a non-positive float is the library's, bit for
     /// bit, on every one of them (2^31 + 1: about 20 s; `libm` is
     /// optimized in test builds), and on the special values.
     #[test]
     fn the_exponential_of_every_nonpositive_float_is_the_library_s() {
-        let same = |x: f32| {
-            let (a, b) = (exp_of_nonpositive(x), libm::expf(x));
-            a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
-        };
         let wrong = (0x8000_0000u32..=u32::MAX)
             .chain([0, 0x3f80_0000, 0x7f80_0000, 0x7fc0_0000])
-            .find(|bits| !same(f32::from_bits(*bits)));
+            .map(f32::from_bits)
+            .find(|x| !same(exp_of_nonpositive(*x), libm::expf(*x)))
+            .map(f32::to_bits);
         assert_eq!(wrong, None, "the first float whose exponential differs");
     }
 
@@ -208,7 +210,6 @@ mod tests {
     /// values among others.
     #[test]
     fn four_exponentials_at_once_are_each_one() {
-        let same = |a: f32, b: f32| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
         let check = |x: [f32; 4]| {
             let (four, each) = (exp_of_nonpositive4(x), x.map(exp_of_nonpositive));
             four.iter().zip(&each).all(|(a, b)| same(*a, *b))

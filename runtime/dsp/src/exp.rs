@@ -1,8 +1,13 @@
 //! `expf` of non-positive arguments, one or four at a time.
 
 /// 2^k as a float, for k in -126..=127 (its bits made directly).
+///
+/// ```
+/// assert_eq!(runtime_dsp::power_of_two(-3), 0.125);
+/// assert_eq!(runtime_dsp::power_of_two(10), 1024.0);
+/// ```
 #[inline(always)]
-const fn power_of_two(k: i32) -> f32 {
+pub const fn power_of_two(k: i32) -> f32 {
     f32::from_bits(((127 + k) as u32) << 23)
 }
 

@@ -34,7 +34,7 @@ mod lanes;
 mod x86;
 
 pub use dot::{dot_pairs, dot_pairs_lanes, dot_pairs4};
-pub use exp::{exp_of_nonpositive, exp_of_nonpositive4};
+pub use exp::{exp_of_nonpositive, exp_of_nonpositive4, power_of_two};
 pub use gather::{
     Change, Gathering, RECIPROCALS, Reciprocals, gather_pairs, gather_pairs_portably, gather_quads,
     high_product,
