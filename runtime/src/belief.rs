@@ -435,6 +435,22 @@ impl Unseen {
         self.severity.get(i).copied().unwrap_or(0.0)
     }
 
+    /// The risk of node `i` (`normal`: a normal node) of exposure `x`: 0
+    /// off a normal node, h where there is no hazard (exactly), else
+    /// h + (1 - h)(1 - exp(-x)), with exp(-x) from `exp` (asked only then).
+    #[inline(always)]
+    fn risk(&self, i: usize, normal: bool, x: f32, exp: impl FnOnce() -> f32) -> f32 {
+        if !normal {
+            return 0.0;
+        }
+        let h = self.hidden(i);
+        if x == 0.0 {
+            h
+        } else {
+            h + (1.0 - h) * (1.0 - exp())
+        }
+    }
+
     /// Adds the spread hazard of each unseen incident (weighted by its
     /// probability times `unseen(severity)`) into `hazard`.
     fn add(
@@ -580,37 +596,18 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         // the Cortex-M4 one at a time, only where there is hazard.
         #[cfg(target_arch = "x86_64")]
         each_exposed(exposure, n, |i, r, exp| {
-            let x = *r;
-            *r = if view
+            let normal = view
                 .nodes
                 .get(i)
-                .is_some_and(|n| n.state == NodeState::Normal)
-            {
-                let h = state.hidden(i);
-                // Without hazard the chance is h itself, exactly.
-                if x == 0.0 {
-                    h
-                } else {
-                    h + (1.0 - h) * (1.0 - exp)
-                }
-            } else {
-                0.0
-            };
+                .is_some_and(|n| n.state == NodeState::Normal);
+            *r = state.risk(i, normal, *r, || exp);
         });
         #[cfg(not(target_arch = "x86_64"))]
         for (i, (r, node)) in exposure.iter_mut().zip(view.nodes).enumerate().take(n) {
             let x = *r;
-            *r = if node.state == NodeState::Normal {
-                let h = state.hidden(i);
-                // Without hazard the chance is h itself, exactly.
-                if x == 0.0 {
-                    h
-                } else {
-                    h + (1.0 - h) * (1.0 - exp_of_nonpositive(-x))
-                }
-            } else {
-                0.0
-            };
+            *r = state.risk(i, node.state == NodeState::Normal, x, || {
+                exp_of_nonpositive(-x)
+            });
         }
     }
 }
