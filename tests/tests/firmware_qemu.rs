@@ -21,10 +21,10 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 493,998).
+/// slowdown or growth fails the test (measured: 493,996).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 541_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 493,998).
+/// most (measured 493,996).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
 /// every vehicle), at most: measured storage 248,089 (vehicle 1; vehicle
@@ -46,7 +46,7 @@ const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 124,968 bytes; sized for storage 124,728:
+/// 128 KiB, the aim (measured 124,904 bytes; sized for storage 124,664:
 /// 4.7% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps

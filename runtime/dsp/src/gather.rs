@@ -245,7 +245,25 @@ impl<const BITS: u32> Reciprocals<BITS> {
         );
         #[cfg(all(not(dsp), target_arch = "x86_64", target_feature = "sse2"))]
         let (sums, cells) = crate::x86::change_by_quotients(sums, cells, changes, Self::SCALE);
-        change_portably(sums, cells, changes, &self.table);
+        for (sum, cell) in sums.iter_mut().zip(cells) {
+            *sum = self.changed(*sum, *cell, changes);
+        }
+    }
+
+    /// One sum of [`Reciprocals::change`], from the table: `sum`, the sum
+    /// of the point at `cell`, with `changes` made (for a caller that
+    /// keeps its cells elsewhere than in an array).
+    #[inline(always)]
+    pub fn changed(&self, sum: u32, cell: u32, changes: &[Change]) -> u32 {
+        changes.iter().fold(sum, |sum, c| {
+            let r = self
+                .table
+                .get(sad_u8x4(cell, c.cell) as usize & (RECIPROCALS - 1))
+                .copied()
+                .unwrap_or(0);
+            sum.wrapping_add(high_product(c.new, r))
+                .wrapping_sub(high_product(c.old, r))
+        })
     }
 }
 
@@ -259,26 +277,6 @@ pub struct Change {
     pub old: u32,
     /// The weight they are to hold.
     pub new: u32,
-}
-
-/// [`Reciprocals::change`] one sum at a time, from the table.
-#[inline(always)]
-fn change_portably(
-    sums: &mut [u32],
-    cells: &[u32],
-    changes: &[Change],
-    table: &[u32; RECIPROCALS],
-) {
-    for (sum, cell) in sums.iter_mut().zip(cells) {
-        *sum = changes.iter().fold(*sum, |sum, c| {
-            let r = table
-                .get(sad_u8x4(*cell, c.cell) as usize & (RECIPROCALS - 1))
-                .copied()
-                .unwrap_or(0);
-            sum.wrapping_add(high_product(c.new, r))
-                .wrapping_sub(high_product(c.old, r))
-        });
-    }
 }
 
 impl<const BITS: u32> Default for Reciprocals<BITS> {
@@ -410,12 +408,9 @@ mod tests {
             });
             let changes = &changes[..case % 10];
             let mut want = sums;
-            change_portably(
-                &mut want[..len],
-                &cells[..len],
-                changes,
-                reciprocals.table(),
-            );
+            for (sum, cell) in want.iter_mut().zip(&cells).take(len) {
+                *sum = reciprocals.changed(*sum, *cell, changes);
+            }
             let mut got = sums;
             reciprocals.change(&mut got[..len], &cells[..len], changes);
             assert_eq!(got, want, "2^{BITS}, {len} sums, {} changes", changes.len());

@@ -903,12 +903,7 @@ fn add_block(sums: &mut [u32; MAX_NODES], nodes: &[Node], block: &[Source], skip
 #[inline(never)]
 fn change(sums: &mut [u32; MAX_NODES], nodes: &[Node], changes: &[Change]) {
     for (sum, node) in sums.iter_mut().zip(nodes) {
-        let here = node.cell.packed();
-        *sum = changes.iter().fold(*sum, |sum, c| {
-            let r = reciprocal(runtime_dsp::sad_u8x2(here, c.cell as u16));
-            sum.wrapping_add(term(c.new, r))
-                .wrapping_sub(term(c.old, r))
-        });
+        *sum = FIXED_RECIPROCAL.changed(*sum, u32::from(node.cell.packed()), changes);
     }
 }
 
