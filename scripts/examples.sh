@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs the examples a user would: decode a recorded frame stream, replay one
 # vehicle's runtime on a recorded mission (its answers must be the recorded
-# ones, byte for byte), and a HIL vehicle written outside the simulator
-# (its run must end with every step answered).
+# ones, byte for byte; then its time part by part), and a HIL vehicle
+# written outside the simulator (its run must end with every step answered).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=$(mktemp -d)
@@ -16,6 +16,7 @@ sim=target/debug/sim-host
 target/debug/examples/decode_frames "$out/rec/v0.in" | tail -n 1
 target/debug/examples/decode_frames "$out/rec/v0.out" | tail -n 1
 target/debug/examples/replay "$out/rec" 0
+target/debug/examples/replay "$out/rec" 0 --parts 2 | tail -n 1
 
 run="examples-$$"
 "$sim" hil --scenario airport --agents 1 --incidents 2 --seed 0 --run "$run" \
