@@ -132,6 +132,10 @@ const CACHE_ENTRIES: usize = 64;
 struct Cached {
     key: u64,
     next: [i8; GRU_HIDDEN],
+    /// The probability of `next` (on x86-64 a step makes the
+    /// probabilities after its updates, four nodes at a time, so the
+    /// cache keeps the states alone).
+    #[cfg(not(target_arch = "x86_64"))]
     p: f32,
 }
 
@@ -186,11 +190,12 @@ impl Predictor {
     pub fn new(weights: GruWeights) -> Self {
         let kernel = Kernel::of(&weights);
         let zeros = ([0; GRU_INPUTS], [0; GRU_HIDDEN]);
-        let (next, p) = kernel.update(&zeros.0, &zeros.1, &SIGMOID_TABLE, &TANH_TABLE);
+        let (next, _p) = kernel.update(&zeros.0, &zeros.1, &SIGMOID_TABLE, &TANH_TABLE);
         let zero_update = Cached {
             key: cache_key(&zeros.0, &zeros.1),
             next,
-            p,
+            #[cfg(not(target_arch = "x86_64"))]
+            p: _p,
         };
         Self {
             kernel,
@@ -264,6 +269,16 @@ impl Predictor {
     /// predictor only ([`Predictor::probabilities`]): the runtime reads
     /// them there, so they are not held twice.
     pub(crate) fn step_in_place(&mut self, rows: &[[i8; GRU_INPUTS]]) {
+        #[cfg(target_arch = "x86_64")]
+        self.step_then_probabilities(rows);
+        #[cfg(not(target_arch = "x86_64"))]
+        self.step_with_probabilities(rows);
+    }
+
+    /// The update of each node in turn with its probability (the target's
+    /// form).
+    #[cfg(not(target_arch = "x86_64"))]
+    fn step_with_probabilities(&mut self, rows: &[[i8; GRU_INPUTS]]) {
         let memo = self.last_input.iter_mut().zip(self.last_p.iter_mut());
         for ((xq, h), (last_input, last_p)) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
             let xq = *xq;
@@ -285,6 +300,51 @@ impl Predictor {
             *last_input = if next == *h { xq } else { UNFIXED };
             *h = next;
             *last_p = probability;
+        }
+    }
+
+    /// The next hidden state of each node in turn, then every node's
+    /// probability from its state, four nodes at a time (x86-64's form).
+    ///
+    /// A node's probability is a function of its next state alone (the
+    /// head), so the step's updates need not wait for it: each update's
+    /// chain of dependent operations ends at the state, where the next
+    /// node's can start, and the heads are made after, side by side. A
+    /// node skipped at its fixed point gets the probability it had (its
+    /// state is the one that gave it).
+    #[cfg(target_arch = "x86_64")]
+    fn step_then_probabilities(&mut self, rows: &[[i8; GRU_INPUTS]]) {
+        let memo = self.last_input.iter_mut();
+        for ((xq, h), last_input) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
+            let xq = *xq;
+            if xq == *last_input && xq[0] != i8::MIN {
+                continue;
+            }
+            let key = cache_key(&xq, h);
+            let slot = cache_slot(key);
+            let next = match self.cache.get(slot) {
+                Some(hit) if hit.key == key => hit.next,
+                _ => {
+                    let next = self.kernel.next_state(&xq, h, &SIGMOID_TABLE, &TANH_TABLE);
+                    if let Some(entry) = self.cache.get_mut(slot) {
+                        *entry = Cached { key, next };
+                    }
+                    next
+                }
+            };
+            *last_input = if next == *h { xq } else { UNFIXED };
+            *h = next;
+        }
+        let n = rows.len().min(MAX_NODES);
+        let states = self.hidden.get(..n).unwrap_or(&[]);
+        let probabilities = self.last_p.get_mut(..n).unwrap_or(&mut []);
+        let (state_fours, state_rest) = states.as_chunks::<4>();
+        let (p_fours, p_rest) = probabilities.as_chunks_mut::<4>();
+        for (states, p) in state_fours.iter().zip(p_fours) {
+            *p = self.kernel.probabilities4(states, &SIGMOID_TABLE);
+        }
+        for (state, p) in state_rest.iter().zip(p_rest) {
+            *p = self.kernel.probability(state, &SIGMOID_TABLE);
         }
     }
 
@@ -404,6 +464,9 @@ struct Kernel {
     #[cfg(target_arch = "x86_64")]
     groups: [Group; 3],
     head: [i32; GRU_HIDDEN],
+    /// The head's weights packed in pairs, for four states at once.
+    #[cfg(target_arch = "x86_64")]
+    head_pairs: [u32; 2],
     head_bias: i32,
     inverse_input_scale: f32,
     /// The input's scale times the input weights', times 64.
@@ -477,6 +540,19 @@ impl Kernel {
         sigmoid: &Table,
         tanh: &Table,
     ) -> ([i8; GRU_HIDDEN], f32) {
+        let next = self.next_state(xq, h, sigmoid, tanh);
+        (next, self.probability(&next, sigmoid))
+    }
+
+    /// [`Kernel::update_side_by_side`]'s next state alone.
+    #[cfg(target_arch = "x86_64")]
+    fn next_state(
+        &self,
+        xq: &[i8; GRU_INPUTS],
+        h: &[i8; GRU_HIDDEN],
+        sigmoid: &Table,
+        tanh: &Table,
+    ) -> [i8; GRU_HIDDEN] {
         let xq = pack4(xq);
         let hq = pack4(h);
         // A gate group's input and recurrent parts of each unit, scaled.
@@ -504,8 +580,23 @@ impl Kernel {
         // (1 - z) n + z old, times 127, as the unit form's `quantize_by`.
         let kept = lanes(z, old, |z, old| z * old);
         let mixed = lanes(lanes(z, n, |z, n| (1.0 - z) * n), kept, |a, b| a + b);
-        let next = runtime_dsp::round_to_i8x4(mixed.map(|x| x * 127.0));
-        (next, self.probability(&next, sigmoid))
+        runtime_dsp::round_to_i8x4(mixed.map(|x| x * 127.0))
+    }
+
+    /// [`Kernel::probability`] of four next states: the head's four sums
+    /// by [`runtime_dsp::dot_pairs_lanes`] (each state a row, the head the
+    /// vector: the same products and sums), the table read at the four.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn probabilities4(&self, next: &[[i8; GRU_HIDDEN]; 4], sigmoid: &Table) -> [f32; 4] {
+        let rows = [
+            pack4(&next[0]),
+            pack4(&next[1]),
+            pack4(&next[2]),
+            pack4(&next[3]),
+        ];
+        let sums = runtime_dsp::dot_pairs_lanes(&rows, &self.head_pairs, [self.head_bias; 4]);
+        sigmoid.eval_scaled4(sums.map(|s| s as f32 * self.scaled_head_product))
     }
 
     /// One unit's next state, from the packed input `xq` and hidden state
@@ -628,6 +719,8 @@ impl Kernel {
             #[cfg(target_arch = "x86_64")]
             groups: groups_of(w),
             head: w.head.map(i32::from),
+            #[cfg(target_arch = "x86_64")]
+            head_pairs: pack4(&w.head),
             head_bias: w.head_bias,
             inverse_input_scale: 1.0 / q.input,
             scaled_input_product: q.input * q.input_weights * LUT_CELLS_PER_UNIT,
@@ -910,6 +1003,68 @@ mod tests {
                 skipped > 100,
                 "seed {seed}: only {skipped} node-steps at a fixed point"
             );
+        }
+    }
+
+    /// A step of any number of nodes (four at a time and the rest on
+    /// x86-64) gives each node the kernel's state and probability, bit for
+    /// bit, over steps where the states change.
+    #[test]
+    fn steps_of_any_count_are_the_kernels_updates() {
+        for n in 1..=9usize {
+            let mut predictor =
+                Predictor::new(float_model(n as u32).quantize(provenance(), 0.5, 100.0));
+            let kernel = predictor.kernel.clone();
+            let mut hidden = [[0i8; GRU_HIDDEN]; 9];
+            for t in 0..12u32 {
+                let rows: [[f32; FEATURES]; 9] = core::array::from_fn(|i| {
+                    [
+                        (i % 2) as f32,
+                        0.5,
+                        (i % 4) as f32 / 4.0,
+                        ((t * 7 + i as u32) % 11) as f32 / 11.0,
+                    ]
+                });
+                let mut p = [0.0f32; 9];
+                predictor.step(&rows[..n], &mut p[..n]);
+                for (i, (row, h)) in rows.iter().zip(hidden.iter_mut()).take(n).enumerate() {
+                    let xq = row.map(|v| quantize_by(v, kernel.inverse_input_scale));
+                    let (next, reference) = kernel.update(&xq, h, &SIGMOID_TABLE, &TANH_TABLE);
+                    *h = next;
+                    assert_eq!(
+                        p[i].to_bits(),
+                        reference.to_bits(),
+                        "{n} nodes, t {t}, node {i}"
+                    );
+                    assert_eq!(predictor.hidden(i), next, "{n} nodes, t {t}, node {i}");
+                }
+            }
+        }
+    }
+
+    /// Four states' probabilities at once are each state's head, bit for
+    /// bit (the extremes of int8 included).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn four_probabilities_are_each_states_head() {
+        let mut next = crate::testing::xorshift_from(0x0bad_5eed_u32);
+        for seed in 0..6 {
+            let kernel =
+                Predictor::new(float_model(seed).quantize(provenance(), 0.5, 100.0)).kernel;
+            for k in 0..5_000u32 {
+                let states: [[i8; GRU_HIDDEN]; 4] = core::array::from_fn(|_| {
+                    let r = next();
+                    core::array::from_fn(|i| match k % 3 {
+                        0 => [i8::MIN, i8::MAX, 0, -127][(r >> (2 * i) & 3) as usize],
+                        _ => (r >> (8 * i)) as u8 as i8,
+                    })
+                });
+                let four = kernel.probabilities4(&states, &SIGMOID_TABLE);
+                for (state, p) in states.iter().zip(four) {
+                    let one = kernel.probability(state, &SIGMOID_TABLE);
+                    assert_eq!(p.to_bits(), one.to_bits(), "seed {seed}: {state:?}");
+                }
+            }
         }
     }
 
