@@ -190,13 +190,7 @@ impl Predictor {
     pub fn new(weights: GruWeights) -> Self {
         let kernel = Kernel::of(&weights);
         let zeros = ([0; GRU_INPUTS], [0; GRU_HIDDEN]);
-        let (next, _p) = kernel.update(&zeros.0, &zeros.1, &SIGMOID_TABLE, &TANH_TABLE);
-        let zero_update = Cached {
-            key: cache_key(&zeros.0, &zeros.1),
-            next,
-            #[cfg(not(target_arch = "x86_64"))]
-            p: _p,
-        };
+        let zero_update = kernel.cached(cache_key(&zeros.0, &zeros.1), &zeros.0, &zeros.1);
         Self {
             kernel,
             weights,
@@ -269,73 +263,47 @@ impl Predictor {
     /// predictor only ([`Predictor::probabilities`]): the runtime reads
     /// them there, so they are not held twice.
     pub(crate) fn step_in_place(&mut self, rows: &[[i8; GRU_INPUTS]]) {
-        #[cfg(target_arch = "x86_64")]
-        self.step_then_probabilities(rows);
-        #[cfg(not(target_arch = "x86_64"))]
-        self.step_with_probabilities(rows);
-    }
-
-    /// The update of each node in turn with its probability (the target's
-    /// form).
-    #[cfg(not(target_arch = "x86_64"))]
-    fn step_with_probabilities(&mut self, rows: &[[i8; GRU_INPUTS]]) {
         let memo = self.last_input.iter_mut().zip(self.last_p.iter_mut());
-        for ((xq, h), (last_input, last_p)) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
+        for ((xq, h), (last_input, _last_p)) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
             let xq = *xq;
             if xq == *last_input && xq[0] != i8::MIN {
                 continue;
             }
             let key = cache_key(&xq, h);
             let slot = cache_slot(key);
-            let (next, probability) = match self.cache.get(slot) {
-                Some(hit) if hit.key == key => (hit.next, hit.p),
+            let update = match self.cache.get(slot) {
+                Some(hit) if hit.key == key => *hit,
                 _ => {
-                    let (next, p) = self.kernel.update(&xq, h, &SIGMOID_TABLE, &TANH_TABLE);
+                    let update = self.kernel.cached(key, &xq, h);
                     if let Some(entry) = self.cache.get_mut(slot) {
-                        *entry = Cached { key, next, p };
+                        *entry = update;
                     }
-                    (next, p)
+                    update
                 }
             };
-            *last_input = if next == *h { xq } else { UNFIXED };
-            *h = next;
-            *last_p = probability;
+            *last_input = if update.next == *h { xq } else { UNFIXED };
+            *h = update.next;
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                *_last_p = update.p;
+            }
         }
+        #[cfg(target_arch = "x86_64")]
+        self.probabilities_after(rows.len());
     }
 
-    /// The next hidden state of each node in turn, then every node's
-    /// probability from its state, four nodes at a time (x86-64's form).
+    /// The probability of each of the first `n` nodes from its state, four
+    /// nodes at a time (x86-64's step, after its updates).
     ///
-    /// A node's probability is a function of its next state alone (the
-    /// head), so the step's updates need not wait for it: each update's
-    /// chain of dependent operations ends at the state, where the next
-    /// node's can start, and the heads are made after, side by side. A
+    /// A node's probability is a function of its next hidden state alone
+    /// (the head), so the step's updates need not wait for it: each
+    /// update's chain of dependent operations ends at the state, where the
+    /// next node's can start, and the heads are made here, side by side. A
     /// node skipped at its fixed point gets the probability it had (its
     /// state is the one that gave it).
     #[cfg(target_arch = "x86_64")]
-    fn step_then_probabilities(&mut self, rows: &[[i8; GRU_INPUTS]]) {
-        let memo = self.last_input.iter_mut();
-        for ((xq, h), last_input) in rows.iter().zip(self.hidden.iter_mut()).zip(memo) {
-            let xq = *xq;
-            if xq == *last_input && xq[0] != i8::MIN {
-                continue;
-            }
-            let key = cache_key(&xq, h);
-            let slot = cache_slot(key);
-            let next = match self.cache.get(slot) {
-                Some(hit) if hit.key == key => hit.next,
-                _ => {
-                    let next = self.kernel.next_state(&xq, h, &SIGMOID_TABLE, &TANH_TABLE);
-                    if let Some(entry) = self.cache.get_mut(slot) {
-                        *entry = Cached { key, next };
-                    }
-                    next
-                }
-            };
-            *last_input = if next == *h { xq } else { UNFIXED };
-            *h = next;
-        }
-        let n = rows.len().min(MAX_NODES);
+    fn probabilities_after(&mut self, n: usize) {
+        let n = n.min(MAX_NODES);
         let states = self.hidden.get(..n).unwrap_or(&[]);
         let probabilities = self.last_p.get_mut(..n).unwrap_or(&mut []);
         let (state_fours, state_rest) = states.as_chunks::<4>();
@@ -428,7 +396,7 @@ fn packed_row(w: &GruWeights, row: usize) -> PackedRow {
 }
 
 /// `f` of each lane of `a` and `b`: one step of
-/// [`Kernel::update_side_by_side`] for the four units.
+/// [`Kernel::next_state`] for the four units.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn lanes(
@@ -480,7 +448,10 @@ struct Kernel {
 impl Kernel {
     /// One node's update: the next hidden state and the probability
     /// ([`Kernel::update_by_units`] on the target; on x86-64 the same
-    /// results side by side, [`Kernel::update_side_by_side`]).
+    /// results, the state side by side, [`Kernel::next_state`], then its
+    /// head).
+    // On x86-64 only the tests call it (the step takes the state alone).
+    #[cfg_attr(all(target_arch = "x86_64", not(test)), allow(dead_code))]
     #[inline(always)]
     fn update(
         &self,
@@ -490,10 +461,32 @@ impl Kernel {
         tanh: &Table,
     ) -> ([i8; GRU_HIDDEN], f32) {
         #[cfg(target_arch = "x86_64")]
-        let next = self.update_side_by_side(xq, h, sigmoid, tanh);
+        let update = {
+            let next = self.next_state(xq, h, sigmoid, tanh);
+            (next, self.probability(&next, sigmoid))
+        };
         #[cfg(not(target_arch = "x86_64"))]
-        let next = self.update_by_units(xq, h, sigmoid, tanh);
-        next
+        let update = self.update_by_units(xq, h, sigmoid, tanh);
+        update
+    }
+
+    /// The cache's entry for the update of `xq` and `h` (whose key is
+    /// `key`): the next state, with its probability on the target (on
+    /// x86-64 the step makes the probabilities after its updates,
+    /// [`Predictor::probabilities_after`]).
+    #[inline(always)]
+    fn cached(&self, key: u64, xq: &[i8; GRU_INPUTS], h: &[i8; GRU_HIDDEN]) -> Cached {
+        #[cfg(target_arch = "x86_64")]
+        let entry = Cached {
+            key,
+            next: self.next_state(xq, h, &SIGMOID_TABLE, &TANH_TABLE),
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let entry = {
+            let (next, p) = self.update(xq, h, &SIGMOID_TABLE, &TANH_TABLE);
+            Cached { key, next, p }
+        };
+        entry
     }
 
     /// One node's update, unit by unit.
@@ -525,26 +518,13 @@ impl Kernel {
         (next, self.probability(&next, sigmoid))
     }
 
-    /// [`Kernel::update`] on x86-64: the four units side by side, each
-    /// step of the update for the four at once (arrays of four, which the
-    /// compiler turns into SSE instructions, and the tables' cells by
-    /// [`runtime_dsp::cells4`]), where the target's form takes one unit at
-    /// a time. The same operations on the same values for each unit, so
-    /// the same results, bit for bit (the tests check both forms against
-    /// the gate-group one).
-    #[cfg(target_arch = "x86_64")]
-    fn update_side_by_side(
-        &self,
-        xq: &[i8; GRU_INPUTS],
-        h: &[i8; GRU_HIDDEN],
-        sigmoid: &Table,
-        tanh: &Table,
-    ) -> ([i8; GRU_HIDDEN], f32) {
-        let next = self.next_state(xq, h, sigmoid, tanh);
-        (next, self.probability(&next, sigmoid))
-    }
-
-    /// [`Kernel::update_side_by_side`]'s next state alone.
+    /// [`Kernel::update`]'s next state on x86-64: the four units side by
+    /// side, each step of the update for the four at once (arrays of four,
+    /// which the compiler turns into SSE instructions, and the tables'
+    /// cells by [`runtime_dsp::cells4`]), where the target's form takes one
+    /// unit at a time. The same operations on the same values for each
+    /// unit, so the same results, bit for bit (the tests check both forms
+    /// against the gate-group one).
     #[cfg(target_arch = "x86_64")]
     fn next_state(
         &self,

@@ -5,10 +5,10 @@
 use crate::Gathering;
 use core::arch::x86_64::{
     __m128i, _mm_add_epi32, _mm_add_ps, _mm_and_ps, _mm_castps_si128, _mm_castsi128_ps,
-    _mm_cmplt_ps, _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32,
-    _mm_loadl_epi64, _mm_loadu_ps, _mm_loadu_si128, _mm_madd_epi16, _mm_max_ps, _mm_min_ps,
-    _mm_or_ps, _mm_set1_ps, _mm_setzero_ps, _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps,
-    _mm_storeu_si128, _mm_unpacklo_epi64,
+    _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_loadl_epi64,
+    _mm_loadu_ps, _mm_loadu_si128, _mm_madd_epi16, _mm_max_ps, _mm_min_ps, _mm_or_ps, _mm_set1_ps,
+    _mm_setzero_ps, _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps, _mm_storeu_si128,
+    _mm_unpacklo_epi64,
 };
 
 /// [`crate::dot_pairs_lanes`]: rows 0 and 1 in one register, 2 and 3
@@ -40,29 +40,27 @@ pub(crate) fn dot_pairs_lanes(rows: &[[u32; 2]; 4], x: &[u32; 2], acc: [i32; 4])
     }
 }
 
-/// [`crate::round_to_i8x4`]: NaN lanes to 0 (`CMPORDPS`), then a half
-/// with the lane's sign (one for 0 and above, as the scalar form's
-/// `y >= 0` test; a NaN is 0 by then, and 0 + 0.5 truncates to 0 as
-/// NaN converts to 0), the sum clamped to [-127, 127] (where the
-/// saturating conversion, the `SSAT` and the maximum take any value
-/// beyond) and truncated.
+/// [`crate::round_to_i8x4`]: a half with the lane's sign bit added (a
+/// lane of -0 takes -0.5 where the scalar form's `y >= 0` test adds 0.5:
+/// either truncates to 0), the NaN lanes of `y` set to 0 after the add
+/// (their mask made beside it, off the chain of dependent operations),
+/// the sum clamped to [-127, 127] (where the saturating conversion, the
+/// `SSAT` and the maximum take any value beyond), truncated, and the four
+/// narrowed to bytes by two saturating packs (exact: they are in range).
 #[inline(always)]
 pub(crate) fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
+    use core::arch::x86_64::{_mm_cvtsi128_si32, _mm_packs_epi16, _mm_packs_epi32};
     // SAFETY: the build enables SSE2, the intrinsics' one requirement;
-    // the load reads the 16 bytes of `y`, the store writes 16 of `out`.
+    // the load reads the 16 bytes of `y`.
     unsafe {
         let y = _mm_loadu_ps(y.as_ptr());
-        let y = _mm_and_ps(y, _mm_cmpord_ps(y, y));
-        let negative = _mm_cmplt_ps(y, _mm_setzero_ps());
-        let half = _mm_or_ps(_mm_set1_ps(0.5), _mm_and_ps(negative, _mm_set1_ps(-0.0)));
-        let rounded = _mm_add_ps(y, half);
+        let ordered = _mm_cmpord_ps(y, y);
+        let half = _mm_or_ps(_mm_set1_ps(0.5), _mm_and_ps(y, _mm_set1_ps(-0.0)));
+        let rounded = _mm_and_ps(_mm_add_ps(y, half), ordered);
         let clamped = _mm_min_ps(_mm_max_ps(rounded, _mm_set1_ps(-127.0)), _mm_set1_ps(127.0));
-        let mut wide = [0i32; 4];
-        _mm_storeu_si128(
-            wide.as_mut_ptr().cast::<__m128i>(),
-            _mm_cvttps_epi32(clamped),
-        );
-        wide.map(|w| w as i8)
+        let wide = _mm_cvttps_epi32(clamped);
+        let bytes = _mm_packs_epi16(_mm_packs_epi32(wide, wide), _mm_setzero_si128());
+        _mm_cvtsi128_si32(bytes).to_le_bytes().map(|b| b as i8)
     }
 }
 
