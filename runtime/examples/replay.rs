@@ -67,6 +67,17 @@ fn read(path: &Path) -> Result<Vec<u8>, String> {
     std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// A runtime of `vehicle` on `mission` before its first step, with the
+/// embedded predictor weights.
+fn fresh(mission: &Mission, vehicle: u8) -> Result<Box<Runtime<&Mission>>, String> {
+    let weights = GruWeights::embedded().map_err(|e| format!("the predictor weights: {e}"))?;
+    Ok(Box::new(Runtime::new(
+        mission,
+        weights,
+        Options::deployed(vehicle),
+    )))
+}
+
 /// The recorded input frames of `vehicle`, decoded.
 fn inputs(dir: &Path, vehicle: u8) -> Result<Vec<VehicleInput>, String> {
     let encoded = read(&dir.join(format!("v{vehicle}.in")))?;
@@ -91,8 +102,7 @@ fn replay(dir: &Path, vehicle: u8) -> Result<(Box<Mission>, Vec<VehicleInput>), 
         Mission::from_bytes(&read(&dir.join("mission.bin"))?)
             .map_err(|e| format!("mission.bin: {e}"))?,
     );
-    let weights = GruWeights::embedded().map_err(|e| format!("the predictor weights: {e}"))?;
-    let mut runtime = Box::new(Runtime::new(&*mission, weights, Options::deployed(vehicle)));
+    let mut runtime = fresh(&mission, vehicle)?;
     let inputs = inputs(dir, vehicle)?;
     let (mut scratch, mut wire) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_ENCODED]);
     let mut answers = Vec::new();
@@ -149,8 +159,7 @@ fn part_times(
     vehicle: u8,
     runs: u32,
 ) -> Result<(), String> {
-    let weights = GruWeights::embedded().map_err(|e| format!("the predictor weights: {e}"))?;
-    let fresh = Box::new(Runtime::new(mission, weights, Options::deployed(vehicle)));
+    let fresh = fresh(mission, vehicle)?;
     let mut least = vec![[u64::MAX; PARTS]; inputs.len()];
     for _ in 0..runs {
         let mut runtime = fresh.clone();

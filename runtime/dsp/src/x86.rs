@@ -4,11 +4,11 @@
 
 use crate::Gathering;
 use core::arch::x86_64::{
-    __m128i, _mm_add_epi32, _mm_add_ps, _mm_and_ps, _mm_castps_si128, _mm_castsi128_ps,
-    _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_loadl_epi64,
-    _mm_loadu_ps, _mm_loadu_si128, _mm_madd_epi16, _mm_max_ps, _mm_min_ps, _mm_or_ps, _mm_set1_ps,
-    _mm_setzero_ps, _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps, _mm_storeu_si128,
-    _mm_unpacklo_epi64,
+    __m128i, __m256, __m256i, _mm_add_epi32, _mm_add_ps, _mm_and_ps, _mm_castps_si128,
+    _mm_castsi128_ps, _mm_cmpord_ps, _mm_cvtsi32_si128, _mm_cvtsi128_si32, _mm_cvttps_epi32,
+    _mm_loadl_epi64, _mm_loadu_ps, _mm_loadu_si128, _mm_madd_epi16, _mm_max_ps, _mm_min_ps,
+    _mm_or_ps, _mm_set1_ps, _mm_setzero_ps, _mm_setzero_si128, _mm_shuffle_epi32, _mm_shuffle_ps,
+    _mm_storeu_si128, _mm_unpacklo_epi64,
 };
 
 /// [`crate::dot_pairs_lanes`]: rows 0 and 1 in one register, 2 and 3
@@ -49,7 +49,7 @@ pub(crate) fn dot_pairs_lanes(rows: &[[u32; 2]; 4], x: &[u32; 2], acc: [i32; 4])
 /// narrowed to bytes by two saturating packs (exact: they are in range).
 #[inline(always)]
 pub(crate) fn round_to_i8x4(y: [f32; 4]) -> [i8; 4] {
-    use core::arch::x86_64::{_mm_cvtsi128_si32, _mm_packs_epi16, _mm_packs_epi32};
+    use core::arch::x86_64::{_mm_packs_epi16, _mm_packs_epi32};
     // SAFETY: the build enables SSE2, the intrinsics' one requirement;
     // the load reads the 16 bytes of `y`.
     unsafe {
@@ -236,9 +236,9 @@ pub(crate) fn gather_quads_by_quotients<'a>(
 #[target_feature(enable = "avx2")]
 fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: f32) {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_blend_epi32, _mm256_loadu_si256,
-        _mm256_permutevar8x32_epi32, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_epi32,
-        _mm256_setzero_si256, _mm256_srli_epi64, _mm256_storeu_si256,
+        _mm256_add_epi32, _mm256_blend_epi32, _mm256_loadu_si256, _mm256_permutevar8x32_epi32,
+        _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_epi32, _mm256_setzero_si256,
+        _mm256_srli_epi64, _mm256_storeu_si256,
     };
     // Word k of point j of eight is word 3j + k of the three registers:
     // the lanes each field takes from each register, and the order that
@@ -310,11 +310,7 @@ fn gather_quads_avx2(xs: &mut [Gathering; 4], ys: &mut [[Gathering; 8]], scale: 
 /// negative): the table's entries.
 #[target_feature(enable = "avx2")]
 #[inline]
-fn reciprocals(
-    cells: core::arch::x86_64::__m256i,
-    other: core::arch::x86_64::__m256i,
-    scale: core::arch::x86_64::__m256,
-) -> core::arch::x86_64::__m256i {
+fn reciprocals(cells: __m256i, other: __m256i, scale: __m256) -> __m256i {
     use core::arch::x86_64::{
         _mm256_cvtepi32_ps, _mm256_cvttps_epi32, _mm256_div_ps, _mm256_madd_epi16,
         _mm256_maddubs_epi16, _mm256_or_si256, _mm256_set1_epi8, _mm256_set1_epi16,
@@ -337,12 +333,7 @@ fn reciprocals(
 /// bits (`VPMULDQ` on the even and the odd lanes, blended).
 #[target_feature(enable = "avx2")]
 #[inline]
-fn high_products(
-    a: core::arch::x86_64::__m256i,
-    a_odd: core::arch::x86_64::__m256i,
-    b: core::arch::x86_64::__m256i,
-    b_odd: core::arch::x86_64::__m256i,
-) -> core::arch::x86_64::__m256i {
+fn high_products(a: __m256i, a_odd: __m256i, b: __m256i, b_odd: __m256i) -> __m256i {
     use core::arch::x86_64::{_mm256_blend_epi32, _mm256_mul_epi32, _mm256_srli_epi64};
     let even = _mm256_srli_epi64::<32>(_mm256_mul_epi32(a, b));
     _mm256_blend_epi32::<0b1010_1010>(even, _mm256_mul_epi32(a_odd, b_odd))
@@ -377,8 +368,8 @@ pub(crate) fn change_by_quotients<'a, 'b>(
 #[target_feature(enable = "avx2")]
 fn change_avx2(sums: &mut [[u32; 8]], cells: &[[u32; 8]], changes: &[crate::Change], scale: f32) {
     use core::arch::x86_64::{
-        __m256i, _mm256_add_epi32, _mm256_loadu_si256, _mm256_set1_epi32, _mm256_set1_ps,
-        _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
+        _mm256_add_epi32, _mm256_loadu_si256, _mm256_set1_epi32, _mm256_set1_ps, _mm256_srli_epi64,
+        _mm256_storeu_si256, _mm256_sub_epi32,
     };
     let scale = _mm256_set1_ps(scale);
     for (sum, cell) in sums.iter_mut().zip(cells) {
@@ -410,7 +401,7 @@ fn change_avx2(sums: &mut [[u32; 8]], cells: &[[u32; 8]], changes: &[crate::Chan
 /// The wrapping sum of the eight lanes of `v`: its halves added, then
 /// [`lanes_sum4`].
 #[target_feature(enable = "avx2")]
-fn lanes_sum(v: core::arch::x86_64::__m256i) -> u32 {
+fn lanes_sum(v: __m256i) -> u32 {
     use core::arch::x86_64::_mm256_extracti128_si256;
     lanes_sum4(_mm_add_epi32(
         _mm256_extracti128_si256::<0>(v),
