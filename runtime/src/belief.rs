@@ -57,9 +57,11 @@
 //! assert!(risk[1] > 0.0 && risk[1] < 1.0); // it may reach node 1 in 30 steps
 //! ```
 
+#[cfg(not(target_arch = "x86_64"))]
+use crate::float::exp_of_nonpositive;
 #[cfg(target_arch = "x86_64")]
 use crate::float::exp_of_nonpositive4;
-use crate::float::{exp_of_nonpositive, min};
+use crate::float::min;
 use crate::message::NodeSet;
 use crate::spread::{IncidentClock, IncidentParams};
 use crate::world::{MAX_NODES, Node, NodeId, NodeState, Site};
@@ -202,6 +204,11 @@ pub struct Belief {
     /// The known incidents of the view the belief was last brought to
     /// (its step `t`), found once for the spread and the runtime's risk.
     known: NodeSet,
+    /// On x86-64, the flammability table of that view's site, made once a
+    /// step for the spread and the runtime's risk (the target makes it in
+    /// each, on the stack: its RAM is counted).
+    #[cfg(target_arch = "x86_64")]
+    flammability: Flammability,
 }
 
 impl Default for Belief {
@@ -224,6 +231,8 @@ impl Belief {
             carried: [0.0; MAX_NODES],
             carried_for: None,
             known: NodeSet([0; crate::message::WIRE_NODES / 32]),
+            #[cfg(target_arch = "x86_64")]
+            flammability: Flammability([0.0; MAX_NODES]),
         }
     }
 
@@ -263,6 +272,10 @@ impl Belief {
         }
         if self.t == Some(view.t) {
             return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.flammability = Flammability::of(view.site);
         }
         self.known = NodeSet::default();
         for source in view.known_incidents() {
@@ -310,52 +323,29 @@ impl Belief {
         let params = view.incident;
         let n = view.nodes.len().min(MAX_NODES);
         let carried = self.carried_for.take() == self.t.map(|t| (t, n));
-        let flammability = Flammability::of(view.site);
+        #[cfg(target_arch = "x86_64")]
+        let flammability = &self.flammability;
+        #[cfg(not(target_arch = "x86_64"))]
+        let flammability = &Flammability::of(view.site);
         let hazard = &mut self.carried;
         if !carried {
             *hazard = [0.0f32; MAX_NODES];
-            self.unseen.add(view, &flammability, |_| 1.0, hazard);
+            self.unseen.add(view, flammability, |_| 1.0, hazard);
         }
         with_clock(&self.clock, view.incident, |clock| {
             add_known(
                 view,
                 clock,
-                &flammability,
+                flammability,
                 |_, _| 1.0,
                 hazard,
                 self.known.iter(),
             );
         });
-        let f0 = params.initial_severity;
-        for (i, node) in view.nodes.iter().enumerate().take(n) {
-            let (Some(h), Some(s), Some(x)) = (
-                self.unseen.hidden.get_mut(i),
-                self.unseen.severity.get_mut(i),
-                hazard.get(i),
-            ) else {
-                continue;
-            };
-            if node.state != NodeState::Normal {
-                *h = 0.0;
-                continue;
-            }
-            // The unseen incident grows; past tau it has destroyed the node.
-            *s = params.grown(*s);
-            if *s > params.tau {
-                *h = 0.0;
-                *s = f0;
-            }
-            // No hazard: nothing is caught (1 - exp(-0) is exactly 0).
-            if *x == 0.0 {
-                continue;
-            }
-            let caught = (1.0 - *h) * (1.0 - exp_of_nonpositive(-*x));
-            if caught > 0.0 {
-                let total = *h + caught;
-                *s = (*h * *s + caught * f0) / total;
-                *h = min(total, 1.0);
-            }
-        }
+        // Each node's step, its exponential as `each_exposed` gives it.
+        each_exposed(view, hazard, n, |i, normal, x, exp| {
+            self.unseen.spread_at(i, normal, *x, params, || exp.get());
+        });
     }
 
     /// Per node of the view, the chance that it burns within `horizon`
@@ -379,7 +369,7 @@ impl Belief {
             horizon,
             rescuers,
         };
-        risk.write(&self.unseen, &self.clock, out, None, None);
+        risk.write(&self.unseen, &self.clock, out, None, None, None);
     }
 
     /// [`Belief::risk`], keeping in the same pass over the unseen
@@ -401,14 +391,20 @@ impl Belief {
             horizon,
             rescuers,
         };
-        // The incidents found at the update, when this is its view's step.
+        // The incidents found at the update (and on x86-64 its
+        // flammability table), when this is its view's step.
         let known = (self.t == Some(view.t)).then_some(&self.known);
+        #[cfg(target_arch = "x86_64")]
+        let flammability = known.map(|_| &self.flammability);
+        #[cfg(not(target_arch = "x86_64"))]
+        let flammability = None;
         risk.write(
             &self.unseen,
             &self.clock,
             out,
             Some(&mut self.carried),
             known,
+            flammability,
         );
         let n = view.nodes.len().min(MAX_NODES);
         self.carried_for = self.t.filter(|t| *t == view.t).map(|t| (t, n));
@@ -433,6 +429,45 @@ impl Unseen {
     /// Expected severity of node `i`'s unseen incident.
     fn severity(&self, i: usize) -> f32 {
         self.severity.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// One step of node `i`'s unseen incident (`normal`: a normal node)
+    /// under the spread hazard `x`, exp(-x) from `exp` (asked only where
+    /// there is hazard): off a normal node it is gone; it grows, and past
+    /// tau it has destroyed the node; a new one is caught with chance
+    /// (1 - h)(1 - exp(-x)), its severity the initial one.
+    #[inline(always)]
+    fn spread_at(
+        &mut self,
+        i: usize,
+        normal: bool,
+        x: f32,
+        params: &IncidentParams,
+        exp: impl FnOnce() -> f32,
+    ) {
+        let (Some(h), Some(s)) = (self.hidden.get_mut(i), self.severity.get_mut(i)) else {
+            return;
+        };
+        if !normal {
+            *h = 0.0;
+            return;
+        }
+        let f0 = params.initial_severity;
+        *s = params.grown(*s);
+        if *s > params.tau {
+            *h = 0.0;
+            *s = f0;
+        }
+        // No hazard: nothing is caught (1 - exp(-0) is exactly 0).
+        if x == 0.0 {
+            return;
+        }
+        let caught = (1.0 - *h) * (1.0 - exp());
+        if caught > 0.0 {
+            let total = *h + caught;
+            *s = (*h * *s + caught * f0) / total;
+            *h = min(total, 1.0);
+        }
     }
 
     /// The risk of node `i` (`normal`: a normal node) of exposure `x`: 0
@@ -511,7 +546,8 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
     /// Writes the risks into `out`, and the unseen incidents' spread
     /// hazard into `carry` when there is one (zero at the call); the known
     /// incidents are `known` when given (the view's, found already), else
-    /// found in the view.
+    /// found in the view, and the flammability table `flammability` when
+    /// given (the view's site's), else made.
     ///
     /// The exposures are summed in `out` itself when it has room for
     /// every node (as the runtime's has), so that the deepest frame of a
@@ -523,10 +559,12 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         out: &mut [f32],
         carry: Option<&mut [f32; MAX_NODES]>,
         known_incidents: Option<&NodeSet>,
+        flammability: Option<&Flammability>,
     ) {
+        let given = (known_incidents, flammability);
         match out.first_chunk_mut::<MAX_NODES>() {
-            Some(all) => self.write_all(state, clock, all, carry, known_incidents),
-            None => self.write_some(state, clock, out, carry, known_incidents),
+            Some(all) => self.write_all(state, clock, all, carry, given),
+            None => self.write_some(state, clock, out, carry, given),
         }
     }
 
@@ -538,10 +576,10 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         clock: &Option<IncidentClock>,
         out: &mut [f32],
         carry: Option<&mut [f32; MAX_NODES]>,
-        known_incidents: Option<&NodeSet>,
+        given: (Option<&NodeSet>, Option<&Flammability>),
     ) {
         let mut all = [0.0f32; MAX_NODES];
-        self.write_all(state, clock, &mut all, carry, known_incidents);
+        self.write_all(state, clock, &mut all, carry, given);
         for (r, risk) in out.iter_mut().zip(all).take(self.view.nodes.len()) {
             *r = risk;
         }
@@ -555,7 +593,7 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
         clock: &Option<IncidentClock>,
         out: &mut [f32; MAX_NODES],
         carry: Option<&mut [f32; MAX_NODES]>,
-        known_incidents: Option<&NodeSet>,
+        (known_incidents, flammability): (Option<&NodeSet>, Option<&Flammability>),
     ) {
         let view = self.view;
         let params = view.incident;
@@ -571,13 +609,20 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
                 f32::from(burns)
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
-            let flammability = Flammability::of(view.site);
+            let made;
+            let flammability = match flammability {
+                Some(table) => table,
+                None => {
+                    made = Flammability::of(view.site);
+                    &made
+                }
+            };
             match known_incidents {
-                Some(set) => add_known(view, clock, &flammability, known, exposure, set.iter()),
+                Some(set) => add_known(view, clock, flammability, known, exposure, set.iter()),
                 None => add_known(
                     view,
                     clock,
-                    &flammability,
+                    flammability,
                     known,
                     exposure,
                     view.known_incidents(),
@@ -585,53 +630,71 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
             }
             match carry {
                 Some(carried) => {
-                    state.add_twice(view, &flammability, unseen, (&mut *exposure, carried));
+                    state.add_twice(view, flammability, unseen, (&mut *exposure, carried));
                 }
-                None => state.add(view, &flammability, unseen, exposure),
+                None => state.add(view, flammability, unseen, exposure),
             }
         });
         let n = view.nodes.len().min(MAX_NODES);
-        // Each exposure turned into its node's risk in place: on x86-64
-        // the exponentials four nodes at a time first (`each_exposed`); on
-        // the Cortex-M4 one at a time, only where there is hazard.
-        #[cfg(target_arch = "x86_64")]
-        each_exposed(exposure, n, |i, r, exp| {
-            let normal = view
-                .nodes
-                .get(i)
-                .is_some_and(|n| n.state == NodeState::Normal);
-            *r = state.risk(i, normal, *r, || exp);
+        // Each exposure turned into its node's risk in place.
+        each_exposed(view, exposure, n, |i, normal, r, exp| {
+            *r = state.risk(i, normal, *r, || exp.get());
         });
-        #[cfg(not(target_arch = "x86_64"))]
-        for (i, (r, node)) in exposure.iter_mut().zip(view.nodes).enumerate().take(n) {
-            let x = *r;
-            *r = state.risk(i, node.state == NodeState::Normal, x, || {
-                exp_of_nonpositive(-x)
-            });
-        }
     }
 }
 
-/// `f(i, x, exp)` for each of the first `n` nodes (at most [`MAX_NODES`]),
-/// in order, with its exposure `x = &mut exposures[i]` and `exp`, exp(-x)
-/// (computed four nodes at a time before their calls,
-/// [`exp_of_nonpositive4`]: the bits of [`exp_of_nonpositive`]).
-#[cfg(target_arch = "x86_64")]
+/// exp(-x) of a node's exposure x, as [`each_exposed`] gives it: made
+/// already on x86-64 (four nodes at a time, [`exp_of_nonpositive4`]: the
+/// bits of [`exp_of_nonpositive`](crate::float::exp_of_nonpositive)); on
+/// the Cortex-M4 made when asked, so only where there is hazard. Its
+/// field is exp(-x) on x86-64, x on the target.
+#[derive(Clone, Copy)]
+struct NegExp(f32);
+
+impl NegExp {
+    /// exp(-x).
+    #[inline(always)]
+    fn get(self) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        return self.0;
+        #[cfg(not(target_arch = "x86_64"))]
+        return exp_of_nonpositive(-self.0);
+    }
+}
+
+/// `f(i, normal, x, exp)` for each of the first `n` nodes of `view` (at
+/// most [`MAX_NODES`]), in order: `normal` when node `i` is a normal node,
+/// its exposure `x = &mut exposures[i]`, and `exp`, exp(-x) ([`NegExp`]).
 #[inline(always)]
 fn each_exposed(
+    view: &View<'_>,
     exposures: &mut [f32; MAX_NODES],
     n: usize,
-    mut f: impl FnMut(usize, &mut f32, f32),
+    mut f: impl FnMut(usize, bool, &mut f32, NegExp),
 ) {
     let n = n.min(MAX_NODES);
-    let (fours, _) = exposures.as_chunks_mut::<4>();
-    for (c, four) in fours.iter_mut().enumerate().take(n.div_ceil(4)) {
-        let exps = exp_of_nonpositive4(four.map(|x| -x));
-        for (k, (x, e)) in four.iter_mut().zip(exps).enumerate() {
-            if 4 * c + k < n {
-                f(4 * c + k, x, e);
+    #[cfg(target_arch = "x86_64")]
+    {
+        let normal = |i: usize| {
+            view.nodes
+                .get(i)
+                .is_some_and(|node| node.state == NodeState::Normal)
+        };
+        let (fours, _) = exposures.as_chunks_mut::<4>();
+        for (c, four) in fours.iter_mut().enumerate().take(n.div_ceil(4)) {
+            let exps = exp_of_nonpositive4(four.map(|x| -x));
+            for (k, (x, e)) in four.iter_mut().zip(exps).enumerate() {
+                let i = 4 * c + k;
+                if i < n {
+                    f(i, normal(i), x, NegExp(e));
+                }
             }
         }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (i, (x, node)) in exposures.iter_mut().zip(view.nodes).enumerate().take(n) {
+        let e = NegExp(*x);
+        f(i, node.state == NodeState::Normal, x, e);
     }
 }
 
@@ -670,6 +733,7 @@ fn add_known(
 
 /// Each node's flammability, made once for many sources (not once per
 /// edge into the node).
+#[derive(Clone, Debug)]
 struct Flammability([f32; MAX_NODES]);
 
 impl Flammability {

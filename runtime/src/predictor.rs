@@ -123,8 +123,15 @@ pub(crate) fn quantize_by(x: f32, inverse_scale: f32) -> i8 {
 /// [`Predictor`]'s mark of a node that is not at a fixed point.
 const UNFIXED: [i8; GRU_INPUTS] = [i8::MIN; GRU_INPUTS];
 
-/// Entries of the predictor's cache of node updates (a power of two).
+/// Entries of the predictor's cache of node updates (a power of two): 64
+/// on the target, whose RAM is counted (1 KB), 1,024 on x86-64 (16 KB),
+/// which keeps more of an episode's updates (storage, vehicle 0: the
+/// predictor's part 5.8 -> 5.4 us a decision).
+#[cfg(not(target_arch = "x86_64"))]
 const CACHE_ENTRIES: usize = 64;
+/// Entries of the predictor's cache of node updates (x86-64's size).
+#[cfg(target_arch = "x86_64")]
+const CACHE_ENTRIES: usize = 1024;
 
 /// One node update: its quantized input and hidden state (the key, as
 /// bytes), and what they gave.
@@ -166,10 +173,10 @@ fn cache_slot(key: u64) -> usize {
 /// For the same reason an update is a function of the 8 bytes of input
 /// and hidden state alone, which many nodes share (nodes far from every
 /// incident, with the same category and assets): a direct-mapped cache of
-/// 64 updates (`CACHE_ENTRIES`), keyed by those bytes, answers a node whose
-/// pair it holds without the GRU. Its entries start as the update of all
-/// zeros, computed, so every entry is a true update and a hit gives what
-/// computing would; a miss costs the lookup more.
+/// 64 updates (`CACHE_ENTRIES`; 1,024 on x86-64), keyed by those bytes,
+/// answers a node whose pair it holds without the GRU. Its entries start
+/// as the update of all zeros, computed, so every entry is a true update
+/// and a hit gives what computing would; a miss costs the lookup more.
 #[derive(Clone, Debug)]
 pub struct Predictor {
     weights: GruWeights,
