@@ -282,11 +282,7 @@ impl Belief {
             self.known.insert(source);
         }
         match self.t {
-            Some(t) if t < view.t => {
-                for _ in 0..(view.t - t).min(MAX_CATCH_UP) {
-                    self.spread(view);
-                }
-            }
+            Some(t) if t < view.t => self.catch_up(view, (view.t - t).min(MAX_CATCH_UP)),
             _ => self.start(view, prior),
         }
         self.carried_for = None;
@@ -313,38 +309,37 @@ impl Belief {
         }
     }
 
-    /// One step of unseen growth and spread.
+    /// `steps` steps of unseen growth and spread ([`Unseen::spread`]) to
+    /// the view's step, each with the view's known incidents.
     ///
-    /// The hazard sums the unseen incidents' first, then the known ones':
-    /// the unseen part is what [`Belief::risk_and_carry`] kept when it was
-    /// made from this very state (the step before, the same nodes), else
-    /// computed here, the same numbers in the same order.
-    fn spread(&mut self, view: &View<'_>) {
-        let params = view.incident;
+    /// The first step's hazard of the unseen incidents is what
+    /// [`Belief::risk_and_carry`] kept when it was made from this very
+    /// state (the step before, the same nodes), else computed. The known
+    /// incidents' severities are the view's, the same for every step: on a
+    /// step caught up after a gap they are found once (each a power of the
+    /// growth past [`crate::spread::POWER_STEPS`] steps unseen: a call of
+    /// `powf`), the same numbers.
+    fn catch_up(&mut self, view: &View<'_>, steps: u16) {
         let n = view.nodes.len().min(MAX_NODES);
-        let carried = self.carried_for.take() == self.t.map(|t| (t, n));
+        let mut carried = self.carried_for.take() == self.t.map(|t| (t, n));
         #[cfg(target_arch = "x86_64")]
         let flammability = &self.flammability;
         #[cfg(not(target_arch = "x86_64"))]
         let flammability = &Flammability::of(view.site);
-        let hazard = &mut self.carried;
-        if !carried {
-            *hazard = [0.0f32; MAX_NODES];
-            self.unseen.add(view, flammability, |_| 1.0, hazard);
-        }
+        let (unseen, hazard, known) = (&mut self.unseen, &mut self.carried, &self.known);
         with_clock(&self.clock, view.incident, |clock| {
-            add_known(
-                view,
-                clock,
-                flammability,
-                |_, _| 1.0,
-                hazard,
-                self.known.iter(),
-            );
-        });
-        // Each node's step, its exponential as `each_exposed` gives it.
-        each_exposed(view, hazard, n, |i, normal, x, exp| {
-            self.unseen.spread_at(i, normal, *x, params, || exp.get());
+            let estimated = |source| view.estimated_severity(source, clock);
+            if steps == 1 {
+                let sources = (known.iter(), estimated);
+                unseen.spread(view, flammability, (hazard, carried), sources);
+                return;
+            }
+            let severities = KnownSeverities::of(known.iter().map(estimated));
+            for _ in 0..steps {
+                let sources = (known.iter(), severities.or(estimated));
+                unseen.spread(view, flammability, (hazard, carried), sources);
+                carried = false;
+            }
         });
     }
 
@@ -429,6 +424,33 @@ impl Unseen {
     /// Expected severity of node `i`'s unseen incident.
     fn severity(&self, i: usize) -> f32 {
         self.severity.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// One step of unseen growth and spread: the hazard sums the unseen
+    /// incidents' first (kept in `hazard` already when `carried`), then the
+    /// known ones' (`sources`, their severities from `severity_of`, asked
+    /// once for each in order), the same numbers in the same order; then
+    /// each node's step ([`Unseen::spread_at`]).
+    fn spread(
+        &mut self,
+        view: &View<'_>,
+        flammability: &Flammability,
+        (hazard, carried): (&mut [f32; MAX_NODES], bool),
+        (sources, severity_of): (
+            impl Iterator<Item = NodeId>,
+            impl FnMut(NodeId) -> Option<f32>,
+        ),
+    ) {
+        if !carried {
+            *hazard = [0.0f32; MAX_NODES];
+            self.add(view, flammability, |_| 1.0, hazard);
+        }
+        add_known(view, severity_of, flammability, |_, _| 1.0, hazard, sources);
+        // Each node's step, its exponential as `each_exposed` gives it.
+        let (n, params) = (view.nodes.len().min(MAX_NODES), view.incident);
+        each_exposed(view, hazard, n, |i, normal, x, exp| {
+            self.spread_at(i, normal, *x, params, || exp.get());
+        });
     }
 
     /// One step of node `i`'s unseen incident (`normal`: a normal node)
@@ -609,6 +631,7 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
                 f32::from(burns)
             };
             let unseen = |severity: f32| f32::from(lasts(severity));
+            let severity = |source| view.estimated_severity(source, clock);
             let made;
             let flammability = match flammability {
                 Some(table) => table,
@@ -618,10 +641,10 @@ impl<R: Fn(NodeId) -> u16> Risk<'_, '_, R> {
                 }
             };
             match known_incidents {
-                Some(set) => add_known(view, clock, flammability, known, exposure, set.iter()),
+                Some(set) => add_known(view, severity, flammability, known, exposure, set.iter()),
                 None => add_known(
                     view,
-                    clock,
+                    severity,
                     flammability,
                     known,
                     exposure,
@@ -713,20 +736,57 @@ fn with_clock<R>(
 }
 
 /// Adds the spread hazard of each known incident of `sources` (the view's
-/// incidents in increasing id order; at its estimated severity, weighted by
+/// incidents in increasing id order; at its estimated severity, from
+/// `severity_of`, called once for each in order, weighted by
 /// `known(node, severity)`) into `hazard`.
 fn add_known(
     view: &View<'_>,
-    clock: &IncidentClock,
+    mut severity_of: impl FnMut(NodeId) -> Option<f32>,
     flammability: &Flammability,
     known: impl Fn(NodeId, f32) -> f32,
     hazard: &mut [f32; MAX_NODES],
     sources: impl Iterator<Item = NodeId>,
 ) {
     for source in sources {
-        if let Some(severity) = view.estimated_severity(source, clock) {
+        if let Some(severity) = severity_of(source) {
             let weight = known(source, severity);
             view.add_hazard(source, severity, weight, hazard, |to| flammability.at(to));
+        }
+    }
+}
+
+/// Entries of [`KnownSeverities`]: a step caught up with more known
+/// incidents finds the severities of the rest each time (the stack of the
+/// storage deployment has room for this many, `docs/FIRMWARE.md`).
+const KNOWN_SEVERITIES: usize = 128;
+
+/// The severities now ([`View::estimated_severity`]) of the first
+/// [`KNOWN_SEVERITIES`] known incidents, in the order of their set, found
+/// once for the steps an update catches up (each a power of the growth
+/// past [`crate::spread::POWER_STEPS`] steps unseen: a call of `powf`).
+/// NaN where there is none (past tau: a severity that is some is never
+/// NaN).
+struct KnownSeverities(heapless::Vec<f32, KNOWN_SEVERITIES>);
+
+impl KnownSeverities {
+    /// The severities of the first of `severities`, in order.
+    fn of(severities: impl Iterator<Item = Option<f32>>) -> Self {
+        let mut kept = heapless::Vec::new();
+        for severity in severities {
+            if kept.push(severity.unwrap_or(f32::NAN)).is_err() {
+                break;
+            }
+        }
+        Self(kept)
+    }
+
+    /// The severity of each source of the set it was made of, asked in
+    /// order: the one kept, past them `estimated`'s.
+    fn or(&self, estimated: impl Fn(NodeId) -> Option<f32>) -> impl FnMut(NodeId) -> Option<f32> {
+        let mut kept = self.0.iter();
+        move |source| match kept.next() {
+            Some(s) => (!s.is_nan()).then_some(*s),
+            None => estimated(source),
         }
     }
 }
@@ -891,6 +951,91 @@ mod tests {
         capped.update(&view(0), prior);
         capped.update(&view(MAX_CATCH_UP), prior);
         assert_eq!(gap.hidden(1), capped.hidden(1));
+    }
+
+    /// A gap caught up with the known incidents' severities found once
+    /// (more of them than [`KNOWN_SEVERITIES`], many unseen for longer
+    /// than the power table, some past tau by now) goes through the same
+    /// states, bit for bit, as the same steps caught up one at a time,
+    /// each finding them.
+    #[test]
+    fn a_gap_caught_up_at_once_is_the_steps_one_at_a_time() {
+        const N: usize = 200;
+        let nodes: [Node; N] = core::array::from_fn(|i| Node {
+            cell: Cell::new((i % 16) as u8, (i / 16) as u8),
+            assets: 10,
+            ..Node::default()
+        });
+        let edges: heapless::Vec<SpreadEdge, { 2 * N }> = (0..N as u16)
+            .flat_map(|i| {
+                [(i + 1) % N as u16, (i + 17) % N as u16].map(move |j| SpreadEdge {
+                    from: NodeId(i),
+                    to: NodeId(j),
+                    coupling: 0.2 + 0.1 * f32::from(i % 5),
+                })
+            })
+            .collect();
+        let category = [AssetCategory { flammability: 0.8 }];
+        let site = Site::new(16, 13, &nodes, &category, &[], &edges).unwrap();
+        // The line's incident model, growing slower (so that some incidents
+        // unseen for long are still below tau).
+        let incident = IncidentParams {
+            growth: 0.01,
+            ..line().1
+        };
+        let world = (site, incident);
+        let t = 400;
+        // Every third node normal; the rest incidents seen 0 to 390 steps
+        // ago, at severities from 1 to 80.
+        let mut seen = [u16::MAX; N];
+        let mut view_nodes = nodes;
+        for (i, (node, seen)) in view_nodes.iter_mut().zip(seen.iter_mut()).enumerate() {
+            if i % 3 != 0 {
+                node.state = NodeState::Incident;
+                node.severity = 1.0 + (i * 37 % 80) as f32;
+                *seen = t - (i * 13 % 391) as u16;
+            }
+        }
+        let sites = NodeSet::default();
+        let prior = Prior {
+            sites: &sites,
+            count: 0,
+        };
+        let start = at(&world, &nodes, &[u16::MAX; N], t - 6);
+        let view = at(&world, &view_nodes, &seen, t);
+        let mut at_once = Belief::new();
+        at_once.update(&start, prior);
+        // Unseen incidents to spread: some hidden chance on normal nodes.
+        for (i, h) in at_once.unseen.hidden.iter_mut().enumerate().take(N) {
+            *h = if i % 3 == 0 { 0.25 } else { 0.0 };
+        }
+        let mut one_at_a_time = at_once.clone();
+        let known = || {
+            let mut set = NodeSet::default();
+            view.known_incidents().for_each(|i| set.insert(i));
+            set
+        };
+        assert!(view.known_incidents().count() > KNOWN_SEVERITIES);
+        let clock = IncidentClock::new(incident);
+        let stale = |i: &NodeId| t - seen[i.index()] >= crate::spread::POWER_STEPS as u16;
+        let alive = |i: &NodeId| view.estimated_severity(*i, &clock).is_some();
+        let count = |f: &dyn Fn(&NodeId) -> bool| view.known_incidents().filter(f).count();
+        let (stale_alive, gone) = (count(&|i| stale(i) && alive(i)), count(&|i| !alive(i)));
+        assert!(stale_alive > 5 && gone > 10, "{stale_alive} {gone}");
+        (at_once.known, one_at_a_time.known) = (known(), known());
+        at_once.catch_up(&view, 6);
+        for _ in 0..6 {
+            one_at_a_time.catch_up(&view, 1);
+        }
+        let bits = |b: &Belief| {
+            let u = &b.unseen;
+            (u.hidden.map(f32::to_bits), u.severity.map(f32::to_bits))
+        };
+        assert_eq!(bits(&at_once), bits(&one_at_a_time));
+        assert!(
+            at_once.unseen.hidden.iter().any(|h| *h > 0.25),
+            "nothing spread"
+        );
     }
 
     /// A belief that keeps the unseen incidents' hazard from its risk

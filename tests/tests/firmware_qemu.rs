@@ -21,14 +21,14 @@ use sim_host::record::{Recorded, record, worst_case};
 /// `-icount shift=5` and converted with the firmware's own calibration loop
 /// (0.8 ticks per instruction); the counts are the same on every run.
 /// Every budget here is the measured figure plus at most 10%, so that a
-/// slowdown or growth fails the test (measured: 492,547).
+/// slowdown or growth fails the test (measured: 494,172).
 const DECISION_BUDGET_INSTRUCTIONS: u64 = 541_000;
 /// The aim of the fixed-budget work for the worst case at 224 nodes, at
-/// most (measured 492,547).
+/// most (measured 494,172).
 const DECISION_AIM_INSTRUCTIONS: u64 = 500_000;
 /// Mean instructions per decision of each site's recorded episode (seed 0,
-/// every vehicle), at most: measured storage 247,326 (vehicle 1; vehicle
-/// 0 244,405), factory 67,608 (vehicle 1), airport 43,617 (vehicle 3),
+/// every vehicle), at most: measured storage 247,150 (vehicle 1; vehicle
+/// 0 244,221), factory 67,521 (vehicle 1), airport 43,553 (vehicle 3),
 /// plus at most 10% of vehicle 0's. They
 /// follow the shipped actors' decisions, so a new actor may move them.
 const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
@@ -39,15 +39,15 @@ const TYPICAL_BUDGET_INSTRUCTIONS: [(&str, u64); 3] = [
 /// The aims of the fixed-budget work for a typical decision, the mean over
 /// vehicle 0 of each site's recorded episode: at most 250,000 instructions
 /// at 224 nodes (storage), 150,000 on the factory and the airport
-/// (measured 244,405, 65,977 and 41,964).
+/// (measured 244,221, 65,869 and 41,842).
 const TYPICAL_AIM_INSTRUCTIONS: [(&str, u64); 3] = [
     ("storage", 250_000),
     ("factory", 150_000),
     ("airport", 150_000),
 ];
 /// Flash: vector table, code, constants and initialized data, at most
-/// 128 KiB, the aim (measured 124,852 bytes; sized for storage 124,632:
-/// 4.7% below it).
+/// 128 KiB, the aim (measured 125,944 bytes; sized for storage 125,772:
+/// 3.9% below it).
 const FLASH_BUDGET: u64 = 128 * 1024;
 /// RAM: static data plus the stack's high-water mark, boot or steps
 /// (measured 72,500 bytes), plus at most 5%: the stack is where a regression
@@ -378,6 +378,14 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
             assert!(
                 v != 0 || mean <= aim,
                 "{site} vehicle 0: {mean} instructions per decision on average, over the aim of {aim}"
+            );
+            // The worst case's budget holds for every recorded decision
+            // too (a step after a gap catches the belief up: at most
+            // MAX_CATCH_UP spreads).
+            let max = report.instructions(report.max_ticks);
+            assert!(
+                max <= DECISION_BUDGET_INSTRUCTIONS,
+                "{site} vehicle {v}: a decision of {max} instructions, over the worst case's budget of {DECISION_BUDGET_INSTRUCTIONS}"
             );
         }
         let _ = std::fs::remove_dir_all(&dir);
