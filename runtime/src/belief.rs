@@ -318,7 +318,9 @@ impl Belief {
     /// incidents' severities are the view's, the same for every step: on a
     /// step caught up after a gap they are found once (each a power of the
     /// growth past [`crate::spread::POWER_STEPS`] steps unseen: a call of
-    /// `powf`), the same numbers.
+    /// `powf`), the same numbers; a single step finds them as it adds their
+    /// hazard (a table there cost the worst case 6,600 instructions on the
+    /// Cortex-M4 and saved nothing).
     fn catch_up(&mut self, view: &View<'_>, steps: u16) {
         let n = view.nodes.len().min(MAX_NODES);
         let mut carried = self.carried_for.take() == self.t.map(|t| (t, n));

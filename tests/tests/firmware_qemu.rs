@@ -363,10 +363,12 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
                 outputs == vehicle.outputs,
                 "{site} vehicle {v}: the firmware's output frames differ from the host's"
             );
-            let mean = report.instructions(report.mean_ticks);
-            eprintln!(
-                "{site} vehicle {v}: {frames} decisions identical; instructions per decision mean {mean} max {}; mean by part: {}",
+            let (mean, max) = (
+                report.instructions(report.mean_ticks),
                 report.instructions(report.max_ticks),
+            );
+            eprintln!(
+                "{site} vehicle {v}: {frames} decisions identical; instructions per decision mean {mean} max {max}; mean by part: {}",
                 report.parts()
             );
             let budget = of_site(&TYPICAL_BUDGET_INSTRUCTIONS, site);
@@ -382,7 +384,6 @@ fn the_firmware_answers_every_vehicle_of_each_site_with_the_host_runtimes_bytes(
             // The worst case's budget holds for every recorded decision
             // too (a step after a gap catches the belief up: at most
             // MAX_CATCH_UP spreads).
-            let max = report.instructions(report.max_ticks);
             assert!(
                 max <= DECISION_BUDGET_INSTRUCTIONS,
                 "{site} vehicle {v}: a decision of {max} instructions, over the worst case's budget of {DECISION_BUDGET_INSTRUCTIONS}"
